@@ -1,0 +1,300 @@
+//! Hertz–Mindlin contact with restitution damping and Coulomb friction: the template law.
+//!
+//! The law is the sum of four pure parts, each a function of explicit arguments:
+//! [`normal_force`] (Hertz spring and dashpot), [`tangential_force`] (Mindlin spring,
+//! dashpot and Coulomb cap), [`rolling_torque`] (EPSD2) and the pair constants in
+//! [`PairConstants`]. [`evaluate`] chains them for one contact. Formulas: PHYSICS.md §2.
+//!
+//! Sign conventions: `n` is the unit normal pointing from the partner (sphere `j` or the
+//! wall) to sphere `i`; the overlap `δ > 0` in contact; `v_n = v_rel · n` is negative
+//! while approaching; forces and torques returned act on sphere `i`.
+
+use super::{ContactOptions, TangentialHistory};
+use crate::material::damping_beta;
+use crate::Vec3;
+
+/// `2√(5/6)`, the prefactor of the restitution damping.
+const DAMP_PREFACTOR: f64 = 1.825_741_858_350_553_8;
+
+/// Constants of one material pair, computed once per pair of materials.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PairConstants {
+    /// Effective Young's modulus `E*` [Pa].
+    pub e_star: f64,
+    /// Effective shear modulus `G*` [Pa].
+    pub g_star: f64,
+    /// Friction coefficient `μ` [-].
+    pub friction: f64,
+    /// `−2√(5/6) β` (≥ 0) from the restitution coefficient [-].
+    pub damp: f64,
+    /// `√(S_t/S_n) = √(4 G*/E*)`, turns the normal damping root into the tangential one [-].
+    pub st_over_sn_sqrt: f64,
+    /// Rolling friction coefficient `μ_r` [-].
+    pub rolling_friction: f64,
+}
+
+impl PairConstants {
+    /// Pair constants from the effective moduli and the pair's `μ`, `e`, `μ_r`.
+    pub fn new(e_star: f64, g_star: f64, friction: f64, restitution: f64, mu_r: f64) -> Self {
+        PairConstants {
+            e_star,
+            g_star,
+            friction,
+            damp: -DAMP_PREFACTOR * damping_beta(restitution),
+            st_over_sn_sqrt: (4.0 * g_star / e_star).sqrt(),
+            rolling_friction: mu_r,
+        }
+    }
+}
+
+/// Geometry and relative motion of one contact, the input of every part of the law.
+#[derive(Clone, Copy, Debug)]
+pub struct Kinematics {
+    /// Unit normal from the partner to sphere `i`.
+    pub n: Vec3,
+    /// Overlap `δ` [m] (> 0 in contact).
+    pub overlap: f64,
+    /// Effective radius `R*` [m].
+    pub r_star: f64,
+    /// Effective mass `m*` [kg].
+    pub m_star: f64,
+    /// Normal relative velocity `v_rel · n` [m/s] (negative when approaching).
+    pub vn: f64,
+    /// Tangential relative velocity at the contact point [m/s].
+    pub vt: Vec3,
+    /// Relative angular velocity `ω_i − ω_j` [rad/s] (used by rolling resistance).
+    pub w_rel: Vec3,
+}
+
+/// Result of the normal part.
+#[derive(Clone, Copy, Debug)]
+pub struct Normal {
+    /// Total normal force magnitude along `n` on sphere `i` [N] (may be negative in tension).
+    pub force: f64,
+    /// Normal stiffness `k_n = (4/3) E* a` [N/m].
+    pub kn: f64,
+    /// `√(S_n m*)` [kg/s], reused by the tangential damping.
+    pub damp_root: f64,
+    /// Contact radius `a = √(R* δ)` [m].
+    pub a: f64,
+}
+
+/// Hertz spring plus restitution dashpot: `F_n = k_n δ − γ_n v_n`, `γ_n = −2√(5/6) β √(S_n m*)`.
+///
+/// With `tension = false` the total is clipped at zero (no attraction).
+#[inline(always)]
+pub fn normal_force(c: &PairConstants, k: &Kinematics, tension: bool) -> Normal {
+    let a = (k.r_star * k.overlap).sqrt();
+    let sn = 2.0 * c.e_star * a;
+    let kn = (2.0 / 3.0) * sn;
+    let damp_root = (sn * k.m_star).sqrt();
+    let mut f = kn * k.overlap - c.damp * damp_root * k.vn;
+    if !tension && f < 0.0 {
+        f = 0.0;
+    }
+    Normal {
+        force: f,
+        kn,
+        damp_root,
+        a,
+    }
+}
+
+/// Rotate a stored tangential vector into the current tangent plane (normal `n`),
+/// keeping its magnitude.
+#[inline(always)]
+pub fn rotate_into_plane(h: Vec3, n: &Vec3) -> Vec3 {
+    let h2 = h.norm_squared();
+    if h2 == 0.0 {
+        return h;
+    }
+    let p = h - n * h.dot(n);
+    let p2 = p.norm_squared();
+    if p2 == 0.0 {
+        return Vec3::zeros();
+    }
+    p * (h2 / p2).sqrt()
+}
+
+/// Mindlin spring (`k_t = S_t = 8 G* a`), dashpot `−γ_t v_t` and Coulomb cap.
+///
+/// `history` holds the elastic tangential force (incremental form) or the tangential
+/// displacement (displacement form); it is updated in place. The cap acts on the elastic
+/// part: when `k_t|ξ| > μ|F_n|` the spring is rescaled onto the cap and no damping acts
+/// (sliding). Returns the tangential force on `i` and whether the contact slides.
+#[inline(always)]
+pub fn tangential_force(
+    c: &PairConstants,
+    k: &Kinematics,
+    nrm: &Normal,
+    dt: f64,
+    opts: &ContactOptions,
+    history: &mut Vec3,
+) -> (Vec3, bool) {
+    let kt = 8.0 * c.g_star * nrm.a;
+    let rotated = rotate_into_plane(*history, &k.n);
+    let elastic = match opts.tangential_history {
+        TangentialHistory::Incremental => {
+            let f = rotated - k.vt * (kt * dt);
+            *history = f;
+            f
+        }
+        TangentialHistory::Displacement => {
+            let xi = rotated + k.vt * dt;
+            *history = xi;
+            -xi * kt
+        }
+    };
+    let cap = c.friction * nrm.force.abs();
+    let e2 = elastic.norm_squared();
+    if e2 > cap * cap {
+        // Sliding: put the spring on the Coulomb cap, no viscous part.
+        let scale = cap / e2.sqrt();
+        *history *= scale;
+        (elastic * scale, true)
+    } else if opts.tangential_damping {
+        let gamma_t = c.damp * nrm.damp_root * c.st_over_sn_sqrt;
+        (elastic - k.vt * gamma_t, false)
+    } else {
+        (elastic, false)
+    }
+}
+
+/// EPSD2 rolling resistance: spring `k_r = 2.25 k_n μ_r² R*²` on the relative rolling
+/// rotation, capped at `μ_r R* |F_n|`. `history` holds the elastic rolling torque.
+/// Returns the torque on sphere `i` (sphere `j` receives its negative).
+#[inline(always)]
+pub fn rolling_torque(
+    c: &PairConstants,
+    k: &Kinematics,
+    nrm: &Normal,
+    dt: f64,
+    history: &mut Vec3,
+) -> Vec3 {
+    let w_roll = k.w_rel - k.n * k.w_rel.dot(&k.n);
+    let kr = 2.25 * nrm.kn * c.rolling_friction.powi(2) * k.r_star * k.r_star;
+    let mut m = rotate_into_plane(*history, &k.n) - w_roll * (kr * dt);
+    let cap = c.rolling_friction * k.r_star * nrm.force.abs();
+    let m2 = m.norm_squared();
+    if m2 > cap * cap {
+        m *= cap / m2.sqrt();
+    }
+    *history = m;
+    m
+}
+
+/// What one contact does to sphere `i` this step.
+#[derive(Clone, Copy, Debug)]
+pub struct ContactResult {
+    /// Total contact force on `i` [N] (normal plus tangential).
+    pub force: Vec3,
+    /// Tangential part of `force` [N]; its torque on a sphere is `(lever × (−n)) × F_t`
+    /// for `i` and the same with `j`'s lever for `j` (both spin the same way).
+    pub tangential: Vec3,
+    /// Rolling-resistance torque on `i` [N·m] (zero when off; `j` receives its negative).
+    pub torque_roll: Vec3,
+    /// The tangential force sits on the Coulomb cap.
+    pub sliding: bool,
+}
+
+/// Evaluate the whole law for one contact in touch (`k.overlap > 0`).
+///
+/// `hist_t` is the tangential history, `hist_r` the rolling one (untouched when the
+/// `ROLLING` parameter is false; the scene picks the variant once, outside the loop).
+#[inline(always)]
+pub fn evaluate<const ROLLING: bool>(
+    c: &PairConstants,
+    k: &Kinematics,
+    dt: f64,
+    opts: &ContactOptions,
+    hist_t: &mut Vec3,
+    hist_r: &mut Vec3,
+) -> ContactResult {
+    let nrm = normal_force(c, k, opts.tension);
+    let (ft, sliding) = tangential_force(c, k, &nrm, dt, opts, hist_t);
+    let torque_roll = if ROLLING {
+        rolling_torque(c, k, &nrm, dt, hist_r)
+    } else {
+        Vec3::zeros()
+    };
+    ContactResult {
+        force: k.n * nrm.force + ft,
+        tangential: ft,
+        torque_roll,
+        sliding,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pom_pair() -> PairConstants {
+        let c = (1.0 - 0.35f64 * 0.35) / 2.9e9;
+        let g = 2.0 * (2.0 - 0.35) * 1.35 / 2.9e9;
+        PairConstants::new(1.0 / (2.0 * c), 1.0 / (2.0 * g), 0.3, 1.0, 0.0)
+    }
+
+    fn kin(overlap: f64, vn: f64, vt: Vec3) -> Kinematics {
+        Kinematics {
+            n: Vec3::new(1.0, 0.0, 0.0),
+            overlap,
+            r_star: 0.75e-3,
+            m_star: 1e-5,
+            vn,
+            vt,
+            w_rel: Vec3::zeros(),
+        }
+    }
+
+    #[test]
+    fn elastic_normal_force_is_hertz() {
+        let c = pom_pair();
+        let d = 5e-6;
+        let n = normal_force(&c, &kin(d, -0.3, Vec3::zeros()), true);
+        let hertz = 4.0 / 3.0 * c.e_star * (0.75e-3f64).sqrt() * d.powf(1.5);
+        assert!((n.force - hertz).abs() < 1e-12 * hertz);
+    }
+
+    #[test]
+    fn clipped_normal_force_is_never_tensile() {
+        let mut c = pom_pair();
+        c.damp = 2.0;
+        let n = normal_force(&c, &kin(1e-9, 5.0, Vec3::zeros()), false);
+        assert_eq!(n.force, 0.0);
+        let t = normal_force(&c, &kin(1e-9, 5.0, Vec3::zeros()), true);
+        assert!(t.force < 0.0);
+    }
+
+    #[test]
+    fn tangential_force_is_capped_at_coulomb() {
+        let c = pom_pair();
+        let k = kin(5e-6, 0.0, Vec3::new(0.0, 1.0, 0.0));
+        for form in [TangentialHistory::Incremental, TangentialHistory::Displacement] {
+            let opts = ContactOptions {
+                tangential_history: form,
+                ..Default::default()
+            };
+            let mut h = Vec3::zeros();
+            let nrm = normal_force(&c, &k, true);
+            let mut last = (Vec3::zeros(), false);
+            for _ in 0..1000 {
+                last = tangential_force(&c, &k, &nrm, 1e-6, &opts, &mut h);
+            }
+            assert!(last.1, "must slide after 1 mm of tangential travel");
+            let ratio = last.0.norm() / (c.friction * nrm.force);
+            assert!((ratio - 1.0).abs() < 1e-12, "{ratio}");
+            // the force opposes the sliding direction
+            assert!(last.0.y < 0.0);
+        }
+    }
+
+    #[test]
+    fn rotation_into_plane_keeps_magnitude() {
+        let h = Vec3::new(0.3, 1.0, 0.0);
+        let n = Vec3::new(1.0, 0.0, 0.0);
+        let r = rotate_into_plane(h, &n);
+        assert!(r.dot(&n).abs() < 1e-15);
+        assert!((r.norm() - h.norm()).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,53 @@
+//! Contact laws between spheres, and between spheres and walls.
+//!
+//! Only one law exists today, [`hertz_mindlin`], composed of small pure parts (normal,
+//! tangential, damping, rolling) and selected by [`ContactOptions`]. A new law copies the
+//! structure of `hertz_mindlin.rs`, which is the commented template.
+
+pub mod hertz_mindlin;
+
+use serde::{Deserialize, Serialize};
+
+/// How the tangential spring remembers the past of a contact.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TangentialHistory {
+    /// Accumulate force increments `F_t ← R(F_t) − k_t v_t Δt` with the current stiffness
+    /// (YADE `Law2_ScGeom_MindlinPhys_Mindlin`, LAMMPS `mindlin/force`). Default: it stays
+    /// energy-consistent when the normal load changes under a held tangential load, where
+    /// the displacement form creates or destroys elastic energy as `k_t` changes.
+    #[default]
+    Incremental,
+    /// Accumulate the tangential displacement `ξ ← R(ξ) + v_t Δt` and use
+    /// `F_t = −k_t ξ` with the current stiffness (LIGGGHTS `tangential history`).
+    Displacement,
+}
+
+/// The options of the Hertz–Mindlin law that differ between peer codes (PHYSICS.md §2).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactOptions {
+    /// Tangential history form; default `incremental` (see [`TangentialHistory`]).
+    pub tangential_history: TangentialHistory,
+    /// Allow a tensile (attractive) total normal force at the end of a damped contact.
+    /// Default `true`: with it the realised restitution equals the input `e` (LIGGGHTS
+    /// and LAMMPS); `false` clips `F_n ≥ 0` as YADE does.
+    pub tension: bool,
+    /// Viscous tangential damping `−γ_t v_t` below the Coulomb limit. Default `true`
+    /// (LIGGGHTS, LAMMPS); it damps tangential oscillations of resting contacts.
+    pub tangential_damping: bool,
+    /// Rolling resistance (EPSD2 spring with Coulomb-like cap `μ_r R* F_n`). Default
+    /// `false`: spheres of the paper are smooth; switch on to mimic shape effects.
+    pub rolling: bool,
+}
+
+impl Default for ContactOptions {
+    fn default() -> Self {
+        ContactOptions {
+            tangential_history: TangentialHistory::Incremental,
+            tension: true,
+            tangential_damping: true,
+            rolling: false,
+        }
+    }
+}

@@ -1,0 +1,71 @@
+//! Derived quantities of a scene, printed by `jamdem check`.
+
+use crate::scene::{Scene, StepChoice};
+use crate::simulation::Simulation;
+use std::fmt::Write;
+
+/// Hertz elastic head-on impact at relative speed `v`: `(δ_max, F_max, t_c)` from
+/// `δ_max = (15 m* v²/(16 E* √R*))^{2/5}`, `F_max = (4/3)E*√R* δ_max^{3/2}`, `t_c = 2.94328 δ_max / v`.
+///
+/// ```
+/// // two POM spheres of 3 mm at 1 m/s (PHYSICS.md §3)
+/// let e_star = 2.9e9 / (2.0 * (1.0 - 0.35f64 * 0.35));
+/// let m = 1410.0 * 4.0 / 3.0 * std::f64::consts::PI * 1.5e-3f64.powi(3);
+/// let (d, f, t) = jamdem::report::hertz_impact(e_star, 0.75e-3, 0.5 * m, 1.0);
+/// assert!((d - 8.4323e-6).abs() < 1e-9 && (f - 1.4775).abs() < 1e-3 && (t - 24.82e-6).abs() < 1e-8);
+/// ```
+pub fn hertz_impact(e_star: f64, r_star: f64, m_star: f64, v: f64) -> (f64, f64, f64) {
+    let d = (15.0 * m_star * v * v / (16.0 * e_star * r_star.sqrt())).powf(0.4);
+    let f = 4.0 / 3.0 * e_star * r_star.sqrt() * d.powf(1.5);
+    (d, f, 2.94328 * d / v)
+}
+
+/// The text `jamdem check` prints.
+pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
+    let p = &sim.particles;
+    let mut s = String::new();
+    let _ = writeln!(s, "scene {} (\"{}\") is valid", scene.path.display(), scene.name());
+    let _ = writeln!(s, "particles: {}  walls: {}  stages: {}", p.len(), sim.walls.len(), scene.file.stages.len());
+    for (m, mat) in sim.materials.iter().enumerate() {
+        let idx: Vec<usize> = (0..p.len()).filter(|&i| p.material[i].0 as usize == m).collect();
+        if idx.is_empty() {
+            let _ = writeln!(s, "material {:<10} E {:.3e} Pa  ν {}  ρ {} kg/m³  (no particles)", mat.name, mat.young, mat.poisson, mat.density);
+            continue;
+        }
+        let mass: f64 = idx.iter().map(|&i| p.mass[i]).sum();
+        let (rmin, rmax) = idx.iter().fold((f64::INFINITY, 0.0f64), |a, &i| (a.0.min(p.radius[i]), a.1.max(p.radius[i])));
+        let _ = writeln!(
+            s,
+            "material {:<10} {} particles, total mass {:.4e} kg, mean {:.4e} kg, radius {:.4e}–{:.4e} m, Rayleigh {:.4e} s",
+            mat.name,
+            idx.len(),
+            mass,
+            mass / idx.len() as f64,
+            rmin,
+            rmax,
+            mat.rayleigh_time(rmin)
+        );
+        let c = sim.pair(m, m);
+        let rmean = idx.iter().map(|&i| p.radius[i]).sum::<f64>() / idx.len() as f64;
+        let mmean = mass / idx.len() as f64;
+        let (d, f, t) = hertz_impact(c.e_star, 0.5 * rmean, 0.5 * mmean, 1.0);
+        let _ = writeln!(
+            s,
+            "  {0}–{0}: E* {1:.4e} Pa, G* {2:.4e} Pa, μ {3}; Hertz head-on at 1 m/s (mean sphere): δ_max {4:.4e} m, F_max {5:.4e} N, t_c {6:.4e} s = {7:.1} steps",
+            mat.name, c.e_star, c.g_star, c.friction, d, f, t, t / sim.dt
+        );
+    }
+    let _ = writeln!(s, "time step {:.6e} s: {}", choice.dt, choice.reason);
+    let _ = writeln!(s, "neighbour skin {:.4e} m", sim.verlet.skin);
+    for (k, st) in scene.file.stages.iter().enumerate() {
+        let end = if let Some(d) = st.duration {
+            format!("duration {d:e} s = {} steps", (d / sim.dt).round())
+        } else if let Some(n) = st.steps {
+            format!("{n} steps = {:.4e} s", n as f64 * sim.dt)
+        } else {
+            "until threshold".into()
+        };
+        let _ = writeln!(s, "stage {k} \"{}\": {end}", st.name);
+    }
+    s
+}

@@ -1,0 +1,1109 @@
+//! Scene files: TOML parsed with serde (`deny_unknown_fields`), command-line overrides,
+//! validation with errors that name the file, key, value and what is allowed, and the
+//! construction of a ready [`Simulation`].
+
+use crate::contact::ContactOptions;
+use crate::material::Material;
+use crate::particles::{MaterialId, Particles};
+use crate::rng::Rng;
+use crate::simulation::{Limits, Simulation};
+use crate::walls::{make_mesh, read_stl, CylinderSide, Motion, Shape, Wall, WallMaterial};
+use crate::Vec3;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The scene format version this build reads.
+pub const SCENE_VERSION: u32 = 1;
+
+/// A scene error: which file, which key, which value, and what is allowed.
+#[derive(Debug, Clone)]
+pub struct SceneError {
+    /// The scene file.
+    pub file: PathBuf,
+    /// Dotted key path (`stages.1.duration`), or empty for whole-file errors.
+    pub key: String,
+    /// The offending value as written, if any.
+    pub value: String,
+    /// What is allowed or what went wrong.
+    pub allowed: String,
+}
+
+impl std::fmt::Display for SceneError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if !self.key.is_empty() {
+            write!(f, ": key `{}`", self.key)?;
+        }
+        if !self.value.is_empty() {
+            write!(f, " = {}", self.value)?;
+        }
+        write!(f, ": {}", self.allowed)
+    }
+}
+
+impl std::error::Error for SceneError {}
+
+/// The time step: a number of seconds, or `"auto"`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum StepSpec {
+    /// Fixed step [s].
+    Fixed(f64),
+    /// `"auto"`: `safety × ` the smallest Rayleigh time.
+    Auto(String),
+}
+
+/// `[time]` table.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimeSpec {
+    /// Step [s] or `"auto"`. Default `"auto"`.
+    pub step: StepSpec,
+    /// Fraction of the Rayleigh time used by `"auto"`. Default 0.2 (PHYSICS.md §2; the
+    /// Rayleigh wave carries ~all contact energy, 0.2 keeps ≥ 20 steps per contact).
+    pub safety: f64,
+}
+
+impl Default for TimeSpec {
+    fn default() -> Self {
+        TimeSpec {
+            step: StepSpec::Auto("auto".into()),
+            safety: 0.2,
+        }
+    }
+}
+
+/// `[neighbor]` table.
+#[derive(Clone, Debug, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct NeighborSpec {
+    /// Verlet skin [m]. Default 0.1 × the mean diameter: a dense bed then lists ~7
+    /// partners a sphere and rebuilds rarely; see `benches/README.md` for the trade-off.
+    pub skin: Option<f64>,
+}
+
+/// A `[[materials]]` entry.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    /// Name referred to by particles and walls.
+    pub name: String,
+    /// Young's modulus [Pa].
+    pub young: f64,
+    /// Poisson ratio [-].
+    pub poisson: f64,
+    /// Density [kg/m³].
+    pub density: f64,
+    /// Friction coefficient [-]. Default 0.3 (dry POM–POM, PHYSICS.md §1).
+    #[serde(default = "default_friction")]
+    pub friction: f64,
+    /// Restitution [-]. Default 0.5 (PHYSICS.md §1).
+    #[serde(default = "default_restitution")]
+    pub restitution: f64,
+    /// Rolling friction [-]. Default 0 (smooth spheres).
+    #[serde(default)]
+    pub rolling_friction: f64,
+}
+
+fn default_friction() -> f64 {
+    0.3
+}
+fn default_restitution() -> f64 {
+    0.5
+}
+fn default_one() -> f64 {
+    1.0
+}
+fn default_rigid() -> String {
+    "rigid".into()
+}
+
+/// An `[[interactions]]` entry: pair values instead of the mean of the two materials.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InteractionSpec {
+    /// The two material names.
+    pub materials: [String; 2],
+    /// Friction [-].
+    pub friction: f64,
+    /// Restitution [-].
+    pub restitution: f64,
+    /// Rolling friction [-].
+    #[serde(default)]
+    pub rolling_friction: f64,
+}
+
+/// One explicit sphere.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereSpec {
+    /// Centre [m].
+    pub pos: [f64; 3],
+    /// Radius [m].
+    pub radius: f64,
+    /// Velocity [m/s].
+    #[serde(default)]
+    pub vel: [f64; 3],
+    /// Angular velocity [rad/s].
+    #[serde(default)]
+    pub omega: [f64; 3],
+}
+
+/// Radii of generated spheres: one value, or uniform between `min` and `max`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum RadiusSpec {
+    /// Every sphere the same [m].
+    Fixed(f64),
+    /// Uniform in `[min, max]` [m].
+    Uniform {
+        /// Smallest radius [m].
+        min: f64,
+        /// Largest radius [m].
+        max: f64,
+    },
+}
+
+/// A `[[particles]]` entry.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ParticleSpec {
+    /// Explicit spheres.
+    List {
+        /// Material name.
+        material: String,
+        /// The spheres.
+        spheres: Vec<SphereSpec>,
+    },
+    /// A simple cubic lattice of `count[0] × count[1] × count[2]` spheres.
+    Lattice {
+        /// Material name.
+        material: String,
+        /// Centre of the first sphere [m].
+        origin: [f64; 3],
+        /// Centre-to-centre spacing along x, y, z [m].
+        spacing: [f64; 3],
+        /// Number along x, y, z.
+        count: [u32; 3],
+        /// Radius [m].
+        radius: f64,
+        /// Initial velocity of all [m/s].
+        #[serde(default)]
+        vel: [f64; 3],
+    },
+    /// Seeded random, non-overlapping fill of an axis-aligned box.
+    RandomBox {
+        /// Material name.
+        material: String,
+        /// Number of spheres.
+        count: u32,
+        /// Lower corner [m].
+        min: [f64; 3],
+        /// Upper corner [m].
+        max: [f64; 3],
+        /// Radii.
+        radius: RadiusSpec,
+        /// Seed (default: the scene seed).
+        seed: Option<u64>,
+    },
+    /// Seeded random, non-overlapping fill of a cylinder along z.
+    RandomCylinder {
+        /// Material name.
+        material: String,
+        /// Number of spheres.
+        count: u32,
+        /// Centre of the bottom face [m].
+        base: [f64; 3],
+        /// Cylinder radius [m].
+        cylinder_radius: f64,
+        /// Cylinder length along z [m].
+        length: f64,
+        /// Radii.
+        radius: RadiusSpec,
+        /// Seed (default: the scene seed).
+        seed: Option<u64>,
+    },
+    /// A text file of `x y z radius` rows (spaces or commas; `#` starts a comment).
+    File {
+        /// Material name.
+        material: String,
+        /// Path, relative to the scene file.
+        path: String,
+    },
+}
+
+/// A `[[walls]]` entry.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum WallSpec {
+    /// Infinite plane.
+    Plane {
+        /// Name (output columns, stage motions).
+        name: String,
+        /// A point of the plane [m].
+        point: [f64; 3],
+        /// Normal towards the particles (normalised on load).
+        normal: [f64; 3],
+        /// `"rigid"` (default) or a material name.
+        #[serde(default = "default_rigid")]
+        material: String,
+        /// Friction override [-].
+        friction: Option<f64>,
+        /// Restitution override [-].
+        restitution: Option<f64>,
+    },
+    /// Finite cylinder, lateral surface only.
+    Cylinder {
+        /// Name.
+        name: String,
+        /// Centre of the first end [m].
+        base: [f64; 3],
+        /// Axis direction (normalised on load).
+        axis: [f64; 3],
+        /// Radius [m].
+        radius: f64,
+        /// Length [m].
+        length: f64,
+        /// `inside` (default) or `outside`.
+        #[serde(default = "default_inside")]
+        contact: CylinderSide,
+        /// `"rigid"` or a material name.
+        #[serde(default = "default_rigid")]
+        material: String,
+        /// Friction override [-].
+        friction: Option<f64>,
+        /// Restitution override [-].
+        restitution: Option<f64>,
+    },
+    /// Triangle mesh from an STL file.
+    Mesh {
+        /// Name.
+        name: String,
+        /// STL path, relative to the scene file.
+        path: String,
+        /// Factor applied to the STL coordinates (e.g. 0.001 for millimetres). Default 1.
+        #[serde(default = "default_one")]
+        scale: f64,
+        /// `"rigid"` or a material name.
+        #[serde(default = "default_rigid")]
+        material: String,
+        /// Friction override [-].
+        friction: Option<f64>,
+        /// Restitution override [-].
+        restitution: Option<f64>,
+    },
+}
+
+fn default_inside() -> CylinderSide {
+    CylinderSide::Inside
+}
+
+impl WallSpec {
+    fn name(&self) -> &str {
+        match self {
+            WallSpec::Plane { name, .. } | WallSpec::Cylinder { name, .. } | WallSpec::Mesh { name, .. } => {
+                name
+            }
+        }
+    }
+}
+
+/// A wall's motion in a stage: `velocity`, or a displacement program.
+#[derive(Clone, Debug, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct MotionSpec {
+    /// Constant velocity [m/s].
+    pub velocity: Option<[f64; 3]>,
+    /// Program times from the stage start [s].
+    pub times: Option<Vec<f64>>,
+    /// Program displacements at those times [m].
+    pub displacements: Option<Vec<[f64; 3]>>,
+}
+
+/// End of a stage by a threshold, checked every `check_every` steps.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UntilSpec {
+    /// End when the kinetic energy is below this [J].
+    pub kinetic_energy_below: Option<f64>,
+    /// End when the unbalanced-force ratio is below this [-].
+    pub unbalanced_force_below: Option<f64>,
+    /// Steps between checks. Default 1000 (checks cost a pass over all contacts).
+    #[serde(default = "default_check_every")]
+    pub check_every: u64,
+    /// Give up after this much simulated time in the stage [s] (the run goes on to the
+    /// next stage and says so).
+    pub max_duration: f64,
+}
+
+fn default_check_every() -> u64 {
+    1000
+}
+
+/// A `[[stages]]` entry: wall motions and one end condition.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageSpec {
+    /// Name (summary, progress).
+    pub name: String,
+    /// End after this much simulated time [s].
+    pub duration: Option<f64>,
+    /// End after this many steps.
+    pub steps: Option<u64>,
+    /// End on a threshold.
+    pub until: Option<UntilSpec>,
+    /// Motion of named walls during the stage (others stay where they are).
+    #[serde(default)]
+    pub walls: BTreeMap<String, MotionSpec>,
+}
+
+/// Axis-aligned box for the Love–Weber stress.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    /// Lower corner [m].
+    pub min: [f64; 3],
+    /// Upper corner [m].
+    pub max: [f64; 3],
+}
+
+/// `[output]` table; every interval counts steps, 0 switches that output off.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSpec {
+    /// Steps between `series.csv` rows. Default 1000.
+    pub series_every: u64,
+    /// Steps between HDF5 snapshots. Default 0 (off; snapshots are large).
+    pub snapshot_every: u64,
+    /// Steps between VTK frames. Default 0 (off).
+    pub vtk_every: u64,
+    /// Steps between checkpoints. Default 100000 (about 2 s of work for 8k spheres:
+    /// a crash loses little, and writing stays below 1 % of the run).
+    pub checkpoint_every: u64,
+    /// Box over which `series.csv` reports the Love–Weber stress (omit for none).
+    pub stress_box: Option<BoxSpec>,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            series_every: 1000,
+            snapshot_every: 0,
+            vtk_every: 0,
+            checkpoint_every: 100_000,
+            stress_box: None,
+        }
+    }
+}
+
+/// A whole scene file.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Format version; must be 1.
+    pub version: u32,
+    /// Scene name (defaults to the file stem).
+    pub name: Option<String>,
+    /// Seed of every random generator. Default 1.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Gravity [m/s²]. Default none.
+    #[serde(default)]
+    pub gravity: [f64; 3],
+    /// Time step.
+    #[serde(default)]
+    pub time: TimeSpec,
+    /// Contact law options.
+    #[serde(default)]
+    pub contact: ContactOptions,
+    /// Neighbour search.
+    #[serde(default)]
+    pub neighbor: NeighborSpec,
+    /// Instability guards.
+    #[serde(default)]
+    pub limits: Limits,
+    /// Materials.
+    pub materials: Vec<MaterialSpec>,
+    /// Pair overrides.
+    #[serde(default)]
+    pub interactions: Vec<InteractionSpec>,
+    /// Particle sets.
+    pub particles: Vec<ParticleSpec>,
+    /// Walls.
+    #[serde(default)]
+    pub walls: Vec<WallSpec>,
+    /// Stages, run in order.
+    pub stages: Vec<StageSpec>,
+    /// Outputs.
+    #[serde(default)]
+    pub output: OutputSpec,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// A validated scene: the parsed file, where it came from, and its resolved TOML text.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// The parsed content.
+    pub file: SceneFile,
+    /// Path it was read from.
+    pub path: PathBuf,
+    /// The TOML after overrides (stored in the run folder for `--resume`).
+    pub resolved: String,
+}
+
+/// How the time step was chosen, for the run log and `summary.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct StepChoice {
+    /// The step [s].
+    pub dt: f64,
+    /// Smallest Rayleigh time over the particles [s].
+    pub rayleigh: f64,
+    /// A sentence saying why.
+    pub reason: String,
+}
+
+fn err(file: &Path, key: impl Into<String>, value: impl std::fmt::Display, allowed: impl Into<String>) -> SceneError {
+    SceneError {
+        file: file.to_path_buf(),
+        key: key.into(),
+        value: value.to_string(),
+        allowed: allowed.into(),
+    }
+}
+
+/// Apply one `key=value` override (`stages.1.duration=0.2`, `stages.settle.steps=10`) to
+/// a TOML tree. Array items are addressed by 0-based index or by their `name`.
+pub fn apply_override(root: &mut toml::Value, file: &Path, kv: &str) -> Result<(), SceneError> {
+    let (key, raw) = kv
+        .split_once('=')
+        .ok_or_else(|| err(file, kv, "", "--set needs KEY=VALUE, e.g. --set stages.1.duration=0.2"))?;
+    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").unwrap(),
+        Err(_) => toml::Value::String(raw.to_string()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut node = root;
+    for (depth, part) in parts.iter().enumerate() {
+        let last = depth + 1 == parts.len();
+        let here = parts[..=depth].join(".");
+        node = match node {
+            toml::Value::Table(t) => {
+                if last {
+                    t.insert(part.to_string(), value);
+                    return Ok(());
+                }
+                t.entry(part.to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            }
+            toml::Value::Array(a) => {
+                let len = a.len();
+                let idx = match part.parse::<usize>() {
+                    Ok(i) if i < len => i,
+                    Ok(i) => {
+                        return Err(err(file, here, i, format!("index out of range: the array has {len} items (0-based)")))
+                    }
+                    Err(_) => a
+                        .iter()
+                        .position(|v| v.get("name").and_then(|n| n.as_str()) == Some(part))
+                        .ok_or_else(|| err(file, &here, part, "no item of that name in the array; use a 0-based index or an item's `name`"))?,
+                };
+                if last {
+                    a[idx] = value;
+                    return Ok(());
+                }
+                &mut a[idx]
+            }
+            _ => return Err(err(file, here, "", "is not a table or an array, so it has no sub-keys")),
+        };
+    }
+    Ok(())
+}
+
+impl Scene {
+    /// Read, override and validate a scene file.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| err(path, "", "", format!("cannot read the scene file: {e}")))?;
+        Scene::from_str(&text, path, overrides)
+    }
+
+    /// Parse scene text (as if read from `path`), apply overrides, validate.
+    pub fn from_str(text: &str, path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
+        let mut root: toml::Value = toml::from_str::<toml::Table>(text)
+            .map(toml::Value::Table)
+            .map_err(|e| err(path, "", "", format!("not valid TOML: {}", e.to_string().trim())))?;
+        for kv in overrides {
+            apply_override(&mut root, path, kv)?;
+        }
+        let resolved = toml::to_string(&root).map_err(|e| err(path, "", "", e.to_string()))?;
+        let de = toml::Deserializer::new(&resolved);
+        let file: SceneFile = serde_path_to_error::deserialize(de).map_err(|e| {
+            let key = e.path().to_string();
+            let msg = e.inner().message().to_string();
+            err(path, if key == "." { String::new() } else { key }, "", msg)
+        })?;
+        let scene = Scene {
+            file,
+            path: path.to_path_buf(),
+            resolved,
+        };
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// Scene name: the `name` key or the file stem.
+    pub fn name(&self) -> String {
+        self.file.name.clone().unwrap_or_else(|| {
+            self.path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "scene".into())
+        })
+    }
+
+    fn e(&self, key: impl Into<String>, value: impl std::fmt::Display, allowed: impl Into<String>) -> SceneError {
+        err(&self.path, key, value, allowed)
+    }
+
+    fn positive(&self, key: String, v: f64) -> Result<(), SceneError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.e(key, v, "must be a finite number > 0"))
+        }
+    }
+
+    fn in_range(&self, key: String, v: f64, lo: f64, hi: f64, what: &str) -> Result<(), SceneError> {
+        if v.is_finite() && v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(self.e(key, v, format!("must lie in [{lo}, {hi}] ({what})")))
+        }
+    }
+
+    fn material_index(&self, key: String, name: &str) -> Result<usize, SceneError> {
+        self.file
+            .materials
+            .iter()
+            .position(|m| m.name == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = self.file.materials.iter().map(|m| m.name.as_str()).collect();
+                self.e(key, format!("\"{name}\""), format!("unknown material; defined: {names:?}"))
+            })
+    }
+
+    fn validate(&self) -> Result<(), SceneError> {
+        let f = &self.file;
+        if f.version != SCENE_VERSION {
+            return Err(self.e("version", f.version, format!("this jamdem reads scene version {SCENE_VERSION}")));
+        }
+        match &f.time.step {
+            StepSpec::Fixed(dt) => self.positive("time.step".into(), *dt)?,
+            StepSpec::Auto(s) if s == "auto" => {}
+            StepSpec::Auto(s) => return Err(self.e("time.step", format!("\"{s}\""), "a number of seconds > 0 or \"auto\"")),
+        }
+        self.in_range("time.safety".into(), f.time.safety, 1e-3, 1.0, "fraction of the Rayleigh time")?;
+        if let Some(s) = f.neighbor.skin {
+            self.positive("neighbor.skin".into(), s)?;
+        }
+        self.positive("limits.max_overlap_ratio".into(), f.limits.max_overlap_ratio)?;
+        self.positive("limits.max_step_travel_ratio".into(), f.limits.max_step_travel_ratio)?;
+        if f.materials.is_empty() {
+            return Err(self.e("materials", "[]", "at least one [[materials]] entry is needed"));
+        }
+        for (k, m) in f.materials.iter().enumerate() {
+            let key = |s: &str| format!("materials.{k}.{s}");
+            self.positive(key("young"), m.young)?;
+            self.in_range(key("poisson"), m.poisson, -0.99, 0.5, "Poisson ratio of a stable isotropic solid")?;
+            self.positive(key("density"), m.density)?;
+            self.in_range(key("friction"), m.friction, 0.0, 10.0, "Coulomb coefficient")?;
+            self.in_range(key("restitution"), m.restitution, 1e-6, 1.0, "0 < e ≤ 1")?;
+            self.in_range(key("rolling_friction"), m.rolling_friction, 0.0, 1.0, "rolling coefficient")?;
+            if m.name == "rigid" {
+                return Err(self.e(key("name"), "\"rigid\"", "`rigid` is reserved for walls of infinite stiffness"));
+            }
+            if f.materials[..k].iter().any(|o| o.name == m.name) {
+                return Err(self.e(key("name"), format!("\"{}\"", m.name), "material names must be unique"));
+            }
+        }
+        for (k, it) in f.interactions.iter().enumerate() {
+            for (q, name) in it.materials.iter().enumerate() {
+                self.material_index(format!("interactions.{k}.materials.{q}"), name)?;
+            }
+            self.in_range(format!("interactions.{k}.friction"), it.friction, 0.0, 10.0, "Coulomb coefficient")?;
+            self.in_range(format!("interactions.{k}.restitution"), it.restitution, 1e-6, 1.0, "0 < e ≤ 1")?;
+        }
+        if f.particles.is_empty() {
+            return Err(self.e("particles", "[]", "at least one [[particles]] entry is needed"));
+        }
+        for (k, p) in f.particles.iter().enumerate() {
+            let key = |s: &str| format!("particles.{k}.{s}");
+            let check_radius = |r: &RadiusSpec| -> Result<(), SceneError> {
+                match r {
+                    RadiusSpec::Fixed(v) => self.positive(key("radius"), *v),
+                    RadiusSpec::Uniform { min, max } => {
+                        self.positive(key("radius.min"), *min)?;
+                        if max < min {
+                            return Err(self.e(key("radius.max"), max, format!("must be ≥ radius.min = {min}")));
+                        }
+                        Ok(())
+                    }
+                }
+            };
+            match p {
+                ParticleSpec::List { material, spheres } => {
+                    self.material_index(key("material"), material)?;
+                    for (q, s) in spheres.iter().enumerate() {
+                        self.positive(key(&format!("spheres.{q}.radius")), s.radius)?;
+                    }
+                }
+                ParticleSpec::Lattice { material, spacing, radius, .. } => {
+                    self.material_index(key("material"), material)?;
+                    self.positive(key("radius"), *radius)?;
+                    for (q, s) in spacing.iter().enumerate() {
+                        if *s < 2.0 * radius {
+                            return Err(self.e(key(&format!("spacing.{q}")), s, format!("must be ≥ 2 × radius = {} so spheres do not overlap", 2.0 * radius)));
+                        }
+                    }
+                }
+                ParticleSpec::RandomBox { material, min, max, radius, .. } => {
+                    self.material_index(key("material"), material)?;
+                    check_radius(radius)?;
+                    for q in 0..3 {
+                        if max[q] <= min[q] {
+                            return Err(self.e(key(&format!("max.{q}")), max[q], format!("must exceed min.{q} = {}", min[q])));
+                        }
+                    }
+                }
+                ParticleSpec::RandomCylinder { material, cylinder_radius, length, radius, .. } => {
+                    self.material_index(key("material"), material)?;
+                    check_radius(radius)?;
+                    self.positive(key("cylinder_radius"), *cylinder_radius)?;
+                    self.positive(key("length"), *length)?;
+                }
+                ParticleSpec::File { material, .. } => {
+                    self.material_index(key("material"), material)?;
+                }
+            }
+        }
+        for (k, w) in f.walls.iter().enumerate() {
+            let key = |s: &str| format!("walls.{k}.{s}");
+            let material = match w {
+                WallSpec::Plane { normal, material, .. } => {
+                    if Vec3::from(*normal).norm() == 0.0 {
+                        return Err(self.e(key("normal"), format!("{normal:?}"), "must be a non-zero vector"));
+                    }
+                    material
+                }
+                WallSpec::Cylinder { axis, radius, length, material, .. } => {
+                    if Vec3::from(*axis).norm() == 0.0 {
+                        return Err(self.e(key("axis"), format!("{axis:?}"), "must be a non-zero vector"));
+                    }
+                    self.positive(key("radius"), *radius)?;
+                    self.positive(key("length"), *length)?;
+                    material
+                }
+                WallSpec::Mesh { scale, material, .. } => {
+                    self.positive(key("scale"), *scale)?;
+                    material
+                }
+            };
+            if material != "rigid" {
+                self.material_index(key("material"), material)?;
+            }
+            if f.walls[..k].iter().any(|o| o.name() == w.name()) {
+                return Err(self.e(key("name"), format!("\"{}\"", w.name()), "wall names must be unique"));
+            }
+        }
+        if f.stages.is_empty() {
+            return Err(self.e("stages", "[]", "at least one [[stages]] entry is needed"));
+        }
+        for (k, s) in f.stages.iter().enumerate() {
+            let key = |x: &str| format!("stages.{k}.{x}");
+            let ends = s.duration.is_some() as u8 + s.steps.is_some() as u8 + s.until.is_some() as u8;
+            if ends != 1 {
+                return Err(self.e(format!("stages.{k}"), format!("\"{}\"", s.name), "needs exactly one end condition: `duration` [s], `steps`, or an `until` table"));
+            }
+            if let Some(d) = s.duration {
+                self.positive(key("duration"), d)?;
+            }
+            if let Some(u) = &s.until {
+                if u.kinetic_energy_below.is_none() && u.unbalanced_force_below.is_none() {
+                    return Err(self.e(key("until"), "", "needs `kinetic_energy_below` [J] and/or `unbalanced_force_below` [-]"));
+                }
+                self.positive(key("until.max_duration"), u.max_duration)?;
+                if u.check_every == 0 {
+                    return Err(self.e(key("until.check_every"), 0, "must be ≥ 1 step"));
+                }
+            }
+            for (wname, m) in &s.walls {
+                let wkey = format!("stages.{k}.walls.{wname}");
+                if !f.walls.iter().any(|w| w.name() == wname) {
+                    let names: Vec<&str> = f.walls.iter().map(|w| w.name()).collect();
+                    return Err(self.e(wkey, "", format!("no wall of that name; walls: {names:?}")));
+                }
+                match (&m.velocity, &m.times, &m.displacements) {
+                    (Some(_), None, None) => {}
+                    (None, Some(t), Some(d)) => {
+                        if t.len() < 2 || t.len() != d.len() {
+                            return Err(self.e(format!("{wkey}.times"), format!("{t:?}"), format!("needs ≥ 2 times and as many displacements (got {})", d.len())));
+                        }
+                        if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
+                            return Err(self.e(format!("{wkey}.times"), format!("{t:?}"), "must start at 0 and increase strictly"));
+                        }
+                    }
+                    _ => return Err(self.e(wkey, "", "give either `velocity = [vx, vy, vz]` or both `times` and `displacements`")),
+                }
+            }
+        }
+        if let Some(b) = &f.output.stress_box {
+            for q in 0..3 {
+                if b.max[q] <= b.min[q] {
+                    return Err(self.e(format!("output.stress_box.max.{q}"), b.max[q], format!("must exceed min.{q} = {}", b.min[q])));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The material table.
+    pub fn materials(&self) -> Vec<Material> {
+        self.file
+            .materials
+            .iter()
+            .map(|m| Material {
+                name: m.name.clone(),
+                young: m.young,
+                poisson: m.poisson,
+                density: m.density,
+                friction: m.friction,
+                restitution: m.restitution,
+                rolling_friction: m.rolling_friction,
+            })
+            .collect()
+    }
+
+    fn relative(&self, p: &str) -> PathBuf {
+        let p = Path::new(p);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.path.parent().unwrap_or(Path::new(".")).join(p)
+        }
+    }
+
+    /// Generate the particles of every `[[particles]]` entry, in order.
+    pub fn particles(&self) -> Result<Particles, SceneError> {
+        let mats = self.materials();
+        let mut out = Particles::default();
+        for (k, spec) in self.file.particles.iter().enumerate() {
+            let key = |s: &str| format!("particles.{k}.{s}");
+            let (mat_name, spheres): (&String, Vec<(Vec3, Vec3, Vec3, f64)>) = match spec {
+                ParticleSpec::List { material, spheres } => (
+                    material,
+                    spheres
+                        .iter()
+                        .map(|s| (s.pos.into(), s.vel.into(), s.omega.into(), s.radius))
+                        .collect(),
+                ),
+                ParticleSpec::Lattice { material, origin, spacing, count, radius, vel } => {
+                    let mut v = Vec::new();
+                    for z in 0..count[2] {
+                        for y in 0..count[1] {
+                            for x in 0..count[0] {
+                                let p = Vec3::from(*origin)
+                                    + Vec3::new(x as f64 * spacing[0], y as f64 * spacing[1], z as f64 * spacing[2]);
+                                v.push((p, Vec3::from(*vel), Vec3::zeros(), *radius));
+                            }
+                        }
+                    }
+                    (material, v)
+                }
+                ParticleSpec::RandomBox { material, count, min, max, radius, seed } => {
+                    let region = Region::Box { min: (*min).into(), max: (*max).into() };
+                    let s = random_fill(&region, *count as usize, radius, seed.unwrap_or(self.file.seed))
+                        .map_err(|m| self.e(key("count"), count, m))?;
+                    (material, s.into_iter().map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r)).collect())
+                }
+                ParticleSpec::RandomCylinder { material, count, base, cylinder_radius, length, radius, seed } => {
+                    let region = Region::Cylinder { base: (*base).into(), radius: *cylinder_radius, length: *length };
+                    let s = random_fill(&region, *count as usize, radius, seed.unwrap_or(self.file.seed))
+                        .map_err(|m| self.e(key("count"), count, m))?;
+                    (material, s.into_iter().map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r)).collect())
+                }
+                ParticleSpec::File { material, path } => {
+                    let full = self.relative(path);
+                    let s = read_xyzr(&full).map_err(|m| self.e(key("path"), format!("\"{path}\""), m))?;
+                    (material, s.into_iter().map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r)).collect())
+                }
+            };
+            let mi = self.material_index(key("material"), mat_name)?;
+            for (p, v, w, r) in spheres {
+                out.push_sphere(p, v, w, r, mats[mi].density, MaterialId(mi as u32));
+            }
+        }
+        Ok(out)
+    }
+
+    /// Build the walls.
+    pub fn walls(&self) -> Result<Vec<Wall>, SceneError> {
+        let mut out = Vec::new();
+        for (k, spec) in self.file.walls.iter().enumerate() {
+            let wall_material = |m: &str| -> Result<WallMaterial, SceneError> {
+                if m == "rigid" {
+                    Ok(WallMaterial::Rigid)
+                } else {
+                    Ok(WallMaterial::Material(MaterialId(
+                        self.material_index(format!("walls.{k}.material"), m)? as u32,
+                    )))
+                }
+            };
+            let (name, shape, material, friction, restitution) = match spec {
+                WallSpec::Plane { name, point, normal, material, friction, restitution } => (
+                    name,
+                    Shape::Plane { point: (*point).into(), normal: Vec3::from(*normal).normalize() },
+                    material,
+                    friction,
+                    restitution,
+                ),
+                WallSpec::Cylinder { name, base, axis, radius, length, contact, material, friction, restitution } => (
+                    name,
+                    Shape::Cylinder {
+                        base: (*base).into(),
+                        axis: Vec3::from(*axis).normalize(),
+                        radius: *radius,
+                        length: *length,
+                        side: *contact,
+                    },
+                    material,
+                    friction,
+                    restitution,
+                ),
+                WallSpec::Mesh { name, path, scale, material, friction, restitution } => {
+                    let full = self.relative(path);
+                    let (v, t) = read_stl(&full).map_err(|m| self.e(format!("walls.{k}.path"), format!("\"{path}\""), m))?;
+                    let shape = make_mesh(v, t, *scale).map_err(|m| self.e(format!("walls.{k}.path"), format!("\"{path}\""), m))?;
+                    (name, shape, material, friction, restitution)
+                }
+            };
+            out.push(Wall {
+                name: name.clone(),
+                shape,
+                material: wall_material(material)?,
+                friction: *friction,
+                restitution: *restitution,
+                offset: Vec3::zeros(),
+                velocity: Vec3::zeros(),
+            });
+        }
+        Ok(out)
+    }
+
+    /// Wall motions of stage `k`, one per wall.
+    pub fn stage_motions(&self, k: usize) -> Vec<Motion> {
+        let stage = &self.file.stages[k];
+        self.file
+            .walls
+            .iter()
+            .map(|w| match stage.walls.get(w.name()) {
+                None => Motion::Fixed,
+                Some(m) => match (&m.velocity, &m.times, &m.displacements) {
+                    (Some(v), _, _) => Motion::Velocity((*v).into()),
+                    (None, Some(t), Some(d)) => Motion::Program {
+                        times: t.clone(),
+                        displacements: d.iter().map(|x| Vec3::from(*x)).collect(),
+                    },
+                    _ => Motion::Fixed,
+                },
+            })
+            .collect()
+    }
+
+    /// Choose the time step from the scene and the generated particles.
+    pub fn time_step(&self, particles: &Particles, materials: &[Material]) -> StepChoice {
+        let mut rayleigh = f64::INFINITY;
+        let mut which = (0usize, 0.0f64);
+        for i in 0..particles.len() {
+            let m = particles.material[i].0 as usize;
+            let t = materials[m].rayleigh_time(particles.radius[i]);
+            if t < rayleigh {
+                rayleigh = t;
+                which = (m, particles.radius[i]);
+            }
+        }
+        match &self.file.time.step {
+            StepSpec::Fixed(dt) => StepChoice {
+                dt: *dt,
+                rayleigh,
+                reason: format!("time.step = {dt:e} s given in the scene ({:.4} × the Rayleigh time {rayleigh:.4e} s)", dt / rayleigh),
+            },
+            StepSpec::Auto(_) => {
+                let s = self.file.time.safety;
+                StepChoice {
+                    dt: s * rayleigh,
+                    rayleigh,
+                    reason: format!(
+                        "auto: {s} × Rayleigh time {rayleigh:.6e} s of material \"{}\" at radius {:.4e} m (no spring constraint is stiffer)",
+                        materials[which.0].name, which.1
+                    ),
+                }
+            }
+        }
+    }
+
+    /// Verlet skin: the scene value or 0.1 × the mean diameter.
+    pub fn skin(&self, particles: &Particles) -> f64 {
+        self.file.neighbor.skin.unwrap_or_else(|| {
+            let mean = particles.radius.iter().sum::<f64>() / particles.len().max(1) as f64;
+            0.2 * mean
+        })
+    }
+
+    /// Build the simulation: particles, walls, pair table, time step.
+    pub fn build(&self) -> Result<(Simulation, StepChoice), SceneError> {
+        let mut particles = self.particles()?;
+        particles.sort_spatially();
+        let materials = self.materials();
+        let walls = self.walls()?;
+        let choice = self.time_step(&particles, &materials);
+        let mut overrides = Vec::new();
+        for (k, it) in self.file.interactions.iter().enumerate() {
+            let a = self.material_index(format!("interactions.{k}.materials.0"), &it.materials[0])?;
+            let b = self.material_index(format!("interactions.{k}.materials.1"), &it.materials[1])?;
+            overrides.push(((a, b), (it.friction, it.restitution, it.rolling_friction)));
+        }
+        let skin = self.skin(&particles);
+        let mut sim = Simulation::new(
+            particles,
+            materials,
+            &overrides,
+            walls,
+            Vec3::from(self.file.gravity),
+            choice.dt,
+            self.file.contact,
+            skin,
+        );
+        sim.limits = self.file.limits;
+        Ok((sim, choice))
+    }
+}
+
+/// A region for random fills.
+pub enum Region {
+    /// Axis-aligned box.
+    Box {
+        /// Lower corner [m].
+        min: Vec3,
+        /// Upper corner [m].
+        max: Vec3,
+    },
+    /// Cylinder along z.
+    Cylinder {
+        /// Centre of the bottom face [m].
+        base: Vec3,
+        /// Radius [m].
+        radius: f64,
+        /// Length [m].
+        length: f64,
+    },
+}
+
+/// Seeded random sequential insertion of non-overlapping spheres, fully inside `region`.
+/// Overlap checks use a kiddo kd-tree, which takes insertions as the fill grows.
+pub fn random_fill(region: &Region, count: usize, radius: &RadiusSpec, seed: u64) -> Result<Vec<(Vec3, f64)>, String> {
+    use kiddo::float::{distance::SquaredEuclidean, kdtree::KdTree};
+    let mut rng = Rng::new(seed);
+    let (rmin, rmax) = match radius {
+        RadiusSpec::Fixed(r) => (*r, *r),
+        RadiusSpec::Uniform { min, max } => (*min, *max),
+    };
+    let mut tree: KdTree<f64, u64, 3, 32, u32> = KdTree::with_capacity(count.max(1));
+    let mut out: Vec<(Vec3, f64)> = Vec::with_capacity(count);
+    let max_attempts = 1000 * count as u64 + 10_000;
+    let mut attempts = 0u64;
+    while out.len() < count {
+        attempts += 1;
+        if attempts > max_attempts {
+            let vol = match region {
+                Region::Box { min, max } => (max - min).product(),
+                Region::Cylinder { radius, length, .. } => std::f64::consts::PI * radius * radius * length,
+            };
+            let solid: f64 = out.iter().map(|(_, r)| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)).sum();
+            return Err(format!(
+                "only {} of {count} spheres fit after {max_attempts} random tries (packing {:.3}); random insertion \
+                 stalls near 0.3–0.4: enlarge the region or insert fewer and compact in a stage",
+                out.len(),
+                solid / vol
+            ));
+        }
+        let r = rng.range(rmin, rmax);
+        let p = match region {
+            Region::Box { min, max } => {
+                if (0..3).any(|k| max[k] - min[k] < 2.0 * r) {
+                    return Err(format!("the box is narrower than one sphere of radius {r}"));
+                }
+                Vec3::new(rng.range(min.x + r, max.x - r), rng.range(min.y + r, max.y - r), rng.range(min.z + r, max.z - r))
+            }
+            Region::Cylinder { base, radius, length } => {
+                let reach = radius - r;
+                if reach <= 0.0 || *length < 2.0 * r {
+                    return Err(format!("the cylinder is narrower than one sphere of radius {r}"));
+                }
+                let (x, y) = loop {
+                    let x = rng.range(-reach, reach);
+                    let y = rng.range(-reach, reach);
+                    if x * x + y * y <= reach * reach {
+                        break (x, y);
+                    }
+                };
+                base + Vec3::new(x, y, rng.range(r, length - r))
+            }
+        };
+        let reach = r + rmax;
+        let clash = tree
+            .within_unsorted::<SquaredEuclidean>(&[p.x, p.y, p.z], reach * reach)
+            .iter()
+            .any(|nb| {
+                let (q, rq) = out[nb.item as usize];
+                (p - q).norm_squared() < (r + rq) * (r + rq)
+            });
+        if !clash {
+            tree.add(&[p.x, p.y, p.z], out.len() as u64);
+            out.push((p, r));
+        }
+    }
+    Ok(out)
+}
+
+/// Read `x y z radius` rows (spaces or commas, `#` comments) from a text file.
+pub fn read_xyzr(path: &Path) -> Result<Vec<(Vec3, f64)>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let v: Result<Vec<f64>, _> = line.split(|c: char| c == ',' || c.is_whitespace()).filter(|s| !s.is_empty()).map(str::parse).collect();
+        match v {
+            Ok(v) if v.len() == 4 && v.iter().all(|x| x.is_finite()) && v[3] > 0.0 => {
+                out.push((Vec3::new(v[0], v[1], v[2]), v[3]))
+            }
+            _ => {
+                return Err(format!(
+                    "{} line {}: expected four numbers `x y z radius` with radius > 0, got '{line}'",
+                    path.display(),
+                    n + 1
+                ))
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err(format!("{}: no particle rows", path.display()));
+    }
+    Ok(out)
+}

@@ -1,0 +1,957 @@
+//! The simulation state and the one authoritative step order.
+//!
+//! One step (velocity Verlet with rotations), in this order and nowhere else:
+//!
+//! 1. first half-kick `v += ½Δt F/m`, `ω += ½Δt T/I`, then drift `x += Δt v`
+//!    (with the instability guard and the largest speed, which bounds the travel since
+//!    the last rebuild);
+//! 2. time advances; walls move to their prescribed positions;
+//! 3. neighbour lists are rebuilt if a particle may have moved more than half the skin
+//!    (or a particle and a wall together more than the skin);
+//! 4. pair forces, by blocks of rows: each pair's force on its first member `i` is summed
+//!    into `i`'s row total in row order, the reaction on `j` goes to the pair's slot;
+//! 5. wall forces (one slot per listed sphere–wall pair);
+//! 6. gather: each particle adds to its row total the reactions of the pairs where it is
+//!    the second member, then its walls, in a fixed order; then the second half-kick.
+//!
+//! Every sum in 4–6 runs in an order fixed by the particle ids, so the result is bitwise
+//! the same on any number of threads.
+
+use crate::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
+use crate::contact::ContactOptions;
+use crate::material::{effective_modulus, Material};
+use crate::neighbor::VerletList;
+use crate::particles::Particles;
+use crate::walls::{Motion, Wall, WallMaterial};
+use crate::Vec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Pairs handled by one rayon task in the force loops.
+const PAIR_CHUNK: usize = 2048;
+/// Particles handled by one rayon task in the integration loops.
+const PARTICLE_CHUNK: usize = 1024;
+
+/// Rows of the pair list processed together by one rayon task. Fixed, so the blocks
+/// (and the result) do not depend on the thread count.
+const ROW_BLOCK: usize = 512;
+
+/// What one contact slot hands to the gather step.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct SlotOut {
+    /// Pairs: force on the first particle `i` (the second gets `−force`); walls: force on
+    /// the particle [N].
+    pub force: Vec3,
+    /// Pairs: torque on the second particle `j`; walls: torque on the particle [N·m].
+    pub torque: Vec3,
+}
+
+/// Contact state of a slot: 0 apart, 1 touching, 2 touching and sliding.
+pub type SlotState = u8;
+
+/// Sphere–wall candidate list with history, rebuilt with the pair list.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct WallList {
+    /// Particle of each entry, ascending.
+    pub particle: Vec<u32>,
+    /// Wall of each entry.
+    pub wall: Vec<u16>,
+    /// Per-particle offsets into the entries (`n + 1` values).
+    pub start: Vec<u32>,
+    /// Tangential history of each entry.
+    pub hist_t: Vec<Vec3>,
+    /// Rolling history of each entry.
+    pub hist_r: Vec<Vec3>,
+    /// Wall offsets at the last rebuild [m].
+    pub ref_offset: Vec<Vec3>,
+}
+
+/// Wall-clock seconds spent in each phase of the step (the CLI's timing report).
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct PhaseTimes {
+    /// Half-kick and drift.
+    pub integrate: f64,
+    /// Neighbour-list rebuilds.
+    pub neighbors: f64,
+    /// Pair forces.
+    pub pairs: f64,
+    /// Wall forces.
+    pub walls: f64,
+    /// Force gather and second half-kick.
+    pub gather: f64,
+}
+
+/// Guards that stop a run that has gone unstable.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct Limits {
+    /// Largest allowed overlap as a fraction of the smaller radius [-]. Default 0.05: a
+    /// Hertz contact of POM at 5 % of R carries ~50 N, orders above any jamming load.
+    pub max_overlap_ratio: f64,
+    /// Largest allowed travel in one step as a fraction of the radius [-]. Default 0.1:
+    /// beyond it a contact is crossed in a few steps and the integration is meaningless.
+    pub max_step_travel_ratio: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_overlap_ratio: 0.05,
+            max_step_travel_ratio: 0.1,
+        }
+    }
+}
+
+/// Why a run stopped before its end.
+#[derive(Debug, Clone)]
+pub struct Unstable {
+    /// Step at which it was detected.
+    pub step: u64,
+    /// Particle concerned.
+    pub particle: u32,
+    /// A sentence for the user: what happened and what to change.
+    pub message: String,
+}
+
+impl std::fmt::Display for Unstable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "run unstable at step {} (particle {}): {}",
+            self.step, self.particle, self.message
+        )
+    }
+}
+
+/// The time-varying state of walls, saved in checkpoints.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct WallState {
+    /// Offset of each wall [m].
+    pub offset: Vec<Vec3>,
+    /// Velocity of each wall [m/s].
+    pub velocity: Vec<Vec3>,
+    /// Offset of each wall when the current stage began [m].
+    pub stage_origin: Vec<Vec3>,
+}
+
+/// The whole state that a checkpoint stores; with the scene it restores a run exactly.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DynamicState {
+    /// Particle arrays.
+    pub particles: Particles,
+    /// Pair list with histories.
+    pub verlet: VerletList,
+    /// Pair outputs of the last force evaluation.
+    pub pair_out: Vec<SlotOut>,
+    /// Pair states of the last force evaluation.
+    pub pair_state: Vec<SlotState>,
+    /// Row totals (force, torque) of the last force evaluation.
+    pub row_total: Vec<(Vec3, Vec3)>,
+    /// Wall list with histories.
+    pub wall_list: WallList,
+    /// Wall forces on particles of the last evaluation.
+    pub wall_out: Vec<SlotOut>,
+    /// Wall contact states of the last evaluation.
+    pub wall_state: Vec<SlotState>,
+    /// Conservative bound on the travel of any particle since the last rebuild [m].
+    pub travel: f64,
+    /// Wall positions and velocities.
+    pub walls: WallState,
+    /// Steps since the run started.
+    pub step: u64,
+    /// Simulated time [s].
+    pub time: f64,
+    /// Time at which the current stage started [s].
+    pub stage_start_time: f64,
+    /// Whether the forces of the current state have been computed.
+    pub forces_ready: bool,
+}
+
+/// Everything needed to advance the system by one step.
+pub struct Simulation {
+    /// Particles.
+    pub particles: Particles,
+    /// Material table.
+    pub materials: Vec<Material>,
+    /// Walls.
+    pub walls: Vec<Wall>,
+    /// Gravity [m/s²].
+    pub gravity: Vec3,
+    /// Time step [s].
+    pub dt: f64,
+    /// Contact law options.
+    pub opts: ContactOptions,
+    /// Instability guards.
+    pub limits: Limits,
+    /// Pair list.
+    pub verlet: VerletList,
+    /// Sphere–wall list.
+    pub wall_list: WallList,
+    /// Motion of each wall in the current stage.
+    pub motions: Vec<Motion>,
+    /// Steps since the start of the run.
+    pub step: u64,
+    /// Simulated time [s].
+    pub time: f64,
+    /// Time at which the current stage started [s].
+    pub stage_start_time: f64,
+    /// Wall offsets at the stage start [m].
+    pub stage_origin: Vec<Vec3>,
+    /// Time spent in each phase since the simulation was built.
+    pub phase_times: PhaseTimes,
+    pair_consts: Vec<PairConstants>,
+    wall_consts: Vec<PairConstants>,
+    n_mat: usize,
+    /// `½Δt/m` and `½Δt/I` of every particle.
+    half_inv: Vec<(f64, f64)>,
+    /// Smallest radius [m] (the travel guard uses it).
+    r_min: f64,
+    /// First member `i` of each pair.
+    pair_first: Vec<u32>,
+    /// Particle boundaries of the row blocks.
+    row_blocks: Vec<usize>,
+    pair_out: Vec<SlotOut>,
+    pair_state: Vec<SlotState>,
+    row_total: Vec<(Vec3, Vec3)>,
+    wall_out: Vec<SlotOut>,
+    wall_state: Vec<SlotState>,
+    travel: f64,
+    forces_ready: bool,
+    /// Lowest index of a particle whose overlap broke the limit in the last evaluation.
+    overlap_breach: u32,
+}
+
+/// Pair table entry for materials `a`, `b`, with optional overrides of `μ, e, μ_r`;
+/// otherwise each is the mean of the two materials' values.
+pub fn pair_constants(a: &Material, b: &Material, over: Option<(f64, f64, f64)>) -> PairConstants {
+    let e = effective_modulus(a.normal_compliance(), b.normal_compliance());
+    let g = effective_modulus(a.shear_compliance(), b.shear_compliance());
+    let (mu, rest, mur) = over.unwrap_or((
+        0.5 * (a.friction + b.friction),
+        0.5 * (a.restitution + b.restitution),
+        0.5 * (a.rolling_friction + b.rolling_friction),
+    ));
+    PairConstants::new(e, g, mu, rest, mur)
+}
+
+/// Split `s` at the ascending `bounds` (first 0, last `s.len()`) into disjoint slices.
+fn split_blocks<'a, T>(mut s: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(bounds.len().saturating_sub(1));
+    for w in bounds.windows(2) {
+        let (a, b) = std::mem::take(&mut s).split_at_mut(w[1] - w[0]);
+        out.push(a);
+        s = b;
+    }
+    out
+}
+
+impl Simulation {
+    /// A simulation of `particles` and `walls`; `pair_override` replaces the mixed
+    /// `μ, e, μ_r` of material pairs `(a, b)`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        particles: Particles,
+        materials: Vec<Material>,
+        pair_override: &[((usize, usize), (f64, f64, f64))],
+        walls: Vec<Wall>,
+        gravity: Vec3,
+        dt: f64,
+        opts: ContactOptions,
+        skin: f64,
+    ) -> Simulation {
+        let n_mat = materials.len();
+        let mut pair_consts = Vec::with_capacity(n_mat * n_mat);
+        for a in 0..n_mat {
+            for b in 0..n_mat {
+                let over = pair_override
+                    .iter()
+                    .find(|((x, y), _)| (*x == a && *y == b) || (*x == b && *y == a))
+                    .map(|(_, v)| *v);
+                pair_consts.push(pair_constants(&materials[a], &materials[b], over));
+            }
+        }
+        let mut wall_consts = Vec::with_capacity(walls.len() * n_mat);
+        for w in &walls {
+            for m in &materials {
+                let (ce, cg, mu, e, mur) = match w.material {
+                    WallMaterial::Rigid => (0.0, 0.0, m.friction, m.restitution, m.rolling_friction),
+                    WallMaterial::Material(id) => {
+                        let wm = &materials[id.0 as usize];
+                        (
+                            wm.normal_compliance(),
+                            wm.shear_compliance(),
+                            0.5 * (m.friction + wm.friction),
+                            0.5 * (m.restitution + wm.restitution),
+                            0.5 * (m.rolling_friction + wm.rolling_friction),
+                        )
+                    }
+                };
+                wall_consts.push(PairConstants::new(
+                    effective_modulus(m.normal_compliance(), ce),
+                    effective_modulus(m.shear_compliance(), cg),
+                    w.friction.unwrap_or(mu),
+                    w.restitution.unwrap_or(e),
+                    mur,
+                ));
+            }
+        }
+        let nw = walls.len();
+        let mut sim = Simulation {
+            particles,
+            materials,
+            motions: vec![Motion::Fixed; nw],
+            stage_origin: walls.iter().map(|w| w.offset).collect(),
+            walls,
+            gravity,
+            dt,
+            opts,
+            limits: Limits::default(),
+            verlet: VerletList::new(skin),
+            wall_list: WallList::default(),
+            step: 0,
+            time: 0.0,
+            stage_start_time: 0.0,
+            phase_times: PhaseTimes::default(),
+            pair_consts,
+            wall_consts,
+            n_mat,
+            half_inv: Vec::new(),
+            r_min: 0.0,
+            pair_first: Vec::new(),
+            row_blocks: Vec::new(),
+            pair_out: Vec::new(),
+            pair_state: Vec::new(),
+            row_total: Vec::new(),
+            wall_out: Vec::new(),
+            wall_state: Vec::new(),
+            travel: f64::INFINITY,
+            forces_ready: false,
+            overlap_breach: u32::MAX,
+        };
+        sim.derive_particle_constants();
+        sim
+    }
+
+    /// Recompute what is derived from the particle arrays (after building or restoring).
+    fn derive_particle_constants(&mut self) {
+        let p = &self.particles;
+        let half = 0.5 * self.dt;
+        self.half_inv = (0..p.len()).map(|i| (half / p.mass[i], half / p.inertia[i])).collect();
+        self.r_min = p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
+        let n = p.len();
+        self.row_blocks = (0..n).step_by(ROW_BLOCK).chain(std::iter::once(n)).collect();
+        if self.row_blocks.len() == 1 {
+            self.row_blocks.insert(0, 0);
+        }
+        self.derive_pair_owners();
+    }
+
+    fn derive_pair_owners(&mut self) {
+        let n = self.particles.len();
+        self.pair_first = vec![0; self.verlet.len()];
+        if self.verlet.row_start.len() == n + 1 {
+            for i in 0..n {
+                for k in self.verlet.row_start[i]..self.verlet.row_start[i + 1] {
+                    self.pair_first[k as usize] = i as u32;
+                }
+            }
+        }
+    }
+
+    /// Pair constants of two materials.
+    pub fn pair(&self, a: usize, b: usize) -> &PairConstants {
+        &self.pair_consts[a * self.n_mat + b]
+    }
+
+    /// Begin a stage: walls move by `motions` relative to where they are now.
+    pub fn begin_stage(&mut self, motions: Vec<Motion>) {
+        assert_eq!(motions.len(), self.walls.len());
+        self.motions = motions;
+        self.stage_start_time = self.time;
+        self.stage_origin = self.walls.iter().map(|w| w.offset).collect();
+    }
+
+    fn rebuild(&mut self) {
+        let p = &self.particles;
+        self.verlet.rebuild(&p.pos, &p.radius, self.opts.rolling);
+        let n = p.len();
+        self.derive_pair_owners();
+        self.pair_out = vec![SlotOut::default(); self.verlet.len()];
+        self.pair_state = vec![0; self.verlet.len()];
+        // Sphere–wall candidates, carrying the history of entries that stay listed.
+        let p = &self.particles;
+        let skin = self.verlet.skin;
+        let old = std::mem::take(&mut self.wall_list);
+        let mut wl = WallList {
+            start: vec![0; n + 1],
+            ref_offset: self.walls.iter().map(|w| w.offset).collect(),
+            ..Default::default()
+        };
+        let mut o = 0usize;
+        for i in 0..n {
+            for (w, wall) in self.walls.iter().enumerate() {
+                let near = wall.touch(&p.pos[i]).is_some_and(|t| t.dist < p.radius[i] + skin);
+                if !near {
+                    continue;
+                }
+                wl.particle.push(i as u32);
+                wl.wall.push(w as u16);
+                while o < old.particle.len() && (old.particle[o] as usize, old.wall[o] as usize) < (i, w) {
+                    o += 1;
+                }
+                let keep = o < old.particle.len() && old.particle[o] as usize == i && old.wall[o] as usize == w;
+                wl.hist_t.push(if keep { old.hist_t[o] } else { Vec3::zeros() });
+                if self.opts.rolling {
+                    let h = if keep && !old.hist_r.is_empty() { old.hist_r[o] } else { Vec3::zeros() };
+                    wl.hist_r.push(h);
+                }
+            }
+            wl.start[i + 1] = wl.particle.len() as u32;
+        }
+        self.wall_out = vec![SlotOut::default(); wl.particle.len()];
+        self.wall_state = vec![0; wl.particle.len()];
+        self.wall_list = wl;
+        self.travel = 0.0;
+    }
+
+    fn needs_rebuild(&self) -> bool {
+        if self.verlet.row_start.len() != self.particles.len() + 1 {
+            return true;
+        }
+        let skin = self.verlet.skin;
+        if self.travel > 0.5 * skin {
+            return true;
+        }
+        self.walls
+            .iter()
+            .zip(&self.wall_list.ref_offset)
+            .any(|(w, r)| self.travel + (w.offset - r).norm() > skin)
+    }
+
+    /// Place the walls at the current time.
+    fn move_walls(&mut self) {
+        let tau = self.time - self.stage_start_time;
+        for (k, w) in self.walls.iter_mut().enumerate() {
+            let (d, v) = self.motions[k].at(tau);
+            w.offset = self.stage_origin[k] + d;
+            w.velocity = v;
+        }
+    }
+
+    /// Compute the forces of the current state if they are not yet known (first step).
+    pub fn prepare(&mut self) -> Result<(), Unstable> {
+        if !self.forces_ready {
+            self.move_walls();
+            if self.needs_rebuild() {
+                self.rebuild();
+            }
+            self.compute_forces();
+            self.gather(false);
+            self.forces_ready = true;
+            self.check_overlap()?;
+        }
+        Ok(())
+    }
+
+    /// Advance by one step in the documented order.
+    pub fn step(&mut self) -> Result<(), Unstable> {
+        self.prepare()?;
+        let t0 = std::time::Instant::now();
+        let dt = self.dt;
+        let travel_lim = self.limits.max_step_travel_ratio * self.r_min / dt;
+        // 1. half-kick and drift
+        let p = &mut self.particles;
+        let half_inv = &self.half_inv;
+        let (force, torque) = (&p.force, &p.torque);
+        let (max_v2, bad) = p
+            .pos
+            .par_iter_mut()
+            .zip(p.vel.par_iter_mut())
+            .zip(p.omega.par_iter_mut())
+            .enumerate()
+            .with_min_len(PARTICLE_CHUNK)
+            .map(|(i, ((x, v), w))| {
+                let (hm, hi) = half_inv[i];
+                *v += force[i] * hm;
+                *w += torque[i] * hi;
+                *x += *v * dt;
+                let v2 = v.norm_squared();
+                // `!(a <= b)` also catches NaN.
+                let bad = if !(v2 <= travel_lim * travel_lim) { i as u32 } else { u32::MAX };
+                (v2, bad)
+            })
+            .reduce(|| (0.0, u32::MAX), |a, b| (a.0.max(b.0), a.1.min(b.1)));
+        if bad != u32::MAX {
+            return Err(self.travel_error(bad as usize));
+        }
+        self.travel += max_v2.sqrt() * dt;
+        // 2. time and walls
+        self.step += 1;
+        self.time += dt;
+        self.move_walls();
+        let t1 = std::time::Instant::now();
+        // 3. neighbours
+        if self.needs_rebuild() {
+            self.rebuild();
+        }
+        let t2 = std::time::Instant::now();
+        // 4. pair forces
+        self.compute_pairs();
+        let t3 = std::time::Instant::now();
+        // 5. wall forces
+        self.compute_walls();
+        let t4 = std::time::Instant::now();
+        // 6. gather and second half-kick
+        self.gather(true);
+        let t5 = std::time::Instant::now();
+        let pt = &mut self.phase_times;
+        pt.integrate += (t1 - t0).as_secs_f64();
+        pt.neighbors += (t2 - t1).as_secs_f64();
+        pt.pairs += (t3 - t2).as_secs_f64();
+        pt.walls += (t4 - t3).as_secs_f64();
+        pt.gather += (t5 - t4).as_secs_f64();
+        self.check_overlap()
+    }
+
+    fn travel_error(&self, i: usize) -> Unstable {
+        let p = &self.particles;
+        let speed = p.vel[i].norm();
+        let x = p.pos[i];
+        let t_r = self.materials[p.material[i].0 as usize].rayleigh_time(p.radius[i]);
+        Unstable {
+            step: self.step + 1,
+            particle: p.id[i].0,
+            message: format!(
+                "speed {speed:.3e} m/s at ({:.4e}, {:.4e}, {:.4e}) m moves it {:.3} of the smallest radius in one step \
+                 (limits.max_step_travel_ratio = {}); the step {:.3e} s is {:.3} × its Rayleigh time. Use \
+                 time.step = \"auto\" or a smaller time.step, check wall speeds and initial velocities, or raise \
+                 limits.max_step_travel_ratio if such speeds are intended",
+                x.x,
+                x.y,
+                x.z,
+                speed * self.dt / self.r_min,
+                self.limits.max_step_travel_ratio,
+                self.dt,
+                self.dt / t_r
+            ),
+        }
+    }
+
+    fn check_overlap(&self) -> Result<(), Unstable> {
+        let i = self.overlap_breach;
+        if i == u32::MAX {
+            return Ok(());
+        }
+        let i = i as usize;
+        let p = &self.particles;
+        let x = p.pos[i];
+        // Find the worst overlap of this particle for the message.
+        let mut worst = 0.0f64;
+        for (k, s) in self.pair_state.iter().enumerate() {
+            let (a, b) = (self.pair_first[k] as usize, self.verlet.partner[k] as usize);
+            if *s > 0 && (a == i || b == i) {
+                let d = (p.pos[a] - p.pos[b]).norm();
+                worst = worst.max((p.radius[a] + p.radius[b] - d) / p.radius[a].min(p.radius[b]));
+            }
+        }
+        for k in self.wall_list.start[i]..self.wall_list.start[i + 1] {
+            if let Some(t) = self.walls[self.wall_list.wall[k as usize] as usize].touch(&x) {
+                worst = worst.max((p.radius[i] - t.dist) / p.radius[i]);
+            }
+        }
+        Err(Unstable {
+            step: self.step,
+            particle: p.id[i].0,
+            message: format!(
+                "overlap {worst:.3} of its radius at ({:.4e}, {:.4e}, {:.4e}) m exceeds limits.max_overlap_ratio = {}; \
+                 the contacts are too soft for the load or the step too large: reduce time.step, slow the walls, \
+                 or check that no particle starts inside another or behind a wall",
+                x.x, x.y, x.z, self.limits.max_overlap_ratio
+            ),
+        })
+    }
+
+    fn compute_forces(&mut self) {
+        self.compute_pairs();
+        self.compute_walls();
+    }
+
+    /// Step 4: pair forces.
+    fn compute_pairs(&mut self) {
+        let breach = if self.opts.rolling { self.pair_pass::<true>() } else { self.pair_pass::<false>() };
+        self.overlap_breach = breach;
+    }
+
+    /// Pair forces by blocks of rows; returns the lowest particle index whose overlap breaks the limit.
+    fn pair_pass<const ROLLING: bool>(&mut self) -> u32 {
+        let p = &self.particles;
+        let n = p.len();
+        let dt = self.dt;
+        let opts = self.opts;
+        let consts = &self.pair_consts;
+        let n_mat = self.n_mat;
+        let g = self.gravity;
+        let ratio = self.limits.max_overlap_ratio;
+        let vl = &mut self.verlet;
+        let row_start = &vl.row_start;
+        let partner = &vl.partner;
+        let blocks = &self.row_blocks;
+        let pair_bounds: Vec<usize> = blocks.iter().map(|&b| row_start[b] as usize).collect();
+        self.row_total.resize(n, (Vec3::zeros(), Vec3::zeros()));
+        let outs = split_blocks(&mut self.pair_out, &pair_bounds);
+        let states = split_blocks(&mut self.pair_state, &pair_bounds);
+        let hts = split_blocks(&mut vl.hist_t, &pair_bounds);
+        let mut hrs = if ROLLING { split_blocks(&mut vl.hist_r, &pair_bounds) } else { Vec::new() };
+        hrs.resize_with(outs.len(), Default::default);
+        let totals = split_blocks(&mut self.row_total, blocks);
+        outs.into_par_iter()
+            .zip(states)
+            .zip(hts)
+            .zip(hrs)
+            .zip(totals)
+            .enumerate()
+            .map(|(b, ((((out, state), ht), hr), total))| {
+                let base = pair_bounds[b];
+                let mut breach = u32::MAX;
+                let mut dummy = Vec3::zeros();
+                for i in blocks[b]..blocks[b + 1] {
+                    let (xi, vi, wi) = (p.pos[i], p.vel[i], p.omega[i]);
+                    let (ri, mi) = (p.radius[i], p.mass[i]);
+                    let ci = p.material[i].0 as usize * n_mat;
+                    let mut fs = g * mi;
+                    let mut ts = Vec3::zeros();
+                    for k in row_start[i] as usize..row_start[i + 1] as usize {
+                        let q = k - base;
+                        let j = partner[k] as usize;
+                        let d = xi - p.pos[j];
+                        let rj = p.radius[j];
+                        let sum = ri + rj;
+                        let dist2 = d.norm_squared();
+                        if dist2 >= sum * sum {
+                            out[q] = SlotOut::default();
+                            state[q] = 0;
+                            ht[q] = Vec3::zeros();
+                            if ROLLING {
+                                hr[q] = Vec3::zeros();
+                            }
+                            continue;
+                        }
+                        let dist = dist2.sqrt();
+                        let n = d * (1.0 / dist);
+                        let overlap = sum - dist;
+                        let li = ri - 0.5 * overlap;
+                        let lj = rj - 0.5 * overlap;
+                        let wj = p.omega[j];
+                        let v_rel = vi - p.vel[j] - (wi * li + wj * lj).cross(&n);
+                        let vn = v_rel.dot(&n);
+                        let mj = p.mass[j];
+                        let kin = Kinematics {
+                            n,
+                            overlap,
+                            r_star: ri * rj / sum,
+                            m_star: mi * mj / (mi + mj),
+                            vn,
+                            vt: v_rel - n * vn,
+                            w_rel: wi - wj,
+                        };
+                        let c = &consts[ci + p.material[j].0 as usize];
+                        let hrq = if ROLLING { &mut hr[q] } else { &mut dummy };
+                        let res = evaluate::<ROLLING>(c, &kin, dt, &opts, &mut ht[q], hrq);
+                        // Both spheres turn the same way under the tangential force.
+                        let nxf = n.cross(&res.tangential);
+                        fs += res.force;
+                        ts -= nxf * li;
+                        let mut tj = -nxf * lj;
+                        if ROLLING {
+                            ts += res.torque_roll;
+                            tj -= res.torque_roll;
+                        }
+                        out[q] = SlotOut { force: res.force, torque: tj };
+                        state[q] = 1 + res.sliding as u8;
+                        if overlap > ratio * ri.min(rj) {
+                            breach = breach.min(i.min(j) as u32);
+                        }
+                    }
+                    total[i - blocks[b]] = (fs, ts);
+                }
+                breach
+            })
+            .reduce(|| u32::MAX, u32::min)
+    }
+
+    /// Step 5: sphere–wall forces.
+    fn compute_walls(&mut self) {
+        let breach = if self.opts.rolling { self.wall_pass::<true>() } else { self.wall_pass::<false>() };
+        self.overlap_breach = self.overlap_breach.min(breach);
+    }
+
+    fn wall_pass<const ROLLING: bool>(&mut self) -> u32 {
+        let p = &self.particles;
+        let walls = &self.walls;
+        let dt = self.dt;
+        let opts = self.opts;
+        let consts = &self.wall_consts;
+        let n_mat = self.n_mat;
+        let ratio = self.limits.max_overlap_ratio;
+        let wl = &mut self.wall_list;
+        let (owner, which) = (&wl.particle, &wl.wall);
+        let mut no_roll = Vec::new();
+        let hist_r = if ROLLING { &mut wl.hist_r } else {
+            no_roll.resize(wl.hist_t.len(), Vec3::zeros());
+            &mut no_roll
+        };
+        self.wall_out
+            .par_iter_mut()
+            .zip(self.wall_state.par_iter_mut())
+            .zip(wl.hist_t.par_iter_mut())
+            .zip(hist_r.par_iter_mut())
+            .enumerate()
+            .with_min_len(PAIR_CHUNK)
+            .map(|(k, (((out, state), ht), hr))| {
+                let i = owner[k] as usize;
+                let w = which[k] as usize;
+                let wall = &walls[w];
+                let r = p.radius[i];
+                let touch = match wall.touch(&p.pos[i]) {
+                    Some(t) if t.dist < r => t,
+                    _ => {
+                        *out = SlotOut::default();
+                        *state = 0;
+                        *ht = Vec3::zeros();
+                        *hr = Vec3::zeros();
+                        return u32::MAX;
+                    }
+                };
+                let n = touch.n;
+                let overlap = r - touch.dist;
+                // The rigid (or harder) wall keeps its surface: the contact point is on it.
+                let lever = touch.dist;
+                let v_rel = p.vel[i] - wall.velocity - (p.omega[i] * lever).cross(&n);
+                let vn = v_rel.dot(&n);
+                let kin = Kinematics {
+                    n,
+                    overlap,
+                    r_star: r,
+                    m_star: p.mass[i],
+                    vn,
+                    vt: v_rel - n * vn,
+                    w_rel: p.omega[i],
+                };
+                let c = &consts[w * n_mat + p.material[i].0 as usize];
+                let res = evaluate::<ROLLING>(c, &kin, dt, &opts, ht, hr);
+                *out = SlotOut {
+                    force: res.force,
+                    torque: -n.cross(&res.tangential) * lever + res.torque_roll,
+                };
+                *state = 1 + res.sliding as u8;
+                if overlap > ratio * r {
+                    i as u32
+                } else {
+                    u32::MAX
+                }
+            })
+            .reduce(|| u32::MAX, u32::min)
+    }
+
+    /// Step 6: complete every particle's sums in a fixed order; optionally the second half-kick.
+    fn gather(&mut self, kick: bool) {
+        let v = &self.verlet;
+        let po = &self.pair_out;
+        let wo = &self.wall_out;
+        let ws = &self.wall_list.start;
+        let rt = &self.row_total;
+        let half_inv = &self.half_inv;
+        let p = &mut self.particles;
+        p.force
+            .par_iter_mut()
+            .zip(p.torque.par_iter_mut())
+            .zip(p.vel.par_iter_mut())
+            .zip(p.omega.par_iter_mut())
+            .enumerate()
+            .with_min_len(PARTICLE_CHUNK)
+            .for_each(|(i, (((f, t), vel), w))| {
+                let (mut fs, mut ts) = rt[i];
+                for c in v.col_start[i]..v.col_start[i + 1] {
+                    let o = &po[v.col_pair[c as usize] as usize];
+                    fs -= o.force;
+                    ts += o.torque;
+                }
+                for k in ws[i]..ws[i + 1] {
+                    let o = &wo[k as usize];
+                    fs += o.force;
+                    ts += o.torque;
+                }
+                *f = fs;
+                *t = ts;
+                if kick {
+                    let (hm, hi) = half_inv[i];
+                    *vel += fs * hm;
+                    *w += ts * hi;
+                }
+            });
+    }
+
+    /// Snapshot of the dynamic state for a checkpoint.
+    pub fn dynamic_state(&self) -> DynamicState {
+        DynamicState {
+            particles: self.particles.clone(),
+            verlet: self.verlet.clone(),
+            pair_out: self.pair_out.clone(),
+            pair_state: self.pair_state.clone(),
+            row_total: self.row_total.clone(),
+            wall_list: self.wall_list.clone(),
+            wall_out: self.wall_out.clone(),
+            wall_state: self.wall_state.clone(),
+            travel: self.travel,
+            walls: WallState {
+                offset: self.walls.iter().map(|w| w.offset).collect(),
+                velocity: self.walls.iter().map(|w| w.velocity).collect(),
+                stage_origin: self.stage_origin.clone(),
+            },
+            step: self.step,
+            time: self.time,
+            stage_start_time: self.stage_start_time,
+            forces_ready: self.forces_ready,
+        }
+    }
+
+    /// Restore a checkpointed state (the scene must be the one that produced it).
+    pub fn restore(&mut self, s: DynamicState) {
+        self.particles = s.particles;
+        self.verlet = s.verlet;
+        self.pair_out = s.pair_out;
+        self.pair_state = s.pair_state;
+        self.row_total = s.row_total;
+        self.wall_list = s.wall_list;
+        self.wall_out = s.wall_out;
+        self.wall_state = s.wall_state;
+        self.travel = s.travel;
+        for (k, w) in self.walls.iter_mut().enumerate() {
+            w.offset = s.walls.offset[k];
+            w.velocity = s.walls.velocity[k];
+        }
+        self.stage_origin = s.walls.stage_origin;
+        self.step = s.step;
+        self.time = s.time;
+        self.stage_start_time = s.stage_start_time;
+        self.forces_ready = s.forces_ready;
+        self.derive_particle_constants();
+    }
+
+    /// Force exerted by the particles on each wall [N] and its torque about the wall's
+    /// anchor [N·m], from the last force evaluation.
+    pub fn wall_loads(&self) -> Vec<(Vec3, Vec3)> {
+        let mut loads = vec![(Vec3::zeros(), Vec3::zeros()); self.walls.len()];
+        let wl = &self.wall_list;
+        for k in 0..wl.particle.len() {
+            if self.wall_state[k] == 0 {
+                continue;
+            }
+            let f = self.wall_out[k].force;
+            let w = wl.wall[k] as usize;
+            let i = wl.particle[k] as usize;
+            let wall = &self.walls[w];
+            let x = self.particles.pos[i];
+            let contact = wall.touch(&x).map_or(x, |t| x - t.n * t.dist);
+            loads[w].0 -= f;
+            loads[w].1 -= (contact - wall.anchor()).cross(&f);
+        }
+        loads
+    }
+
+    /// Number of particle–particle contacts in touch, and of sliding ones.
+    pub fn contact_counts(&self) -> (usize, usize) {
+        let touching = self.pair_state.iter().filter(|&&s| s > 0).count();
+        let sliding = self.pair_state.iter().filter(|&&s| s == 2).count();
+        (touching, sliding)
+    }
+
+    /// Coordination number `2 N_c / N` of particle–particle contacts [-].
+    pub fn coordination(&self) -> f64 {
+        let n = self.particles.len().max(1);
+        2.0 * self.contact_counts().0 as f64 / n as f64
+    }
+
+    /// Unbalanced-force ratio: mean net force on particles over mean contact force [-]
+    /// (YADE's `unbalancedForce`); 0 when nothing touches.
+    pub fn unbalanced_force(&self) -> f64 {
+        let p = &self.particles;
+        let net: f64 = p.force.iter().map(|f| f.norm()).sum();
+        let mut contact = 0.0;
+        let mut count = 0usize;
+        let slots = self.pair_out.iter().zip(&self.pair_state).chain(self.wall_out.iter().zip(&self.wall_state));
+        for (o, s) in slots {
+            if *s > 0 {
+                contact += o.force.norm();
+                count += 1;
+            }
+        }
+        if count == 0 || contact == 0.0 {
+            return 0.0;
+        }
+        (net / p.len() as f64) / (contact / count as f64)
+    }
+
+    /// Touching particle pairs as `(index i, index j, force on i, contact point)`
+    /// (storage indices; map them to ids with `particles.id`).
+    pub fn contacts(&self) -> Vec<(u32, u32, Vec3, Vec3)> {
+        let p = &self.particles;
+        let mut out = Vec::new();
+        for (k, o) in self.pair_out.iter().enumerate() {
+            if self.pair_state[k] == 0 {
+                continue;
+            }
+            let i = self.pair_first[k] as usize;
+            let j = self.verlet.partner[k] as usize;
+            let d = p.pos[i] - p.pos[j];
+            let dist = d.norm();
+            let overlap = p.radius[i] + p.radius[j] - dist;
+            let point = p.pos[i] - d / dist * (p.radius[i] - 0.5 * overlap);
+            out.push((i as u32, j as u32, o.force, point));
+        }
+        out
+    }
+
+    /// Love–Weber stress over the axis-aligned box `[lo, hi]`, compression positive [Pa]:
+    /// `σ = −(1/V)(Σ_c f ⊗ l − Σ_p m v ⊗ v)`, summed over particles whose centre lies in
+    /// the box, `l` from the centre to the contact point, walls included.
+    pub fn love_weber(&self, lo: Vec3, hi: Vec3) -> [[f64; 3]; 3] {
+        let p = &self.particles;
+        let inside = |x: &Vec3| (0..3).all(|k| x[k] >= lo[k] && x[k] <= hi[k]);
+        let mut s = nalgebra::Matrix3::<f64>::zeros();
+        for (k, o) in self.pair_out.iter().enumerate() {
+            if self.pair_state[k] == 0 {
+                continue;
+            }
+            let i = self.pair_first[k] as usize;
+            let j = self.verlet.partner[k] as usize;
+            let d = p.pos[i] - p.pos[j];
+            let dist = d.norm();
+            let n = d / dist;
+            let overlap = p.radius[i] + p.radius[j] - dist;
+            if inside(&p.pos[i]) {
+                s += o.force * (-n * (p.radius[i] - 0.5 * overlap)).transpose();
+            }
+            if inside(&p.pos[j]) {
+                s += (-o.force) * (n * (p.radius[j] - 0.5 * overlap)).transpose();
+            }
+        }
+        let wl = &self.wall_list;
+        for k in 0..wl.particle.len() {
+            let i = wl.particle[k] as usize;
+            if self.wall_state[k] == 0 || !inside(&p.pos[i]) {
+                continue;
+            }
+            if let Some(t) = self.walls[wl.wall[k] as usize].touch(&p.pos[i]) {
+                s += self.wall_out[k].force * (-t.n * t.dist).transpose();
+            }
+        }
+        for i in 0..p.len() {
+            if inside(&p.pos[i]) {
+                s -= p.vel[i] * p.vel[i].transpose() * p.mass[i];
+            }
+        }
+        let vol: f64 = (0..3).map(|k| hi[k] - lo[k]).product();
+        let s = -s / vol;
+        [0, 1, 2].map(|a| [0, 1, 2].map(|b| s[(a, b)]))
+    }
+}
