@@ -60,7 +60,15 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scene, out, set, threads, resume, halt_at_step, quiet } => {
+        Command::Run {
+            scene,
+            out,
+            set,
+            threads,
+            resume,
+            halt_at_step,
+            quiet,
+        } => {
             let cfg = RunConfig {
                 scene: scene.unwrap_or_default(),
                 out,

@@ -171,7 +171,14 @@ mod tests {
     #[test]
     fn sphere_mass_and_inertia_match_solid_sphere() {
         let mut p = Particles::default();
-        p.push_sphere(Vec3::zeros(), Vec3::zeros(), Vec3::zeros(), 1.5e-3, 1410.0, MaterialId(0));
+        p.push_sphere(
+            Vec3::zeros(),
+            Vec3::zeros(),
+            Vec3::zeros(),
+            1.5e-3,
+            1410.0,
+            MaterialId(0),
+        );
         let m = 1410.0 * 4.0 / 3.0 * std::f64::consts::PI * 1.5e-3f64.powi(3);
         assert!((p.mass[0] - m).abs() < 1e-15 * m);
         assert!((p.inertia[0] - 0.4 * m * 2.25e-6).abs() < 1e-12 * p.inertia[0]);

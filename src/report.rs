@@ -24,16 +24,35 @@ pub fn hertz_impact(e_star: f64, r_star: f64, m_star: f64, v: f64) -> (f64, f64,
 pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
     let p = &sim.particles;
     let mut s = String::new();
-    let _ = writeln!(s, "scene {} (\"{}\") is valid", scene.path.display(), scene.name());
-    let _ = writeln!(s, "particles: {}  walls: {}  stages: {}", p.len(), sim.walls.len(), scene.file.stages.len());
+    let _ = writeln!(
+        s,
+        "scene {} (\"{}\") is valid",
+        scene.path.display(),
+        scene.name()
+    );
+    let _ = writeln!(
+        s,
+        "particles: {}  walls: {}  stages: {}",
+        p.len(),
+        sim.walls.len(),
+        scene.file.stages.len()
+    );
     for (m, mat) in sim.materials.iter().enumerate() {
-        let idx: Vec<usize> = (0..p.len()).filter(|&i| p.material[i].0 as usize == m).collect();
+        let idx: Vec<usize> = (0..p.len())
+            .filter(|&i| p.material[i].0 as usize == m)
+            .collect();
         if idx.is_empty() {
-            let _ = writeln!(s, "material {:<10} E {:.3e} Pa  ν {}  ρ {} kg/m³  (no particles)", mat.name, mat.young, mat.poisson, mat.density);
+            let _ = writeln!(
+                s,
+                "material {:<10} E {:.3e} Pa  ν {}  ρ {} kg/m³  (no particles)",
+                mat.name, mat.young, mat.poisson, mat.density
+            );
             continue;
         }
         let mass: f64 = idx.iter().map(|&i| p.mass[i]).sum();
-        let (rmin, rmax) = idx.iter().fold((f64::INFINITY, 0.0f64), |a, &i| (a.0.min(p.radius[i]), a.1.max(p.radius[i])));
+        let (rmin, rmax) = idx.iter().fold((f64::INFINITY, 0.0f64), |a, &i| {
+            (a.0.min(p.radius[i]), a.1.max(p.radius[i]))
+        });
         let _ = writeln!(
             s,
             "material {:<10} {} particles, total mass {:.4e} kg, mean {:.4e} kg, radius {:.4e}–{:.4e} m, Rayleigh {:.4e} s",

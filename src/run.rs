@@ -149,7 +149,9 @@ struct Outputs {
 }
 
 fn series_header(sim: &Simulation, with_stress: bool) -> String {
-    let mut h = String::from("step,time_s,stage,kinetic_j,contacts,coordination,sliding_fraction,unbalanced");
+    let mut h = String::from(
+        "step,time_s,stage,kinetic_j,contacts,coordination,sliding_fraction,unbalanced",
+    );
     for w in &sim.walls {
         for c in ["fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm"] {
             h.push_str(&format!(",{}_{c}", w.name));
@@ -200,7 +202,17 @@ pub fn write_final(path: &Path, sim: &Simulation) -> io::Result<()> {
             writeln!(
                 w,
                 "{id},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{}",
-                x.x, x.y, x.z, v.x, v.y, v.z, o.x, o.y, o.z, p.radius[i], sim.materials[p.material[i].0 as usize].name
+                x.x,
+                x.y,
+                x.z,
+                v.x,
+                v.y,
+                v.z,
+                o.x,
+                o.y,
+                o.z,
+                p.radius[i],
+                sim.materials[p.material[i].0 as usize].name
             )?;
         }
         w.flush()?;
@@ -215,7 +227,10 @@ fn with_frame<R>(sim: &Simulation, f: impl FnOnce(&Frame) -> R) -> R {
     let (pos, vel, omega) = (arr(&p.pos), arr(&p.vel), arr(&p.omega));
     let material: Vec<u32> = p.material.iter().map(|m| m.0).collect();
     let contacts = sim.contacts();
-    let pairs: Vec<[u32; 2]> = contacts.iter().map(|c| [ids[c.0 as usize], ids[c.1 as usize]]).collect();
+    let pairs: Vec<[u32; 2]> = contacts
+        .iter()
+        .map(|c| [ids[c.0 as usize], ids[c.1 as usize]])
+        .collect();
     let force: Vec<[f64; 3]> = contacts.iter().map(|c| [c.2.x, c.2.y, c.2.z]).collect();
     let point: Vec<[f64; 3]> = contacts.iter().map(|c| [c.3.x, c.3.y, c.3.z]).collect();
     f(&Frame {
@@ -236,7 +251,8 @@ fn with_frame<R>(sim: &Simulation, f: impl FnOnce(&Frame) -> R) -> R {
 fn write_checkpoint(dir: &Path, ck: &Checkpoint) -> Result<(), RunError> {
     let path = dir.join("checkpoint.bin");
     let tmp = dir.join("checkpoint.bin.tmp");
-    let bytes = bincode::serialize(ck).map_err(|e| RunError::Io(format!("cannot encode the checkpoint: {e}")))?;
+    let bytes = bincode::serialize(ck)
+        .map_err(|e| RunError::Io(format!("cannot encode the checkpoint: {e}")))?;
     {
         let mut f = File::create(&tmp).map_err(io_err("cannot create", &tmp))?;
         f.write_all(&bytes).map_err(io_err("cannot write", &tmp))?;
@@ -271,7 +287,8 @@ pub fn run(cfg: &RunConfig) -> Result<RunOutcome, RunError> {
         if let Some(n) = cfg.threads {
             b = b.num_threads(n);
         }
-        b.build().map_err(|e| RunError::Io(format!("cannot start threads: {e}")))?
+        b.build()
+            .map_err(|e| RunError::Io(format!("cannot start threads: {e}")))?
     };
     pool.install(|| run_in_pool(cfg, pool.current_num_threads()))
 }
@@ -288,23 +305,43 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
             let resolved = dir.join("scene.resolved.toml");
             let text = fs::read_to_string(&resolved).map_err(io_err("cannot read", &resolved))?;
             let original = fs::read_to_string(dir.join("scene.path")).unwrap_or_default();
-            let scene_path = if original.trim().is_empty() { resolved.clone() } else { PathBuf::from(original.trim()) };
+            let scene_path = if original.trim().is_empty() {
+                resolved.clone()
+            } else {
+                PathBuf::from(original.trim())
+            };
             let scene = Scene::from_str(&text, &scene_path, &[])?;
             (scene, dir.clone(), true)
         }
         None => {
             let scene = Scene::load(&cfg.scene, &cfg.overrides)?;
-            let dir = cfg.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(scene.name()));
+            let dir = cfg
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("runs").join(scene.name()));
             (scene, dir, false)
         }
     };
     fs::create_dir_all(&dir).map_err(io_err("cannot create the run folder", &dir))?;
     let (mut sim, choice): (Simulation, StepChoice) = scene.build()?;
-    log(&format!("jamdem {}: scene {} ({} particles, {} walls, {} threads)", env!("CARGO_PKG_VERSION"), scene.path.display(), sim.particles.len(), sim.walls.len(), threads));
-    log(&format!("time step {:.6e} s — {}", choice.dt, choice.reason));
+    log(&format!(
+        "jamdem {}: scene {} ({} particles, {} walls, {} threads)",
+        env!("CARGO_PKG_VERSION"),
+        scene.path.display(),
+        sim.particles.len(),
+        sim.walls.len(),
+        threads
+    ));
+    log(&format!(
+        "time step {:.6e} s — {}",
+        choice.dt, choice.reason
+    ));
 
     let spec = &scene.file.output;
-    let stress_box = spec.stress_box.as_ref().map(|b| (Vec3::from(b.min), Vec3::from(b.max)));
+    let stress_box = spec
+        .stress_box
+        .as_ref()
+        .map(|b| (Vec3::from(b.min), Vec3::from(b.max)));
     let series_path = dir.join("series.csv");
     let mut stage0 = 0usize;
     let mut stage_steps = 0u64;
@@ -312,10 +349,18 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
     if resume {
         let path = dir.join("checkpoint.bin");
         let bytes = fs::read(&path).map_err(io_err("cannot read", &path))?;
-        let ck: Checkpoint = bincode::deserialize(&bytes)
-            .map_err(|e| RunError::Io(format!("{} is not a readable checkpoint: {e}", path.display())))?;
+        let ck: Checkpoint = bincode::deserialize(&bytes).map_err(|e| {
+            RunError::Io(format!(
+                "{} is not a readable checkpoint: {e}",
+                path.display()
+            ))
+        })?;
         if ck.version != CHECKPOINT_VERSION {
-            return Err(RunError::Io(format!("{} has checkpoint version {}, this jamdem reads {CHECKPOINT_VERSION}", path.display(), ck.version)));
+            return Err(RunError::Io(format!(
+                "{} has checkpoint version {}, this jamdem reads {CHECKPOINT_VERSION}",
+                path.display(),
+                ck.version
+            )));
         }
         stage0 = ck.stage;
         stage_steps = ck.stage_steps;
@@ -324,26 +369,52 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         sim.restore(ck.state);
         sim.motions = scene.stage_motions(stage0.min(scene.file.stages.len() - 1));
         truncate_series(&series_path, step)?;
-        log(&format!("resuming {} at step {step}, stage {stage0} ({} steps into it)", dir.display(), stage_steps));
+        log(&format!(
+            "resuming {} at step {step}, stage {stage0} ({} steps into it)",
+            dir.display(),
+            stage_steps
+        ));
     } else {
-        fs::write(dir.join("scene.resolved.toml"), &scene.resolved).map_err(io_err("cannot write", &dir))?;
-        fs::write(dir.join("scene.path"), scene.path.display().to_string()).map_err(io_err("cannot write", &dir))?;
-        fs::write(&series_path, series_header(&sim, stress_box.is_some()) + "\n").map_err(io_err("cannot write", &series_path))?;
+        fs::write(dir.join("scene.resolved.toml"), &scene.resolved)
+            .map_err(io_err("cannot write", &dir))?;
+        fs::write(dir.join("scene.path"), scene.path.display().to_string())
+            .map_err(io_err("cannot write", &dir))?;
+        fs::write(
+            &series_path,
+            series_header(&sim, stress_box.is_some()) + "\n",
+        )
+        .map_err(io_err("cannot write", &series_path))?;
     }
-    let series = fs::OpenOptions::new().append(true).open(&series_path).map_err(io_err("cannot open", &series_path))?;
+    let series = fs::OpenOptions::new()
+        .append(true)
+        .open(&series_path)
+        .map_err(io_err("cannot open", &series_path))?;
     let mut out = Outputs {
         dir: dir.clone(),
         series: BufWriter::new(series),
-        vtk: if spec.vtk_every > 0 { Some(VtkSeries::new(&dir, "particles").map_err(io_err("cannot create VTK series in", &dir))?) } else { None },
+        vtk: if spec.vtk_every > 0 {
+            Some(
+                VtkSeries::new(&dir, "particles")
+                    .map_err(io_err("cannot create VTK series in", &dir))?,
+            )
+        } else {
+            None
+        },
     };
     if spec.snapshot_every > 0 {
         fs::create_dir_all(dir.join("snapshots")).map_err(io_err("cannot create", &dir))?;
     }
     for w in &sim.walls {
-        if let crate::walls::Shape::Mesh { vertices, triangles, .. } = &w.shape {
+        if let crate::walls::Shape::Mesh {
+            vertices,
+            triangles,
+            ..
+        } = &w.shape
+        {
             let v: Vec<[f64; 3]> = vertices.iter().map(|x| [x.x, x.y, x.z]).collect();
             let p = dir.join(format!("wall_{}.vtu", w.name));
-            crate::output::vtk::write_triangles(&p, &v, triangles).map_err(io_err("cannot write", &p))?;
+            crate::output::vtk::write_triangles(&p, &v, triangles)
+                .map_err(io_err("cannot write", &p))?;
         }
     }
 
@@ -356,18 +427,30 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         if fresh {
             sim.begin_stage(scene.stage_motions(k));
             stage_steps = 0;
-            reports.push(StageReport { name: st.name.clone(), steps: 0, wall_seconds: 0.0, particle_steps_per_second: 0.0, end: String::new() });
+            reports.push(StageReport {
+                name: st.name.clone(),
+                steps: 0,
+                wall_seconds: 0.0,
+                particle_steps_per_second: 0.0,
+                end: String::new(),
+            });
         }
         sim.prepare().map_err(|u| unstable(u, &dir))?;
         if sim.step == 0 {
             emit(&mut out, &sim, &st.name, stress_box, spec, true)?;
         }
-        let target: Option<u64> = st.steps.or(st.duration.map(|d| (d / sim.dt).round().max(1.0) as u64));
-        let max_steps = st.until.as_ref().map(|u| (u.max_duration / sim.dt).round().max(1.0) as u64);
+        let target: Option<u64> = st
+            .steps
+            .or(st.duration.map(|d| (d / sim.dt).round().max(1.0) as u64));
+        let max_steps = st
+            .until
+            .as_ref()
+            .map(|u| (u.max_duration / sim.dt).round().max(1.0) as u64);
         let total = target.or(max_steps).unwrap_or(0);
         let bar = progress_bar(cfg.progress, total, &st.name);
         let t0 = Instant::now();
         let steps_before = stage_steps;
+        let secs_before = reports.last().map_or(0.0, |r| r.wall_seconds);
         let mut end = String::from("steps");
         loop {
             if target.is_some_and(|t| stage_steps >= t) {
@@ -375,7 +458,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
                 break;
             }
             if let Some(u) = &st.until {
-                if stage_steps > 0 && stage_steps % u.check_every == 0 {
+                if stage_steps > 0 && stage_steps.is_multiple_of(u.check_every) {
                     let ke = sim.particles.kinetic_energy();
                     let ub = sim.unbalanced_force();
                     let ok_ke = u.kinetic_energy_below.is_none_or(|x| ke < x);
@@ -396,15 +479,25 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
                 return Err(unstable(u, &dir));
             }
             stage_steps += 1;
-            if stage_steps % 256 == 0 {
+            if stage_steps.is_multiple_of(256) {
                 bar.set_position(stage_steps);
             }
             emit(&mut out, &sim, &st.name, stress_box, spec, false)?;
             let halt = cfg.halt_at_step.is_some_and(|h| sim.step >= h);
-            if spec.checkpoint_every > 0 && sim.step % spec.checkpoint_every == 0 || halt {
+            if spec.checkpoint_every > 0 && sim.step.is_multiple_of(spec.checkpoint_every) || halt {
                 let r = reports.last_mut().unwrap();
                 r.steps = stage_steps;
-                write_checkpoint(&dir, &Checkpoint { version: CHECKPOINT_VERSION, stage: k, stage_steps, reports: reports.clone(), state: sim.dynamic_state() })?;
+                r.wall_seconds = secs_before + t0.elapsed().as_secs_f64();
+                write_checkpoint(
+                    &dir,
+                    &Checkpoint {
+                        version: CHECKPOINT_VERSION,
+                        stage: k,
+                        stage_steps,
+                        reports: reports.clone(),
+                        state: sim.dynamic_state(),
+                    },
+                )?;
             }
             if halt {
                 halted = true;
@@ -415,13 +508,21 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         let secs = t0.elapsed().as_secs_f64();
         let r = reports.last_mut().unwrap();
         r.steps = stage_steps;
-        r.wall_seconds += secs;
+        r.wall_seconds = secs_before + secs;
         let done = (stage_steps - steps_before) as f64;
-        r.particle_steps_per_second = if r.wall_seconds > 0.0 { n * r.steps as f64 / r.wall_seconds } else { 0.0 };
+        r.particle_steps_per_second = if r.wall_seconds > 0.0 {
+            n * r.steps as f64 / r.wall_seconds
+        } else {
+            0.0
+        };
         r.end = end;
         log(&format!(
             "stage {:<12} {:>9} steps {:>8.2} s  {:.3e} particle-steps/s  ({})",
-            st.name, r.steps, r.wall_seconds, if secs > 0.0 { n * done / secs } else { 0.0 }, r.end
+            st.name,
+            r.steps,
+            r.wall_seconds,
+            if secs > 0.0 { n * done / secs } else { 0.0 },
+            r.end
         ));
         if halted {
             break;
@@ -435,9 +536,20 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
             sim.verlet.len(), sim.wall_list.particle.len(), 100.0 * pt.integrate / tot, 100.0 * pt.neighbors / tot, 100.0 * pt.pairs / tot, 100.0 * pt.walls / tot, 100.0 * pt.gather / tot, tot
         ));
     }
-    out.series.flush().map_err(io_err("cannot write", &series_path))?;
+    out.series
+        .flush()
+        .map_err(io_err("cannot write", &series_path))?;
     if !halted {
-        write_checkpoint(&dir, &Checkpoint { version: CHECKPOINT_VERSION, stage: scene.file.stages.len(), stage_steps: 0, reports: reports.clone(), state: sim.dynamic_state() })?;
+        write_checkpoint(
+            &dir,
+            &Checkpoint {
+                version: CHECKPOINT_VERSION,
+                stage: scene.file.stages.len(),
+                stage_steps: 0,
+                reports: reports.clone(),
+                state: sim.dynamic_state(),
+            },
+        )?;
         let fp = dir.join("final.csv");
         write_final(&fp, &sim).map_err(io_err("cannot write", &fp))?;
     }
@@ -456,18 +568,41 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         stages: reports,
     };
     let sp = dir.join("summary.json");
-    fs::write(&sp, serde_json::to_string_pretty(&summary).unwrap() + "\n").map_err(io_err("cannot write", &sp))?;
-    Ok(RunOutcome { dir, summary, sim, halted })
+    fs::write(&sp, serde_json::to_string_pretty(&summary).unwrap() + "\n")
+        .map_err(io_err("cannot write", &sp))?;
+    Ok(RunOutcome {
+        dir,
+        summary,
+        sim,
+        halted,
+    })
 }
 
-fn emit(out: &mut Outputs, sim: &Simulation, stage: &str, stress_box: Option<(Vec3, Vec3)>, spec: &crate::scene::OutputSpec, force: bool) -> Result<(), RunError> {
-    let due = |every: u64| every > 0 && (force || sim.step % every == 0);
+fn emit(
+    out: &mut Outputs,
+    sim: &Simulation,
+    stage: &str,
+    stress_box: Option<(Vec3, Vec3)>,
+    spec: &crate::scene::OutputSpec,
+    force: bool,
+) -> Result<(), RunError> {
+    let due = |every: u64| every > 0 && (force || sim.step.is_multiple_of(every));
     if due(spec.series_every) {
         let row = series_row(sim, stage, stress_box);
-        writeln!(out.series, "{row}").and_then(|_| out.series.flush()).map_err(|e| RunError::Io(format!("cannot write series.csv in {}: {e}", out.dir.display())))?;
+        writeln!(out.series, "{row}")
+            .and_then(|_| out.series.flush())
+            .map_err(|e| {
+                RunError::Io(format!(
+                    "cannot write series.csv in {}: {e}",
+                    out.dir.display()
+                ))
+            })?;
     }
     if due(spec.snapshot_every) {
-        let p = out.dir.join("snapshots").join(format!("snap_{:08}.h5", sim.step));
+        let p = out
+            .dir
+            .join("snapshots")
+            .join(format!("snap_{:08}.h5", sim.step));
         with_frame(sim, |f| hdf5::write_snapshot(&p, f)).map_err(io_err("cannot write", &p))?;
     }
     if due(spec.vtk_every) {
@@ -486,9 +621,11 @@ fn progress_bar(enabled: bool, total: u64, name: &str) -> indicatif::ProgressBar
     }
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} steps  {per_sec}  ETA {eta}")
-            .unwrap()
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(
+            "{prefix:>12} [{bar:30}] {pos}/{len} steps  {per_sec}  ETA {eta}",
+        )
+        .unwrap()
+        .progress_chars("=> "),
     );
     bar.set_prefix(name.to_string());
     bar

@@ -302,9 +302,9 @@ fn default_inside() -> CylinderSide {
 impl WallSpec {
     fn name(&self) -> &str {
         match self {
-            WallSpec::Plane { name, .. } | WallSpec::Cylinder { name, .. } | WallSpec::Mesh { name, .. } => {
-                name
-            }
+            WallSpec::Plane { name, .. }
+            | WallSpec::Cylinder { name, .. }
+            | WallSpec::Mesh { name, .. } => name,
         }
     }
 }
@@ -466,7 +466,12 @@ pub struct StepChoice {
     pub reason: String,
 }
 
-fn err(file: &Path, key: impl Into<String>, value: impl std::fmt::Display, allowed: impl Into<String>) -> SceneError {
+fn err(
+    file: &Path,
+    key: impl Into<String>,
+    value: impl std::fmt::Display,
+    allowed: impl Into<String>,
+) -> SceneError {
     SceneError {
         file: file.to_path_buf(),
         key: key.into(),
@@ -478,9 +483,14 @@ fn err(file: &Path, key: impl Into<String>, value: impl std::fmt::Display, allow
 /// Apply one `key=value` override (`stages.1.duration=0.2`, `stages.settle.steps=10`) to
 /// a TOML tree. Array items are addressed by 0-based index or by their `name`.
 pub fn apply_override(root: &mut toml::Value, file: &Path, kv: &str) -> Result<(), SceneError> {
-    let (key, raw) = kv
-        .split_once('=')
-        .ok_or_else(|| err(file, kv, "", "--set needs KEY=VALUE, e.g. --set stages.1.duration=0.2"))?;
+    let (key, raw) = kv.split_once('=').ok_or_else(|| {
+        err(
+            file,
+            kv,
+            "",
+            "--set needs KEY=VALUE, e.g. --set stages.1.duration=0.2",
+        )
+    })?;
     let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
         Ok(mut t) => t.remove("v").unwrap(),
         Err(_) => toml::Value::String(raw.to_string()),
@@ -517,7 +527,14 @@ pub fn apply_override(root: &mut toml::Value, file: &Path, kv: &str) -> Result<(
                 }
                 &mut a[idx]
             }
-            _ => return Err(err(file, here, "", "is not a table or an array, so it has no sub-keys")),
+            _ => {
+                return Err(err(
+                    file,
+                    here,
+                    "",
+                    "is not a table or an array, so it has no sub-keys",
+                ))
+            }
         };
     }
     Ok(())
@@ -535,7 +552,14 @@ impl Scene {
     pub fn from_str(text: &str, path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
         let mut root: toml::Value = toml::from_str::<toml::Table>(text)
             .map(toml::Value::Table)
-            .map_err(|e| err(path, "", "", format!("not valid TOML: {}", e.to_string().trim())))?;
+            .map_err(|e| {
+                err(
+                    path,
+                    "",
+                    "",
+                    format!("not valid TOML: {}", e.to_string().trim()),
+                )
+            })?;
         for kv in overrides {
             apply_override(&mut root, path, kv)?;
         }
@@ -565,7 +589,12 @@ impl Scene {
         })
     }
 
-    fn e(&self, key: impl Into<String>, value: impl std::fmt::Display, allowed: impl Into<String>) -> SceneError {
+    fn e(
+        &self,
+        key: impl Into<String>,
+        value: impl std::fmt::Display,
+        allowed: impl Into<String>,
+    ) -> SceneError {
         err(&self.path, key, value, allowed)
     }
 
@@ -577,7 +606,14 @@ impl Scene {
         }
     }
 
-    fn in_range(&self, key: String, v: f64, lo: f64, hi: f64, what: &str) -> Result<(), SceneError> {
+    fn in_range(
+        &self,
+        key: String,
+        v: f64,
+        lo: f64,
+        hi: f64,
+        what: &str,
+    ) -> Result<(), SceneError> {
         if v.is_finite() && v >= lo && v <= hi {
             Ok(())
         } else {
@@ -591,54 +627,131 @@ impl Scene {
             .iter()
             .position(|m| m.name == name)
             .ok_or_else(|| {
-                let names: Vec<&str> = self.file.materials.iter().map(|m| m.name.as_str()).collect();
-                self.e(key, format!("\"{name}\""), format!("unknown material; defined: {names:?}"))
+                let names: Vec<&str> = self
+                    .file
+                    .materials
+                    .iter()
+                    .map(|m| m.name.as_str())
+                    .collect();
+                self.e(
+                    key,
+                    format!("\"{name}\""),
+                    format!("unknown material; defined: {names:?}"),
+                )
             })
     }
 
     fn validate(&self) -> Result<(), SceneError> {
         let f = &self.file;
         if f.version != SCENE_VERSION {
-            return Err(self.e("version", f.version, format!("this jamdem reads scene version {SCENE_VERSION}")));
+            return Err(self.e(
+                "version",
+                f.version,
+                format!("this jamdem reads scene version {SCENE_VERSION}"),
+            ));
         }
         match &f.time.step {
             StepSpec::Fixed(dt) => self.positive("time.step".into(), *dt)?,
             StepSpec::Auto(s) if s == "auto" => {}
-            StepSpec::Auto(s) => return Err(self.e("time.step", format!("\"{s}\""), "a number of seconds > 0 or \"auto\"")),
+            StepSpec::Auto(s) => {
+                return Err(self.e(
+                    "time.step",
+                    format!("\"{s}\""),
+                    "a number of seconds > 0 or \"auto\"",
+                ))
+            }
         }
-        self.in_range("time.safety".into(), f.time.safety, 1e-3, 1.0, "fraction of the Rayleigh time")?;
+        self.in_range(
+            "time.safety".into(),
+            f.time.safety,
+            1e-3,
+            1.0,
+            "fraction of the Rayleigh time",
+        )?;
         if let Some(s) = f.neighbor.skin {
             self.positive("neighbor.skin".into(), s)?;
         }
-        self.positive("limits.max_overlap_ratio".into(), f.limits.max_overlap_ratio)?;
-        self.positive("limits.max_step_travel_ratio".into(), f.limits.max_step_travel_ratio)?;
+        self.positive(
+            "limits.max_overlap_ratio".into(),
+            f.limits.max_overlap_ratio,
+        )?;
+        self.positive(
+            "limits.max_step_travel_ratio".into(),
+            f.limits.max_step_travel_ratio,
+        )?;
         if f.materials.is_empty() {
-            return Err(self.e("materials", "[]", "at least one [[materials]] entry is needed"));
+            return Err(self.e(
+                "materials",
+                "[]",
+                "at least one [[materials]] entry is needed",
+            ));
         }
         for (k, m) in f.materials.iter().enumerate() {
             let key = |s: &str| format!("materials.{k}.{s}");
             self.positive(key("young"), m.young)?;
-            self.in_range(key("poisson"), m.poisson, -0.99, 0.5, "Poisson ratio of a stable isotropic solid")?;
+            self.in_range(
+                key("poisson"),
+                m.poisson,
+                -0.99,
+                0.5,
+                "Poisson ratio of a stable isotropic solid",
+            )?;
             self.positive(key("density"), m.density)?;
-            self.in_range(key("friction"), m.friction, 0.0, 10.0, "Coulomb coefficient")?;
+            self.in_range(
+                key("friction"),
+                m.friction,
+                0.0,
+                10.0,
+                "Coulomb coefficient",
+            )?;
             self.in_range(key("restitution"), m.restitution, 1e-6, 1.0, "0 < e ≤ 1")?;
-            self.in_range(key("rolling_friction"), m.rolling_friction, 0.0, 1.0, "rolling coefficient")?;
+            self.in_range(
+                key("rolling_friction"),
+                m.rolling_friction,
+                0.0,
+                1.0,
+                "rolling coefficient",
+            )?;
             if m.name == "rigid" {
-                return Err(self.e(key("name"), "\"rigid\"", "`rigid` is reserved for walls of infinite stiffness"));
+                return Err(self.e(
+                    key("name"),
+                    "\"rigid\"",
+                    "`rigid` is reserved for walls of infinite stiffness",
+                ));
             }
             if f.materials[..k].iter().any(|o| o.name == m.name) {
-                return Err(self.e(key("name"), format!("\"{}\"", m.name), "material names must be unique"));
+                return Err(self.e(
+                    key("name"),
+                    format!("\"{}\"", m.name),
+                    "material names must be unique",
+                ));
             }
         }
         for (k, it) in f.interactions.iter().enumerate() {
             for (q, name) in it.materials.iter().enumerate() {
                 self.material_index(format!("interactions.{k}.materials.{q}"), name)?;
             }
-            self.in_range(format!("interactions.{k}.friction"), it.friction, 0.0, 10.0, "Coulomb coefficient")?;
-            self.in_range(format!("interactions.{k}.restitution"), it.restitution, 1e-6, 1.0, "0 < e ≤ 1")?;
+            self.in_range(
+                format!("interactions.{k}.friction"),
+                it.friction,
+                0.0,
+                10.0,
+                "Coulomb coefficient",
+            )?;
+            self.in_range(
+                format!("interactions.{k}.restitution"),
+                it.restitution,
+                1e-6,
+                1.0,
+                "0 < e ≤ 1",
+            )?;
         }
         if f.particles.is_empty() {
-            return Err(self.e("particles", "[]", "at least one [[particles]] entry is needed"));
+            return Err(self.e(
+                "particles",
+                "[]",
+                "at least one [[particles]] entry is needed",
+            ));
         }
         for (k, p) in f.particles.iter().enumerate() {
             let key = |s: &str| format!("particles.{k}.{s}");
@@ -648,7 +761,11 @@ impl Scene {
                     RadiusSpec::Uniform { min, max } => {
                         self.positive(key("radius.min"), *min)?;
                         if max < min {
-                            return Err(self.e(key("radius.max"), max, format!("must be ≥ radius.min = {min}")));
+                            return Err(self.e(
+                                key("radius.max"),
+                                max,
+                                format!("must be ≥ radius.min = {min}"),
+                            ));
                         }
                         Ok(())
                     }
@@ -661,25 +778,53 @@ impl Scene {
                         self.positive(key(&format!("spheres.{q}.radius")), s.radius)?;
                     }
                 }
-                ParticleSpec::Lattice { material, spacing, radius, .. } => {
+                ParticleSpec::Lattice {
+                    material,
+                    spacing,
+                    radius,
+                    ..
+                } => {
                     self.material_index(key("material"), material)?;
                     self.positive(key("radius"), *radius)?;
                     for (q, s) in spacing.iter().enumerate() {
                         if *s < 2.0 * radius {
-                            return Err(self.e(key(&format!("spacing.{q}")), s, format!("must be ≥ 2 × radius = {} so spheres do not overlap", 2.0 * radius)));
+                            return Err(self.e(
+                                key(&format!("spacing.{q}")),
+                                s,
+                                format!(
+                                    "must be ≥ 2 × radius = {} so spheres do not overlap",
+                                    2.0 * radius
+                                ),
+                            ));
                         }
                     }
                 }
-                ParticleSpec::RandomBox { material, min, max, radius, .. } => {
+                ParticleSpec::RandomBox {
+                    material,
+                    min,
+                    max,
+                    radius,
+                    ..
+                } => {
                     self.material_index(key("material"), material)?;
                     check_radius(radius)?;
                     for q in 0..3 {
                         if max[q] <= min[q] {
-                            return Err(self.e(key(&format!("max.{q}")), max[q], format!("must exceed min.{q} = {}", min[q])));
+                            return Err(self.e(
+                                key(&format!("max.{q}")),
+                                max[q],
+                                format!("must exceed min.{q} = {}", min[q]),
+                            ));
                         }
                     }
                 }
-                ParticleSpec::RandomCylinder { material, cylinder_radius, length, radius, .. } => {
+                ParticleSpec::RandomCylinder {
+                    material,
+                    cylinder_radius,
+                    length,
+                    radius,
+                    ..
+                } => {
                     self.material_index(key("material"), material)?;
                     check_radius(radius)?;
                     self.positive(key("cylinder_radius"), *cylinder_radius)?;
@@ -693,21 +838,39 @@ impl Scene {
         for (k, w) in f.walls.iter().enumerate() {
             let key = |s: &str| format!("walls.{k}.{s}");
             let material = match w {
-                WallSpec::Plane { normal, material, .. } => {
+                WallSpec::Plane {
+                    normal, material, ..
+                } => {
                     if Vec3::from(*normal).norm() == 0.0 {
-                        return Err(self.e(key("normal"), format!("{normal:?}"), "must be a non-zero vector"));
+                        return Err(self.e(
+                            key("normal"),
+                            format!("{normal:?}"),
+                            "must be a non-zero vector",
+                        ));
                     }
                     material
                 }
-                WallSpec::Cylinder { axis, radius, length, material, .. } => {
+                WallSpec::Cylinder {
+                    axis,
+                    radius,
+                    length,
+                    material,
+                    ..
+                } => {
                     if Vec3::from(*axis).norm() == 0.0 {
-                        return Err(self.e(key("axis"), format!("{axis:?}"), "must be a non-zero vector"));
+                        return Err(self.e(
+                            key("axis"),
+                            format!("{axis:?}"),
+                            "must be a non-zero vector",
+                        ));
                     }
                     self.positive(key("radius"), *radius)?;
                     self.positive(key("length"), *length)?;
                     material
                 }
-                WallSpec::Mesh { scale, material, .. } => {
+                WallSpec::Mesh {
+                    scale, material, ..
+                } => {
                     self.positive(key("scale"), *scale)?;
                     material
                 }
@@ -716,7 +879,11 @@ impl Scene {
                 self.material_index(key("material"), material)?;
             }
             if f.walls[..k].iter().any(|o| o.name() == w.name()) {
-                return Err(self.e(key("name"), format!("\"{}\"", w.name()), "wall names must be unique"));
+                return Err(self.e(
+                    key("name"),
+                    format!("\"{}\"", w.name()),
+                    "wall names must be unique",
+                ));
             }
         }
         if f.stages.is_empty() {
@@ -724,16 +891,25 @@ impl Scene {
         }
         for (k, s) in f.stages.iter().enumerate() {
             let key = |x: &str| format!("stages.{k}.{x}");
-            let ends = s.duration.is_some() as u8 + s.steps.is_some() as u8 + s.until.is_some() as u8;
+            let ends =
+                s.duration.is_some() as u8 + s.steps.is_some() as u8 + s.until.is_some() as u8;
             if ends != 1 {
-                return Err(self.e(format!("stages.{k}"), format!("\"{}\"", s.name), "needs exactly one end condition: `duration` [s], `steps`, or an `until` table"));
+                return Err(self.e(
+                    format!("stages.{k}"),
+                    format!("\"{}\"", s.name),
+                    "needs exactly one end condition: `duration` [s], `steps`, or an `until` table",
+                ));
             }
             if let Some(d) = s.duration {
                 self.positive(key("duration"), d)?;
             }
             if let Some(u) = &s.until {
                 if u.kinetic_energy_below.is_none() && u.unbalanced_force_below.is_none() {
-                    return Err(self.e(key("until"), "", "needs `kinetic_energy_below` [J] and/or `unbalanced_force_below` [-]"));
+                    return Err(self.e(
+                        key("until"),
+                        "",
+                        "needs `kinetic_energy_below` [J] and/or `unbalanced_force_below` [-]",
+                    ));
                 }
                 self.positive(key("until.max_duration"), u.max_duration)?;
                 if u.check_every == 0 {
@@ -744,26 +920,49 @@ impl Scene {
                 let wkey = format!("stages.{k}.walls.{wname}");
                 if !f.walls.iter().any(|w| w.name() == wname) {
                     let names: Vec<&str> = f.walls.iter().map(|w| w.name()).collect();
-                    return Err(self.e(wkey, "", format!("no wall of that name; walls: {names:?}")));
+                    return Err(self.e(
+                        wkey,
+                        "",
+                        format!("no wall of that name; walls: {names:?}"),
+                    ));
                 }
                 match (&m.velocity, &m.times, &m.displacements) {
                     (Some(_), None, None) => {}
                     (None, Some(t), Some(d)) => {
                         if t.len() < 2 || t.len() != d.len() {
-                            return Err(self.e(format!("{wkey}.times"), format!("{t:?}"), format!("needs ≥ 2 times and as many displacements (got {})", d.len())));
+                            return Err(self.e(
+                                format!("{wkey}.times"),
+                                format!("{t:?}"),
+                                format!(
+                                    "needs ≥ 2 times and as many displacements (got {})",
+                                    d.len()
+                                ),
+                            ));
                         }
                         if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
-                            return Err(self.e(format!("{wkey}.times"), format!("{t:?}"), "must start at 0 and increase strictly"));
+                            return Err(self.e(
+                                format!("{wkey}.times"),
+                                format!("{t:?}"),
+                                "must start at 0 and increase strictly",
+                            ));
                         }
                     }
-                    _ => return Err(self.e(wkey, "", "give either `velocity = [vx, vy, vz]` or both `times` and `displacements`")),
+                    _ => return Err(self.e(
+                        wkey,
+                        "",
+                        "give either `velocity = [vx, vy, vz]` or both `times` and `displacements`",
+                    )),
                 }
             }
         }
         if let Some(b) = &f.output.stress_box {
             for q in 0..3 {
                 if b.max[q] <= b.min[q] {
-                    return Err(self.e(format!("output.stress_box.max.{q}"), b.max[q], format!("must exceed min.{q} = {}", b.min[q])));
+                    return Err(self.e(
+                        format!("output.stress_box.max.{q}"),
+                        b.max[q],
+                        format!("must exceed min.{q} = {}", b.min[q]),
+                    ));
                 }
             }
         }
@@ -810,35 +1009,94 @@ impl Scene {
                         .map(|s| (s.pos.into(), s.vel.into(), s.omega.into(), s.radius))
                         .collect(),
                 ),
-                ParticleSpec::Lattice { material, origin, spacing, count, radius, vel } => {
+                ParticleSpec::Lattice {
+                    material,
+                    origin,
+                    spacing,
+                    count,
+                    radius,
+                    vel,
+                } => {
                     let mut v = Vec::new();
                     for z in 0..count[2] {
                         for y in 0..count[1] {
                             for x in 0..count[0] {
                                 let p = Vec3::from(*origin)
-                                    + Vec3::new(x as f64 * spacing[0], y as f64 * spacing[1], z as f64 * spacing[2]);
+                                    + Vec3::new(
+                                        x as f64 * spacing[0],
+                                        y as f64 * spacing[1],
+                                        z as f64 * spacing[2],
+                                    );
                                 v.push((p, Vec3::from(*vel), Vec3::zeros(), *radius));
                             }
                         }
                     }
                     (material, v)
                 }
-                ParticleSpec::RandomBox { material, count, min, max, radius, seed } => {
-                    let region = Region::Box { min: (*min).into(), max: (*max).into() };
-                    let s = random_fill(&region, *count as usize, radius, seed.unwrap_or(self.file.seed))
-                        .map_err(|m| self.e(key("count"), count, m))?;
-                    (material, s.into_iter().map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r)).collect())
+                ParticleSpec::RandomBox {
+                    material,
+                    count,
+                    min,
+                    max,
+                    radius,
+                    seed,
+                } => {
+                    let region = Region::Box {
+                        min: (*min).into(),
+                        max: (*max).into(),
+                    };
+                    let s = random_fill(
+                        &region,
+                        *count as usize,
+                        radius,
+                        seed.unwrap_or(self.file.seed),
+                    )
+                    .map_err(|m| self.e(key("count"), count, m))?;
+                    (
+                        material,
+                        s.into_iter()
+                            .map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r))
+                            .collect(),
+                    )
                 }
-                ParticleSpec::RandomCylinder { material, count, base, cylinder_radius, length, radius, seed } => {
-                    let region = Region::Cylinder { base: (*base).into(), radius: *cylinder_radius, length: *length };
-                    let s = random_fill(&region, *count as usize, radius, seed.unwrap_or(self.file.seed))
-                        .map_err(|m| self.e(key("count"), count, m))?;
-                    (material, s.into_iter().map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r)).collect())
+                ParticleSpec::RandomCylinder {
+                    material,
+                    count,
+                    base,
+                    cylinder_radius,
+                    length,
+                    radius,
+                    seed,
+                } => {
+                    let region = Region::Cylinder {
+                        base: (*base).into(),
+                        radius: *cylinder_radius,
+                        length: *length,
+                    };
+                    let s = random_fill(
+                        &region,
+                        *count as usize,
+                        radius,
+                        seed.unwrap_or(self.file.seed),
+                    )
+                    .map_err(|m| self.e(key("count"), count, m))?;
+                    (
+                        material,
+                        s.into_iter()
+                            .map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r))
+                            .collect(),
+                    )
                 }
                 ParticleSpec::File { material, path } => {
                     let full = self.relative(path);
-                    let s = read_xyzr(&full).map_err(|m| self.e(key("path"), format!("\"{path}\""), m))?;
-                    (material, s.into_iter().map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r)).collect())
+                    let s = read_xyzr(&full)
+                        .map_err(|m| self.e(key("path"), format!("\"{path}\""), m))?;
+                    (
+                        material,
+                        s.into_iter()
+                            .map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r))
+                            .collect(),
+                    )
                 }
             };
             let mi = self.material_index(key("material"), mat_name)?;
@@ -863,14 +1121,34 @@ impl Scene {
                 }
             };
             let (name, shape, material, friction, restitution) = match spec {
-                WallSpec::Plane { name, point, normal, material, friction, restitution } => (
+                WallSpec::Plane {
                     name,
-                    Shape::Plane { point: (*point).into(), normal: Vec3::from(*normal).normalize() },
+                    point,
+                    normal,
+                    material,
+                    friction,
+                    restitution,
+                } => (
+                    name,
+                    Shape::Plane {
+                        point: (*point).into(),
+                        normal: Vec3::from(*normal).normalize(),
+                    },
                     material,
                     friction,
                     restitution,
                 ),
-                WallSpec::Cylinder { name, base, axis, radius, length, contact, material, friction, restitution } => (
+                WallSpec::Cylinder {
+                    name,
+                    base,
+                    axis,
+                    radius,
+                    length,
+                    contact,
+                    material,
+                    friction,
+                    restitution,
+                } => (
                     name,
                     Shape::Cylinder {
                         base: (*base).into(),
@@ -883,10 +1161,19 @@ impl Scene {
                     friction,
                     restitution,
                 ),
-                WallSpec::Mesh { name, path, scale, material, friction, restitution } => {
+                WallSpec::Mesh {
+                    name,
+                    path,
+                    scale,
+                    material,
+                    friction,
+                    restitution,
+                } => {
                     let full = self.relative(path);
-                    let (v, t) = read_stl(&full).map_err(|m| self.e(format!("walls.{k}.path"), format!("\"{path}\""), m))?;
-                    let shape = make_mesh(v, t, *scale).map_err(|m| self.e(format!("walls.{k}.path"), format!("\"{path}\""), m))?;
+                    let (v, t) = read_stl(&full)
+                        .map_err(|m| self.e(format!("walls.{k}.path"), format!("\"{path}\""), m))?;
+                    let shape = make_mesh(v, t, *scale)
+                        .map_err(|m| self.e(format!("walls.{k}.path"), format!("\"{path}\""), m))?;
                     (name, shape, material, friction, restitution)
                 }
             };
@@ -972,8 +1259,10 @@ impl Scene {
         let choice = self.time_step(&particles, &materials);
         let mut overrides = Vec::new();
         for (k, it) in self.file.interactions.iter().enumerate() {
-            let a = self.material_index(format!("interactions.{k}.materials.0"), &it.materials[0])?;
-            let b = self.material_index(format!("interactions.{k}.materials.1"), &it.materials[1])?;
+            let a =
+                self.material_index(format!("interactions.{k}.materials.0"), &it.materials[0])?;
+            let b =
+                self.material_index(format!("interactions.{k}.materials.1"), &it.materials[1])?;
             overrides.push(((a, b), (it.friction, it.restitution, it.rolling_friction)));
         }
         let skin = self.skin(&particles);
@@ -1014,7 +1303,12 @@ pub enum Region {
 
 /// Seeded random sequential insertion of non-overlapping spheres, fully inside `region`.
 /// Overlap checks use a kiddo kd-tree, which takes insertions as the fill grows.
-pub fn random_fill(region: &Region, count: usize, radius: &RadiusSpec, seed: u64) -> Result<Vec<(Vec3, f64)>, String> {
+pub fn random_fill(
+    region: &Region,
+    count: usize,
+    radius: &RadiusSpec,
+    seed: u64,
+) -> Result<Vec<(Vec3, f64)>, String> {
     use kiddo::float::{distance::SquaredEuclidean, kdtree::KdTree};
     let mut rng = Rng::new(seed);
     let (rmin, rmax) = match radius {
@@ -1030,9 +1324,14 @@ pub fn random_fill(region: &Region, count: usize, radius: &RadiusSpec, seed: u64
         if attempts > max_attempts {
             let vol = match region {
                 Region::Box { min, max } => (max - min).product(),
-                Region::Cylinder { radius, length, .. } => std::f64::consts::PI * radius * radius * length,
+                Region::Cylinder { radius, length, .. } => {
+                    std::f64::consts::PI * radius * radius * length
+                }
             };
-            let solid: f64 = out.iter().map(|(_, r)| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)).sum();
+            let solid: f64 = out
+                .iter()
+                .map(|(_, r)| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
+                .sum();
             return Err(format!(
                 "only {} of {count} spheres fit after {max_attempts} random tries (packing {:.3}); random insertion \
                  stalls near 0.3–0.4: enlarge the region or insert fewer and compact in a stage",
@@ -1046,12 +1345,22 @@ pub fn random_fill(region: &Region, count: usize, radius: &RadiusSpec, seed: u64
                 if (0..3).any(|k| max[k] - min[k] < 2.0 * r) {
                     return Err(format!("the box is narrower than one sphere of radius {r}"));
                 }
-                Vec3::new(rng.range(min.x + r, max.x - r), rng.range(min.y + r, max.y - r), rng.range(min.z + r, max.z - r))
+                Vec3::new(
+                    rng.range(min.x + r, max.x - r),
+                    rng.range(min.y + r, max.y - r),
+                    rng.range(min.z + r, max.z - r),
+                )
             }
-            Region::Cylinder { base, radius, length } => {
+            Region::Cylinder {
+                base,
+                radius,
+                length,
+            } => {
                 let reach = radius - r;
                 if reach <= 0.0 || *length < 2.0 * r {
-                    return Err(format!("the cylinder is narrower than one sphere of radius {r}"));
+                    return Err(format!(
+                        "the cylinder is narrower than one sphere of radius {r}"
+                    ));
                 }
                 let (x, y) = loop {
                     let x = rng.range(-reach, reach);
@@ -1081,24 +1390,29 @@ pub fn random_fill(region: &Region, count: usize, radius: &RadiusSpec, seed: u64
 
 /// Read `x y z radius` rows (spaces or commas, `#` comments) from a text file.
 pub fn read_xyzr(path: &Path) -> Result<Vec<(Vec3, f64)>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.split('#').next().unwrap_or("").trim();
         if line.is_empty() {
             continue;
         }
-        let v: Result<Vec<f64>, _> = line.split(|c: char| c == ',' || c.is_whitespace()).filter(|s| !s.is_empty()).map(str::parse).collect();
+        let v: Result<Vec<f64>, _> = line
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|s| !s.is_empty())
+            .map(str::parse)
+            .collect();
         match v {
             Ok(v) if v.len() == 4 && v.iter().all(|x| x.is_finite()) && v[3] > 0.0 => {
                 out.push((Vec3::new(v[0], v[1], v[2]), v[3]))
             }
             _ => {
                 return Err(format!(
-                    "{} line {}: expected four numbers `x y z radius` with radius > 0, got '{line}'",
-                    path.display(),
-                    n + 1
-                ))
+                "{} line {}: expected four numbers `x y z radius` with radius > 0, got '{line}'",
+                path.display(),
+                n + 1
+            ))
             }
         }
     }

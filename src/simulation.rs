@@ -17,7 +17,10 @@
 //! Every sum in 4–6 runs in an order fixed by the particle ids, so the result is bitwise
 //! the same on any number of threads.
 
-use crate::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
+use crate::contact::hertz_mindlin::{
+    contact_size, evaluate, normal_force, rolling_torque, rotate_into_plane, tangential_force,
+    Kinematics, PairConstants,
+};
 use crate::contact::ContactOptions;
 use crate::material::{effective_modulus, Material};
 use crate::neighbor::VerletList;
@@ -233,6 +236,9 @@ pub fn pair_constants(a: &Material, b: &Material, over: Option<(f64, f64, f64)>)
     PairConstants::new(e, g, mu, rest, mur)
 }
 
+/// Friction, restitution and rolling friction `(μ, e, μ_r)` given for the material pair `(a, b)`.
+pub type PairOverride = ((usize, usize), (f64, f64, f64));
+
 /// Split `s` at the ascending `bounds` (first 0, last `s.len()`) into disjoint slices.
 fn split_blocks<'a, T>(mut s: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]> {
     let mut out = Vec::with_capacity(bounds.len().saturating_sub(1));
@@ -251,7 +257,7 @@ impl Simulation {
     pub fn new(
         particles: Particles,
         materials: Vec<Material>,
-        pair_override: &[((usize, usize), (f64, f64, f64))],
+        pair_override: &[PairOverride],
         walls: Vec<Wall>,
         gravity: Vec3,
         dt: f64,
@@ -273,7 +279,9 @@ impl Simulation {
         for w in &walls {
             for m in &materials {
                 let (ce, cg, mu, e, mur) = match w.material {
-                    WallMaterial::Rigid => (0.0, 0.0, m.friction, m.restitution, m.rolling_friction),
+                    WallMaterial::Rigid => {
+                        (0.0, 0.0, m.friction, m.restitution, m.rolling_friction)
+                    }
                     WallMaterial::Material(id) => {
                         let wm = &materials[id.0 as usize];
                         (
@@ -335,10 +343,15 @@ impl Simulation {
     fn derive_particle_constants(&mut self) {
         let p = &self.particles;
         let half = 0.5 * self.dt;
-        self.half_inv = (0..p.len()).map(|i| (half / p.mass[i], half / p.inertia[i])).collect();
+        self.half_inv = (0..p.len())
+            .map(|i| (half / p.mass[i], half / p.inertia[i]))
+            .collect();
         self.r_min = p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         let n = p.len();
-        self.row_blocks = (0..n).step_by(ROW_BLOCK).chain(std::iter::once(n)).collect();
+        self.row_blocks = (0..n)
+            .step_by(ROW_BLOCK)
+            .chain(std::iter::once(n))
+            .collect();
         if self.row_blocks.len() == 1 {
             self.row_blocks.insert(0, 0);
         }
@@ -389,19 +402,30 @@ impl Simulation {
         let mut o = 0usize;
         for i in 0..n {
             for (w, wall) in self.walls.iter().enumerate() {
-                let near = wall.touch(&p.pos[i]).is_some_and(|t| t.dist < p.radius[i] + skin);
+                let near = wall
+                    .touch(&p.pos[i])
+                    .is_some_and(|t| t.dist < p.radius[i] + skin);
                 if !near {
                     continue;
                 }
                 wl.particle.push(i as u32);
                 wl.wall.push(w as u16);
-                while o < old.particle.len() && (old.particle[o] as usize, old.wall[o] as usize) < (i, w) {
+                while o < old.particle.len()
+                    && (old.particle[o] as usize, old.wall[o] as usize) < (i, w)
+                {
                     o += 1;
                 }
-                let keep = o < old.particle.len() && old.particle[o] as usize == i && old.wall[o] as usize == w;
-                wl.hist_t.push(if keep { old.hist_t[o] } else { Vec3::zeros() });
+                let keep = o < old.particle.len()
+                    && old.particle[o] as usize == i
+                    && old.wall[o] as usize == w;
+                wl.hist_t
+                    .push(if keep { old.hist_t[o] } else { Vec3::zeros() });
                 if self.opts.rolling {
-                    let h = if keep && !old.hist_r.is_empty() { old.hist_r[o] } else { Vec3::zeros() };
+                    let h = if keep && !old.hist_r.is_empty() {
+                        old.hist_r[o]
+                    } else {
+                        Vec3::zeros()
+                    };
                     wl.hist_r.push(h);
                 }
             }
@@ -475,8 +499,11 @@ impl Simulation {
                 *w += torque[i] * hi;
                 *x += *v * dt;
                 let v2 = v.norm_squared();
-                // `!(a <= b)` also catches NaN.
-                let bad = if !(v2 <= travel_lim * travel_lim) { i as u32 } else { u32::MAX };
+                let bad = if v2.is_nan() || v2 > travel_lim * travel_lim {
+                    i as u32
+                } else {
+                    u32::MAX
+                };
                 (v2, bad)
             })
             .reduce(|| (0.0, u32::MAX), |a, b| (a.0.max(b.0), a.1.min(b.1)));
@@ -577,7 +604,11 @@ impl Simulation {
 
     /// Step 4: pair forces.
     fn compute_pairs(&mut self) {
-        let breach = if self.opts.rolling { self.pair_pass::<true>() } else { self.pair_pass::<false>() };
+        let breach = if self.opts.rolling {
+            self.pair_pass::<true>()
+        } else {
+            self.pair_pass::<false>()
+        };
         self.overlap_breach = breach;
     }
 
@@ -600,7 +631,11 @@ impl Simulation {
         let outs = split_blocks(&mut self.pair_out, &pair_bounds);
         let states = split_blocks(&mut self.pair_state, &pair_bounds);
         let hts = split_blocks(&mut vl.hist_t, &pair_bounds);
-        let mut hrs = if ROLLING { split_blocks(&mut vl.hist_r, &pair_bounds) } else { Vec::new() };
+        let mut hrs = if ROLLING {
+            split_blocks(&mut vl.hist_r, &pair_bounds)
+        } else {
+            Vec::new()
+        };
         hrs.resize_with(outs.len(), Default::default);
         let totals = split_blocks(&mut self.row_total, blocks);
         outs.into_par_iter()
@@ -612,26 +647,35 @@ impl Simulation {
             .map(|(b, ((((out, state), ht), hr), total))| {
                 let base = pair_bounds[b];
                 let mut breach = u32::MAX;
-                let mut dummy = Vec3::zeros();
                 for i in blocks[b]..blocks[b + 1] {
                     let (xi, vi, wi) = (p.pos[i], p.vel[i], p.omega[i]);
                     let (ri, mi) = (p.radius[i], p.mass[i]);
                     let ci = p.material[i].0 as usize * n_mat;
                     let mut fs = g * mi;
                     let mut ts = Vec3::zeros();
-                    for k in row_start[i] as usize..row_start[i + 1] as usize {
-                        let q = k - base;
-                        let j = partner[k] as usize;
+                    let (ka, kb) = (row_start[i] as usize, row_start[i + 1] as usize);
+                    let (qa, qb) = (ka - base, kb - base);
+                    // Zipped slices: no bounds checks on the sequential per-pair arrays.
+                    let slots = partner[ka..kb]
+                        .iter()
+                        .zip(out[qa..qb].iter_mut())
+                        .zip(state[qa..qb].iter_mut())
+                        .zip(ht[qa..qb].iter_mut());
+                    for (q, (((&j, o), st), h)) in (qa..qb).zip(slots) {
+                        let j = j as usize;
                         let d = xi - p.pos[j];
                         let rj = p.radius[j];
                         let sum = ri + rj;
                         let dist2 = d.norm_squared();
                         if dist2 >= sum * sum {
-                            out[q] = SlotOut::default();
-                            state[q] = 0;
-                            ht[q] = Vec3::zeros();
-                            if ROLLING {
-                                hr[q] = Vec3::zeros();
+                            // Apart: clear the slot once, when the contact opens.
+                            if *st != 0 {
+                                *o = SlotOut::default();
+                                *st = 0;
+                                *h = Vec3::zeros();
+                                if ROLLING {
+                                    hr[q] = Vec3::zeros();
+                                }
                             }
                             continue;
                         }
@@ -654,19 +698,23 @@ impl Simulation {
                             w_rel: wi - wj,
                         };
                         let c = &consts[ci + p.material[j].0 as usize];
-                        let hrq = if ROLLING { &mut hr[q] } else { &mut dummy };
-                        let res = evaluate::<ROLLING>(c, &kin, dt, &opts, &mut ht[q], hrq);
+                        let size = contact_size(c, kin.r_star, kin.m_star, overlap);
+                        let nrm = normal_force(c, &kin, size, opts.tension);
+                        let rotated = rotate_into_plane(*h, &n);
+                        let (ft, sliding) = tangential_force(c, &kin, &nrm, dt, &opts, rotated, h);
+                        let force = n * nrm.force + ft;
                         // Both spheres turn the same way under the tangential force.
-                        let nxf = n.cross(&res.tangential);
-                        fs += res.force;
+                        let nxf = n.cross(&ft);
+                        fs += force;
                         ts -= nxf * li;
                         let mut tj = -nxf * lj;
                         if ROLLING {
-                            ts += res.torque_roll;
-                            tj -= res.torque_roll;
+                            let m = rolling_torque(c, &kin, &nrm, dt, &mut hr[q]);
+                            ts += m;
+                            tj -= m;
                         }
-                        out[q] = SlotOut { force: res.force, torque: tj };
-                        state[q] = 1 + res.sliding as u8;
+                        *o = SlotOut { force, torque: tj };
+                        *st = 1 + sliding as u8;
                         if overlap > ratio * ri.min(rj) {
                             breach = breach.min(i.min(j) as u32);
                         }
@@ -680,7 +728,11 @@ impl Simulation {
 
     /// Step 5: sphere–wall forces.
     fn compute_walls(&mut self) {
-        let breach = if self.opts.rolling { self.wall_pass::<true>() } else { self.wall_pass::<false>() };
+        let breach = if self.opts.rolling {
+            self.wall_pass::<true>()
+        } else {
+            self.wall_pass::<false>()
+        };
         self.overlap_breach = self.overlap_breach.min(breach);
     }
 
@@ -695,7 +747,9 @@ impl Simulation {
         let wl = &mut self.wall_list;
         let (owner, which) = (&wl.particle, &wl.wall);
         let mut no_roll = Vec::new();
-        let hist_r = if ROLLING { &mut wl.hist_r } else {
+        let hist_r = if ROLLING {
+            &mut wl.hist_r
+        } else {
             no_roll.resize(wl.hist_t.len(), Vec3::zeros());
             &mut no_roll
         };
@@ -878,7 +932,11 @@ impl Simulation {
         let net: f64 = p.force.iter().map(|f| f.norm()).sum();
         let mut contact = 0.0;
         let mut count = 0usize;
-        let slots = self.pair_out.iter().zip(&self.pair_state).chain(self.wall_out.iter().zip(&self.wall_state));
+        let slots = self
+            .pair_out
+            .iter()
+            .zip(&self.pair_state)
+            .chain(self.wall_out.iter().zip(&self.wall_state));
         for (o, s) in slots {
             if *s > 0 {
                 contact += o.force.norm();

@@ -267,7 +267,11 @@ pub fn read_stl(path: &std::path::Path) -> Result<(Vec<Vec3>, Vec<[u32; 3]>), St
 }
 
 /// Build a parry3d mesh shape from vertices and triangles.
-pub fn make_mesh(vertices: Vec<Vec3>, triangles: Vec<[u32; 3]>, scale: f64) -> Result<Shape, String> {
+pub fn make_mesh(
+    vertices: Vec<Vec3>,
+    triangles: Vec<[u32; 3]>,
+    scale: f64,
+) -> Result<Shape, String> {
     let vertices: Vec<Vec3> = vertices.into_iter().map(|v| v * scale).collect();
     let pts = vertices.iter().map(|v| Point::new(v.x, v.y, v.z)).collect();
     let mesh = TriMesh::new(pts, triangles.clone());

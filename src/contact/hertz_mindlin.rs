@@ -79,15 +79,23 @@ pub struct Normal {
     pub a: f64,
 }
 
-/// Hertz spring plus restitution dashpot: `F_n = k_n δ − γ_n v_n`, `γ_n = −2√(5/6) β √(S_n m*)`.
+/// Contact radius `a = √(R* δ)` and damping root `√(S_n m*)`, `S_n = 2E*a`: the two
+/// square roots of the normal part, split out so a hot loop can compute them for several
+/// contacts before it needs them.
+#[inline(always)]
+pub fn contact_size(c: &PairConstants, r_star: f64, m_star: f64, overlap: f64) -> (f64, f64) {
+    let a = (r_star * overlap).sqrt();
+    (a, (2.0 * c.e_star * a * m_star).sqrt())
+}
+
+/// Hertz spring plus restitution dashpot: `F_n = k_n δ − γ_n v_n`, `γ_n = −2√(5/6) β √(S_n m*)`,
+/// with `(a, damp_root)` from [`contact_size`].
 ///
 /// With `tension = false` the total is clipped at zero (no attraction).
 #[inline(always)]
-pub fn normal_force(c: &PairConstants, k: &Kinematics, tension: bool) -> Normal {
-    let a = (k.r_star * k.overlap).sqrt();
-    let sn = 2.0 * c.e_star * a;
-    let kn = (2.0 / 3.0) * sn;
-    let damp_root = (sn * k.m_star).sqrt();
+pub fn normal_force(c: &PairConstants, k: &Kinematics, size: (f64, f64), tension: bool) -> Normal {
+    let (a, damp_root) = size;
+    let kn = (4.0 / 3.0) * c.e_star * a;
     let mut f = kn * k.overlap - c.damp * damp_root * k.vn;
     if !tension && f < 0.0 {
         f = 0.0;
@@ -119,7 +127,8 @@ pub fn rotate_into_plane(h: Vec3, n: &Vec3) -> Vec3 {
 /// Mindlin spring (`k_t = S_t = 8 G* a`), dashpot `−γ_t v_t` and Coulomb cap.
 ///
 /// `history` holds the elastic tangential force (incremental form) or the tangential
-/// displacement (displacement form); it is updated in place. The cap acts on the elastic
+/// displacement (displacement form) and receives the new value; `rotated` is the old
+/// value already turned into the current tangent plane ([`rotate_into_plane`]). The cap acts on the elastic
 /// part: when `k_t|ξ| > μ|F_n|` the spring is rescaled onto the cap and no damping acts
 /// (sliding). Returns the tangential force on `i` and whether the contact slides.
 #[inline(always)]
@@ -129,10 +138,10 @@ pub fn tangential_force(
     nrm: &Normal,
     dt: f64,
     opts: &ContactOptions,
+    rotated: Vec3,
     history: &mut Vec3,
 ) -> (Vec3, bool) {
     let kt = 8.0 * c.g_star * nrm.a;
-    let rotated = rotate_into_plane(*history, &k.n);
     let elastic = match opts.tangential_history {
         TangentialHistory::Incremental => {
             let f = rotated - k.vt * (kt * dt);
@@ -210,8 +219,10 @@ pub fn evaluate<const ROLLING: bool>(
     hist_t: &mut Vec3,
     hist_r: &mut Vec3,
 ) -> ContactResult {
-    let nrm = normal_force(c, k, opts.tension);
-    let (ft, sliding) = tangential_force(c, k, &nrm, dt, opts, hist_t);
+    let size = contact_size(c, k.r_star, k.m_star, k.overlap);
+    let nrm = normal_force(c, k, size, opts.tension);
+    let rotated = rotate_into_plane(*hist_t, &k.n);
+    let (ft, sliding) = tangential_force(c, k, &nrm, dt, opts, rotated, hist_t);
     let torque_roll = if ROLLING {
         rolling_torque(c, k, &nrm, dt, hist_r)
     } else {
@@ -251,7 +262,8 @@ mod tests {
     fn elastic_normal_force_is_hertz() {
         let c = pom_pair();
         let d = 5e-6;
-        let n = normal_force(&c, &kin(d, -0.3, Vec3::zeros()), true);
+        let k = kin(d, -0.3, Vec3::zeros());
+        let n = normal_force(&c, &k, contact_size(&c, k.r_star, k.m_star, d), true);
         let hertz = 4.0 / 3.0 * c.e_star * (0.75e-3f64).sqrt() * d.powf(1.5);
         assert!((n.force - hertz).abs() < 1e-12 * hertz);
     }
@@ -260,9 +272,11 @@ mod tests {
     fn clipped_normal_force_is_never_tensile() {
         let mut c = pom_pair();
         c.damp = 2.0;
-        let n = normal_force(&c, &kin(1e-9, 5.0, Vec3::zeros()), false);
+        let k = kin(1e-9, 5.0, Vec3::zeros());
+        let size = contact_size(&c, k.r_star, k.m_star, k.overlap);
+        let n = normal_force(&c, &k, size, false);
         assert_eq!(n.force, 0.0);
-        let t = normal_force(&c, &kin(1e-9, 5.0, Vec3::zeros()), true);
+        let t = normal_force(&c, &k, size, true);
         assert!(t.force < 0.0);
     }
 
@@ -270,16 +284,25 @@ mod tests {
     fn tangential_force_is_capped_at_coulomb() {
         let c = pom_pair();
         let k = kin(5e-6, 0.0, Vec3::new(0.0, 1.0, 0.0));
-        for form in [TangentialHistory::Incremental, TangentialHistory::Displacement] {
+        for form in [
+            TangentialHistory::Incremental,
+            TangentialHistory::Displacement,
+        ] {
             let opts = ContactOptions {
                 tangential_history: form,
                 ..Default::default()
             };
             let mut h = Vec3::zeros();
-            let nrm = normal_force(&c, &k, true);
+            let nrm = normal_force(
+                &c,
+                &k,
+                contact_size(&c, k.r_star, k.m_star, k.overlap),
+                true,
+            );
             let mut last = (Vec3::zeros(), false);
             for _ in 0..1000 {
-                last = tangential_force(&c, &k, &nrm, 1e-6, &opts, &mut h);
+                let rot = rotate_into_plane(h, &k.n);
+                last = tangential_force(&c, &k, &nrm, 1e-6, &opts, rot, &mut h);
             }
             assert!(last.1, "must slide after 1 mm of tangential travel");
             let ratio = last.0.norm() / (c.friction * nrm.force);

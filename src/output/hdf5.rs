@@ -96,7 +96,10 @@ fn check_lengths(path: &Path, frame: &Frame) -> io::Result<()> {
     ];
     for (name, len) in particle {
         if len != n {
-            return Err(invalid(path, format!("frame.{name} has {len} entries but frame.ids has {n}")));
+            return Err(invalid(
+                path,
+                format!("frame.{name} has {len} entries but frame.ids has {n}"),
+            ));
         }
     }
     let m = frame.contact_pairs.len();
@@ -136,11 +139,17 @@ fn build_file(frame: &Frame) -> FileBuilder {
     let n = frame.ids.len();
     let mut particles = fb.create_group("particles");
     particles.set_attr("count", AttrValue::U64(n as u64));
-    particles.create_dataset("id").with_u32_data(frame.ids).with_shape(&[n as u64]);
+    particles
+        .create_dataset("id")
+        .with_u32_data(frame.ids)
+        .with_shape(&[n as u64]);
     vec3_dataset(&mut particles, "position", frame.pos);
     vec3_dataset(&mut particles, "velocity", frame.vel);
     vec3_dataset(&mut particles, "angular_velocity", frame.omega);
-    particles.create_dataset("radius").with_f64_data(frame.radius).with_shape(&[n as u64]);
+    particles
+        .create_dataset("radius")
+        .with_f64_data(frame.radius)
+        .with_shape(&[n as u64]);
     particles
         .create_dataset("material")
         .with_u32_data(frame.material)

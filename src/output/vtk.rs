@@ -81,7 +81,11 @@ impl VtkSeries {
 ///
 /// Fails with [`io::ErrorKind::InvalidInput`] if a triangle refers to a
 /// vertex index outside `vertices`. The parent folder is created if needed.
-pub fn write_triangles(path: &Path, vertices: &[[f64; 3]], triangles: &[[u32; 3]]) -> io::Result<()> {
+pub fn write_triangles(
+    path: &Path,
+    vertices: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+) -> io::Result<()> {
     let nv = vertices.len();
     if let Some((t, tri)) = triangles
         .iter()
@@ -251,7 +255,13 @@ fn array_end<W: Write>(w: &mut W) -> io::Result<()> {
 fn join_lines<W: Write, T: Display>(w: &mut W, values: impl Iterator<Item = T>) -> io::Result<()> {
     let mut any = false;
     for (i, v) in values.enumerate() {
-        let sep = if i == 0 { "" } else if i % 12 == 0 { "\n" } else { " " };
+        let sep = if i == 0 {
+            ""
+        } else if i % 12 == 0 {
+            "\n"
+        } else {
+            " "
+        };
         write!(w, "{sep}{v}")?;
         any = true;
     }
