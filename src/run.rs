@@ -11,6 +11,9 @@ use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// Most steps run between two looks at the clock and the progress bar.
+const PROGRESS_BATCH: u64 = 500;
+
 /// Format version of `checkpoint.bin`.
 const CHECKPOINT_VERSION: u32 = 1;
 
@@ -474,14 +477,45 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
                     break;
                 }
             }
-            if let Err(u) = sim.step() {
+            // Steps until the next event (end, check, output, checkpoint, halt), so
+            // the fused step loop runs uninterrupted in between.
+            let until_every = |every: u64, now: u64| {
+                if every > 0 {
+                    every - now % every
+                } else {
+                    u64::MAX
+                }
+            };
+            let mut batch = PROGRESS_BATCH;
+            if let Some(t) = target {
+                batch = batch.min(t - stage_steps);
+            }
+            if let Some(u) = &st.until {
+                batch = batch.min(until_every(u.check_every, stage_steps));
+                batch = batch.min(
+                    max_steps
+                        .unwrap_or(u64::MAX)
+                        .saturating_sub(stage_steps)
+                        .max(1),
+                );
+            }
+            for every in [
+                spec.series_every,
+                spec.snapshot_every,
+                spec.vtk_every,
+                spec.checkpoint_every,
+            ] {
+                batch = batch.min(until_every(every, sim.step));
+            }
+            if let Some(h) = cfg.halt_at_step {
+                batch = batch.min(h.saturating_sub(sim.step).max(1));
+            }
+            if let Err(u) = sim.step_many(batch) {
                 bar.abandon();
                 return Err(unstable(u, &dir));
             }
-            stage_steps += 1;
-            if stage_steps.is_multiple_of(256) {
-                bar.set_position(stage_steps);
-            }
+            stage_steps += batch;
+            bar.set_position(stage_steps);
             emit(&mut out, &sim, &st.name, stress_box, spec, false)?;
             let halt = cfg.halt_at_step.is_some_and(|h| sim.step >= h);
             if spec.checkpoint_every > 0 && sim.step.is_multiple_of(spec.checkpoint_every) || halt {

@@ -478,11 +478,60 @@ impl Simulation {
 
     /// Advance by one step in the documented order.
     pub fn step(&mut self) -> Result<(), Unstable> {
+        self.step_many(1)
+    }
+
+    /// Advance by `count` steps in the documented order. Between two of these steps the
+    /// second half-kick of one and the first half-kick and drift of the next share one
+    /// pass over the particles; the arithmetic is exactly that of `count` calls to
+    /// [`Simulation::step`], so results do not depend on how a run is cut into calls.
+    pub fn step_many(&mut self, count: u64) -> Result<(), Unstable> {
+        if count == 0 {
+            return Ok(());
+        }
         self.prepare()?;
         let t0 = std::time::Instant::now();
+        // 1. half-kick and drift of the first step
+        self.kick_drift()?;
+        self.phase_times.integrate += t0.elapsed().as_secs_f64();
+        for s in 1..=count {
+            let t1 = std::time::Instant::now();
+            // 2. time and walls
+            self.step += 1;
+            self.time += self.dt;
+            self.move_walls();
+            // 3. neighbours
+            if self.needs_rebuild() {
+                self.rebuild();
+            }
+            let t2 = std::time::Instant::now();
+            // 4. pair forces
+            self.compute_pairs();
+            let t3 = std::time::Instant::now();
+            // 5. wall forces
+            self.compute_walls();
+            let t4 = std::time::Instant::now();
+            // 6. gather and second half-kick (fused with 1. of the next step)
+            let last = s == count;
+            let fused = self.gather_kick(!last);
+            let t5 = std::time::Instant::now();
+            let pt = &mut self.phase_times;
+            pt.neighbors += (t2 - t1).as_secs_f64();
+            pt.pairs += (t3 - t2).as_secs_f64();
+            pt.walls += (t4 - t3).as_secs_f64();
+            pt.gather += (t5 - t4).as_secs_f64();
+            self.check_overlap()?;
+            if let Some((max_v2, bad)) = fused {
+                self.finish_drift(max_v2, bad)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Phase 1 alone: first half-kick and drift.
+    fn kick_drift(&mut self) -> Result<(), Unstable> {
         let dt = self.dt;
-        let travel_lim = self.limits.max_step_travel_ratio * self.r_min / dt;
-        // 1. half-kick and drift
+        let travel_lim2 = (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2);
         let p = &mut self.particles;
         let half_inv = &self.half_inv;
         let (force, torque) = (&p.force, &p.torque);
@@ -498,45 +547,19 @@ impl Simulation {
                 *v += force[i] * hm;
                 *w += torque[i] * hi;
                 *x += *v * dt;
-                let v2 = v.norm_squared();
-                let bad = if v2.is_nan() || v2 > travel_lim * travel_lim {
-                    i as u32
-                } else {
-                    u32::MAX
-                };
-                (v2, bad)
+                travel_check(i, v.norm_squared(), travel_lim2)
             })
-            .reduce(|| (0.0, u32::MAX), |a, b| (a.0.max(b.0), a.1.min(b.1)));
+            .reduce(|| (0.0, u32::MAX), max_speed_first_bad);
+        self.finish_drift(max_v2, bad)
+    }
+
+    /// After a drift: stop on the travel guard, else extend the travel bound.
+    fn finish_drift(&mut self, max_v2: f64, bad: u32) -> Result<(), Unstable> {
         if bad != u32::MAX {
             return Err(self.travel_error(bad as usize));
         }
-        self.travel += max_v2.sqrt() * dt;
-        // 2. time and walls
-        self.step += 1;
-        self.time += dt;
-        self.move_walls();
-        let t1 = std::time::Instant::now();
-        // 3. neighbours
-        if self.needs_rebuild() {
-            self.rebuild();
-        }
-        let t2 = std::time::Instant::now();
-        // 4. pair forces
-        self.compute_pairs();
-        let t3 = std::time::Instant::now();
-        // 5. wall forces
-        self.compute_walls();
-        let t4 = std::time::Instant::now();
-        // 6. gather and second half-kick
-        self.gather(true);
-        let t5 = std::time::Instant::now();
-        let pt = &mut self.phase_times;
-        pt.integrate += (t1 - t0).as_secs_f64();
-        pt.neighbors += (t2 - t1).as_secs_f64();
-        pt.pairs += (t3 - t2).as_secs_f64();
-        pt.walls += (t4 - t3).as_secs_f64();
-        pt.gather += (t5 - t4).as_secs_f64();
-        self.check_overlap()
+        self.travel += max_v2.sqrt() * self.dt;
+        Ok(())
     }
 
     fn travel_error(&self, i: usize) -> Unstable {
@@ -638,6 +661,17 @@ impl Simulation {
         };
         hrs.resize_with(outs.len(), Default::default);
         let totals = split_blocks(&mut self.row_total, blocks);
+        let ctx = PairCtx {
+            p,
+            row_start,
+            partner,
+            consts,
+            n_mat,
+            opts,
+            dt,
+            gravity: g,
+            ratio,
+        };
         outs.into_par_iter()
             .zip(states)
             .zip(hts)
@@ -645,83 +679,8 @@ impl Simulation {
             .zip(totals)
             .enumerate()
             .map(|(b, ((((out, state), ht), hr), total))| {
-                let base = pair_bounds[b];
-                let mut breach = u32::MAX;
-                for i in blocks[b]..blocks[b + 1] {
-                    let (xi, vi, wi) = (p.pos[i], p.vel[i], p.omega[i]);
-                    let (ri, mi) = (p.radius[i], p.mass[i]);
-                    let ci = p.material[i].0 as usize * n_mat;
-                    let mut fs = g * mi;
-                    let mut ts = Vec3::zeros();
-                    let (ka, kb) = (row_start[i] as usize, row_start[i + 1] as usize);
-                    let (qa, qb) = (ka - base, kb - base);
-                    // Zipped slices: no bounds checks on the sequential per-pair arrays.
-                    let slots = partner[ka..kb]
-                        .iter()
-                        .zip(out[qa..qb].iter_mut())
-                        .zip(state[qa..qb].iter_mut())
-                        .zip(ht[qa..qb].iter_mut());
-                    for (q, (((&j, o), st), h)) in (qa..qb).zip(slots) {
-                        let j = j as usize;
-                        let d = xi - p.pos[j];
-                        let rj = p.radius[j];
-                        let sum = ri + rj;
-                        let dist2 = d.norm_squared();
-                        if dist2 >= sum * sum {
-                            // Apart: clear the slot once, when the contact opens.
-                            if *st != 0 {
-                                *o = SlotOut::default();
-                                *st = 0;
-                                *h = Vec3::zeros();
-                                if ROLLING {
-                                    hr[q] = Vec3::zeros();
-                                }
-                            }
-                            continue;
-                        }
-                        let dist = dist2.sqrt();
-                        let n = d * (1.0 / dist);
-                        let overlap = sum - dist;
-                        let li = ri - 0.5 * overlap;
-                        let lj = rj - 0.5 * overlap;
-                        let wj = p.omega[j];
-                        let v_rel = vi - p.vel[j] - (wi * li + wj * lj).cross(&n);
-                        let vn = v_rel.dot(&n);
-                        let mj = p.mass[j];
-                        let kin = Kinematics {
-                            n,
-                            overlap,
-                            r_star: ri * rj / sum,
-                            m_star: mi * mj / (mi + mj),
-                            vn,
-                            vt: v_rel - n * vn,
-                            w_rel: wi - wj,
-                        };
-                        let c = &consts[ci + p.material[j].0 as usize];
-                        let size = contact_size(c, kin.r_star, kin.m_star, overlap);
-                        let nrm = normal_force(c, &kin, size, opts.tension);
-                        let rotated = rotate_into_plane(*h, &n);
-                        let (ft, sliding) = tangential_force(c, &kin, &nrm, dt, &opts, rotated, h);
-                        let force = n * nrm.force + ft;
-                        // Both spheres turn the same way under the tangential force.
-                        let nxf = n.cross(&ft);
-                        fs += force;
-                        ts -= nxf * li;
-                        let mut tj = -nxf * lj;
-                        if ROLLING {
-                            let m = rolling_torque(c, &kin, &nrm, dt, &mut hr[q]);
-                            ts += m;
-                            tj -= m;
-                        }
-                        *o = SlotOut { force, torque: tj };
-                        *st = 1 + sliding as u8;
-                        if overlap > ratio * ri.min(rj) {
-                            breach = breach.min(i.min(j) as u32);
-                        }
-                    }
-                    total[i - blocks[b]] = (fs, ts);
-                }
-                breach
+                let rows = blocks[b]..blocks[b + 1];
+                pair_block::<ROLLING>(&ctx, rows, pair_bounds[b], out, state, ht, hr, total)
             })
             .reduce(|| u32::MAX, u32::min)
     }
@@ -806,8 +765,24 @@ impl Simulation {
             .reduce(|| u32::MAX, u32::min)
     }
 
-    /// Step 6: complete every particle's sums in a fixed order; optionally the second half-kick.
+    /// Step 6 without a kick (the forces of a prepared state).
     fn gather(&mut self, kick: bool) {
+        debug_assert!(!kick);
+        self.gather_pass(false, false);
+    }
+
+    /// Step 6 with the second half-kick; with `drift_next`, also the first half-kick and
+    /// drift of the next step, returning its largest squared speed and travel offender.
+    fn gather_kick(&mut self, drift_next: bool) -> Option<(f64, u32)> {
+        let r = self.gather_pass(true, drift_next);
+        drift_next.then_some(r)
+    }
+
+    /// Complete every particle's sums in a fixed order: row total, then the reactions of
+    /// the pairs where it is second (ascending pair index), then its wall slots.
+    fn gather_pass(&mut self, kick: bool, drift: bool) -> (f64, u32) {
+        let dt = self.dt;
+        let travel_lim2 = (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2);
         let v = &self.verlet;
         let po = &self.pair_out;
         let wo = &self.wall_out;
@@ -820,9 +795,10 @@ impl Simulation {
             .zip(p.torque.par_iter_mut())
             .zip(p.vel.par_iter_mut())
             .zip(p.omega.par_iter_mut())
+            .zip(p.pos.par_iter_mut())
             .enumerate()
             .with_min_len(PARTICLE_CHUNK)
-            .for_each(|(i, (((f, t), vel), w))| {
+            .map(|(i, ((((f, t), vel), w), x))| {
                 let (mut fs, mut ts) = rt[i];
                 for c in v.col_start[i]..v.col_start[i + 1] {
                     let o = &po[v.col_pair[c as usize] as usize];
@@ -836,12 +812,21 @@ impl Simulation {
                 }
                 *f = fs;
                 *t = ts;
-                if kick {
-                    let (hm, hi) = half_inv[i];
-                    *vel += fs * hm;
-                    *w += ts * hi;
+                if !kick {
+                    return (0.0, u32::MAX);
                 }
-            });
+                let (hm, hi) = half_inv[i];
+                *vel += fs * hm;
+                *w += ts * hi;
+                if !drift {
+                    return (0.0, u32::MAX);
+                }
+                *vel += fs * hm;
+                *w += ts * hi;
+                *x += *vel * dt;
+                travel_check(i, vel.norm_squared(), travel_lim2)
+            })
+            .reduce(|| (0.0, u32::MAX), max_speed_first_bad)
     }
 
     /// Snapshot of the dynamic state for a checkpoint.
@@ -1012,4 +997,140 @@ impl Simulation {
         let s = -s / vol;
         [0, 1, 2].map(|a| [0, 1, 2].map(|b| s[(a, b)]))
     }
+}
+
+/// Read-only inputs of the pair loop.
+struct PairCtx<'a> {
+    p: &'a Particles,
+    row_start: &'a [u32],
+    partner: &'a [u32],
+    consts: &'a [PairConstants],
+    n_mat: usize,
+    opts: ContactOptions,
+    dt: f64,
+    gravity: Vec3,
+    ratio: f64,
+}
+
+/// The hot loop: every pair of the rows `rows`, whose first pair has index `base`.
+/// Writes each pair's slot, state and history, and each row's total; returns the lowest
+/// particle index whose overlap breaks the limit (or `u32::MAX`).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn pair_block<const ROLLING: bool>(
+    ctx: &PairCtx,
+    rows: std::ops::Range<usize>,
+    base: usize,
+    out: &mut [SlotOut],
+    state: &mut [SlotState],
+    ht: &mut [Vec3],
+    hr: &mut [Vec3],
+    total: &mut [(Vec3, Vec3)],
+) -> u32 {
+    let PairCtx {
+        p,
+        row_start,
+        partner,
+        consts,
+        n_mat,
+        opts,
+        dt,
+        gravity: g,
+        ratio,
+    } = *ctx;
+    let mut breach = u32::MAX;
+    // Plain slices hoisted out of the loop: their length checks are then cheap.
+    let (pos, vel, omega) = (&p.pos[..], &p.vel[..], &p.omega[..]);
+    let (radius, mass, material) = (&p.radius[..], &p.mass[..], &p.material[..]);
+    for i in rows.clone() {
+        let (xi, vi, wi) = (pos[i], vel[i], omega[i]);
+        let (ri, mi) = (radius[i], mass[i]);
+        let ci = material[i].0 as usize * n_mat;
+        let mut fs = g * mi;
+        let mut ts = Vec3::zeros();
+        let (ka, kb) = (row_start[i] as usize, row_start[i + 1] as usize);
+        let (qa, qb) = (ka - base, kb - base);
+        // Zipped slices: no bounds checks on the sequential per-pair arrays.
+        let slots = partner[ka..kb]
+            .iter()
+            .zip(out[qa..qb].iter_mut())
+            .zip(state[qa..qb].iter_mut())
+            .zip(ht[qa..qb].iter_mut());
+        for (q, (((&j, o), st), h)) in (qa..qb).zip(slots) {
+            let j = j as usize;
+            let d = xi - pos[j];
+            let rj = radius[j];
+            let sum = ri + rj;
+            let dist2 = d.norm_squared();
+            if dist2 >= sum * sum {
+                // Apart: clear the slot once, when the contact opens.
+                if *st != 0 {
+                    *o = SlotOut::default();
+                    *st = 0;
+                    *h = Vec3::zeros();
+                    if ROLLING {
+                        hr[q] = Vec3::zeros();
+                    }
+                }
+                continue;
+            }
+            let dist = dist2.sqrt();
+            let n = d * (1.0 / dist);
+            let overlap = sum - dist;
+            let li = ri - 0.5 * overlap;
+            let lj = rj - 0.5 * overlap;
+            let wj = omega[j];
+            let v_rel = vi - vel[j] - (wi * li + wj * lj).cross(&n);
+            let vn = v_rel.dot(&n);
+            let mj = mass[j];
+            let kin = Kinematics {
+                n,
+                overlap,
+                r_star: ri * rj / sum,
+                m_star: mi * mj / (mi + mj),
+                vn,
+                vt: v_rel - n * vn,
+                w_rel: wi - wj,
+            };
+            let c = &consts[ci + material[j].0 as usize];
+            let size = contact_size(c, kin.r_star, kin.m_star, overlap);
+            let nrm = normal_force(c, &kin, size, opts.tension);
+            let rotated = rotate_into_plane(*h, &n);
+            let (ft, sliding) = tangential_force(c, &kin, &nrm, dt, &opts, rotated, h);
+            let force = n * nrm.force + ft;
+            // Both spheres turn the same way under the tangential force.
+            let nxf = n.cross(&ft);
+            fs += force;
+            ts -= nxf * li;
+            let mut tj = -nxf * lj;
+            if ROLLING {
+                let m = rolling_torque(c, &kin, &nrm, dt, &mut hr[q]);
+                ts += m;
+                tj -= m;
+            }
+            *o = SlotOut { force, torque: tj };
+            *st = 1 + sliding as u8;
+            if overlap > ratio * ri.min(rj) {
+                breach = breach.min(i.min(j) as u32);
+            }
+        }
+        total[i - rows.start] = (fs, ts);
+    }
+    breach
+}
+
+/// Travel guard of one particle: its squared speed, and its index if it is NaN or beyond the limit.
+#[inline(always)]
+fn travel_check(i: usize, v2: f64, lim2: f64) -> (f64, u32) {
+    let bad = if v2.is_nan() || v2 > lim2 {
+        i as u32
+    } else {
+        u32::MAX
+    };
+    (v2, bad)
+}
+
+/// Reduction of travel checks: the largest speed and the lowest offender (deterministic).
+fn max_speed_first_bad(a: (f64, u32), b: (f64, u32)) -> (f64, u32) {
+    (a.0.max(b.0), a.1.min(b.1))
 }
