@@ -339,6 +339,13 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         "time step {:.6e} s — {}",
         choice.dt, choice.reason
     ));
+    if choice.dt > 0.3 * choice.rayleigh {
+        log(&format!(
+            "warning: the step is {:.2} × the Rayleigh time; above ~0.3 a Hertz contact gets too few steps \
+             and the run may go unstable (time.step = \"auto\" uses 0.2)",
+            choice.dt / choice.rayleigh
+        ));
+    }
 
     let spec = &scene.file.output;
     let stress_box = spec
