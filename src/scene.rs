@@ -566,7 +566,8 @@ impl Scene {
         let resolved = toml::to_string(&root).map_err(|e| err(path, "", "", e.to_string()))?;
         let de = toml::Deserializer::new(&resolved);
         let file: SceneFile = serde_path_to_error::deserialize(de).map_err(|e| {
-            let key = e.path().to_string();
+            // serde_path_to_error writes `materials[0].young`; keys here are `materials.0.young`.
+            let key = e.path().to_string().replace('[', ".").replace(']', "");
             let msg = e.inner().message().to_string();
             err(path, if key == "." { String::new() } else { key }, "", msg)
         })?;

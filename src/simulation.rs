@@ -86,6 +86,7 @@ pub struct PhaseTimes {
 
 /// Guards that stop a run that has gone unstable.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct Limits {
     /// Largest allowed overlap as a fraction of the smaller radius [-]. Default 0.05: a
     /// Hertz contact of POM at 5 % of R carries ~50 N, orders above any jamming load.

@@ -1,0 +1,154 @@
+#!/usr/bin/env bash
+# Timed settle benchmark: jamdem against LIGGGHTS on the settled 8,000-sphere bed.
+#
+# LIGGGHTS:  10,000 steps of shared/peers/data/settled_8000.data with in.settle, skin 0.15 mm,
+#            OMP_NUM_THREADS=1 ("Loop time of X on 1 procs for 10000 steps with 8000 atoms",
+#            second run block; particle-steps/s = 8000 * 10000 / X).
+# jamdem:    scenes/bench_settle8k.toml from scenes/data/settled_8000.txt, the `timed` stage
+#            (10,000 steps) of summary.json, with --threads 1 and --threads 2.
+# Each case runs RUNS times (default 3); the runs are interleaved round by round
+# (LIGGGHTS, jamdem t1, jamdem t2, LIGGGHTS, ...) so that background load hits all alike.
+# Prints a markdown table (median, min–max, ratio to LIGGGHTS) with the machine and date.
+#
+# Usage: benches/peer_timing.sh [--out FILE]        (FILE also gets the table)
+# Env:   RUNS=3  THREADS="1 2"  CARGO_TARGET_DIR=/tmp/target-bench  PEERS=<dir with liggghts/, data/>
+#        SKIP_BUILD=1 (use the existing release binary)
+set -euo pipefail
+
+OUT_FILE=""
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --out) OUT_FILE="$2"; shift 2 ;;
+        -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+        *) echo "unknown argument: $1" >&2; exit 2 ;;
+    esac
+done
+
+RUNS="${RUNS:-3}"
+THREADS="${THREADS:-1 2}"
+ROOT="$(git -C "$(dirname "$0")" rev-parse --show-toplevel)"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/tmp/target-bench}"
+N=8000
+STEPS=10000
+
+# --- locate the peer inputs -------------------------------------------------------------
+if [ -z "${PEERS:-}" ]; then
+    for d in "$ROOT/../shared/peers" /work/shared/peers; do
+        if [ -f "$d/liggghts/in.settle" ] && [ -f "$d/data/settled_8000.data" ]; then PEERS="$d"; break; fi
+    done
+fi
+if [ -z "${PEERS:-}" ] || [ ! -f "$PEERS/liggghts/in.settle" ]; then
+    echo "error: cannot find shared/peers (looked in $ROOT/../shared/peers and /work/shared/peers); set PEERS=" >&2
+    exit 1
+fi
+PEERS="$(cd "$PEERS" && pwd)"
+
+# --- (a) LIGGGHTS -----------------------------------------------------------------------
+if ! command -v liggghts >/dev/null 2>&1; then
+    echo "liggghts not found: installing the Debian package" >&2
+    SUDO=""
+    [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    $SUDO apt-get update
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y liggghts
+fi
+
+# --- (c) build jamdem ---------------------------------------------------------------------
+JAMDEM="$CARGO_TARGET_DIR/release/jamdem"
+if [ -z "${SKIP_BUILD:-}" ]; then
+    echo "building jamdem (release, CARGO_TARGET_DIR=$CARGO_TARGET_DIR)" >&2
+    (cd "$ROOT" && cargo build --release --bin jamdem >&2)
+fi
+[ -x "$JAMDEM" ] || { echo "error: $JAMDEM missing" >&2; exit 1; }
+
+WORK="$(mktemp -d /tmp/peer_timing.XXXXXX)"
+trap 'rm -rf "$WORK"' EXIT
+cp "$PEERS/liggghts/in.settle" "$PEERS/data/settled_8000.data" "$WORK/"
+
+# One LIGGGHTS run; prints particle-steps/s.
+run_liggghts() {
+    local k="$1" dir="$WORK/lg$1"
+    mkdir -p "$dir"
+    cp "$WORK/in.settle" "$WORK/settled_8000.data" "$dir/"
+    if ! (cd "$dir" && OMP_NUM_THREADS=1 liggghts -in in.settle -var THERMO "$STEPS" -var SKIN 0.00015 \
+            -var NSETTLE 0 -var NMEAS "$STEPS" -var DATA settled_8000.data -var TAG dense >out.txt 2>&1); then
+        echo "error: LIGGGHTS run $k failed; last lines:" >&2
+        tail -20 "$dir/out.txt" >&2
+        exit 1
+    fi
+    # Second "Loop time" line = the NMEAS block (the first is the 0-step NSETTLE block).
+    local line
+    line="$(grep '^Loop time of' "$dir/out.txt" | sed -n 2p)"
+    if ! echo "$line" | grep -q "on 1 procs for $STEPS steps with $N atoms"; then
+        echo "error: unexpected LIGGGHTS loop line: '$line'" >&2
+        exit 1
+    fi
+    echo "$line" | awk -v n="$N" -v s="$STEPS" '{ printf "%.6e\n", n * s / $4 }'
+}
+
+# One jamdem run; prints the timed stage's particle-steps/s.
+run_jamdem() {
+    local t="$1" k="$2" dir="$WORK/jd_t$1_$2"
+    if ! (cd "$ROOT" && "$JAMDEM" run scenes/bench_settle8k.toml --out "$dir" --threads "$t" --quiet \
+            --set particles.0.path=data/settled_8000.txt --set stages.0.until.max_duration=1e-5 \
+            >"$WORK/jd_t$1_$2.log" 2>&1); then
+        echo "error: jamdem run (threads $t) failed:" >&2
+        tail -20 "$WORK/jd_t$1_$2.log" >&2
+        exit 1
+    fi
+    python3 - "$dir/summary.json" <<'EOF'
+import json, sys
+s = json.load(open(sys.argv[1]))
+st = [x for x in s["stages"] if x["name"] == "timed"][0]
+assert st["steps"] == 10000, st
+print("%.6e" % st["particle_steps_per_second"])
+EOF
+}
+
+# "median min max" of the numbers on stdin.
+stats() {
+    sort -g | awk '{ v[NR] = $1 } END {
+        m = (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2
+        printf "%.6e %.6e %.6e\n", m, v[1], v[NR] }'
+}
+
+LOAD_START="$(cut -d' ' -f1-3 /proc/loadavg)"
+declare -A RES
+RES[lg]=""
+for t in $THREADS; do RES[t$t]=""; done
+for k in $(seq 1 "$RUNS"); do
+    v="$(run_liggghts "$k")"; RES[lg]+="$v"$'\n'
+    echo "round $k: LIGGGHTS        $v particle-steps/s" >&2
+    for t in $THREADS; do
+        v="$(run_jamdem "$t" "$k")"; RES[t$t]+="$v"$'\n'
+        echo "round $k: jamdem threads $t $v particle-steps/s" >&2
+    done
+done
+LOAD_END="$(cut -d' ' -f1-3 /proc/loadavg)"
+
+# --- (d) table --------------------------------------------------------------------------
+fmt() { awk -v x="$1" 'BEGIN { printf "%.3e", x }'; }
+fmt_range() { awk -v a="$1" -v b="$2" 'BEGIN { e = int(log(b) / log(10)); printf "%.2f–%.2fe%d", a / 10^e, b / 10^e, e }'; }
+read -r LG_MED LG_MIN LG_MAX <<<"$(printf '%s' "${RES[lg]}" | stats)"
+
+MODEL="$(lscpu | sed -n 's/^Model name:[[:space:]]*//p' | head -1)"
+CORES="$(nproc)"
+COMMIT="$(git -C "$ROOT" rev-parse --short HEAD)$(git -C "$ROOT" diff --quiet HEAD -- src Cargo.toml || echo '+dirty src')"
+LGVER="$(dpkg-query -W -f='${Version}' liggghts 2>/dev/null || echo '?')"
+{
+    echo "Settled 8k bed, $STEPS steps, particle-steps/s, median of $RUNS (min–max)"
+    echo
+    echo "| code | threads | median | min–max | ratio to LIGGGHTS (median) |"
+    echo "|---|---|---|---|---|"
+    echo "| LIGGGHTS $LGVER | 1 | $(fmt "$LG_MED") | $(fmt_range "$LG_MIN" "$LG_MAX") | 1 |"
+    for t in $THREADS; do
+        read -r MED MIN MAX <<<"$(printf '%s' "${RES[t$t]}" | stats)"
+        RATIO="$(awk -v a="$MED" -v b="$LG_MED" 'BEGIN { printf "%.2f", a / b }')"
+        echo "| jamdem $COMMIT | $t | $(fmt "$MED") | $(fmt_range "$MIN" "$MAX") | $RATIO |"
+    done
+    echo
+    if awk -v l="${LOAD_START%% *}" -v c="$CORES" 'BEGIN { exit !(l > 0.5 * c) }'; then
+        echo "Warning: the machine was busy (1-min load ${LOAD_START%% *} on $CORES cores at start); the figures are noisy."
+        echo
+    fi
+    echo "Machine: $MODEL, $CORES cores; $(date -u '+%Y-%m-%d %H:%M UTC'); load average at start $LOAD_START, at end $LOAD_END."
+} | tee ${OUT_FILE:+"$OUT_FILE"}

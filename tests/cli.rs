@@ -1,0 +1,129 @@
+//! The `jamdem` binary: `check` prints derived quantities, `run` reports bad scenes.
+
+mod common;
+use common::*;
+use std::process::Command;
+
+fn jamdem() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_jamdem"));
+    c.current_dir(root());
+    c
+}
+
+/// The number that follows `label` in `text`.
+fn number_after(text: &str, label: &str) -> f64 {
+    let at = text
+        .find(label)
+        .unwrap_or_else(|| panic!("no `{label}` in:\n{text}"))
+        + label.len();
+    let tok: String = text[at..]
+        .trim_start()
+        .chars()
+        .take_while(|c| !c.is_whitespace() && *c != ',')
+        .collect();
+    tok.parse()
+        .unwrap_or_else(|_| panic!("`{label}` followed by `{tok}`"))
+}
+
+#[test]
+fn check_prints_rayleigh_time_and_effective_modulus() {
+    let out = jamdem()
+        .args(["check", "scenes/two_sphere.toml"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!("{text}");
+    // PHYSICS.md §2: t_R = π R √(ρ/G)/(0.1631 ν + 0.8766), G = E/(2(1+ν)); POM 3 mm: 5.78 µs.
+    let (e, nu, rho, r): (f64, f64, f64, f64) = (2.9e9, 0.35, 1410.0, 1.5e-3);
+    let g = e / (2.0 * (1.0 + nu));
+    let t_r = std::f64::consts::PI * r * (rho / g).sqrt() / (0.1631 * nu + 0.8766);
+    assert!(rel(t_r, 5.78e-6) < 1e-3);
+    // 1/E* = 2(1 − ν²)/E for two POM spheres
+    let e_star = e / (2.0 * (1.0 - nu * nu));
+    let printed_tr = number_after(&text, "Rayleigh");
+    let printed_es = number_after(&text, "E*");
+    assert!(
+        rel(printed_tr, t_r) < 1e-4,
+        "Rayleigh {printed_tr:e} vs {t_r:e}"
+    );
+    assert!(
+        rel(printed_es, e_star) < 1e-4,
+        "E* {printed_es:e} vs {e_star:e}"
+    );
+    assert!(text.contains("time step"), "{text}");
+}
+
+#[test]
+fn run_with_a_bad_scene_fails_and_names_the_key() {
+    let dir = temp_dir("cli-bad");
+    let out = jamdem()
+        .args([
+            "run",
+            "tests/scenes_bad/negative_young.toml",
+            "--quiet",
+            "--out",
+        ])
+        .arg(dir.path().join("run"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "exit status {:?}", out.status);
+    assert!(
+        err.contains("negative_young.toml") && err.contains("materials.0.young"),
+        "stderr: {err}"
+    );
+}
+
+#[test]
+fn run_with_a_bad_set_fails_and_names_the_key() {
+    let dir = temp_dir("cli-set");
+    let out = jamdem()
+        .args([
+            "run",
+            "scenes/two_sphere.toml",
+            "--quiet",
+            "--set",
+            "materials.0.poisson=0.7",
+            "--out",
+        ])
+        .arg(dir.path().join("run"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "exit status {:?}", out.status);
+    assert!(
+        err.contains("materials.0.poisson") && err.contains("0.7"),
+        "stderr: {err}"
+    );
+}
+
+#[test]
+fn run_writes_the_outputs_and_exits_zero() {
+    let dir = temp_dir("cli-run");
+    let run_dir = dir.path().join("run");
+    let out = jamdem()
+        .args([
+            "run",
+            "scenes/two_sphere.toml",
+            "--quiet",
+            "--threads",
+            "1",
+            "--out",
+        ])
+        .arg(&run_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in ["final.csv", "series.csv", "summary.json", "checkpoint.bin"] {
+        assert!(run_dir.join(f).is_file(), "missing {f}");
+    }
+}

@@ -1,0 +1,123 @@
+//! Helpers shared by the integration tests: paths, closed forms written out from
+//! PHYSICS.md (never computed with the code under test), and small run loops.
+#![allow(dead_code)]
+
+use jamdem::scene::Scene;
+use jamdem::simulation::Simulation;
+use jamdem::Vec3;
+use std::path::{Path, PathBuf};
+
+/// The crate root (scenes/ and tests/ live under it).
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A scene file under the crate root.
+pub fn scene_path(rel: &str) -> PathBuf {
+    root().join(rel)
+}
+
+/// Load a scene with overrides, panicking with the scene error's text.
+pub fn load(rel: &str, overrides: &[&str]) -> Scene {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Scene::load(&scene_path(rel), &o).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Build and prepare a simulation.
+pub fn build(scene: &Scene) -> Simulation {
+    let (mut sim, _) = scene.build().unwrap_or_else(|e| panic!("{e}"));
+    sim.prepare().unwrap_or_else(|e| panic!("{e}"));
+    sim
+}
+
+/// Storage slot of the particle with scene id `id`.
+pub fn slot(sim: &Simulation, id: usize) -> usize {
+    sim.particles.index_of_ids()[id]
+}
+
+/// Plane-strain modulus part `(1 − ν²)/E` [1/Pa] (PHYSICS.md §2).
+pub fn compliance(young: f64, poisson: f64) -> f64 {
+    (1.0 - poisson * poisson) / young
+}
+
+/// Sphere mass `ρ 4/3 π R³` [kg].
+pub fn sphere_mass(density: f64, r: f64) -> f64 {
+    density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
+}
+
+/// Hertz elastic head-on impact, PHYSICS.md §3, written out here (not the crate's
+/// `report::hertz_impact`): `δ_max = (15 m* v²/(16 E* √R*))^{2/5}`,
+/// `F_max = (4/3) E* √R* δ_max^{3/2}`, `t_c = 2.94328 δ_max / v`.
+pub fn hertz_closed_form(e_star: f64, r_star: f64, m_star: f64, v: f64) -> (f64, f64, f64) {
+    let d = (15.0 * m_star * v * v / (16.0 * e_star * r_star.sqrt())).powf(0.4);
+    let f = 4.0 / 3.0 * e_star * r_star.sqrt() * d.powf(1.5);
+    (d, f, 2.94328 * d / v)
+}
+
+/// Relative error `|a − b| / |b|`.
+pub fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+/// Records an impact: overlap and contact force magnitude at every step, with
+/// linear interpolation of the first and last touching steps on the overlap.
+#[derive(Default, Debug)]
+pub struct ImpactLog {
+    /// (time, overlap) of every step, overlap possibly negative (a gap).
+    pub samples: Vec<(f64, f64)>,
+    /// Largest overlap [m].
+    pub max_overlap: f64,
+    /// Largest contact force magnitude [N].
+    pub max_force: f64,
+}
+
+impl ImpactLog {
+    pub fn push(&mut self, t: f64, overlap: f64, force: f64) {
+        self.samples.push((t, overlap));
+        self.max_overlap = self.max_overlap.max(overlap);
+        self.max_force = self.max_force.max(force);
+    }
+
+    /// Contact duration: from the zero crossing of the overlap going positive to the one
+    /// going negative, each located by linear interpolation between the two steps around it.
+    pub fn contact_time(&self) -> f64 {
+        let s = &self.samples;
+        let first = s
+            .iter()
+            .position(|&(_, o)| o > 0.0)
+            .expect("the bodies never touched");
+        let last = s.iter().rposition(|&(_, o)| o > 0.0).unwrap();
+        assert!(first > 0, "already touching at the first sample");
+        assert!(
+            last + 1 < s.len(),
+            "still touching at the last sample: lengthen the stage"
+        );
+        let cross = |a: (f64, f64), b: (f64, f64)| a.0 + (b.0 - a.0) * (-a.1) / (b.1 - a.1);
+        let t0 = cross(s[first - 1], s[first]);
+        let t1 = cross(s[last], s[last + 1]);
+        t1 - t0
+    }
+}
+
+/// Total number of steps of a `duration` stage (the run driver rounds the same way).
+pub fn steps_for(duration: f64, dt: f64) -> u64 {
+    (duration / dt).round().max(1.0) as u64
+}
+
+/// Unit vector helper.
+pub fn unit(v: Vec3) -> Vec3 {
+    v / v.norm()
+}
+
+/// A fresh empty folder under the system temp dir for a run.
+pub fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("jamdem-{tag}-"))
+        .tempdir()
+        .unwrap()
+}
+
+/// Whether a path exists (readable messages in asserts).
+pub fn exists(p: &Path) -> bool {
+    p.exists()
+}
