@@ -8,11 +8,13 @@
 //! 2. time advances; walls move to their prescribed positions;
 //! 3. neighbour lists are rebuilt if a particle may have moved more than half the skin
 //!    (or a particle and a wall together more than the skin);
-//! 4. pair forces, by blocks of rows: each pair's force on its first member `i` is summed
-//!    into `i`'s row total in row order, the reaction on `j` goes to the pair's slot;
+//! 4. pair forces, by fixed blocks of rows: each pair's force on its first member `i` is
+//!    summed into `i`'s row total in row order; the reaction on `j` is summed into the
+//!    block's totals when `j` is in the same block, else written to the pair's slot;
 //! 5. wall forces (one slot per listed sphere–wall pair);
-//! 6. gather: each particle adds to its row total the reactions of the pairs where it is
-//!    the second member, then its walls, in a fixed order; then the second half-kick.
+//! 6. gather: each particle adds the slot reactions of its cross-block pairs, then its
+//!    walls, in a fixed order; then the second half-kick (fused with the next step's
+//!    first half-kick and drift inside [`Simulation::step_many`]).
 //!
 //! Every sum in 4–6 runs in an order fixed by the particle ids, so the result is bitwise
 //! the same on any number of threads.
@@ -220,6 +222,13 @@ pub struct Simulation {
     wall_state: Vec<SlotState>,
     travel: f64,
     forces_ready: bool,
+    /// Write every touching pair's force to its slot in the next pair pass (outputs read them).
+    record_slots: bool,
+    /// Transposed index restricted to pairs whose first member lies in an earlier row
+    /// block than the second (the only reactions the gather still has to add).
+    xcol_start: Vec<u32>,
+    /// Pair indices of those cross-block pairs, by second member, ascending.
+    xcol_pair: Vec<u32>,
     /// Lowest index of a particle whose overlap broke the limit in the last evaluation.
     overlap_breach: u32,
 }
@@ -334,6 +343,9 @@ impl Simulation {
             wall_state: Vec::new(),
             travel: f64::INFINITY,
             forces_ready: false,
+            record_slots: true,
+            xcol_start: Vec::new(),
+            xcol_pair: Vec::new(),
             overlap_breach: u32::MAX,
         };
         sim.derive_particle_constants();
@@ -361,13 +373,27 @@ impl Simulation {
 
     fn derive_pair_owners(&mut self) {
         let n = self.particles.len();
-        self.pair_first = vec![0; self.verlet.len()];
-        if self.verlet.row_start.len() == n + 1 {
-            for i in 0..n {
-                for k in self.verlet.row_start[i]..self.verlet.row_start[i + 1] {
-                    self.pair_first[k as usize] = i as u32;
+        let v = &self.verlet;
+        self.pair_first = vec![0; v.len()];
+        self.xcol_start = vec![0; n + 1];
+        self.xcol_pair.clear();
+        if v.row_start.len() != n + 1 {
+            return;
+        }
+        for i in 0..n {
+            for k in v.row_start[i]..v.row_start[i + 1] {
+                self.pair_first[k as usize] = i as u32;
+            }
+        }
+        let block_of = |i: usize| i / ROW_BLOCK;
+        for j in 0..n {
+            for c in v.col_start[j]..v.col_start[j + 1] {
+                let k = v.col_pair[c as usize];
+                if block_of(self.pair_first[k as usize] as usize) != block_of(j) {
+                    self.xcol_pair.push(k);
                 }
             }
+            self.xcol_start[j + 1] = self.xcol_pair.len() as u32;
         }
     }
 
@@ -469,6 +495,7 @@ impl Simulation {
             if self.needs_rebuild() {
                 self.rebuild();
             }
+            self.record_slots = true;
             self.compute_forces();
             self.gather(false);
             self.forces_ready = true;
@@ -506,14 +533,15 @@ impl Simulation {
                 self.rebuild();
             }
             let t2 = std::time::Instant::now();
-            // 4. pair forces
+            // 4. pair forces (every slot on the last step, which outputs may read)
+            let last = s == count;
+            self.record_slots = last;
             self.compute_pairs();
             let t3 = std::time::Instant::now();
             // 5. wall forces
             self.compute_walls();
             let t4 = std::time::Instant::now();
             // 6. gather and second half-kick (fused with 1. of the next step)
-            let last = s == count;
             let fused = self.gather_kick(!last);
             let t5 = std::time::Instant::now();
             let pt = &mut self.phase_times;
@@ -672,6 +700,7 @@ impl Simulation {
             dt,
             gravity: g,
             ratio,
+            record: self.record_slots,
         };
         outs.into_par_iter()
             .zip(states)
@@ -784,7 +813,7 @@ impl Simulation {
     fn gather_pass(&mut self, kick: bool, drift: bool) -> (f64, u32) {
         let dt = self.dt;
         let travel_lim2 = (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2);
-        let v = &self.verlet;
+        let (xs, xp) = (&self.xcol_start, &self.xcol_pair);
         let po = &self.pair_out;
         let wo = &self.wall_out;
         let ws = &self.wall_list.start;
@@ -801,8 +830,8 @@ impl Simulation {
             .with_min_len(PARTICLE_CHUNK)
             .map(|(i, ((((f, t), vel), w), x))| {
                 let (mut fs, mut ts) = rt[i];
-                for c in v.col_start[i]..v.col_start[i + 1] {
-                    let o = &po[v.col_pair[c as usize] as usize];
+                for c in xs[i]..xs[i + 1] {
+                    let o = &po[xp[c as usize] as usize];
                     fs -= o.force;
                     ts += o.torque;
                 }
@@ -1011,6 +1040,8 @@ struct PairCtx<'a> {
     dt: f64,
     gravity: Vec3,
     ratio: f64,
+    /// Write every touching pair's force to its slot (for outputs), not only cross-block ones.
+    record: bool,
 }
 
 /// The hot loop: every pair of the rows `rows`, whose first pair has index `base`.
@@ -1038,8 +1069,16 @@ fn pair_block<const ROLLING: bool>(
         dt,
         gravity: g,
         ratio,
+        record,
     } = *ctx;
     let mut breach = u32::MAX;
+    // `total` first accumulates the reactions of pairs whose second member lies in this
+    // block (rows come in ascending order, so a row's reactions are complete when the row
+    // is reached); reactions on particles of later blocks go to the pair slots.
+    let (r0, r1) = (rows.start, rows.end);
+    for t in total.iter_mut() {
+        *t = (Vec3::zeros(), Vec3::zeros());
+    }
     // Plain slices hoisted out of the loop: their length checks are then cheap.
     let (pos, vel, omega) = (&p.pos[..], &p.vel[..], &p.omega[..]);
     let (radius, mass, material) = (&p.radius[..], &p.mass[..], &p.material[..]);
@@ -1109,13 +1148,23 @@ fn pair_block<const ROLLING: bool>(
                 ts += m;
                 tj -= m;
             }
-            *o = SlotOut { force, torque: tj };
+            if j < r1 {
+                let acc = &mut total[j - r0];
+                acc.0 -= force;
+                acc.1 += tj;
+                if record {
+                    o.force = force;
+                }
+            } else {
+                *o = SlotOut { force, torque: tj };
+            }
             *st = 1 + sliding as u8;
             if overlap > ratio * ri.min(rj) {
                 breach = breach.min(i.min(j) as u32);
             }
         }
-        total[i - rows.start] = (fs, ts);
+        let acc = &mut total[i - r0];
+        *acc = (fs + acc.0, ts + acc.1);
     }
     breach
 }

@@ -77,8 +77,8 @@ fn love_weber_equals_wall_force_over_area() {
         rel(f_bottom, f_top) < 0.02,
         "bottom {f_bottom} vs top {f_top}"
     );
-    for a in 0..3 {
-        for b in 0..3 {
+    for (a, b) in [(0, 1), (0, 2), (1, 2)] {
+        {
             let asym = (s[a][b] - s[b][a]).abs();
             assert!(
                 asym < 1e-3 * trace3.abs(),
