@@ -32,8 +32,6 @@ use crate::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// Pairs handled by one rayon task in the force loops.
-const PAIR_CHUNK: usize = 2048;
 /// Particles handled by one rayon task in the integration loops.
 const PARTICLE_CHUNK: usize = 1024;
 
@@ -735,62 +733,89 @@ impl Simulation {
         let ratio = self.limits.max_overlap_ratio;
         let wl = &mut self.wall_list;
         let (owner, which) = (&wl.particle, &wl.wall);
-        let mut no_roll = Vec::new();
-        let hist_r = if ROLLING {
-            &mut wl.hist_r
+        // Entries are sorted by particle: split them at the particle blocks of the pair
+        // pass, so each core handles the walls of the particles it just integrated.
+        let bounds: Vec<usize> = self
+            .row_blocks
+            .iter()
+            .map(|&b| wl.start[b] as usize)
+            .collect();
+        let outs = split_blocks(&mut self.wall_out, &bounds);
+        let states = split_blocks(&mut self.wall_state, &bounds);
+        let hts = split_blocks(&mut wl.hist_t, &bounds);
+        let mut hrs = if ROLLING {
+            split_blocks(&mut wl.hist_r, &bounds)
         } else {
-            no_roll.resize(wl.hist_t.len(), Vec3::zeros());
-            &mut no_roll
+            Vec::new()
         };
-        self.wall_out
-            .par_iter_mut()
-            .zip(self.wall_state.par_iter_mut())
-            .zip(wl.hist_t.par_iter_mut())
-            .zip(hist_r.par_iter_mut())
-            .enumerate()
-            .with_min_len(PAIR_CHUNK)
-            .map(|(k, (((out, state), ht), hr))| {
-                let i = owner[k] as usize;
-                let w = which[k] as usize;
-                let wall = &walls[w];
-                let r = p.radius[i];
-                let touch = match wall.touch(&p.pos[i]) {
-                    Some(t) if t.dist < r => t,
-                    _ => {
-                        *out = SlotOut::default();
-                        *state = 0;
-                        *ht = Vec3::zeros();
-                        *hr = Vec3::zeros();
-                        return u32::MAX;
-                    }
-                };
-                let n = touch.n;
-                let overlap = r - touch.dist;
-                // The rigid (or harder) wall keeps its surface: the contact point is on it.
-                let lever = touch.dist;
-                let v_rel = p.vel[i] - wall.velocity - (p.omega[i] * lever).cross(&n);
-                let vn = v_rel.dot(&n);
-                let kin = Kinematics {
-                    n,
-                    overlap,
-                    r_star: r,
-                    m_star: p.mass[i],
-                    vn,
-                    vt: v_rel - n * vn,
-                    w_rel: p.omega[i],
-                };
-                let c = &consts[w * n_mat + p.material[i].0 as usize];
-                let res = evaluate::<ROLLING>(c, &kin, dt, &opts, ht, hr);
-                *out = SlotOut {
-                    force: res.force,
-                    torque: -n.cross(&res.tangential) * lever + res.torque_roll,
-                };
-                *state = 1 + res.sliding as u8;
-                if overlap > ratio * r {
-                    i as u32
-                } else {
-                    u32::MAX
+        hrs.resize_with(outs.len(), Default::default);
+        let one = |k: usize,
+                   out: &mut SlotOut,
+                   state: &mut SlotState,
+                   ht: &mut Vec3,
+                   hr: &mut Vec3|
+         -> u32 {
+            let i = owner[k] as usize;
+            let w = which[k] as usize;
+            let wall = &walls[w];
+            let r = p.radius[i];
+            let touch = match wall.touch(&p.pos[i]) {
+                Some(t) if t.dist < r => t,
+                _ => {
+                    *out = SlotOut::default();
+                    *state = 0;
+                    *ht = Vec3::zeros();
+                    *hr = Vec3::zeros();
+                    return u32::MAX;
                 }
+            };
+            let n = touch.n;
+            let overlap = r - touch.dist;
+            // The rigid (or harder) wall keeps its surface: the contact point is on it.
+            let lever = touch.dist;
+            let v_rel = p.vel[i] - wall.velocity - (p.omega[i] * lever).cross(&n);
+            let vn = v_rel.dot(&n);
+            let kin = Kinematics {
+                n,
+                overlap,
+                r_star: r,
+                m_star: p.mass[i],
+                vn,
+                vt: v_rel - n * vn,
+                w_rel: p.omega[i],
+            };
+            let c = &consts[w * n_mat + p.material[i].0 as usize];
+            let res = evaluate::<ROLLING>(c, &kin, dt, &opts, ht, hr);
+            *out = SlotOut {
+                force: res.force,
+                torque: -n.cross(&res.tangential) * lever + res.torque_roll,
+            };
+            *state = 1 + res.sliding as u8;
+            if overlap > ratio * r {
+                i as u32
+            } else {
+                u32::MAX
+            }
+        };
+        outs.into_par_iter()
+            .zip(states)
+            .zip(hts)
+            .zip(hrs)
+            .enumerate()
+            .map(|(b, (((out, state), ht), hr))| {
+                let mut breach = u32::MAX;
+                let mut no_roll = Vec3::zeros();
+                for q in 0..out.len() {
+                    let hrq = if ROLLING { &mut hr[q] } else { &mut no_roll };
+                    breach = breach.min(one(
+                        bounds[b] + q,
+                        &mut out[q],
+                        &mut state[q],
+                        &mut ht[q],
+                        hrq,
+                    ));
+                }
+                breach
             })
             .reduce(|| u32::MAX, u32::min)
     }
@@ -820,41 +845,49 @@ impl Simulation {
         let rt = &self.row_total;
         let half_inv = &self.half_inv;
         let p = &mut self.particles;
+        // Chunks of ROW_BLOCK particles, as the pair pass uses: rayon then splits both
+        // passes at the same particles, so each core mostly reads what it just wrote.
         p.force
-            .par_iter_mut()
-            .zip(p.torque.par_iter_mut())
-            .zip(p.vel.par_iter_mut())
-            .zip(p.omega.par_iter_mut())
-            .zip(p.pos.par_iter_mut())
+            .par_chunks_mut(ROW_BLOCK)
+            .zip(p.torque.par_chunks_mut(ROW_BLOCK))
+            .zip(p.vel.par_chunks_mut(ROW_BLOCK))
+            .zip(p.omega.par_chunks_mut(ROW_BLOCK))
+            .zip(p.pos.par_chunks_mut(ROW_BLOCK))
             .enumerate()
-            .with_min_len(PARTICLE_CHUNK)
-            .map(|(i, ((((f, t), vel), w), x))| {
-                let (mut fs, mut ts) = rt[i];
-                for c in xs[i]..xs[i + 1] {
-                    let o = &po[xp[c as usize] as usize];
-                    fs -= o.force;
-                    ts += o.torque;
+            .map(|(b, ((((fb, tb), vb), wb), xb))| {
+                let mut acc = (0.0, u32::MAX);
+                let chunk = fb.iter_mut().zip(tb).zip(vb).zip(wb).zip(xb);
+                for (q, ((((f, t), vel), w), x)) in chunk.enumerate() {
+                    let i = b * ROW_BLOCK + q;
+                    let (mut fs, mut ts) = rt[i];
+                    for c in xs[i]..xs[i + 1] {
+                        let o = &po[xp[c as usize] as usize];
+                        fs -= o.force;
+                        ts += o.torque;
+                    }
+                    for k in ws[i]..ws[i + 1] {
+                        let o = &wo[k as usize];
+                        fs += o.force;
+                        ts += o.torque;
+                    }
+                    *f = fs;
+                    *t = ts;
+                    if !kick {
+                        continue;
+                    }
+                    let (hm, hi) = half_inv[i];
+                    *vel += fs * hm;
+                    *w += ts * hi;
+                    if !drift {
+                        continue;
+                    }
+                    *vel += fs * hm;
+                    *w += ts * hi;
+                    *x += *vel * dt;
+                    acc =
+                        max_speed_first_bad(acc, travel_check(i, vel.norm_squared(), travel_lim2));
                 }
-                for k in ws[i]..ws[i + 1] {
-                    let o = &wo[k as usize];
-                    fs += o.force;
-                    ts += o.torque;
-                }
-                *f = fs;
-                *t = ts;
-                if !kick {
-                    return (0.0, u32::MAX);
-                }
-                let (hm, hi) = half_inv[i];
-                *vel += fs * hm;
-                *w += ts * hi;
-                if !drift {
-                    return (0.0, u32::MAX);
-                }
-                *vel += fs * hm;
-                *w += ts * hi;
-                *x += *vel * dt;
-                travel_check(i, vel.norm_squared(), travel_lim2)
+                acc
             })
             .reduce(|| (0.0, u32::MAX), max_speed_first_bad)
     }
