@@ -480,7 +480,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
                 }
                 if stage_steps >= max_steps.unwrap_or(u64::MAX) {
                     end = format!("max_duration reached before the threshold (kinetic energy {:.3e} J, unbalanced force {:.3e})", sim.particles.kinetic_energy(), sim.unbalanced_force());
-                    log(&format!("warning: stage \"{}\": {end}", st.name));
+                    bar.suspend(|| log(&format!("warning: stage \"{}\": {end}", st.name)));
                     break;
                 }
             }
@@ -523,6 +523,11 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
             }
             stage_steps += batch;
             bar.set_position(stage_steps);
+            let secs = t0.elapsed().as_secs_f64();
+            if secs > 0.0 {
+                let rate = n * (stage_steps - steps_before) as f64 / secs;
+                bar.set_message(format!("{rate:.3e} particle-steps/s"));
+            }
             emit(&mut out, &sim, &st.name, stress_box, spec, false)?;
             let halt = cfg.halt_at_step.is_some_and(|h| sim.step >= h);
             if spec.checkpoint_every > 0 && sim.step.is_multiple_of(spec.checkpoint_every) || halt {
@@ -663,7 +668,7 @@ fn progress_bar(enabled: bool, total: u64, name: &str) -> indicatif::ProgressBar
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
-            "{prefix:>12} [{bar:30}] {pos}/{len} steps  {per_sec}  ETA {eta}",
+            "{prefix:>12} [{bar:30}] {pos}/{len} steps  {msg}  ETA {eta}",
         )
         .unwrap()
         .progress_chars("=> "),
