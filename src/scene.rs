@@ -1046,18 +1046,9 @@ impl Scene {
                         min: (*min).into(),
                         max: (*max).into(),
                     };
-                    let s = random_fill(
-                        &region,
-                        *count as usize,
-                        radius,
-                        seed.unwrap_or(self.file.seed),
-                    )
-                    .map_err(|m| self.e(key("count"), count, m))?;
                     (
                         material,
-                        s.into_iter()
-                            .map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r))
-                            .collect(),
+                        self.fill(&region, *count, radius, *seed, &key("count"))?,
                     )
                 }
                 ParticleSpec::RandomCylinder {
@@ -1074,18 +1065,9 @@ impl Scene {
                         radius: *cylinder_radius,
                         length: *length,
                     };
-                    let s = random_fill(
-                        &region,
-                        *count as usize,
-                        radius,
-                        seed.unwrap_or(self.file.seed),
-                    )
-                    .map_err(|m| self.e(key("count"), count, m))?;
                     (
                         material,
-                        s.into_iter()
-                            .map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r))
-                            .collect(),
+                        self.fill(&region, *count, radius, *seed, &key("count"))?,
                     )
                 }
                 ParticleSpec::File { material, path } => {
@@ -1106,6 +1088,28 @@ impl Scene {
             }
         }
         Ok(out)
+    }
+
+    /// Random fill of `region` as resting spheres `(pos, vel, omega, radius)`; errors name `key`.
+    fn fill(
+        &self,
+        region: &Region,
+        count: u32,
+        radius: &RadiusSpec,
+        seed: Option<u64>,
+        key: &str,
+    ) -> Result<Vec<(Vec3, Vec3, Vec3, f64)>, SceneError> {
+        let spheres = random_fill(
+            region,
+            count as usize,
+            radius,
+            seed.unwrap_or(self.file.seed),
+        )
+        .map_err(|m| self.e(key, count, m))?;
+        Ok(spheres
+            .into_iter()
+            .map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r))
+            .collect())
     }
 
     /// Build the walls.

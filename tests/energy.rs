@@ -150,7 +150,7 @@ fn elastic_gas_conserves_energy() {
     );
 }
 
-/// Diagnostic (run with --ignored): 100,000 steps at the default step 0.2 × Rayleigh
+/// Longer check (run with --ignored): 100,000 steps at the default step 0.2 × Rayleigh
 /// (twice the physical time, twice the collisions). Measured when this test was written:
 /// contact-free drift 1.7e-4, against 2.7e-5 for the same time at 0.1 × Rayleigh, so
 /// it is the integration error of the collisions (it falls faster than Δt²), not a
@@ -158,5 +158,22 @@ fn elastic_gas_conserves_energy() {
 #[test]
 #[ignore]
 fn elastic_gas_at_the_default_step() {
-    gas(&["time.safety=0.2"], 1.0);
+    let r = gas(&["time.safety=0.2"], 1.0);
+    // At the default step the drift is larger (1.7e-4 measured) but still of the order
+    // of the collision integration error; 5e-4 bounds it with margin, 1e-3 in contact.
+    assert!(
+        r.free_samples > 100,
+        "too few contact-free samples: {}",
+        r.free_samples
+    );
+    assert!(
+        r.drift_free < 5e-4,
+        "energy drift reached {:e} (limit 5e-4)",
+        r.drift_free
+    );
+    assert!(
+        r.worst_all < 1e-3,
+        "in-contact energy error reached {:e}",
+        r.worst_all
+    );
 }
