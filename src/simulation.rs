@@ -495,7 +495,7 @@ impl Simulation {
             }
             self.record_slots = true;
             self.compute_forces();
-            self.gather(false);
+            self.gather_pass(false, false);
             self.forces_ready = true;
             self.check_overlap()?;
         }
@@ -818,12 +818,6 @@ impl Simulation {
                 breach
             })
             .reduce(|| u32::MAX, u32::min)
-    }
-
-    /// Step 6 without a kick (the forces of a prepared state).
-    fn gather(&mut self, kick: bool) {
-        debug_assert!(!kick);
-        self.gather_pass(false, false);
     }
 
     /// Step 6 with the second half-kick; with `drift_next`, also the first half-kick and
