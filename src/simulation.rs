@@ -258,6 +258,15 @@ fn split_blocks<'a, T>(mut s: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]>
     out
 }
 
+/// [`split_blocks`], or one empty slice per block when `on` is false (an unused history).
+fn split_blocks_if<'a, T>(on: bool, s: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]> {
+    if on {
+        split_blocks(s, bounds)
+    } else {
+        (1..bounds.len()).map(|_| <&mut [T]>::default()).collect()
+    }
+}
+
 impl Simulation {
     /// A simulation of `particles` and `walls`; `pair_override` replaces the mixed
     /// `μ, e, μ_r` of material pairs `(a, b)`.
@@ -681,12 +690,7 @@ impl Simulation {
         let outs = split_blocks(&mut self.pair_out, &pair_bounds);
         let states = split_blocks(&mut self.pair_state, &pair_bounds);
         let hts = split_blocks(&mut vl.hist_t, &pair_bounds);
-        let mut hrs = if ROLLING {
-            split_blocks(&mut vl.hist_r, &pair_bounds)
-        } else {
-            Vec::new()
-        };
-        hrs.resize_with(outs.len(), Default::default);
+        let hrs = split_blocks_if(ROLLING, &mut vl.hist_r, &pair_bounds);
         let totals = split_blocks(&mut self.row_total, blocks);
         let ctx = PairCtx {
             p,
@@ -743,12 +747,7 @@ impl Simulation {
         let outs = split_blocks(&mut self.wall_out, &bounds);
         let states = split_blocks(&mut self.wall_state, &bounds);
         let hts = split_blocks(&mut wl.hist_t, &bounds);
-        let mut hrs = if ROLLING {
-            split_blocks(&mut wl.hist_r, &bounds)
-        } else {
-            Vec::new()
-        };
-        hrs.resize_with(outs.len(), Default::default);
+        let hrs = split_blocks_if(ROLLING, &mut wl.hist_r, &bounds);
         let one = |k: usize,
                    out: &mut SlotOut,
                    state: &mut SlotState,
