@@ -417,3 +417,35 @@ fn step_and_step_many_are_bitwise_the_same() {
         "300 × step() differs from 300 × step_many(1)"
     );
 }
+
+#[test]
+fn big_bed_with_rolling_resistance_is_thread_count_independent() {
+    // The rolling-resistance variant of the pair and wall kernels, on the 8k bed.
+    let dir = temp_dir("det-big-rolling");
+    let scene = big_scene_file(dir.path());
+    let finals: Vec<Vec<u8>> = [1, 2]
+        .iter()
+        .map(|&threads| {
+            let out = dir.path().join(format!("run{threads}"));
+            run(&RunConfig {
+                scene: scene.clone(),
+                out: Some(out.clone()),
+                threads: Some(threads),
+                overrides: vec![
+                    "contact.rolling=true".into(),
+                    "materials.0.rolling_friction=0.05".into(),
+                    "stages.0.steps=500".into(),
+                    "stages.1.steps=500".into(),
+                ],
+                ..Default::default()
+            })
+            .unwrap_or_else(|e| panic!("{e}"));
+            read(out.join("final.csv"))
+        })
+        .collect();
+    assert!(
+        finals[0] == finals[1],
+        "rolling: final.csv differs between 1 and 2 threads at {}",
+        first_difference(&finals[0], &finals[1])
+    );
+}
