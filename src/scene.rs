@@ -276,6 +276,26 @@ pub enum WallSpec {
         /// Restitution override [-].
         restitution: Option<f64>,
     },
+    /// Closed axis-aligned box: six inward-facing planes named `NAME_xlo`, `NAME_xhi`,
+    /// `NAME_ylo`, `NAME_yhi`, `NAME_zlo`, `NAME_zhi` (each moves on its own in stages).
+    Box {
+        /// Name prefix of the six planes.
+        name: String,
+        /// Lower corner [m].
+        min: [f64; 3],
+        /// Upper corner [m].
+        max: [f64; 3],
+        /// Faces to leave out, e.g. `["zhi"]` for an open top.
+        #[serde(default)]
+        open: Vec<String>,
+        /// `"rigid"` or a material name.
+        #[serde(default = "default_rigid")]
+        material: String,
+        /// Friction override [-].
+        friction: Option<f64>,
+        /// Restitution override [-].
+        restitution: Option<f64>,
+    },
     /// Triangle mesh from an STL file.
     Mesh {
         /// Name.
@@ -295,16 +315,25 @@ pub enum WallSpec {
     },
 }
 
+/// Faces of a `box` wall, in the order they are built.
+pub const BOX_FACES: [&str; 6] = ["xlo", "xhi", "ylo", "yhi", "zlo", "zhi"];
+
 fn default_inside() -> CylinderSide {
     CylinderSide::Inside
 }
 
 impl WallSpec {
-    fn name(&self) -> &str {
+    /// Names of the walls this entry builds (one, or a box's faces).
+    fn names(&self) -> Vec<String> {
         match self {
             WallSpec::Plane { name, .. }
             | WallSpec::Cylinder { name, .. }
-            | WallSpec::Mesh { name, .. } => name,
+            | WallSpec::Mesh { name, .. } => vec![name.clone()],
+            WallSpec::Box { name, open, .. } => BOX_FACES
+                .iter()
+                .filter(|f| !open.iter().any(|o| o == *f))
+                .map(|f| format!("{name}_{f}"))
+                .collect(),
         }
     }
 }
@@ -875,15 +904,43 @@ impl Scene {
                     self.positive(key("scale"), *scale)?;
                     material
                 }
+                WallSpec::Box {
+                    min,
+                    max,
+                    open,
+                    material,
+                    ..
+                } => {
+                    for q in 0..3 {
+                        if max[q] <= min[q] {
+                            return Err(self.e(
+                                key(&format!("max.{q}")),
+                                max[q],
+                                format!("must exceed min.{q} = {}", min[q]),
+                            ));
+                        }
+                    }
+                    for (q, o) in open.iter().enumerate() {
+                        if !BOX_FACES.contains(&o.as_str()) {
+                            return Err(self.e(
+                                key(&format!("open.{q}")),
+                                format!("\"{o}\""),
+                                format!("a box face: one of {BOX_FACES:?}"),
+                            ));
+                        }
+                    }
+                    material
+                }
             };
             if material != "rigid" {
                 self.material_index(key("material"), material)?;
             }
-            if f.walls[..k].iter().any(|o| o.name() == w.name()) {
+            let earlier: Vec<String> = f.walls[..k].iter().flat_map(|o| o.names()).collect();
+            if let Some(dup) = w.names().into_iter().find(|n| earlier.contains(n)) {
                 return Err(self.e(
                     key("name"),
-                    format!("\"{}\"", w.name()),
-                    "wall names must be unique",
+                    format!("\"{dup}\""),
+                    "wall names must be unique (a box's faces are NAME_xlo … NAME_zhi)",
                 ));
             }
         }
@@ -919,8 +976,8 @@ impl Scene {
             }
             for (wname, m) in &s.walls {
                 let wkey = format!("stages.{k}.walls.{wname}");
-                if !f.walls.iter().any(|w| w.name() == wname) {
-                    let names: Vec<&str> = f.walls.iter().map(|w| w.name()).collect();
+                let names = self.wall_names();
+                if !names.contains(wname) {
                     return Err(self.e(
                         wkey,
                         "",
@@ -1125,6 +1182,40 @@ impl Scene {
                     )))
                 }
             };
+            if let WallSpec::Box {
+                name,
+                min,
+                max,
+                open,
+                material,
+                friction,
+                restitution,
+            } = spec
+            {
+                let (lo, hi) = (Vec3::from(*min), Vec3::from(*max));
+                for (q, face) in BOX_FACES.iter().enumerate() {
+                    if open.iter().any(|o| o == face) {
+                        continue;
+                    }
+                    let axis = q / 2;
+                    let upper = q % 2 == 1;
+                    let mut normal = Vec3::zeros();
+                    normal[axis] = if upper { -1.0 } else { 1.0 };
+                    out.push(Wall {
+                        name: format!("{name}_{face}"),
+                        shape: Shape::Plane {
+                            point: if upper { hi } else { lo },
+                            normal,
+                        },
+                        material: wall_material(material)?,
+                        friction: *friction,
+                        restitution: *restitution,
+                        offset: Vec3::zeros(),
+                        velocity: Vec3::zeros(),
+                    });
+                }
+                continue;
+            }
             let (name, shape, material, friction, restitution) = match spec {
                 WallSpec::Plane {
                     name,
@@ -1181,6 +1272,7 @@ impl Scene {
                         .map_err(|m| self.e(format!("walls.{k}.path"), format!("\"{path}\""), m))?;
                     (name, shape, material, friction, restitution)
                 }
+                WallSpec::Box { .. } => unreachable!("boxes are expanded above"),
             };
             out.push(Wall {
                 name: name.clone(),
@@ -1195,13 +1287,17 @@ impl Scene {
         Ok(out)
     }
 
+    /// Names of every wall, in build order (a box gives its faces).
+    pub fn wall_names(&self) -> Vec<String> {
+        self.file.walls.iter().flat_map(|w| w.names()).collect()
+    }
+
     /// Wall motions of stage `k`, one per wall.
     pub fn stage_motions(&self, k: usize) -> Vec<Motion> {
         let stage = &self.file.stages[k];
-        self.file
-            .walls
+        self.wall_names()
             .iter()
-            .map(|w| match stage.walls.get(w.name()) {
+            .map(|w| match stage.walls.get(w) {
                 None => Motion::Fixed,
                 Some(m) => match (&m.velocity, &m.times, &m.displacements) {
                     (Some(v), _, _) => Motion::Velocity((*v).into()),
@@ -1425,4 +1521,63 @@ pub fn read_xyzr(path: &Path) -> Result<Vec<(Vec3, f64)>, String> {
         return Err(format!("{}: no particle rows", path.display()));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BOX: &str = r#"
+version = 1
+[[materials]]
+name = "pom"
+young = 2.9e9
+poisson = 0.35
+density = 1410.0
+[[particles]]
+kind = "list"
+material = "pom"
+spheres = [{ pos = [0.01, 0.02, 0.03], radius = 0.001 }]
+[[walls]]
+kind = "box"
+name = "b"
+min = [0.0, 0.0, 0.0]
+max = [0.02, 0.04, 0.06]
+open = ["zhi"]
+[[stages]]
+name = "s"
+steps = 1
+[stages.walls.b_zlo]
+velocity = [0.0, 0.0, 0.1]
+"#;
+
+    #[test]
+    fn box_builds_inward_planes_named_by_face() {
+        let scene = Scene::from_str(BOX, Path::new("box.toml"), &[]).unwrap();
+        let walls = scene.walls().unwrap();
+        let names: Vec<&str> = walls.iter().map(|w| w.name.as_str()).collect();
+        assert_eq!(names, ["b_xlo", "b_xhi", "b_ylo", "b_yhi", "b_zlo"]);
+        // The sphere centre is 10 mm from both x faces, 20 mm from both y faces and
+        // 30 mm from the floor: each plane's distance must say so, towards the inside.
+        let x = Vec3::new(0.01, 0.02, 0.03);
+        let d: Vec<f64> = walls.iter().map(|w| w.touch(&x).unwrap().dist).collect();
+        for (got, want) in d.iter().zip([0.01, 0.01, 0.02, 0.02, 0.03]) {
+            assert!((got - want).abs() < 1e-15, "{d:?}");
+        }
+        let motions = scene.stage_motions(0);
+        assert_eq!(motions[4], Motion::Velocity(Vec3::new(0.0, 0.0, 0.1)));
+        assert_eq!(motions[0], Motion::Fixed);
+    }
+
+    #[test]
+    fn box_with_an_unknown_face_names_the_key() {
+        let bad = BOX.replace("open = [\"zhi\"]", "open = [\"top\"]");
+        let e = Scene::from_str(&bad, Path::new("box.toml"), &[]).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("box.toml: key `walls.0.open.0` = \"top\""),
+            "{msg}"
+        );
+        assert!(msg.contains("xlo"), "{msg}");
+    }
 }
