@@ -76,6 +76,7 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
     }
     let _ = writeln!(s, "time step {:.6e} s: {}", choice.dt, choice.reason);
     let _ = writeln!(s, "neighbour skin {:.4e} m", sim.verlet.skin);
+    let _ = writeln!(s, "{}", initial_overlaps(sim));
     for (k, st) in scene.file.stages.iter().enumerate() {
         let end = if let Some(d) = st.duration {
             format!("duration {d:e} s = {} steps", (d / sim.dt).round())
@@ -87,4 +88,53 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
         let _ = writeln!(s, "stage {k} \"{}\": {end}", st.name);
     }
     s
+}
+
+/// One line on the initial state: the largest sphere–sphere and sphere–wall overlap as a
+/// fraction of the radius, and how many centres lie behind a wall (a start that would
+/// blow up).
+pub fn initial_overlaps(sim: &Simulation) -> String {
+    let p = &sim.particles;
+    let (rows, partner) = crate::neighbor::pairs_cells(&p.pos, &p.radius, 0.0);
+    let mut worst_pair = (0.0f64, 0u32, 0u32);
+    for i in 0..p.len() {
+        for k in rows[i]..rows[i + 1] {
+            let j = partner[k as usize] as usize;
+            let d = (p.pos[i] - p.pos[j]).norm();
+            let ratio = (p.radius[i] + p.radius[j] - d) / p.radius[i].min(p.radius[j]);
+            if ratio > worst_pair.0 {
+                worst_pair = (ratio, p.id[i].0, p.id[j].0);
+            }
+        }
+    }
+    let mut worst_wall = 0.0f64;
+    let mut behind = 0usize;
+    for i in 0..p.len() {
+        for w in &sim.walls {
+            if let Some(t) = w.touch(&p.pos[i]) {
+                if t.dist < 0.0 {
+                    behind += 1;
+                } else {
+                    worst_wall = worst_wall.max((p.radius[i] - t.dist) / p.radius[i]);
+                }
+            }
+        }
+    }
+    let limit = sim.limits.max_overlap_ratio;
+    let mut line = format!(
+        "initial overlaps: sphere–sphere max {:.3e} of the radius{}, sphere–wall max {:.3e}; centres behind a wall: {behind}",
+        worst_pair.0,
+        if worst_pair.0 > 0.0 {
+            format!(" (particles {} and {})", worst_pair.1, worst_pair.2)
+        } else {
+            String::new()
+        },
+        worst_wall
+    );
+    if worst_pair.0 > limit || worst_wall > limit || behind > 0 {
+        line.push_str(&format!(
+            "\nwarning: this start breaks limits.max_overlap_ratio = {limit} or has spheres behind walls; the run will stop at once"
+        ));
+    }
+    line
 }

@@ -127,3 +127,46 @@ fn run_writes_the_outputs_and_exits_zero() {
         assert!(run_dir.join(f).is_file(), "missing {f}");
     }
 }
+
+#[test]
+fn check_reports_an_overlapping_start() {
+    // Two spheres of radius 1.5 mm whose centres are 2.7 mm apart overlap by 0.3 mm,
+    // 0.2 of the radius: above the 0.05 default limit, so `check` must warn.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("overlap.toml");
+    std::fs::write(
+        &path,
+        r#"
+version = 1
+[[materials]]
+name = "pom"
+young = 2.9e9
+poisson = 0.35
+density = 1410.0
+[[particles]]
+kind = "list"
+material = "pom"
+spheres = [
+  { pos = [0.0, 0.0, 0.0], radius = 0.0015 },
+  { pos = [0.0027, 0.0, 0.0], radius = 0.0015 },
+]
+[[stages]]
+name = "s"
+steps = 1
+"#,
+    )
+    .unwrap();
+    let out = jamdem().arg("check").arg(&path).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    let ratio = number_after(&text, "sphere–sphere max");
+    assert!((ratio - 0.2).abs() < 1e-9, "overlap ratio {ratio}: {text}");
+    assert!(
+        text.contains("particles 0 and 1") || text.contains("particles 1 and 0"),
+        "{text}"
+    );
+    assert!(
+        text.contains("warning: this start breaks limits.max_overlap_ratio"),
+        "{text}"
+    );
+}
