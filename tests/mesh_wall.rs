@@ -1,5 +1,5 @@
-//! An STL mesh wall (through parry3d) acts like the plane it lies in, and a cylinder
-//! wall holds spheres inside it: rebound of a sphere dropped on each.
+//! Walls: an STL mesh (through parry3d) acts like the plane it lies in, a cylinder
+//! holds spheres inside it, and a wall of a material is softer than a rigid one as Hertz says.
 
 use jamdem::scene::Scene;
 use std::path::Path;
@@ -110,4 +110,47 @@ fn sphere_thrown_at_a_cylinder_from_inside_comes_back() {
     assert!(v.x < -0.4 && v.x > -0.6, "rebound {v:?}");
     // The wall pushed radially: no tangential or axial velocity appears.
     assert!(v.y.abs() < 1e-9 && v.z.abs() < 1e-9, "{v:?}");
+}
+
+/// Peak force of an elastic (e = 1) 1 m/s drop onto a plane of `material`.
+fn peak_force(dir: &Path, material: &str) -> f64 {
+    let path = dir.join("peak.toml");
+    let text = scene(&format!(
+        "[[walls]]\nkind = \"plane\"\nname = \"floor\"\npoint = [0.0, 0.0, 0.0]\nnormal = [0.0, 0.0, 1.0]\nmaterial = \"{material}\""
+    ))
+    .replace("restitution = 0.5", "restitution = 1.0");
+    std::fs::write(&path, text).unwrap();
+    let (mut sim, _) = Scene::load(&path, &[]).unwrap().build().unwrap();
+    let mut peak = 0.0f64;
+    for _ in 0..(1e-4 / sim.dt).round() as u64 {
+        sim.step().unwrap();
+        peak = peak.max(-sim.wall_loads()[0].0.z);
+    }
+    peak
+}
+
+#[test]
+fn wall_of_a_material_mixes_its_compliance_and_a_rigid_wall_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    // Hertz closed form (PHYSICS.md §3) for a sphere on a half-space: R* = R, m* = m,
+    // with 1/E* = (1−ν²)/E for a rigid wall and twice that for a POM wall.
+    let (e, nu, rho, r, v) = (2.9e9f64, 0.35f64, 1410.0f64, 0.0015f64, 1.0f64);
+    let m = rho * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+    let f_max = |e_star: f64| {
+        let d = (15.0 * m * v * v / (16.0 * e_star * r.sqrt())).powf(0.4);
+        4.0 / 3.0 * e_star * r.sqrt() * d.powf(1.5)
+    };
+    let rigid = f_max(e / (1.0 - nu * nu));
+    let pom = f_max(e / (2.0 * (1.0 - nu * nu)));
+    let got_rigid = peak_force(dir.path(), "rigid");
+    let got_pom = peak_force(dir.path(), "pom");
+    // 0.5 %: the step is 0.05 × Rayleigh (~80 steps per contact).
+    assert!(
+        ((got_rigid - rigid) / rigid).abs() < 5e-3,
+        "rigid wall: {got_rigid} N vs {rigid} N"
+    );
+    assert!(
+        ((got_pom - pom) / pom).abs() < 5e-3,
+        "POM wall: {got_pom} N vs {pom} N"
+    );
 }
