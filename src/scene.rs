@@ -961,6 +961,9 @@ impl Scene {
             if let Some(d) = s.duration {
                 self.positive(key("duration"), d)?;
             }
+            if s.steps == Some(0) {
+                return Err(self.e(key("steps"), 0, "must be ≥ 1"));
+            }
             if let Some(u) = &s.until {
                 if u.kinetic_energy_below.is_none() && u.unbalanced_force_below.is_none() {
                     return Err(self.e(
