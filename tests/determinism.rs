@@ -32,36 +32,12 @@ min = [0.0, 0.0, 0.0]
 max = [0.02, 0.02, 0.04]
 radius = { min = 0.0012, max = 0.0016 }
 
+# One `box` entry: six inward planes box_xlo … box_zhi; box_zhi is the lid.
 [[walls]]
-kind = "plane"
-name = "xlo"
-point = [0.0, 0.0, 0.0]
-normal = [1.0, 0.0, 0.0]
-[[walls]]
-kind = "plane"
-name = "xhi"
-point = [0.02, 0.0, 0.0]
-normal = [-1.0, 0.0, 0.0]
-[[walls]]
-kind = "plane"
-name = "ylo"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-[[walls]]
-kind = "plane"
-name = "yhi"
-point = [0.0, 0.02, 0.0]
-normal = [0.0, -1.0, 0.0]
-[[walls]]
-kind = "plane"
-name = "bottom"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 0.0, 1.0]
-[[walls]]
-kind = "plane"
-name = "lid"
-point = [0.0, 0.0, 0.04]
-normal = [0.0, 0.0, -1.0]
+kind = "box"
+name = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.02, 0.02, 0.04]
 
 [[stages]]
 name = "fall"
@@ -70,7 +46,7 @@ steps = 100000
 [[stages]]
 name = "press"
 steps = 10000
-[stages.walls.lid]
+[stages.walls.box_zhi]
 velocity = [0.0, 0.0, -0.2]
 
 [output]
@@ -100,36 +76,12 @@ kind = "file"
 material = "pom"
 path = "@DATA@"
 
+# One `box` entry: six inward planes box_xlo … box_zhi; box_zhi is the lid.
 [[walls]]
-kind = "plane"
-name = "xlo"
-point = [0.0, 0.0, 0.0]
-normal = [1.0, 0.0, 0.0]
-[[walls]]
-kind = "plane"
-name = "xhi"
-point = [0.06, 0.0, 0.0]
-normal = [-1.0, 0.0, 0.0]
-[[walls]]
-kind = "plane"
-name = "ylo"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-[[walls]]
-kind = "plane"
-name = "yhi"
-point = [0.0, 0.06, 0.0]
-normal = [0.0, -1.0, 0.0]
-[[walls]]
-kind = "plane"
-name = "bottom"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 0.0, 1.0]
-[[walls]]
-kind = "plane"
-name = "lid"
-point = [0.0, 0.0, 0.0585]
-normal = [0.0, 0.0, -1.0]
+kind = "box"
+name = "box"
+min = [0.0, 0.0, 0.0]
+max = [0.06, 0.06, 0.0585]
 
 [[stages]]
 name = "rest"
@@ -138,7 +90,7 @@ steps = 1500
 [[stages]]
 name = "press"
 steps = 2500
-[stages.walls.lid]
+[stages.walls.box_zhi]
 velocity = [0.0, 0.0, -0.5]
 
 [output]
@@ -291,7 +243,12 @@ fn big_reference() -> &'static (tempfile::TempDir, Vec<u8>, Vec<u8>) {
         let o = go(&scene, &out, 2, None);
         let (touching, _) = o.sim.contact_counts();
         assert!(touching > 5000, "only {touching} contacts at the end");
-        let lid = o.sim.walls.iter().position(|w| w.name == "lid").unwrap();
+        let lid = o
+            .sim
+            .walls
+            .iter()
+            .position(|w| w.name == "box_zhi")
+            .unwrap();
         assert!(
             o.sim.wall_loads()[lid].0.z > 0.1,
             "the lid does not press the bed"
