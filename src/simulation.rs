@@ -213,6 +213,10 @@ pub struct Simulation {
     pair_first: Vec<u32>,
     /// Particle boundaries of the row blocks.
     row_blocks: Vec<usize>,
+    /// Pair-list boundaries of the row blocks (fixed between rebuilds).
+    pair_block_bounds: Vec<usize>,
+    /// Wall-list boundaries of the row blocks (fixed between rebuilds).
+    wall_block_bounds: Vec<usize>,
     pair_out: Vec<SlotOut>,
     pair_state: Vec<SlotState>,
     row_total: Vec<(Vec3, Vec3)>,
@@ -343,6 +347,8 @@ impl Simulation {
             r_min: 0.0,
             pair_first: Vec::new(),
             row_blocks: Vec::new(),
+            pair_block_bounds: Vec::new(),
+            wall_block_bounds: Vec::new(),
             pair_out: Vec::new(),
             pair_state: Vec::new(),
             row_total: Vec::new(),
@@ -401,6 +407,15 @@ impl Simulation {
                 }
             }
             self.xcol_start[j + 1] = self.xcol_pair.len() as u32;
+        }
+    }
+
+    /// Where the row blocks start in the pair and wall lists (after a rebuild or a restore).
+    fn derive_block_bounds(&mut self) {
+        let (rs, ws) = (&self.verlet.row_start, &self.wall_list.start);
+        if rs.len() == self.particles.len() + 1 && ws.len() == rs.len() {
+            self.pair_block_bounds = self.row_blocks.iter().map(|&b| rs[b] as usize).collect();
+            self.wall_block_bounds = self.row_blocks.iter().map(|&b| ws[b] as usize).collect();
         }
     }
 
@@ -469,6 +484,7 @@ impl Simulation {
         self.wall_state = vec![0; wl.particle.len()];
         self.wall_list = wl;
         self.travel = 0.0;
+        self.derive_block_bounds();
     }
 
     fn needs_rebuild(&self) -> bool {
@@ -685,12 +701,12 @@ impl Simulation {
         let row_start = &vl.row_start;
         let partner = &vl.partner;
         let blocks = &self.row_blocks;
-        let pair_bounds: Vec<usize> = blocks.iter().map(|&b| row_start[b] as usize).collect();
+        let pair_bounds = &self.pair_block_bounds;
         self.row_total.resize(n, (Vec3::zeros(), Vec3::zeros()));
-        let outs = split_blocks(&mut self.pair_out, &pair_bounds);
-        let states = split_blocks(&mut self.pair_state, &pair_bounds);
-        let hts = split_blocks(&mut vl.hist_t, &pair_bounds);
-        let hrs = split_blocks_if(ROLLING, &mut vl.hist_r, &pair_bounds);
+        let outs = split_blocks(&mut self.pair_out, pair_bounds);
+        let states = split_blocks(&mut self.pair_state, pair_bounds);
+        let hts = split_blocks(&mut vl.hist_t, pair_bounds);
+        let hrs = split_blocks_if(ROLLING, &mut vl.hist_r, pair_bounds);
         let totals = split_blocks(&mut self.row_total, blocks);
         let ctx = PairCtx {
             p,
@@ -739,15 +755,11 @@ impl Simulation {
         let (owner, which) = (&wl.particle, &wl.wall);
         // Entries are sorted by particle: split them at the particle blocks of the pair
         // pass, so each core handles the walls of the particles it just integrated.
-        let bounds: Vec<usize> = self
-            .row_blocks
-            .iter()
-            .map(|&b| wl.start[b] as usize)
-            .collect();
-        let outs = split_blocks(&mut self.wall_out, &bounds);
-        let states = split_blocks(&mut self.wall_state, &bounds);
-        let hts = split_blocks(&mut wl.hist_t, &bounds);
-        let hrs = split_blocks_if(ROLLING, &mut wl.hist_r, &bounds);
+        let bounds = &self.wall_block_bounds;
+        let outs = split_blocks(&mut self.wall_out, bounds);
+        let states = split_blocks(&mut self.wall_state, bounds);
+        let hts = split_blocks(&mut wl.hist_t, bounds);
+        let hrs = split_blocks_if(ROLLING, &mut wl.hist_r, bounds);
         let one = |k: usize,
                    out: &mut SlotOut,
                    state: &mut SlotState,
@@ -930,6 +942,7 @@ impl Simulation {
         self.stage_start_time = s.stage_start_time;
         self.forces_ready = s.forces_ready;
         self.derive_particle_constants();
+        self.derive_block_bounds();
     }
 
     /// Force exerted by the particles on each wall [N] and its torque about the wall's
