@@ -19,10 +19,8 @@
 //! Every sum in 4–6 runs in an order fixed by the particle ids, so the result is bitwise
 //! the same on any number of threads.
 
-use crate::contact::hertz_mindlin::{
-    contact_size, evaluate, normal_force, rolling_torque, rotate_into_plane, tangential_force,
-    Kinematics, PairConstants,
-};
+use crate::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
+use crate::contact::lanes::{evaluate_chunk, ChunkBuf, CHUNK};
 use crate::contact::ContactOptions;
 use crate::material::{effective_modulus, Material};
 use crate::neighbor::VerletList;
@@ -875,8 +873,12 @@ impl Simulation {
                         fs += o.force;
                         ts += o.torque;
                     }
-                    *f = fs;
-                    *t = ts;
+                    if !drift {
+                        // The stored totals are read only between batches (outputs, the
+                        // next batch's first half-kick); a fused step skips the write.
+                        *f = fs;
+                        *t = ts;
+                    }
                     if !kick {
                         continue;
                     }
@@ -1112,8 +1114,9 @@ fn pair_block<const ROLLING: bool>(
     } = *ctx;
     let mut breach = u32::MAX;
     // `total` first accumulates the reactions of pairs whose second member lies in this
-    // block (rows come in ascending order, so a row's reactions are complete when the row
-    // is reached); reactions on particles of later blocks go to the pair slots.
+    // block (rows come in ascending order and every pair has j > i, so a row's reactions
+    // are complete when the block ends); reactions on particles of later blocks go to the
+    // pair slots. `own` holds each row's own sums (gravity first, then its pairs in order).
     let (r0, r1) = (rows.start, rows.end);
     for t in total.iter_mut() {
         *t = (Vec3::zeros(), Vec3::zeros());
@@ -1121,21 +1124,66 @@ fn pair_block<const ROLLING: bool>(
     // Plain slices hoisted out of the loop: their length checks are then cheap.
     let (pos, vel, omega) = (&p.pos[..], &p.vel[..], &p.omega[..]);
     let (radius, mass, material) = (&p.radius[..], &p.mass[..], &p.material[..]);
+    let mut own = [(Vec3::zeros(), Vec3::zeros()); ROW_BLOCK];
+    for i in rows.clone() {
+        own[i - r0].0 = g * mass[i];
+    }
+    // Touching pairs are collected into a chunk and evaluated CHUNK at a time by the lane
+    // kernel (contact/lanes.rs), which gives the scalar law's results bit for bit.
+    let mut buf = ChunkBuf::default();
+    let mut slot = [(0u32, 0u32, 0u32); CHUNK];
+    let mut m = 0;
+    // One material: the constants are the same for every contact, set once.
+    let uniform = n_mat == 1;
+    if uniform {
+        for s in 0..CHUNK {
+            buf.set_constants(s, &consts[0]);
+        }
+    }
+    // A macro rather than a closure: it writes the same slices the collecting loop does.
+    macro_rules! flush {
+        ($m:expr) => {{
+            let m = $m;
+            buf.pad(m, 0);
+            evaluate_chunk::<ROLLING>(&mut buf, m, dt, &opts, ratio);
+            for (s, &(q, i, j)) in slot[..m].iter().enumerate() {
+                let (q, i, j) = (q as usize, i as usize, j as usize);
+                let col = |a: &[[f64; CHUNK]; 3]| Vec3::new(a[0][s], a[1][s], a[2][s]);
+                let force = col(&buf.force);
+                let tj = col(&buf.torque_j);
+                let acc = &mut own[i - r0];
+                acc.0 += force;
+                acc.1 -= col(&buf.lever_i);
+                if ROLLING {
+                    let mr = col(&buf.hr);
+                    acc.1 += mr;
+                    hr[q] = mr;
+                }
+                if j < r1 {
+                    let acc = &mut total[j - r0];
+                    acc.0 -= force;
+                    acc.1 += tj;
+                    if record {
+                        out[q].force = force;
+                    }
+                } else {
+                    out[q] = SlotOut { force, torque: tj };
+                }
+                ht[q] = col(&buf.ht);
+                state[q] = 1 + buf.sliding[s] as u8;
+                if buf.breach[s] {
+                    breach = breach.min(i.min(j) as u32);
+                }
+            }
+        }};
+    }
     for i in rows.clone() {
         let (xi, vi, wi) = (pos[i], vel[i], omega[i]);
         let (ri, mi) = (radius[i], mass[i]);
         let ci = material[i].0 as usize * n_mat;
-        let mut fs = g * mi;
-        let mut ts = Vec3::zeros();
         let (ka, kb) = (row_start[i] as usize, row_start[i + 1] as usize);
-        let (qa, qb) = (ka - base, kb - base);
-        // Zipped slices: no bounds checks on the sequential per-pair arrays.
-        let slots = partner[ka..kb]
-            .iter()
-            .zip(out[qa..qb].iter_mut())
-            .zip(state[qa..qb].iter_mut())
-            .zip(ht[qa..qb].iter_mut());
-        for (q, (((&j, o), st), h)) in (qa..qb).zip(slots) {
+        for (k, &j) in (ka..kb).zip(&partner[ka..kb]) {
+            let q = k - base;
             let j = j as usize;
             let d = xi - pos[j];
             let rj = radius[j];
@@ -1143,67 +1191,53 @@ fn pair_block<const ROLLING: bool>(
             let dist2 = d.norm_squared();
             if dist2 >= sum * sum {
                 // Apart: clear the slot once, when the contact opens.
-                if *st != 0 {
-                    *o = SlotOut::default();
-                    *st = 0;
-                    *h = Vec3::zeros();
+                if state[q] != 0 {
+                    out[q] = SlotOut::default();
+                    state[q] = 0;
+                    ht[q] = Vec3::zeros();
                     if ROLLING {
                         hr[q] = Vec3::zeros();
                     }
                 }
                 continue;
             }
-            let dist = dist2.sqrt();
-            let n = d * (1.0 / dist);
-            let overlap = sum - dist;
-            let li = ri - 0.5 * overlap;
-            let lj = rj - 0.5 * overlap;
-            let wj = omega[j];
-            let v_rel = vi - vel[j] - (wi * li + wj * lj).cross(&n);
-            let vn = v_rel.dot(&n);
-            let mj = mass[j];
-            let kin = Kinematics {
-                n,
-                overlap,
-                r_star: ri * rj / sum,
-                m_star: mi * mj / (mi + mj),
-                vn,
-                vt: v_rel - n * vn,
-                w_rel: wi - wj,
-            };
-            let c = &consts[ci + material[j].0 as usize];
-            let size = contact_size(c, kin.r_star, kin.m_star, overlap);
-            let nrm = normal_force(c, &kin, size, opts.tension);
-            let rotated = rotate_into_plane(*h, &n);
-            let (ft, sliding) = tangential_force(c, &kin, &nrm, dt, &opts, rotated, h);
-            let force = n * nrm.force + ft;
-            // Both spheres turn the same way under the tangential force.
-            let nxf = n.cross(&ft);
-            fs += force;
-            ts -= nxf * li;
-            let mut tj = -nxf * lj;
+            // Touching: collect the contact's inputs (a branch here measured faster than
+            // collecting every candidate and keeping the touching ones).
+            let (dv, wj, h) = (vi - vel[j], omega[j], ht[q]);
+            for c in 0..3 {
+                buf.d[c][m] = d[c];
+                buf.dv[c][m] = dv[c];
+                buf.wi[c][m] = wi[c];
+                buf.wj[c][m] = wj[c];
+                buf.ht[c][m] = h[c];
+            }
             if ROLLING {
-                let m = rolling_torque(c, &kin, &nrm, dt, &mut hr[q]);
-                ts += m;
-                tj -= m;
-            }
-            if j < r1 {
-                let acc = &mut total[j - r0];
-                acc.0 -= force;
-                acc.1 += tj;
-                if record {
-                    o.force = force;
+                let h = hr[q];
+                for c in 0..3 {
+                    buf.hr[c][m] = h[c];
                 }
-            } else {
-                *o = SlotOut { force, torque: tj };
             }
-            *st = 1 + sliding as u8;
-            if overlap > ratio * ri.min(rj) {
-                breach = breach.min(i.min(j) as u32);
+            buf.dist2[m] = dist2;
+            buf.ri[m] = ri;
+            buf.rj[m] = rj;
+            buf.mi[m] = mi;
+            buf.mj[m] = mass[j];
+            if !uniform {
+                buf.set_constants(m, &consts[ci + material[j].0 as usize]);
+            }
+            slot[m] = (q as u32, i as u32, j as u32);
+            m += 1;
+            if m == CHUNK {
+                flush!(m);
+                m = 0;
             }
         }
-        let acc = &mut total[i - r0];
-        *acc = (fs + acc.0, ts + acc.1);
+    }
+    if m > 0 {
+        flush!(m);
+    }
+    for (t, o) in total.iter_mut().zip(&own) {
+        *t = (o.0 + t.0, o.1 + t.1);
     }
     breach
 }

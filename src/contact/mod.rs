@@ -5,6 +5,7 @@
 //! structure of `hertz_mindlin.rs`, which is the commented template.
 
 pub mod hertz_mindlin;
+pub mod lanes;
 
 use serde::{Deserialize, Serialize};
 

@@ -1,0 +1,620 @@
+//! The Hertz–Mindlin law of [`super::hertz_mindlin`] evaluated for [`LANES`] contacts at
+//! once, for the pair loop.
+//!
+//! Why it exists: the scalar law costs about 280 instructions per contact, with four
+//! square roots, three divisions and a few data-dependent branches, and it was the whole
+//! of the pair loop's time on the settled 8,000-sphere bed (benches/README.md). Here every
+//! quantity is an array of [`LANES`] numbers and every operation a loop over the lanes, so
+//! the compiler emits packed SIMD instructions (AVX2 when the CPU has it, chosen once at
+//! run time; SSE2 otherwise); branches become selects.
+//!
+//! The operations are the scalar parts' operations in the same order (no fused
+//! multiply–add, no reassociation), so each lane's result is bitwise equal to
+//! [`super::hertz_mindlin::evaluate`] on the same contact; the test at the bottom checks it on
+//! random contacts in every option combination. The scalar parts stay the documented
+//! reference and serve the walls.
+
+// Lane loops are written as plain index loops over `0..LANES`, the form LLVM vectorizes.
+#![allow(clippy::needless_range_loop)]
+
+use super::hertz_mindlin::PairConstants;
+use super::{ContactOptions, TangentialHistory};
+
+/// Contacts evaluated together.
+pub const LANES: usize = 4;
+/// Contacts a [`ChunkBuf`] holds (a multiple of [`LANES`]).
+pub const CHUNK: usize = 64;
+
+/// `LANES` numbers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(align(32))]
+struct Lx([f64; LANES]);
+
+/// `LANES` booleans.
+type Mx = [bool; LANES];
+
+macro_rules! lane_op {
+    ($trait:ident, $f:ident, $op:tt) => {
+        impl std::ops::$trait for Lx {
+            type Output = Lx;
+            #[inline(always)]
+            fn $f(self, o: Lx) -> Lx {
+                let mut r = [0.0; LANES];
+                for l in 0..LANES {
+                    r[l] = self.0[l] $op o.0[l];
+                }
+                Lx(r)
+            }
+        }
+    };
+}
+lane_op!(Add, add, +);
+lane_op!(Sub, sub, -);
+lane_op!(Mul, mul, *);
+lane_op!(Div, div, /);
+
+impl std::ops::Neg for Lx {
+    type Output = Lx;
+    #[inline(always)]
+    fn neg(self) -> Lx {
+        Lx(self.0.map(|x| -x))
+    }
+}
+
+impl Lx {
+    #[inline(always)]
+    fn splat(x: f64) -> Lx {
+        Lx([x; LANES])
+    }
+    #[inline(always)]
+    fn load(a: &[f64; CHUNK], g: usize) -> Lx {
+        let mut r = [0.0; LANES];
+        r.copy_from_slice(&a[g..g + LANES]);
+        Lx(r)
+    }
+    #[inline(always)]
+    fn store(self, a: &mut [f64; CHUNK], g: usize) {
+        a[g..g + LANES].copy_from_slice(&self.0);
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Lx {
+        Lx(self.0.map(f64::sqrt))
+    }
+    #[inline(always)]
+    fn abs(self) -> Lx {
+        Lx(self.0.map(f64::abs))
+    }
+    #[inline(always)]
+    fn min(self, o: Lx) -> Lx {
+        let mut r = [0.0; LANES];
+        for l in 0..LANES {
+            r[l] = self.0[l].min(o.0[l]);
+        }
+        Lx(r)
+    }
+    #[inline(always)]
+    fn gt(self, o: Lx) -> Mx {
+        let mut r = [false; LANES];
+        for l in 0..LANES {
+            r[l] = self.0[l] > o.0[l];
+        }
+        r
+    }
+    #[inline(always)]
+    fn lt(self, o: Lx) -> Mx {
+        o.gt(self)
+    }
+    #[inline(always)]
+    fn eq(self, o: Lx) -> Mx {
+        let mut r = [false; LANES];
+        for l in 0..LANES {
+            r[l] = self.0[l] == o.0[l];
+        }
+        r
+    }
+}
+
+/// Lane-wise `if m { a } else { b }`.
+#[inline(always)]
+fn select(m: Mx, a: Lx, b: Lx) -> Lx {
+    let mut r = [0.0; LANES];
+    for l in 0..LANES {
+        r[l] = if m[l] { a.0[l] } else { b.0[l] };
+    }
+    Lx(r)
+}
+
+/// A vector of `LANES` 3-vectors, one array per component.
+#[derive(Clone, Copy, Debug)]
+struct V3 {
+    x: Lx,
+    y: Lx,
+    z: Lx,
+}
+
+impl V3 {
+    #[inline(always)]
+    fn load(a: &[[f64; CHUNK]; 3], g: usize) -> V3 {
+        V3 {
+            x: Lx::load(&a[0], g),
+            y: Lx::load(&a[1], g),
+            z: Lx::load(&a[2], g),
+        }
+    }
+    #[inline(always)]
+    fn store(self, a: &mut [[f64; CHUNK]; 3], g: usize) {
+        self.x.store(&mut a[0], g);
+        self.y.store(&mut a[1], g);
+        self.z.store(&mut a[2], g);
+    }
+    #[inline(always)]
+    fn zero() -> V3 {
+        let z = Lx::splat(0.0);
+        V3 { x: z, y: z, z }
+    }
+    #[inline(always)]
+    fn add(self, o: V3) -> V3 {
+        V3 {
+            x: self.x + o.x,
+            y: self.y + o.y,
+            z: self.z + o.z,
+        }
+    }
+    #[inline(always)]
+    fn sub(self, o: V3) -> V3 {
+        V3 {
+            x: self.x - o.x,
+            y: self.y - o.y,
+            z: self.z - o.z,
+        }
+    }
+    #[inline(always)]
+    fn neg(self) -> V3 {
+        V3 {
+            x: -self.x,
+            y: -self.y,
+            z: -self.z,
+        }
+    }
+    #[inline(always)]
+    fn scale(self, s: Lx) -> V3 {
+        V3 {
+            x: self.x * s,
+            y: self.y * s,
+            z: self.z * s,
+        }
+    }
+    /// `(x·x + y·y) + z·z`, nalgebra's order.
+    #[inline(always)]
+    fn dot(self, o: V3) -> Lx {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+    #[inline(always)]
+    fn norm2(self) -> Lx {
+        self.dot(self)
+    }
+    #[inline(always)]
+    fn cross(self, o: V3) -> V3 {
+        V3 {
+            x: self.y * o.z - self.z * o.y,
+            y: self.z * o.x - self.x * o.z,
+            z: self.x * o.y - self.y * o.x,
+        }
+    }
+    #[inline(always)]
+    fn select(m: Mx, a: V3, b: V3) -> V3 {
+        V3 {
+            x: select(m, a.x, b.x),
+            y: select(m, a.y, b.y),
+            z: select(m, a.z, b.z),
+        }
+    }
+}
+
+/// Inputs and outputs of up to [`CHUNK`] sphere–sphere contacts in touch, one array per
+/// quantity (structure of arrays). The pair loop fills the inputs, calls
+/// [`evaluate_chunk`], and reads the outputs; the history arrays are read and rewritten.
+#[derive(Clone, Debug)]
+pub struct ChunkBuf {
+    /// `x_i − x_j` [m].
+    pub d: [[f64; CHUNK]; 3],
+    /// `|x_i − x_j|²` [m²].
+    pub dist2: [f64; CHUNK],
+    /// Radii [m].
+    pub ri: [f64; CHUNK],
+    /// Radii [m].
+    pub rj: [f64; CHUNK],
+    /// Masses [kg].
+    pub mi: [f64; CHUNK],
+    /// Masses [kg].
+    pub mj: [f64; CHUNK],
+    /// `v_i − v_j` [m/s].
+    pub dv: [[f64; CHUNK]; 3],
+    /// Angular velocity of `i` [rad/s].
+    pub wi: [[f64; CHUNK]; 3],
+    /// Angular velocity of `j` [rad/s].
+    pub wj: [[f64; CHUNK]; 3],
+    /// Tangential history (in: last step's, out: this step's).
+    pub ht: [[f64; CHUNK]; 3],
+    /// Rolling history (in: last step's, out: the rolling torque on `i`, which is the new
+    /// history); used only when rolling is on.
+    pub hr: [[f64; CHUNK]; 3],
+    /// Pair constants `E*`, `G*`, `μ`, damping factor, `√(S_t/S_n)`, `μ_r`.
+    pub k: [[f64; CHUNK]; 6],
+    /// Out: total contact force on `i` [N].
+    pub force: [[f64; CHUNK]; 3],
+    /// Out: `(n × F_t) l_i`, subtracted from the torque on `i` [N·m].
+    pub lever_i: [[f64; CHUNK]; 3],
+    /// Out: torque on `j` [N·m] (tangential, minus the rolling torque when on).
+    pub torque_j: [[f64; CHUNK]; 3],
+    /// Out: the contact slides.
+    pub sliding: [bool; CHUNK],
+    /// Out: the overlap exceeds the bound `ratio · min(r_i, r_j)`.
+    pub breach: [bool; CHUNK],
+}
+
+impl Default for ChunkBuf {
+    fn default() -> Self {
+        let a = [0.0; CHUNK];
+        let v = [a; 3];
+        ChunkBuf {
+            d: v,
+            dist2: a,
+            ri: a,
+            rj: a,
+            mi: a,
+            mj: a,
+            dv: v,
+            wi: v,
+            wj: v,
+            ht: v,
+            hr: v,
+            k: [a; 6],
+            force: v,
+            lever_i: v,
+            torque_j: v,
+            sliding: [false; CHUNK],
+            breach: [false; CHUNK],
+        }
+    }
+}
+
+impl ChunkBuf {
+    /// Store the pair constants of contact slot `s`.
+    #[inline(always)]
+    pub fn set_constants(&mut self, s: usize, c: &PairConstants) {
+        self.k[0][s] = c.e_star;
+        self.k[1][s] = c.g_star;
+        self.k[2][s] = c.friction;
+        self.k[3][s] = c.damp;
+        self.k[4][s] = c.st_over_sn_sqrt;
+        self.k[5][s] = c.rolling_friction;
+    }
+
+    /// Copy the inputs of contact `src` into the slots `m..` up to the next multiple of
+    /// [`LANES`], so a partial last group computes on valid numbers (its results are unused).
+    pub fn pad(&mut self, m: usize, src: usize) {
+        let end = m.div_ceil(LANES) * LANES;
+        for s in m..end {
+            for c in 0..3 {
+                self.d[c][s] = self.d[c][src];
+                self.dv[c][s] = self.dv[c][src];
+                self.wi[c][s] = self.wi[c][src];
+                self.wj[c][s] = self.wj[c][src];
+                self.ht[c][s] = self.ht[c][src];
+                self.hr[c][s] = self.hr[c][src];
+            }
+            for c in 0..6 {
+                self.k[c][s] = self.k[c][src];
+            }
+            self.dist2[s] = self.dist2[src];
+            self.ri[s] = self.ri[src];
+            self.rj[s] = self.rj[src];
+            self.mi[s] = self.mi[src];
+            self.mj[s] = self.mj[src];
+        }
+    }
+}
+
+/// Rotate stored tangential vectors into the tangent planes, keeping their magnitudes
+/// ([`super::hertz_mindlin::rotate_into_plane`], branches as selects).
+#[inline(always)]
+fn rotate_into_plane(h: V3, n: V3) -> V3 {
+    let zero = Lx::splat(0.0);
+    let h2 = h.norm2();
+    let p = h.sub(n.scale(h.dot(n)));
+    let p2 = p.norm2();
+    let rotated = p.scale((h2 / p2).sqrt());
+    V3::select(h2.eq(zero), h, V3::select(p2.eq(zero), V3::zero(), rotated))
+}
+
+/// Evaluate the law for the first `m` contacts of `buf` (padded to whole groups with
+/// [`ChunkBuf::pad`] by the caller). Uses AVX2 when the CPU has it: the results are the
+/// same either way.
+pub fn evaluate_chunk<const ROLLING: bool>(
+    buf: &mut ChunkBuf,
+    m: usize,
+    dt: f64,
+    opts: &ContactOptions,
+    ratio: f64,
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { evaluate_chunk_avx2::<ROLLING>(buf, m, dt, opts, ratio) };
+            return;
+        }
+    }
+    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, ratio);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn evaluate_chunk_avx2<const ROLLING: bool>(
+    buf: &mut ChunkBuf,
+    m: usize,
+    dt: f64,
+    opts: &ContactOptions,
+    ratio: f64,
+) {
+    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, ratio);
+}
+
+#[inline(always)]
+fn evaluate_chunk_generic<const ROLLING: bool>(
+    buf: &mut ChunkBuf,
+    m: usize,
+    dt: f64,
+    opts: &ContactOptions,
+    ratio: f64,
+) {
+    let mut g = 0;
+    while g < m {
+        evaluate_group::<ROLLING>(buf, g, dt, opts, ratio);
+        g += LANES;
+    }
+}
+
+/// One group of [`LANES`] contacts starting at slot `g`: the operations of
+/// `pair_block` + [`super::hertz_mindlin::evaluate`], in their order.
+#[inline(always)]
+fn evaluate_group<const ROLLING: bool>(
+    buf: &mut ChunkBuf,
+    g: usize,
+    dt: f64,
+    opts: &ContactOptions,
+    ratio: f64,
+) {
+    let zero = Lx::splat(0.0);
+    let half = Lx::splat(0.5);
+    let dt_l = Lx::splat(dt);
+    let d = V3::load(&buf.d, g);
+    let dist2 = Lx::load(&buf.dist2, g);
+    let (ri, rj) = (Lx::load(&buf.ri, g), Lx::load(&buf.rj, g));
+    let (mi, mj) = (Lx::load(&buf.mi, g), Lx::load(&buf.mj, g));
+    let e_star = Lx::load(&buf.k[0], g);
+    let g_star = Lx::load(&buf.k[1], g);
+    let friction = Lx::load(&buf.k[2], g);
+    let damp = Lx::load(&buf.k[3], g);
+    let st_sn = Lx::load(&buf.k[4], g);
+
+    // Geometry and kinematics (pair_block).
+    let sum = ri + rj;
+    let dist = dist2.sqrt();
+    let n = d.scale(Lx::splat(1.0) / dist);
+    let overlap = sum - dist;
+    let li = ri - half * overlap;
+    let lj = rj - half * overlap;
+    let (wi, wj) = (V3::load(&buf.wi, g), V3::load(&buf.wj, g));
+    let v_rel = V3::load(&buf.dv, g).sub(wi.scale(li).add(wj.scale(lj)).cross(n));
+    let vn = v_rel.dot(n);
+    let r_star = ri * rj / sum;
+    let m_star = mi * mj / (mi + mj);
+    let vt = v_rel.sub(n.scale(vn));
+
+    // contact_size + normal_force.
+    let a = (r_star * overlap).sqrt();
+    let damp_root = (Lx::splat(2.0) * e_star * a * m_star).sqrt();
+    let kn = Lx::splat(4.0 / 3.0) * e_star * a;
+    let mut fn_ = kn * overlap - damp * damp_root * vn;
+    if !opts.tension {
+        fn_ = select(fn_.lt(zero), zero, fn_);
+    }
+
+    // rotate_into_plane + tangential_force.
+    let rotated = rotate_into_plane(V3::load(&buf.ht, g), n);
+    let kt = Lx::splat(8.0) * g_star * a;
+    let (elastic, mut hist) = match opts.tangential_history {
+        TangentialHistory::Incremental => {
+            let f = rotated.sub(vt.scale(kt * dt_l));
+            (f, f)
+        }
+        TangentialHistory::Displacement => {
+            let xi = rotated.add(vt.scale(dt_l));
+            (xi.neg().scale(kt), xi)
+        }
+    };
+    let cap = friction * fn_.abs();
+    let e2 = elastic.norm2();
+    let sliding = e2.gt(cap * cap);
+    let scale = cap / e2.sqrt();
+    hist = V3::select(sliding, hist.scale(scale), hist);
+    let stuck = if opts.tangential_damping {
+        let gamma_t = damp * damp_root * st_sn;
+        elastic.sub(vt.scale(gamma_t))
+    } else {
+        elastic
+    };
+    let ft = V3::select(sliding, elastic.scale(scale), stuck);
+    hist.store(&mut buf.ht, g);
+
+    let force = n.scale(fn_).add(ft);
+    let nxf = n.cross(ft);
+    force.store(&mut buf.force, g);
+    nxf.scale(li).store(&mut buf.lever_i, g);
+    let mut tj = nxf.neg().scale(lj);
+
+    if ROLLING {
+        // rolling_torque.
+        let mu_r = Lx::load(&buf.k[5], g);
+        let w_rel = wi.sub(wj);
+        let w_roll = w_rel.sub(n.scale(w_rel.dot(n)));
+        let kr = Lx::splat(2.25) * kn * (mu_r * mu_r) * r_star * r_star;
+        let mut mr = rotate_into_plane(V3::load(&buf.hr, g), n).sub(w_roll.scale(kr * dt_l));
+        let cap_r = mu_r * r_star * fn_.abs();
+        let m2 = mr.norm2();
+        mr = V3::select(m2.gt(cap_r * cap_r), mr.scale(cap_r / m2.sqrt()), mr);
+        mr.store(&mut buf.hr, g);
+        tj = tj.sub(mr);
+    }
+    tj.store(&mut buf.torque_j, g);
+
+    let bound = Lx::splat(ratio) * ri.min(rj);
+    let breach = overlap.gt(bound);
+    buf.sliding[g..g + LANES].copy_from_slice(&sliding);
+    buf.breach[g..g + LANES].copy_from_slice(&breach);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::hertz_mindlin::{evaluate, Kinematics};
+    use super::*;
+    use crate::rng::Rng;
+    use crate::Vec3;
+
+    fn v3(rng: &mut Rng, s: f64) -> Vec3 {
+        Vec3::new(
+            s * (2.0 * rng.uniform() - 1.0),
+            s * (2.0 * rng.uniform() - 1.0),
+            s * (2.0 * rng.uniform() - 1.0),
+        )
+    }
+
+    /// Every lane equals the scalar law bit for bit, in every option combination, on random
+    /// contacts that stick, slide, start fresh (zero history) or carry history.
+    #[test]
+    fn lanes_equal_the_scalar_law_bitwise() {
+        let mut rng = Rng::new(7);
+        for &rolling in &[false, true] {
+            for &form in &[
+                TangentialHistory::Incremental,
+                TangentialHistory::Displacement,
+            ] {
+                for &tension in &[false, true] {
+                    for &tdamp in &[false, true] {
+                        let opts = ContactOptions {
+                            tangential_history: form,
+                            tension,
+                            tangential_damping: tdamp,
+                            rolling,
+                        };
+                        check(&mut rng, &opts);
+                    }
+                }
+            }
+        }
+    }
+
+    fn check(rng: &mut Rng, opts: &ContactOptions) {
+        let dt = 1.1e-6;
+        let ratio = 0.001;
+        let mut buf = ChunkBuf::default();
+        let mut scalar = Vec::new();
+        let m = CHUNK - 3; // a partial last group
+        for s in 0..m {
+            let ri = 1.5e-3 * (0.8 + 0.4 * rng.uniform());
+            let rj = 1.5e-3 * (0.8 + 0.4 * rng.uniform());
+            let dir = v3(rng, 1.0).normalize();
+            let d = dir * ((ri + rj) * (1.0 - 2e-3 * rng.uniform()));
+            let (mi, mj) = (1e-5 * (1.0 + rng.uniform()), 1e-5 * (1.0 + rng.uniform()));
+            let dv = v3(rng, 0.01);
+            let (wi, wj) = (v3(rng, 5.0), v3(rng, 5.0));
+            let fresh = rng.uniform() < 0.2;
+            let ht = if fresh {
+                Vec3::zeros()
+            } else {
+                // Below or above the Coulomb cap (~0.05 N, ~1e-7 m) about equally often.
+                let small = rng.uniform() < 0.5;
+                let size = match (opts.tangential_history, small) {
+                    (TangentialHistory::Incremental, true) => 0.005,
+                    (TangentialHistory::Incremental, false) => 1.0,
+                    (TangentialHistory::Displacement, true) => 1e-8,
+                    (TangentialHistory::Displacement, false) => 1e-6,
+                };
+                v3(rng, size)
+            };
+            let hr = if fresh { Vec3::zeros() } else { v3(rng, 1e-4) };
+            let c = PairConstants::new(
+                1.5e9 * (1.0 + rng.uniform()),
+                0.6e9 * (1.0 + rng.uniform()),
+                0.3 * rng.uniform(),
+                0.3 + 0.7 * rng.uniform(),
+                0.1 * rng.uniform(),
+            );
+            for k in 0..3 {
+                buf.d[k][s] = d[k];
+                buf.dv[k][s] = dv[k];
+                buf.wi[k][s] = wi[k];
+                buf.wj[k][s] = wj[k];
+                buf.ht[k][s] = ht[k];
+                buf.hr[k][s] = hr[k];
+            }
+            buf.dist2[s] = d.norm_squared();
+            (buf.ri[s], buf.rj[s], buf.mi[s], buf.mj[s]) = (ri, rj, mi, mj);
+            buf.set_constants(s, &c);
+
+            // The scalar path, as pair_block did it before the lanes.
+            let sum = ri + rj;
+            let dist = d.norm_squared().sqrt();
+            let n = d * (1.0 / dist);
+            let overlap = sum - dist;
+            let li = ri - 0.5 * overlap;
+            let lj = rj - 0.5 * overlap;
+            let v_rel = dv - (wi * li + wj * lj).cross(&n);
+            let vn = v_rel.dot(&n);
+            let kin = Kinematics {
+                n,
+                overlap,
+                r_star: ri * rj / sum,
+                m_star: mi * mj / (mi + mj),
+                vn,
+                vt: v_rel - n * vn,
+                w_rel: wi - wj,
+            };
+            let (mut h, mut r) = (ht, hr);
+            let res = if opts.rolling {
+                evaluate::<true>(&c, &kin, dt, opts, &mut h, &mut r)
+            } else {
+                evaluate::<false>(&c, &kin, dt, opts, &mut h, &mut r)
+            };
+            let nxf = n.cross(&res.tangential);
+            let tj = -nxf * lj - res.torque_roll;
+            let breach = overlap > ratio * ri.min(rj);
+            scalar.push((res, h, r, nxf * li, tj, breach));
+        }
+        buf.pad(m, 0);
+        if opts.rolling {
+            evaluate_chunk::<true>(&mut buf, m, dt, opts, ratio);
+        } else {
+            evaluate_chunk::<false>(&mut buf, m, dt, opts, ratio);
+        }
+        let mut slid = 0;
+        for (s, (res, h, r, lever, tj, breach)) in scalar.iter().enumerate() {
+            let col = |a: &[[f64; CHUNK]; 3]| Vec3::new(a[0][s], a[1][s], a[2][s]);
+            let same = |a: Vec3, b: Vec3| (0..3).all(|k| a[k].to_bits() == b[k].to_bits());
+            assert!(same(col(&buf.force), res.force), "force {s} {opts:?}");
+            assert!(same(col(&buf.ht), *h), "tangential history {s} {opts:?}");
+            assert!(same(col(&buf.lever_i), *lever), "lever {s} {opts:?}");
+            assert!(same(col(&buf.torque_j), *tj), "torque j {s} {opts:?}");
+            if opts.rolling {
+                assert!(same(col(&buf.hr), *r), "rolling history {s} {opts:?}");
+            }
+            assert_eq!(buf.sliding[s], res.sliding, "sliding {s} {opts:?}");
+            assert_eq!(buf.breach[s], *breach, "breach {s} {opts:?}");
+            slid += res.sliding as usize;
+        }
+        // The sample exercises both branches of the Coulomb cap.
+        assert!(slid > 0 && slid < m, "{slid} of {m} slide");
+    }
+}
