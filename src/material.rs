@@ -66,6 +66,26 @@ pub fn damping_beta(restitution: f64) -> f64 {
     l / (l * l + std::f64::consts::PI * std::f64::consts::PI).sqrt()
 }
 
+/// Thornton et al. (2013) eq. B6: the damping ratio `β_T(e)` (≥ 0) that gives restitution
+/// `e` to a Hertz contact with viscous damping `2 β_T √(S_n m*)` and the force clipped at
+/// zero (`ln e` does not: it assumes tension is allowed). YADE 2023 uses it.
+pub fn damping_beta_thornton(restitution: f64) -> f64 {
+    if restitution >= 1.0 {
+        return 0.0;
+    }
+    const H: [f64; 10] = [
+        -6.918798, -16.41105, 146.8049, -796.4559, 2928.711, -7206.864, 11494.29, -11342.18,
+        6276.757, -1489.915,
+    ];
+    let e = restitution;
+    let mut poly = 0.0;
+    for h in H.iter().rev() {
+        poly = h + e * poly;
+    }
+    let alpha = e * poly;
+    (1.0 / (1.0 - (1.0 + e).powi(2) * alpha.exp()) - 1.0).sqrt()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -91,5 +111,13 @@ mod tests {
         let b = damping_beta(0.5);
         // ln 0.5 = -0.693147; sqrt(0.480453 + 9.869604) = 3.217151
         assert!((b - (-0.215454)).abs() < 1e-5, "{b}");
+    }
+
+    #[test]
+    fn thornton_beta_matches_yade_at_one_half() {
+        // YADE 2023.02a's MindlinPhys.betan for en = 0.5, read from a run: 0.23302.
+        let b = damping_beta_thornton(0.5);
+        assert!((b - 0.23302).abs() < 1e-5, "{b}");
+        assert_eq!(damping_beta_thornton(1.0), 0.0);
     }
 }

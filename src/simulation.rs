@@ -21,7 +21,7 @@
 
 use crate::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
 use crate::contact::lanes::{evaluate_chunk, ChunkBuf, CHUNK};
-use crate::contact::ContactOptions;
+use crate::contact::{ContactOptions, WallGeometry};
 use crate::material::{effective_modulus, Material};
 use crate::neighbor::VerletList;
 use crate::particles::Particles;
@@ -321,6 +321,9 @@ impl Simulation {
                 ));
             }
         }
+        for c in pair_consts.iter_mut().chain(wall_consts.iter_mut()) {
+            *c = c.with_damping(opts.damping);
+        }
         let nw = walls.len();
         let mut sim = Simulation {
             particles,
@@ -420,6 +423,11 @@ impl Simulation {
     /// Pair constants of two materials.
     pub fn pair(&self, a: usize, b: usize) -> &PairConstants {
         &self.pair_consts[a * self.n_mat + b]
+    }
+
+    /// Pair constants of wall `w` with material `m`.
+    pub fn wall_pair(&self, w: usize, m: usize) -> &PairConstants {
+        &self.wall_consts[w * self.n_mat + m]
     }
 
     /// Begin a stage: walls move by `motions` relative to where they are now.
@@ -780,14 +788,18 @@ impl Simulation {
             };
             let n = touch.n;
             let overlap = r - touch.dist;
-            // The rigid (or harder) wall keeps its surface: the contact point is on it.
-            let lever = touch.dist;
+            let (r_star, lever) = match opts.wall_geometry {
+                // A rigid (or harder) flat wall keeps its surface: the contact point is on it.
+                WallGeometry::Flat => (r, touch.dist),
+                WallGeometry::Liggghts => (r, r - 0.5 * overlap),
+                WallGeometry::Yade => (0.5 * r, touch.dist),
+            };
             let v_rel = p.vel[i] - wall.velocity - (p.omega[i] * lever).cross(&n);
             let vn = v_rel.dot(&n);
             let kin = Kinematics {
                 n,
                 overlap,
-                r_star: r,
+                r_star,
                 m_star: p.mass[i],
                 vn,
                 vt: v_rel - n * vn,

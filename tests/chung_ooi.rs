@@ -237,3 +237,24 @@ fn test3_cast_iron() {
         "cast iron",
     );
 }
+
+#[test]
+fn yade_wall_geometry_halves_the_contact_radius() {
+    // `contact.wall_geometry = "yade"` takes R* = R/2 for a sphere on a wall (YADE's
+    // Wall–Sphere geometry): the impact then follows the Hertz closed form with R/2.
+    let (young, poisson, density, r, v) = (70e9, 0.30, 2699.0, 0.1, 0.2);
+    let e_star = 1.0 / compliance(young, poisson);
+    let (d, f, t) = hertz_closed_form(e_star, r / 2.0, sphere_mass(density, r), v);
+    let out = impact(
+        "scenes/chung_ooi/test2_al.toml",
+        &["contact.wall_geometry=\"yade\""],
+    );
+    let tc = out.log.contact_time();
+    println!(
+        "yade geometry: δ_max {:e} ({d:e}), F_max {:e} ({f:e}), t_c {tc:e} ({t:e})",
+        out.log.max_overlap, out.log.max_force
+    );
+    assert!(rel(out.log.max_overlap, d) < 0.01);
+    assert!(rel(out.log.max_force, f) < 0.01);
+    assert!(rel(tc, t) < 0.01);
+}

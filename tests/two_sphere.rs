@@ -135,3 +135,19 @@ fn clipping_tension_raises_the_restitution() {
         "clipped restitution {e}, PHYSICS.md says 0.550"
     );
 }
+
+#[test]
+fn thornton_damping_with_clipping_gives_the_input_restitution() {
+    // Thornton et al. (2013) eq. B6 is fitted so that a clipped Hertz contact with damping
+    // 2 β_T √(S_n m*) rebounds at e (YADE's formulation). 1 % over e = 0.2 … 0.9.
+    for e_in in [0.2, 0.5, 0.9] {
+        let out = impact(&[
+            &format!("materials.0.restitution={e_in}"),
+            "contact.tension=false",
+            "contact.damping=\"thornton\"",
+        ]);
+        let e = out.rebound / V_REL;
+        println!("thornton, clipped, e_in {e_in}: realised {e:.6}");
+        assert!(rel(e, e_in) < 0.01, "realised {e} vs input {e_in}");
+    }
+}

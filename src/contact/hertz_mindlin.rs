@@ -9,8 +9,8 @@
 //! wall) to sphere `i`; the overlap `δ > 0` in contact; `v_n = v_rel · n` is negative
 //! while approaching; forces and torques returned act on sphere `i`.
 
-use super::{ContactOptions, TangentialHistory};
-use crate::material::damping_beta;
+use super::{ContactOptions, DampingModel, TangentialHistory};
+use crate::material::{damping_beta, damping_beta_thornton};
 use crate::Vec3;
 
 /// `2√(5/6)`, the prefactor of the restitution damping.
@@ -25,12 +25,15 @@ pub struct PairConstants {
     pub g_star: f64,
     /// Friction coefficient `μ` [-].
     pub friction: f64,
-    /// `−2√(5/6) β` (≥ 0) from the restitution coefficient [-].
+    /// Damping factor (≥ 0) from the restitution coefficient: `γ_n = damp · √(S_n m*)`;
+    /// `−2√(5/6) β` by default, `2 β_T` with [`DampingModel::Thornton`] [-].
     pub damp: f64,
     /// `√(S_t/S_n) = √(4 G*/E*)`, turns the normal damping root into the tangential one [-].
     pub st_over_sn_sqrt: f64,
     /// Rolling friction coefficient `μ_r` [-].
     pub rolling_friction: f64,
+    /// Restitution coefficient `e` the damping was made from [-].
+    pub restitution: f64,
 }
 
 impl PairConstants {
@@ -43,7 +46,17 @@ impl PairConstants {
             damp: -DAMP_PREFACTOR * damping_beta(restitution),
             st_over_sn_sqrt: (4.0 * g_star / e_star).sqrt(),
             rolling_friction: mu_r,
+            restitution,
         }
+    }
+
+    /// The same constants with the damping factor of `model` ([`DampingModel`]).
+    pub fn with_damping(mut self, model: DampingModel) -> Self {
+        self.damp = match model {
+            DampingModel::Log => -DAMP_PREFACTOR * damping_beta(self.restitution),
+            DampingModel::Thornton => 2.0 * damping_beta_thornton(self.restitution),
+        };
+        self
     }
 }
 

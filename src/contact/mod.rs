@@ -24,6 +24,34 @@ pub enum TangentialHistory {
     Displacement,
 }
 
+/// How the restitution coefficient `e` sets the viscous damping of a contact.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DampingModel {
+    /// `γ = −2√(5/6) β √(S m*)`, `β = ln e / √(ln²e + π²)` (Tsuji; LIGGGHTS, LAMMPS).
+    /// Default: with tension allowed the realised restitution equals `e` exactly.
+    #[default]
+    Log,
+    /// `γ = 2 β_T √(S m*)` with Thornton et al. (2013) eq. B6's fit for `β_T(e)`, made for
+    /// a force clipped at zero (YADE 2023 `Ip2_FrictMat_FrictMat_MindlinPhys` with `en`).
+    Thornton,
+}
+
+/// Geometry of a sphere–wall contact: its effective radius and the torque lever.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum WallGeometry {
+    /// `R* = r` (a flat wall has infinite radius) and the lever reaches the wall surface,
+    /// `r − δ`. Default: the exact Hertz geometry of a sphere on a rigid flat wall.
+    #[default]
+    Flat,
+    /// `R* = r`, lever `r − δ/2` as for a sphere pair (LIGGGHTS).
+    Liggghts,
+    /// `R* = r/2` (the wall counts as a sphere of the same radius) and lever `r − δ` (YADE
+    /// `Ig2_Wall_Sphere_ScGeom`).
+    Yade,
+}
+
 /// The options of the Hertz–Mindlin law that differ between peer codes (PHYSICS.md §2).
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -40,6 +68,10 @@ pub struct ContactOptions {
     /// Rolling resistance (EPSD2 spring with Coulomb-like cap `μ_r R* F_n`). Default
     /// `false`: spheres of the paper are smooth; switch on to mimic shape effects.
     pub rolling: bool,
+    /// Damping from restitution; default `log` (see [`DampingModel`]).
+    pub damping: DampingModel,
+    /// Sphere–wall contact geometry; default `flat` (see [`WallGeometry`]).
+    pub wall_geometry: WallGeometry,
 }
 
 impl Default for ContactOptions {
@@ -49,6 +81,8 @@ impl Default for ContactOptions {
             tension: true,
             tangential_damping: true,
             rolling: false,
+            damping: DampingModel::Log,
+            wall_geometry: WallGeometry::Flat,
         }
     }
 }
