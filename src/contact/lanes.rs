@@ -508,6 +508,7 @@ mod tests {
                             tension,
                             tangential_damping: tdamp,
                             rolling,
+                            ..Default::default()
                         };
                         check(&mut rng, &opts);
                     }
