@@ -10,6 +10,7 @@ pub mod material;
 pub mod neighbor;
 pub mod output;
 pub mod particles;
+pub mod probe;
 pub mod report;
 pub mod rng;
 pub mod run;

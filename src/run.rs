@@ -149,6 +149,8 @@ struct Outputs {
     dir: PathBuf,
     series: BufWriter<File>,
     vtk: Option<VtkSeries>,
+    /// `probes.csv` and its sampler, when the scene lists probes.
+    probes: Option<(BufWriter<File>, crate::probe::Sampler)>,
 }
 
 fn series_header(sim: &Simulation, with_stress: bool) -> String {
@@ -395,6 +397,29 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         )
         .map_err(io_err("cannot write", &series_path))?;
     }
+    let probes_path = dir.join("probes.csv");
+    let sampler = {
+        let list = scene.probes(sim.particles.len())?;
+        (!list.is_empty()).then(|| crate::probe::Sampler::new(list, &sim))
+    };
+    if let Some(smp) = &sampler {
+        if resume {
+            truncate_series(&probes_path, sim.step)?;
+        } else {
+            fs::write(&probes_path, smp.header() + "\n")
+                .map_err(io_err("cannot write", &probes_path))?;
+        }
+    }
+    let probes = match sampler {
+        Some(smp) => {
+            let f = fs::OpenOptions::new()
+                .append(true)
+                .open(&probes_path)
+                .map_err(io_err("cannot open", &probes_path))?;
+            Some((BufWriter::new(f), smp))
+        }
+        None => None,
+    };
     let series = fs::OpenOptions::new()
         .append(true)
         .open(&series_path)
@@ -410,6 +435,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         } else {
             None
         },
+        probes,
     };
     if spec.snapshot_every > 0 {
         fs::create_dir_all(dir.join("snapshots")).map_err(io_err("cannot create", &dir))?;
@@ -506,7 +532,13 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
                         .max(1),
                 );
             }
+            let probe_every = if out.probes.is_some() {
+                spec.probe_every
+            } else {
+                0
+            };
             for every in [
+                probe_every,
                 spec.series_every,
                 spec.snapshot_every,
                 spec.vtk_every,
@@ -643,6 +675,18 @@ fn emit(
                     out.dir.display()
                 ))
             })?;
+    }
+    if let Some((w, smp)) = out.probes.as_mut() {
+        if due(spec.probe_every) {
+            writeln!(w, "{}", smp.row(sim, stage))
+                .and_then(|_| w.flush())
+                .map_err(|e| {
+                    RunError::Io(format!(
+                        "cannot write probes.csv in {}: {e}",
+                        out.dir.display()
+                    ))
+                })?;
+        }
     }
     if due(spec.snapshot_every) {
         let p = out

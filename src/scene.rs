@@ -412,6 +412,11 @@ pub struct OutputSpec {
     pub checkpoint_every: u64,
     /// Box over which `series.csv` reports the Love–Weber stress (omit for none).
     pub stress_box: Option<BoxSpec>,
+    /// Steps between `probes.csv` rows. Default 1 (probes follow fast events).
+    pub probe_every: u64,
+    /// Probes `ID.QUANTITY` or `WALL.QUANTITY` ([`crate::probe`]); default none, and no
+    /// `probes.csv`.
+    pub probes: Vec<String>,
 }
 
 impl Default for OutputSpec {
@@ -422,6 +427,8 @@ impl Default for OutputSpec {
             vtk_every: 0,
             checkpoint_every: 100_000,
             stress_box: None,
+            probe_every: 1,
+            probes: Vec::new(),
         }
     }
 }
@@ -1016,6 +1023,12 @@ impl Scene {
                 }
             }
         }
+        let walls = self.wall_names();
+        for (k, p) in f.output.probes.iter().enumerate() {
+            // Particle ids are checked against the count when the scene is built.
+            crate::probe::parse(p, &walls, usize::MAX)
+                .map_err(|allowed| self.e(format!("output.probes.{k}"), format!("\"{p}\""), allowed))?;
+        }
         if let Some(b) = &f.output.stress_box {
             for q in 0..3 {
                 if b.max[q] <= b.min[q] {
@@ -1355,6 +1368,23 @@ impl Scene {
     }
 
     /// Build the simulation: particles, walls, pair table, time step.
+    /// The `output.probes` of a scene of `particles` particles.
+    pub fn probes(&self, particles: usize) -> Result<Vec<crate::probe::Probe>, SceneError> {
+        let walls = self.wall_names();
+        self.file
+            .output
+            .probes
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                crate::probe::parse(p, &walls, particles).map_err(|allowed| {
+                    self.e(format!("output.probes.{k}"), format!("\"{p}\""), allowed)
+                })
+            })
+            .collect()
+    }
+
+    /// Build the simulation and report the step chosen.
     pub fn build(&self) -> Result<(Simulation, StepChoice), SceneError> {
         let mut particles = self.particles()?;
         particles.sort_spatially();
@@ -1369,6 +1399,7 @@ impl Scene {
                 self.material_index(format!("interactions.{k}.materials.1"), &it.materials[1])?;
             overrides.push(((a, b), (it.friction, it.restitution, it.rolling_friction)));
         }
+        self.probes(particles.len())?;
         let skin = self.skin(&particles);
         let mut sim = Simulation::new(
             particles,
