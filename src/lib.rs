@@ -6,6 +6,8 @@
 #![warn(missing_docs)]
 
 pub mod contact;
+pub mod crosscheck;
+pub mod export;
 pub mod material;
 pub mod neighbor;
 pub mod output;

@@ -11,7 +11,9 @@ Examples:
   jamdem run scenes/bench_settle8k.toml --out runs/settle --threads 2
   jamdem run scenes/two_sphere.toml --set materials.0.restitution=0.5 --set stages.0.duration=5e-5
   jamdem run --resume runs/settle          # continue from the last checkpoint
-  jamdem check scenes/two_sphere.toml      # validate and print derived quantities";
+  jamdem check scenes/two_sphere.toml      # validate and print derived quantities
+  jamdem export --to liggghts scenes/two_sphere.toml --out peers/two_sphere
+  jamdem crosscheck scenes/crosscheck/two_sphere_e05.toml --with both";
 
 #[derive(Parser)]
 #[command(name = "jamdem", version, about = "Discrete-element simulator of granular jamming", after_help = EXAMPLES)]
@@ -46,6 +48,40 @@ enum Command {
         /// No progress bar and no log.
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Write a scene as a LIGGGHTS deck or a YADE script, with the particle data.
+    #[command(after_help = EXAMPLES)]
+    Export {
+        /// Peer code: liggghts or yade.
+        #[arg(long, value_parser = ["liggghts", "yade"])]
+        to: String,
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Folder to write (default peers/<scene name>_<peer>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a scene value, as for `run`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Run a scene in jamdem and in LIGGGHTS and/or YADE, compare what the scene's
+    /// [crosscheck] table declares, write report.md with plots; exit 1 if a tolerance fails.
+    #[command(after_help = EXAMPLES)]
+    Crosscheck {
+        /// Scene file (TOML) with a [crosscheck] table.
+        scene: PathBuf,
+        /// Peer(s) to compare with.
+        #[arg(long, value_parser = ["liggghts", "yade", "both"], default_value = "both")]
+        with: String,
+        /// Folder for the runs and the report (default runs/crosscheck/<scene name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a scene value, as for `run`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// jamdem worker threads (the peers run on one).
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Validate a scene and print derived quantities (masses, E*, Rayleigh step, contact time).
     Check {
@@ -92,6 +128,64 @@ fn main() -> ExitCode {
                         );
                     }
                     ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Command::Export {
+            to,
+            scene,
+            out,
+            set,
+        } => {
+            let peer = jamdem::export::Peer::parse(&to).expect("clap checked the value");
+            let dir = out.unwrap_or_else(|| {
+                let stem = scene.file_stem().unwrap_or_default().to_string_lossy();
+                PathBuf::from("peers").join(format!("{stem}_{to}"))
+            });
+            match jamdem::export::export_scene(&scene, &set, peer, &dir) {
+                Ok(e) => {
+                    for n in &e.notes {
+                        eprintln!("note: {n}");
+                    }
+                    eprintln!(
+                        "wrote {} in {}; run it there with: {}",
+                        e.files.join(", "),
+                        e.dir.display(),
+                        e.command.join(" ")
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Command::Crosscheck {
+            scene,
+            with,
+            out,
+            set,
+            threads,
+        } => {
+            let peers: Vec<jamdem::export::Peer> = match with.as_str() {
+                "both" => vec![jamdem::export::Peer::Liggghts, jamdem::export::Peer::Yade],
+                p => vec![jamdem::export::Peer::parse(p).expect("clap checked the value")],
+            };
+            match jamdem::crosscheck::crosscheck(&scene, &set, &peers, out, threads) {
+                Ok(r) => {
+                    print!("{}", r.summary);
+                    eprintln!("report: {}", r.report.display());
+                    if r.passed {
+                        ExitCode::SUCCESS
+                    } else {
+                        eprintln!("crosscheck FAILED: a tolerance is exceeded (see the report)");
+                        ExitCode::from(1)
+                    }
                 }
                 Err(e) => {
                     eprintln!("error: {e}");

@@ -474,6 +474,78 @@ pub struct SceneFile {
     /// Outputs.
     #[serde(default)]
     pub output: OutputSpec,
+    /// What `jamdem crosscheck` compares with the peers (ignored by `jamdem run`).
+    pub crosscheck: Option<CrosscheckSpec>,
+}
+
+/// `[crosscheck]` table: the quantities `jamdem crosscheck` compares with the peers.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CrosscheckSpec {
+    /// Peers the case is meant for (`liggghts`, `yade`); default both.
+    #[serde(default = "default_peers")]
+    pub peers: Vec<String>,
+    /// The comparisons, each with its tolerance.
+    pub compare: Vec<CompareSpec>,
+}
+
+fn default_peers() -> Vec<String> {
+    vec!["liggghts".into(), "yade".into()]
+}
+
+/// One `[[crosscheck.compare]]` entry.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum CompareSpec {
+    /// Impact of particle `a` on particle `b` or on wall `wall`: contact time, maximum
+    /// overlap, maximum contact force and rebound restitution, each within `tolerance`
+    /// (relative).
+    Impact {
+        /// Particle id.
+        a: usize,
+        /// Partner particle id (give this or `wall`).
+        b: Option<usize>,
+        /// Partner wall name.
+        wall: Option<String>,
+        /// Relative tolerance [-].
+        tolerance: f64,
+    },
+    /// Final velocity and spin components of particle `a` (`vx` … `wz`), each within
+    /// `tolerance` of the peer's, relative to the peer's speed (or spin) magnitude.
+    Rebound {
+        /// Particle id.
+        a: usize,
+        /// Components compared.
+        quantities: Vec<String>,
+        /// Relative tolerance [-].
+        tolerance: f64,
+    },
+    /// Curve `y(x)` of two probes (e.g. `top.dz`, `top.fz`) over the rows whose stage
+    /// starts with `stage`: the largest gap between the curves, over the peer's largest
+    /// `|y|`, within `tolerance`.
+    Curve {
+        /// Probe on the horizontal axis.
+        x: String,
+        /// Probe on the vertical axis.
+        y: String,
+        /// Stage-name prefix of the rows compared (default: all rows).
+        #[serde(default)]
+        stage: String,
+        /// Relative tolerance [-].
+        tolerance: f64,
+    },
+    /// The final packing: packing fraction of the spheres whose centres lie in the box
+    /// (absolute tolerance) and mean coordination number of sphere–sphere contacts
+    /// (relative tolerance), both from the final positions of each code.
+    Bed {
+        /// Box over which the packing fraction is measured.
+        #[serde(rename = "box")]
+        region: BoxSpec,
+        /// Absolute tolerance on the packing fraction [-].
+        packing_tolerance: f64,
+        /// Relative tolerance on the coordination number [-].
+        coordination_tolerance: f64,
+    },
 }
 
 fn default_seed() -> u64 {
