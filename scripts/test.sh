@@ -1,14 +1,29 @@
 #!/usr/bin/env bash
 # The project's test command: installs what the tests need when it is missing, then runs
-# every test (unit, doc and integration) in release mode. Usage: bash scripts/test.sh [cargo test args]
+# every test (unit, doc and integration) in release mode.
+#   bash scripts/test.sh                 # the default suite (~5 minutes on 2 cores)
+#   bash scripts/test.sh -- --ignored    # extra cargo test arguments pass through
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# The cross-checks (tests/crosscheck.rs) run the peers themselves: Debian's LIGGGHTS
+# and YADE. A missing peer is installed here, never skipped by a test.
+missing=()
+command -v liggghts >/dev/null 2>&1 || missing+=(liggghts)
+command -v yade >/dev/null 2>&1 || missing+=(yade)
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "installing ${missing[*]} (Debian packages) for the cross-checks"
+  SUDO=""
+  [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+
 # h5py and numpy read the HDF5 snapshots in tests/outputs.rs (the writer is pure Rust,
-# so no system HDF5 library is needed).
-if ! python3 -c 'import h5py, numpy' 2>/dev/null; then
-  echo "installing h5py and numpy for the output tests"
-  python3 -m pip install --quiet h5py numpy
+# so no system HDF5 library is needed); matplotlib draws the cross-check plots.
+if ! python3 -c 'import h5py, numpy, matplotlib' 2>/dev/null; then
+  echo "installing h5py, numpy and matplotlib for the output tests and plots"
+  python3 -m pip install --quiet h5py numpy matplotlib
 fi
 
 cargo build --release --bins

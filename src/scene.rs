@@ -1101,6 +1101,63 @@ impl Scene {
             crate::probe::parse(p, &walls, usize::MAX)
                 .map_err(|allowed| self.e(format!("output.probes.{k}"), format!("\"{p}\""), allowed))?;
         }
+        if let Some(x) = &f.crosscheck {
+            for (k, p) in x.peers.iter().enumerate() {
+                if p != "liggghts" && p != "yade" {
+                    return Err(self.e(format!("crosscheck.peers.{k}"), format!("\"{p}\""), "\"liggghts\" or \"yade\""));
+                }
+            }
+            if x.compare.is_empty() {
+                return Err(self.e("crosscheck.compare", "[]", "at least one [[crosscheck.compare]] entry"));
+            }
+            for (k, c) in x.compare.iter().enumerate() {
+                let key = |s: &str| format!("crosscheck.compare.{k}.{s}");
+                let tol = |name: &str, v: f64| -> Result<(), SceneError> {
+                    if v.is_finite() && v > 0.0 && v < 1.0 {
+                        Ok(())
+                    } else {
+                        Err(self.e(key(name), v, "a fraction in (0, 1)"))
+                    }
+                };
+                match c {
+                    CompareSpec::Impact { b, wall, tolerance, .. } => {
+                        tol("tolerance", *tolerance)?;
+                        match (b, wall) {
+                            (Some(_), None) => {}
+                            (None, Some(w)) if walls.contains(w) => {}
+                            (None, Some(w)) => {
+                                return Err(self.e(key("wall"), format!("\"{w}\""), format!("a wall name ({})", walls.join(", "))))
+                            }
+                            _ => return Err(self.e(key("b"), "", "give exactly one of `b` (a particle id) and `wall` (a wall name)")),
+                        }
+                    }
+                    CompareSpec::Rebound { quantities, tolerance, .. } => {
+                        tol("tolerance", *tolerance)?;
+                        for (i, q) in quantities.iter().enumerate() {
+                            if !["vx", "vy", "vz", "wx", "wy", "wz"].contains(&q.as_str()) {
+                                return Err(self.e(key(&format!("quantities.{i}")), format!("\"{q}\""), "one of vx vy vz wx wy wz"));
+                            }
+                        }
+                    }
+                    CompareSpec::Curve { x: px, y: py, tolerance, .. } => {
+                        tol("tolerance", *tolerance)?;
+                        for (name, p) in [("x", px), ("y", py)] {
+                            crate::probe::parse(p, &walls, usize::MAX)
+                                .map_err(|allowed| self.e(key(name), format!("\"{p}\""), allowed))?;
+                        }
+                    }
+                    CompareSpec::Bed { packing_tolerance, coordination_tolerance, region } => {
+                        tol("packing_tolerance", *packing_tolerance)?;
+                        tol("coordination_tolerance", *coordination_tolerance)?;
+                        for q in 0..3 {
+                            if region.max[q] <= region.min[q] {
+                                return Err(self.e(key(&format!("box.max.{q}")), region.max[q], format!("must exceed min.{q} = {}", region.min[q])));
+                            }
+                        }
+                    }
+                }
+            }
+        }
         if let Some(b) = &f.output.stress_box {
             for q in 0..3 {
                 if b.max[q] <= b.min[q] {
