@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
-# Timed settle benchmark: jamdem against LIGGGHTS on the settled 8,000-sphere bed.
+# Timed settle benchmark: jamdem against LIGGGHTS and YADE on the settled 8,000-sphere bed.
 #
 # LIGGGHTS:  10,000 steps of shared/peers/data/settled_8000.data with in.settle, skin 0.15 mm,
 #            OMP_NUM_THREADS=1 ("Loop time of X on 1 procs for 10000 steps with 8000 atoms",
 #            second run block; particle-steps/s = 8000 * 10000 / X).
+# YADE:      shared/peers/yade/settle.py from settled_8000.txt (mode=full, nsettle=1,
+#            nmeas=10000, verletDist -0.05: the tuned figure of shared/peers/README.md),
+#            its RESULT line's pts_per_s. Skipped with YADE=0 (it takes ~1 minute a run).
 # jamdem:    scenes/bench_settle8k.toml from scenes/data/settled_8000.txt, the `timed` stage
 #            (10,000 steps) of summary.json, with --threads 1 and --threads 2.
 # Each case runs RUNS times (default 3); the runs are interleaved round by round
@@ -11,7 +14,7 @@
 # Prints a markdown table (median, min–max, ratio to LIGGGHTS) with the machine and date.
 #
 # Usage: benches/peer_timing.sh [--out FILE]        (FILE also gets the table)
-# Env:   RUNS=3  THREADS="1 2"  CARGO_TARGET_DIR=/tmp/target-bench  PEERS=<dir with liggghts/, data/>
+# Env:   RUNS=3  THREADS="1 2"  YADE=1  CARGO_TARGET_DIR=/tmp/target-bench  PEERS=<dir with liggghts/, data/>
 #        SKIP_BUILD=1 (use the existing release binary)
 set -euo pipefail
 
@@ -19,12 +22,13 @@ OUT_FILE=""
 while [ $# -gt 0 ]; do
     case "$1" in
         --out) OUT_FILE="$2"; shift 2 ;;
-        -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
         *) echo "unknown argument: $1" >&2; exit 2 ;;
     esac
 done
 
 RUNS="${RUNS:-3}"
+YADE="${YADE:-1}"
 THREADS="${THREADS:-1 2}"
 ROOT="$(git -C "$(dirname "$0")" rev-parse --show-toplevel)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/tmp/target-bench}"
@@ -52,6 +56,15 @@ if ! command -v liggghts >/dev/null 2>&1; then
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y liggghts
 fi
 
+# --- (b) YADE ---------------------------------------------------------------------------
+if [ "$YADE" = 1 ] && ! command -v yade >/dev/null 2>&1; then
+    echo "yade not found: installing the Debian package" >&2
+    SUDO=""
+    [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    $SUDO apt-get update
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y yade
+fi
+
 # --- (c) build jamdem ---------------------------------------------------------------------
 JAMDEM="$CARGO_TARGET_DIR/release/jamdem"
 if [ -z "${SKIP_BUILD:-}" ]; then
@@ -63,6 +76,24 @@ fi
 WORK="$(mktemp -d /tmp/peer_timing.XXXXXX)"
 trap 'rm -rf "$WORK"' EXIT
 cp "$PEERS/liggghts/in.settle" "$PEERS/data/settled_8000.data" "$WORK/"
+cp "$PEERS/yade/settle.py" "$PEERS/data/settled_8000.txt" "$WORK/"
+
+# One YADE run; prints particle-steps/s (its own RESULT line).
+run_yade() {
+    local k="$1" dir="$WORK/y$1"
+    mkdir -p "$dir"
+    cp "$WORK/settle.py" "$WORK/settled_8000.txt" "$dir/"
+    if ! (cd "$dir" && OMP_NUM_THREADS=1 yade -j1 -n -x settle.py mode=full init=settled_8000.txt \
+            nsettle=1 nmeas="$STEPS" verlet=-0.05 tag=bench >out.txt 2>&1); then
+        echo "error: YADE run $k failed; last lines:" >&2
+        tail -20 "$dir/out.txt" >&2
+        exit 1
+    fi
+    local v
+    v="$(grep '^RESULT' "$dir/out.txt" | tail -1 | sed -n 's/.*pts_per_s=\([^ ]*\).*/\1/p')"
+    [ -n "$v" ] || { echo "error: no RESULT line from YADE" >&2; tail -20 "$dir/out.txt" >&2; exit 1; }
+    awk -v x="$v" 'BEGIN { printf "%.6e\n", x }'
+}
 
 # One LIGGGHTS run; prints particle-steps/s.
 run_liggghts() {
@@ -114,10 +145,15 @@ stats() {
 LOAD_START="$(cut -d' ' -f1-3 /proc/loadavg)"
 declare -A RES
 RES[lg]=""
+RES[y]=""
 for t in $THREADS; do RES[t$t]=""; done
 for k in $(seq 1 "$RUNS"); do
     v="$(run_liggghts "$k")"; RES[lg]+="$v"$'\n'
     echo "round $k: LIGGGHTS        $v particle-steps/s" >&2
+    if [ "$YADE" = 1 ]; then
+        v="$(run_yade "$k")"; RES[y]+="$v"$'\n'
+        echo "round $k: YADE            $v particle-steps/s" >&2
+    fi
     for t in $THREADS; do
         v="$(run_jamdem "$t" "$k")"; RES[t$t]+="$v"$'\n'
         echo "round $k: jamdem threads $t $v particle-steps/s" >&2
@@ -140,6 +176,11 @@ LGVER="$(dpkg-query -W -f='${Version}' liggghts 2>/dev/null || echo '?')"
     echo "| code | threads | median | min–max | ratio to LIGGGHTS (median) |"
     echo "|---|---|---|---|---|"
     echo "| LIGGGHTS $LGVER | 1 | $(fmt "$LG_MED") | $(fmt_range "$LG_MIN" "$LG_MAX") | 1 |"
+    if [ "$YADE" = 1 ]; then
+        read -r MED MIN MAX <<<"$(printf '%s' "${RES[y]}" | stats)"
+        RATIO="$(awk -v a="$MED" -v b="$LG_MED" 'BEGIN { printf "%.2f", a / b }')"
+        echo "| YADE $(dpkg-query -W -f='${Version}' yade 2>/dev/null || echo '?') | 1 | $(fmt "$MED") | $(fmt_range "$MIN" "$MAX") | $RATIO |"
+    fi
     for t in $THREADS; do
         read -r MED MIN MAX <<<"$(printf '%s' "${RES[t$t]}" | stats)"
         RATIO="$(awk -v a="$MED" -v b="$LG_MED" 'BEGIN { printf "%.2f", a / b }')"
