@@ -41,8 +41,8 @@ pub struct Table {
 impl Table {
     /// Read a comma-separated file with a header line.
     pub fn read(path: &Path) -> Result<Table, String> {
-        let text = fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let text =
+            fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
         let mut lines = text.lines().filter(|l| !l.trim().is_empty());
         let header: Vec<String> = lines
             .next()
@@ -474,7 +474,8 @@ pub fn crosscheck(
             pe_dir.display()
         );
         let log = pe_dir.join("peer.log");
-        let logf = fs::File::create(&log).map_err(|e| format!("cannot create {}: {e}", log.display()))?;
+        let logf =
+            fs::File::create(&log).map_err(|e| format!("cannot create {}: {e}", log.display()))?;
         let status = Command::new(&ex.command[0])
             .args(&ex.command[1..])
             .current_dir(&pe_dir)
@@ -503,7 +504,10 @@ pub fn crosscheck(
         let read = |p: PathBuf| Table::read(&p);
         let jd = Outputs {
             probes: if probes.is_empty() {
-                Table { header: vec![], rows: vec![] }
+                Table {
+                    header: vec![],
+                    rows: vec![],
+                }
             } else {
                 read(jd_dir.join("probes.csv"))?
             },
@@ -511,7 +515,10 @@ pub fn crosscheck(
         };
         let pe = Outputs {
             probes: if probes.is_empty() {
-                Table { header: vec![], rows: vec![] }
+                Table {
+                    header: vec![],
+                    rows: vec![],
+                }
             } else {
                 read(pe_dir.join("probes.csv"))?
             },
@@ -600,16 +607,32 @@ pub fn crosscheck(
                         xlabel: "time [µs]".into(),
                         ylabel: "overlap [µm]".into(),
                         series: vec![
-                            Series { label: format!("jamdem ({pn} options)"), x: us(&sj.0), y: um(&sj.1) },
-                            Series { label: pn.into(), x: us(&sp.0), y: um(&sp.1) },
+                            Series {
+                                label: format!("jamdem ({pn} options)"),
+                                x: us(&sj.0),
+                                y: um(&sj.1),
+                            },
+                            Series {
+                                label: pn.into(),
+                                x: us(&sp.0),
+                                y: um(&sp.1),
+                            },
                         ],
                     });
                     panels.push(Panel {
                         xlabel: "time [µs]".into(),
                         ylabel: "normal contact force [N]".into(),
                         series: vec![
-                            Series { label: format!("jamdem ({pn} options)"), x: us(&sj.0), y: sj.2.clone() },
-                            Series { label: pn.into(), x: us(&sp.0), y: sp.2.clone() },
+                            Series {
+                                label: format!("jamdem ({pn} options)"),
+                                x: us(&sj.0),
+                                y: sj.2.clone(),
+                            },
+                            Series {
+                                label: pn.into(),
+                                x: us(&sp.0),
+                                y: sp.2.clone(),
+                            },
                         ],
                     });
                 }
@@ -637,7 +660,11 @@ pub fn crosscheck(
                             quantity: format!("final {q}"),
                             jamdem: j,
                             peer: p,
-                            error: if scale > 0.0 { (j - p).abs() / scale } else { (j - p).abs() },
+                            error: if scale > 0.0 {
+                                (j - p).abs() / scale
+                            } else {
+                                (j - p).abs()
+                            },
                             measure: "relative to |v| or |ω|",
                             tolerance: *tolerance,
                         });
@@ -647,7 +674,10 @@ pub fn crosscheck(
                     };
                     for k in ['v', 'w'] {
                         let mut series = Vec::new();
-                        for (who, t) in [(format!("jamdem ({pn} options)"), &jd.probes), (pn.to_string(), &pe.probes)] {
+                        for (who, t) in [
+                            (format!("jamdem ({pn} options)"), &jd.probes),
+                            (pn.to_string(), &pe.probes),
+                        ] {
                             for c in ['x', 'z'] {
                                 series.push(Series {
                                     label: format!("{who} {k}{c}"),
@@ -658,7 +688,11 @@ pub fn crosscheck(
                         }
                         panels.push(Panel {
                             xlabel: "time [µs]".into(),
-                            ylabel: if k == 'v' { "velocity [m/s]".into() } else { "spin [rad/s]".into() },
+                            ylabel: if k == 'v' {
+                                "velocity [m/s]".into()
+                            } else {
+                                "spin [rad/s]".into()
+                            },
                             series,
                         });
                     }
@@ -680,7 +714,11 @@ pub fn crosscheck(
                             n += 1;
                         }
                     }
-                    let err = if n == 0 || ymax == 0.0 { f64::INFINITY } else { gap / ymax };
+                    let err = if n == 0 || ymax == 0.0 {
+                        f64::INFINITY
+                    } else {
+                        gap / ymax
+                    };
                     rows.push(Row {
                         compare: format!("{name} ({pn})"),
                         quantity: format!("largest gap in {y} ({n} points)"),
@@ -694,8 +732,16 @@ pub fn crosscheck(
                         xlabel: x.clone(),
                         ylabel: y.clone(),
                         series: vec![
-                            Series { label: format!("jamdem ({pn} options)"), x: xj, y: yj },
-                            Series { label: pn.into(), x: xp, y: yp },
+                            Series {
+                                label: format!("jamdem ({pn} options)"),
+                                x: xj,
+                                y: yj,
+                            },
+                            Series {
+                                label: pn.into(),
+                                x: xp,
+                                y: yp,
+                            },
                         ],
                     });
                 }
@@ -757,16 +803,24 @@ pub fn crosscheck(
     let _ = writeln!(
         md,
         "\n**{}**\n",
-        if passed { "All tolerances hold." } else { "A tolerance FAILS." }
+        if passed {
+            "All tolerances hold."
+        } else {
+            "A tolerance FAILS."
+        }
     );
 
     // Plots.
     if !figures.is_empty() {
         let spec_path = dir.join("plots.json");
         let script = dir.join("plot.py");
-        fs::write(&spec_path, serde_json::to_string(&figures).map_err(|e| e.to_string())?)
-            .map_err(|e| format!("cannot write {}: {e}", spec_path.display()))?;
-        fs::write(&script, PLOT_PY).map_err(|e| format!("cannot write {}: {e}", script.display()))?;
+        fs::write(
+            &spec_path,
+            serde_json::to_string(&figures).map_err(|e| e.to_string())?,
+        )
+        .map_err(|e| format!("cannot write {}: {e}", spec_path.display()))?;
+        fs::write(&script, PLOT_PY)
+            .map_err(|e| format!("cannot write {}: {e}", script.display()))?;
         let ok = Command::new("python3")
             .arg("plot.py")
             .arg("plots.json")

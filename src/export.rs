@@ -125,7 +125,10 @@ impl Peer {
             format!("contact.tension={}", o.tension),
             format!("contact.tangential_damping={}", o.tangential_damping),
             format!("contact.damping={}", q(format!("{:?}", o.damping))),
-            format!("contact.wall_geometry={}", q(format!("{:?}", o.wall_geometry))),
+            format!(
+                "contact.wall_geometry={}",
+                q(format!("{:?}", o.wall_geometry))
+            ),
         ]
     }
 }
@@ -433,7 +436,11 @@ fn stl_text(name: &str, tris: &[[Vec3; 3]]) -> String {
     let mut s = format!("solid {name}\n");
     for t in tris {
         let n = (t[1] - t[0]).cross(&(t[2] - t[0])).normalize();
-        let _ = writeln!(s, "  facet normal {:e} {:e} {:e}\n    outer loop", n.x, n.y, n.z);
+        let _ = writeln!(
+            s,
+            "  facet normal {:e} {:e} {:e}\n    outer loop",
+            n.x, n.y, n.z
+        );
         for v in t {
             let _ = writeln!(s, "      vertex {:e} {:e} {:e}", v.x, v.y, v.z);
         }
@@ -479,8 +486,12 @@ fn liggghts_deck(
                         v[b] = ub;
                         v
                     };
-                    let (a0, a1, b0, b1) =
-                        (lo[a] + shrink, hi[a] - shrink, lo[b] + shrink, hi[b] - shrink);
+                    let (a0, a1, b0, b1) = (
+                        lo[a] + shrink,
+                        hi[a] - shrink,
+                        lo[b] + shrink,
+                        hi[b] - shrink,
+                    );
                     let q = [
                         corner(a0, b0),
                         corner(a1, b0),
@@ -513,7 +524,10 @@ fn liggghts_deck(
                 if moving[w] {
                     return refuse(
                         peer,
-                        format!("wall \"{}\": LIGGGHTS's primitive cylinders cannot move", wall.name),
+                        format!(
+                            "wall \"{}\": LIGGGHTS's primitive cylinders cannot move",
+                            wall.name
+                        ),
                     );
                 }
                 notes.push(format!(
@@ -522,7 +536,11 @@ fn liggghts_deck(
                     if *side == CylinderSide::Inside { "inside" } else { "outside" }
                 ));
                 let (a, b) = ((k + 1) % 3, (k + 2) % 3);
-                let (c1, c2) = if a < b { (base[a], base[b]) } else { (base[b], base[a]) };
+                let (c1, c2) = if a < b {
+                    (base[a], base[b])
+                } else {
+                    (base[b], base[a])
+                };
                 LWall::Cylinder {
                     axis: k,
                     r: *radius,
@@ -612,7 +630,12 @@ fn liggghts_deck(
             }
         }
     }
-    let list = |v: &[f64]| v.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(" ");
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:e}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
     let _ = writeln!(
         d,
         "fix m1 all property/global youngsModulus peratomtype {}\nfix m2 all property/global poissonsRatio peratomtype {}\nfix m3 all property/global coefficientRestitution peratomtypepair {n_types} {}\nfix m4 all property/global coefficientFriction peratomtypepair {n_types} {}",
@@ -629,7 +652,11 @@ fn liggghts_deck(
         model.push_str(" tangential_damping off");
     }
     let _ = writeln!(d, "pair_style      gran {model}\npair_coeff      * *");
-    let _ = writeln!(d, "variable        dt equal {:e}\ntimestep        ${{dt}}", sim.dt);
+    let _ = writeln!(
+        d,
+        "variable        dt equal {:e}\ntimestep        ${{dt}}",
+        sim.dt
+    );
     let g = sim.gravity;
     if g.norm() > 0.0 {
         let u = g / g.norm();
@@ -805,7 +832,13 @@ fn yade_script(
         match &wall.shape {
             Shape::Plane { point, normal } => {
                 let Some(k) = axis_of(normal) else {
-                    return refuse(peer, format!("wall \"{}\" is an oblique plane; YADE's Wall is normal to x, y or z", wall.name));
+                    return refuse(
+                        peer,
+                        format!(
+                            "wall \"{}\" is an oblique plane; YADE's Wall is normal to x, y or z",
+                            wall.name
+                        ),
+                    );
                 };
                 walls.push((point[k], k));
             }
@@ -870,11 +903,18 @@ fn yade_script(
         for b in a..n_mat {
             let c = sim.pair(a, b);
             en.push(format!("(mats[{a}], mats[{b}], {:e})", c.restitution));
-            mu.push(format!("(mats[{a}], mats[{b}], math.atan({:e}))", c.friction));
+            mu.push(format!(
+                "(mats[{a}], mats[{b}], math.atan({:e}))",
+                c.friction
+            ));
         }
         for w in 0..sim.walls.len() {
             let c = sim.wall_pair(w, a);
-            en.push(format!("(mats[{a}], mats[{}], {:e})", n_mat + w, c.restitution));
+            en.push(format!(
+                "(mats[{a}], mats[{}], {:e})",
+                n_mat + w,
+                c.restitution
+            ));
             mu.push(format!(
                 "(mats[{a}], mats[{}], math.atan({:e}))",
                 n_mat + w,

@@ -72,7 +72,10 @@ pub fn parse(s: &str, walls: &[String], particles: usize) -> Result<Probe, Strin
         ));
     };
     if !WALL_QUANTITIES.contains(&q) {
-        return Err(format!("a wall quantity, one of {}", WALL_QUANTITIES.join(" ")));
+        return Err(format!(
+            "a wall quantity, one of {}",
+            WALL_QUANTITIES.join(" ")
+        ));
     }
     Ok(Probe {
         target: Target::Wall(w),
@@ -164,7 +167,9 @@ mod tests {
         assert_eq!(w.column, "floor_fz");
         assert!(parse("7.x", &walls, 5).unwrap_err().contains("below 5"));
         assert!(parse("0.q", &walls, 5).unwrap_err().contains("vx"));
-        assert!(parse("lid.fz", &walls, 5).unwrap_err().contains("top, floor"));
+        assert!(parse("lid.fz", &walls, 5)
+            .unwrap_err()
+            .contains("top, floor"));
         assert!(parse("top.x", &walls, 5).unwrap_err().contains("dz"));
         assert!(parse("top", &walls, 5).unwrap_err().contains("QUANTITY"));
     }

@@ -583,6 +583,15 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
             }
         }
         bar.finish_and_clear();
+        // The probes also sample the stage's last step (when off their schedule), so the
+        // last row of a stage is its final state.
+        if !halted && spec.probe_every > 0 && !sim.step.is_multiple_of(spec.probe_every) {
+            if let Some((w, smp)) = out.probes.as_mut() {
+                writeln!(w, "{}", smp.row(&sim, &st.name))
+                    .and_then(|_| w.flush())
+                    .map_err(io_err("cannot write probes.csv in", &dir))?;
+            }
+        }
         let secs = t0.elapsed().as_secs_f64();
         let r = reports.last_mut().unwrap();
         r.steps = stage_steps;

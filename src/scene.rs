@@ -1098,17 +1098,26 @@ impl Scene {
         let walls = self.wall_names();
         for (k, p) in f.output.probes.iter().enumerate() {
             // Particle ids are checked against the count when the scene is built.
-            crate::probe::parse(p, &walls, usize::MAX)
-                .map_err(|allowed| self.e(format!("output.probes.{k}"), format!("\"{p}\""), allowed))?;
+            crate::probe::parse(p, &walls, usize::MAX).map_err(|allowed| {
+                self.e(format!("output.probes.{k}"), format!("\"{p}\""), allowed)
+            })?;
         }
         if let Some(x) = &f.crosscheck {
             for (k, p) in x.peers.iter().enumerate() {
                 if p != "liggghts" && p != "yade" {
-                    return Err(self.e(format!("crosscheck.peers.{k}"), format!("\"{p}\""), "\"liggghts\" or \"yade\""));
+                    return Err(self.e(
+                        format!("crosscheck.peers.{k}"),
+                        format!("\"{p}\""),
+                        "\"liggghts\" or \"yade\"",
+                    ));
                 }
             }
             if x.compare.is_empty() {
-                return Err(self.e("crosscheck.compare", "[]", "at least one [[crosscheck.compare]] entry"));
+                return Err(self.e(
+                    "crosscheck.compare",
+                    "[]",
+                    "at least one [[crosscheck.compare]] entry",
+                ));
             }
             for (k, c) in x.compare.iter().enumerate() {
                 let key = |s: &str| format!("crosscheck.compare.{k}.{s}");
@@ -1120,38 +1129,70 @@ impl Scene {
                     }
                 };
                 match c {
-                    CompareSpec::Impact { b, wall, tolerance, .. } => {
+                    CompareSpec::Impact {
+                        b, wall, tolerance, ..
+                    } => {
                         tol("tolerance", *tolerance)?;
                         match (b, wall) {
                             (Some(_), None) => {}
                             (None, Some(w)) if walls.contains(w) => {}
                             (None, Some(w)) => {
-                                return Err(self.e(key("wall"), format!("\"{w}\""), format!("a wall name ({})", walls.join(", "))))
+                                return Err(self.e(
+                                    key("wall"),
+                                    format!("\"{w}\""),
+                                    format!("a wall name ({})", walls.join(", ")),
+                                ))
                             }
-                            _ => return Err(self.e(key("b"), "", "give exactly one of `b` (a particle id) and `wall` (a wall name)")),
+                            _ => return Err(self.e(
+                                key("b"),
+                                "",
+                                "give exactly one of `b` (a particle id) and `wall` (a wall name)",
+                            )),
                         }
                     }
-                    CompareSpec::Rebound { quantities, tolerance, .. } => {
+                    CompareSpec::Rebound {
+                        quantities,
+                        tolerance,
+                        ..
+                    } => {
                         tol("tolerance", *tolerance)?;
                         for (i, q) in quantities.iter().enumerate() {
                             if !["vx", "vy", "vz", "wx", "wy", "wz"].contains(&q.as_str()) {
-                                return Err(self.e(key(&format!("quantities.{i}")), format!("\"{q}\""), "one of vx vy vz wx wy wz"));
+                                return Err(self.e(
+                                    key(&format!("quantities.{i}")),
+                                    format!("\"{q}\""),
+                                    "one of vx vy vz wx wy wz",
+                                ));
                             }
                         }
                     }
-                    CompareSpec::Curve { x: px, y: py, tolerance, .. } => {
+                    CompareSpec::Curve {
+                        x: px,
+                        y: py,
+                        tolerance,
+                        ..
+                    } => {
                         tol("tolerance", *tolerance)?;
                         for (name, p) in [("x", px), ("y", py)] {
-                            crate::probe::parse(p, &walls, usize::MAX)
-                                .map_err(|allowed| self.e(key(name), format!("\"{p}\""), allowed))?;
+                            crate::probe::parse(p, &walls, usize::MAX).map_err(|allowed| {
+                                self.e(key(name), format!("\"{p}\""), allowed)
+                            })?;
                         }
                     }
-                    CompareSpec::Bed { packing_tolerance, coordination_tolerance, region } => {
+                    CompareSpec::Bed {
+                        packing_tolerance,
+                        coordination_tolerance,
+                        region,
+                    } => {
                         tol("packing_tolerance", *packing_tolerance)?;
                         tol("coordination_tolerance", *coordination_tolerance)?;
                         for q in 0..3 {
                             if region.max[q] <= region.min[q] {
-                                return Err(self.e(key(&format!("box.max.{q}")), region.max[q], format!("must exceed min.{q} = {}", region.min[q])));
+                                return Err(self.e(
+                                    key(&format!("box.max.{q}")),
+                                    region.max[q],
+                                    format!("must exceed min.{q} = {}", region.min[q]),
+                                ));
                             }
                         }
                     }

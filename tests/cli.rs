@@ -170,3 +170,48 @@ steps = 1
         "{text}"
     );
 }
+
+#[test]
+fn probes_csv_samples_every_step_and_ends_at_the_final_state() {
+    let dir = temp_dir("probes");
+    let out = jamdem()
+        .args(["run", "scenes/two_sphere.toml", "-q", "--out"])
+        .arg(dir.path())
+        .args(["--set", "output.probes=[\"1.x\", \"1.vx\", \"1.fx\"]"])
+        .args(["--set", "output.probe_every=5"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let probes = std::fs::read_to_string(dir.path().join("probes.csv")).unwrap();
+    let mut lines = probes.lines();
+    assert_eq!(lines.next().unwrap(), "step,time_s,stage,p1_x,p1_vx,p1_fx");
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    let steps: Vec<u64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
+    assert_eq!(steps[0], 0);
+    // Every 5 steps, and the stage's last step (1038 = 5 × 207 + 3) closes the file.
+    let n = steps.len();
+    assert!(
+        steps[..n - 1].windows(2).all(|w| w[1] - w[0] == 5),
+        "every 5 steps"
+    );
+    assert!(steps[n - 1] - steps[n - 2] < 5, "{:?}", &steps[n - 2..]);
+    // The last row is the final state: x and vx of particle 1 as in final.csv.
+    let fin = std::fs::read_to_string(dir.path().join("final.csv")).unwrap();
+    let p1: Vec<&str> = fin.lines().nth(2).unwrap().split(',').collect();
+    let last = rows.last().unwrap();
+    let num = |s: &str| s.parse::<f64>().unwrap();
+    assert_eq!(num(&last[3]), num(p1[1]), "x");
+    assert_eq!(num(&last[4]), num(p1[4]), "vx");
+    // During the contact the probed force is repulsive (+x on the sphere at +x).
+    let fmax = rows.iter().map(|r| num(&r[5])).fold(f64::MIN, f64::max);
+    assert!(
+        fmax > 1.0 && fmax < 1.6,
+        "peak contact force {fmax} N (Hertz: 1.4775)"
+    );
+}

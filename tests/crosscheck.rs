@@ -95,9 +95,19 @@ fn oblique_impact_rebound_and_spin() {
 fn features_a_peer_lacks_are_refused_by_name() {
     let cases = [
         // YADE has no analytic cylinder wall.
-        ("yade", "tests/scenes_export/cylinder_drop.toml", &[][..], "cylinder"),
+        (
+            "yade",
+            "tests/scenes_export/cylinder_drop.toml",
+            &[][..],
+            "cylinder",
+        ),
         // Neither export carries rolling resistance.
-        ("liggghts", "scenes/two_sphere.toml", &["contact.rolling=true"][..], "rolling"),
+        (
+            "liggghts",
+            "scenes/two_sphere.toml",
+            &["contact.rolling=true"][..],
+            "rolling",
+        ),
         // An oblique plane (the incline) is not a LIGGGHTS primitive.
         ("liggghts", "scenes/incline.toml", &[][..], "oblique plane"),
     ];
@@ -126,11 +136,21 @@ fn a_cylinder_goes_to_liggghts_as_a_primitive() {
     let dir = temp_dir("export");
     let out = Command::new(env!("CARGO_BIN_EXE_jamdem"))
         .current_dir(root())
-        .args(["export", "--to", "liggghts", "tests/scenes_export/cylinder_drop.toml", "--out"])
+        .args([
+            "export",
+            "--to",
+            "liggghts",
+            "tests/scenes_export/cylinder_drop.toml",
+            "--out",
+        ])
         .arg(dir.path())
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let deck = std::fs::read_to_string(dir.path().join("in.jamdem")).unwrap();
     assert!(deck.contains("zcylinder 1e-2 0e0 0e0"), "{deck}");
     // LIGGGHTS runs it to the end.
