@@ -32,7 +32,7 @@ case_run() {
   echo "== $name" >&2
   "$JAMDEM" "${args[@]}" >&2
   mkdir -p "$REF/$name"
-  cp "$WORK/$name/report.md" "$REF/$name/"
+  cp "$WORK/$name/report.md" "$WORK/$name"/compare_*.png "$REF/$name/"
   for peer in liggghts yade; do
     mkdir -p "$REF/$name/$peer"
     for f in probes.csv final.csv final.dump in.jamdem run.py; do

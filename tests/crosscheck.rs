@@ -170,3 +170,9 @@ fn a_cylinder_goes_to_liggghts_as_a_primitive() {
 fn settled_bed_packing_and_coordination_match_liggghts() {
     crosscheck("scenes/crosscheck/settle8k.toml", "liggghts", &[]);
 }
+
+#[test]
+#[ignore = "about 3.5 minutes: 13,800 steps of 8,000 spheres in jamdem (twice), LIGGGHTS and YADE"]
+fn oedometric_force_displacement_matches_both_peers() {
+    crosscheck("scenes/crosscheck/oedometer8k.toml", "both", &[]);
+}
