@@ -197,6 +197,56 @@ pub fn stage_steps(scene: &Scene, dt: f64, notes: &mut Vec<String>) -> Vec<u64> 
         .collect()
 }
 
+/// A run of steps in which every wall moves at one velocity: a stage, or a piece of a
+/// stage between the breakpoints of its displacement programs.
+#[derive(Clone, Debug)]
+pub struct Segment {
+    /// Stage index.
+    pub stage: usize,
+    /// Steps in the segment.
+    pub steps: u64,
+    /// Velocity of every wall [m/s].
+    pub velocity: Vec<Vec3>,
+}
+
+/// The segments of every stage. A displacement program becomes constant velocities
+/// between its breakpoints: step `s` of a stage belongs to the piece that contains its
+/// time `s Δt`, as in jamdem, so each step moves every wall at the velocity jamdem gives it
+/// (positions then agree to `Δv Δt` at a breakpoint).
+pub fn segments(scene: &Scene, dt: f64, stage_steps: &[u64]) -> Vec<Segment> {
+    let mut out = Vec::new();
+    for (k, &total) in stage_steps.iter().enumerate() {
+        let motions = scene.stage_motions(k);
+        let mut cuts = vec![0u64, total];
+        for m in &motions {
+            if let Motion::Program { times, .. } = m {
+                for &t in times {
+                    // Steps s ≥ 1 with s Δt < t.
+                    let c = ((t / dt).ceil() as u64).saturating_sub(1);
+                    if c > 0 && c < total {
+                        cuts.push(c);
+                    }
+                }
+            }
+        }
+        cuts.sort_unstable();
+        cuts.dedup();
+        for w in cuts.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let velocity = motions
+                .iter()
+                .map(|m| m.at((a + 1) as f64 * dt).1)
+                .collect();
+            out.push(Segment {
+                stage: k,
+                steps: b - a,
+                velocity,
+            });
+        }
+    }
+    out
+}
+
 /// Export `scene` (already loaded with the peer's matched options, see
 /// [`Peer::overrides`]) to `dir`.
 pub fn export(scene: &Scene, peer: Peer, dir: &Path) -> Result<Export, ExportError> {
@@ -270,14 +320,16 @@ fn check_common(scene: &Scene, sim: &Simulation, peer: Peer) -> Result<(), Expor
     }
     for (k, st) in scene.file.stages.iter().enumerate() {
         for (w, m) in scene.stage_motions(k).iter().zip(scene.wall_names()) {
-            if matches!(w, Motion::Program { .. }) {
-                return refuse(
-                    peer,
-                    format!(
-                        "stage \"{}\" moves wall \"{m}\" by a displacement program; only `velocity` motions are exported",
-                        st.name
-                    ),
-                );
+            if let Motion::Program { displacements, .. } = w {
+                if displacements[0].norm() != 0.0 {
+                    return refuse(
+                        peer,
+                        format!(
+                            "stage \"{}\": the program of wall \"{m}\" starts at a non-zero displacement (a jump the peers cannot make)",
+                            st.name
+                        ),
+                    );
+                }
             }
         }
     }
@@ -638,7 +690,7 @@ fn liggghts_deck(
     };
     let _ = writeln!(
         d,
-        "fix m1 all property/global youngsModulus peratomtype {}\nfix m2 all property/global poissonsRatio peratomtype {}\nfix m3 all property/global coefficientRestitution peratomtypepair {n_types} {}\nfix m4 all property/global coefficientFriction peratomtypepair {n_types} {}",
+        "fix mat1 all property/global youngsModulus peratomtype {}\nfix mat2 all property/global poissonsRatio peratomtype {}\nfix mat3 all property/global coefficientRestitution peratomtypepair {n_types} {}\nfix mat4 all property/global coefficientFriction peratomtypepair {n_types} {}",
         list(&young),
         list(&poisson),
         list(&rest),
@@ -765,15 +817,12 @@ fn liggghts_deck(
         .chain(cols.iter().map(|c| format!("${{{c}}}")))
         .collect::<Vec<_>>()
         .join(",");
-    for (k, st) in scene.file.stages.iter().enumerate() {
-        let motions = scene.stage_motions(k);
-        let _ = writeln!(d, "\n# stage {k}: {}", st.name);
-        let _ = writeln!(d, "variable        stage string {}", st.name);
-        for (w, m) in motions.iter().enumerate() {
-            let v = match m {
-                Motion::Velocity(v) => *v,
-                _ => Vec3::zeros(),
-            };
+    let moves = |v: &Vec3| v.norm() != 0.0;
+    for (g, seg) in segments(scene, sim.dt, steps).iter().enumerate() {
+        let name = &scene.file.stages[seg.stage].name;
+        let _ = writeln!(d, "\n# stage {}: {name} ({} steps)", seg.stage, seg.steps);
+        let _ = writeln!(d, "variable        stage string {name}");
+        for (w, v) in seg.velocity.iter().enumerate() {
             for c in 0..3 {
                 let _ = writeln!(
                     d,
@@ -781,7 +830,7 @@ fn liggghts_deck(
                     offset[w][c], v[c]
                 );
             }
-            if let (LWall::Mesh { .. }, Motion::Velocity(v)) = (&lwalls[w], m) {
+            if matches!(lwalls[w], LWall::Mesh { .. }) && moves(v) {
                 let _ = writeln!(
                     d,
                     "fix             mv{w} all move/mesh mesh m{w} linear {:e} {:e} {:e}",
@@ -789,7 +838,7 @@ fn liggghts_deck(
                 );
             }
         }
-        if k == 0 && has_probes {
+        if g == 0 && has_probes {
             let _ = writeln!(
                 d,
                 "fix             probes all print {every} \"{line}\" file probes.csv screen no title \"step,time_s,stage,{}\"",
@@ -799,18 +848,16 @@ fn liggghts_deck(
         let _ = writeln!(
             d,
             "thermo          {}\nthermo_style    custom step atoms ke\nrun             {}",
-            steps[k].clamp(1, 10000),
-            steps[k]
+            seg.steps.clamp(1, 10000),
+            seg.steps
         );
-        for (w, m) in motions.iter().enumerate() {
-            if let Motion::Velocity(v) = m {
-                offset[w] += v * (steps[k] as f64 * sim.dt);
-                if matches!(lwalls[w], LWall::Mesh { .. }) {
-                    let _ = writeln!(d, "unfix           mv{w}");
-                }
+        for (w, v) in seg.velocity.iter().enumerate() {
+            offset[w] += v * (seg.steps as f64 * sim.dt);
+            if matches!(lwalls[w], LWall::Mesh { .. }) && moves(v) {
+                let _ = writeln!(d, "unfix           mv{w}");
             }
         }
-        step0 += steps[k];
+        step0 += seg.steps;
     }
     d.push_str(
         "\n# final state (jamdem reads it)\ndump            fin all custom 1 final.dump id type radius x y z vx vy vz omegax omegay omegaz\ndump_modify     fin sort id format \"%d %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\"\nrun             0\nundump          fin\n",
@@ -984,21 +1031,16 @@ fn yade_script(
         ),
     );
     s.push_str("\n# stages\n");
-    for (k, st) in scene.file.stages.iter().enumerate() {
-        let motions = scene.stage_motions(k);
-        let _ = writeln!(s, "stage = '{}'", st.name);
-        for (w, m) in motions.iter().enumerate() {
-            let v = match m {
-                Motion::Velocity(v) => *v,
-                _ => Vec3::zeros(),
-            };
+    for seg in segments(scene, sim.dt, steps) {
+        let _ = writeln!(s, "stage = '{}'", scene.file.stages[seg.stage].name);
+        for (w, v) in seg.velocity.iter().enumerate() {
             let _ = writeln!(
                 s,
                 "O.bodies[WALLS[{w}]].state.vel = Vector3({:e}, {:e}, {:e})",
                 v.x, v.y, v.z
             );
         }
-        let _ = writeln!(s, "O.run({}, True)", steps[k]);
+        let _ = writeln!(s, "O.run({}, True)", seg.steps);
     }
     s.push_str(
         "probes.close()\n\n# final state, jamdem's final.csv columns\nwith open('final.csv', 'w') as f:\n    f.write('id,x,y,z,vx,vy,vz,wx,wy,wz,radius,material\\n')\n    for i in range(NSPH):\n        b = O.bodies[i]\n        x, v, w = b.state.pos, b.state.vel, b.state.angVel\n        f.write('%d,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%d\\n' % (i, x[0], x[1], x[2], v[0], v[1], v[2], w[0], w[1], w[2], b.shape.radius, mats.index(b.material.id)))\n",

@@ -92,6 +92,12 @@ fn oblique_impact_rebound_and_spin() {
 }
 
 #[test]
+fn programmed_lid_squeezing_a_sphere() {
+    // A displacement program goes to the peers as constant-velocity runs.
+    crosscheck("scenes/crosscheck/squeeze_program.toml", "both", &[]);
+}
+
+#[test]
 fn features_a_peer_lacks_are_refused_by_name() {
     let cases = [
         // YADE has no analytic cylinder wall.
