@@ -9,6 +9,7 @@ pub mod contact;
 pub mod crosscheck;
 pub mod export;
 pub mod material;
+pub mod membrane;
 pub mod neighbor;
 pub mod output;
 pub mod particles;

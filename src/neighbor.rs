@@ -231,8 +231,34 @@ impl VerletList {
     /// Rebuild from the current positions, carrying over the history of every pair that
     /// stays listed (a pair that leaves the list has separated, so its history is zero).
     pub fn rebuild(&mut self, pos: &[Vec3], radius: &[f64], keep_rolling: bool) {
+        self.rebuild_excluding(pos, radius, keep_rolling, &[]);
+    }
+
+    /// [`VerletList::rebuild`], leaving out every pair whose two members are both marked
+    /// in `bonded` (membrane nodes: their springs hold them; an empty slice marks none).
+    pub fn rebuild_excluding(
+        &mut self,
+        pos: &[Vec3],
+        radius: &[f64],
+        keep_rolling: bool,
+        bonded: &[bool],
+    ) {
         let n = pos.len();
-        let (row_start, partner) = pairs_cells(pos, radius, self.skin);
+        let (mut row_start, mut partner) = pairs_cells(pos, radius, self.skin);
+        if !bonded.is_empty() {
+            let mut rs = vec![0u32; n + 1];
+            let mut kept = Vec::with_capacity(partner.len());
+            for i in 0..n {
+                for &j in &partner[row_start[i] as usize..row_start[i + 1] as usize] {
+                    if !(bonded[i] && bonded[j as usize]) {
+                        kept.push(j);
+                    }
+                }
+                rs[i + 1] = kept.len() as u32;
+            }
+            row_start = rs;
+            partner = kept;
+        }
         let mut hist_t = vec![Vec3::zeros(); partner.len()];
         let mut hist_r = if keep_rolling {
             vec![Vec3::zeros(); partner.len()]

@@ -89,6 +89,29 @@ impl Particles {
         id
     }
 
+    /// Append a membrane node of contact radius `radius` and mass `mass`, at rest; returns its id.
+    pub fn push_node(
+        &mut self,
+        pos: Vec3,
+        radius: f64,
+        mass: f64,
+        material: MaterialId,
+    ) -> ParticleId {
+        let id = ParticleId(self.pos.len() as u32);
+        self.id.push(id);
+        self.pos.push(pos);
+        self.vel.push(Vec3::zeros());
+        self.omega.push(Vec3::zeros());
+        self.force.push(Vec3::zeros());
+        self.torque.push(Vec3::zeros());
+        self.radius.push(radius);
+        self.mass.push(mass);
+        self.inertia.push(0.4 * mass * radius * radius);
+        self.material.push(material);
+        self.kind.push(ParticleKind::MembraneNode);
+        id
+    }
+
     /// Reorder storage so that index `k` holds what index `order[k]` held.
     pub fn permute(&mut self, order: &[usize]) {
         fn apply<T: Clone>(v: &mut Vec<T>, order: &[usize]) {

@@ -165,6 +165,9 @@ fn series_header(sim: &Simulation, with_stress: bool) -> String {
     if with_stress {
         h.push_str(",sxx_pa,syy_pa,szz_pa,sxy_pa,sxz_pa,syz_pa");
     }
+    for m in &sim.membranes {
+        h.push_str(&format!(",{}_volume_m3", m.name));
+    }
     h
 }
 
@@ -191,6 +194,9 @@ fn series_row(sim: &Simulation, stage: &str, stress_box: Option<(Vec3, Vec3)>) -
         for (a, b) in [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)] {
             r.push_str(&format!(",{:e}", s[a][b]));
         }
+    }
+    for m in &sim.membranes {
+        r.push_str(&format!(",{:e}", m.volume(&sim.particles.pos)));
     }
     r
 }

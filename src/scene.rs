@@ -469,6 +469,9 @@ pub struct SceneFile {
     /// Walls.
     #[serde(default)]
     pub walls: Vec<WallSpec>,
+    /// Membranes (sleeves of spring-connected node particles).
+    #[serde(default)]
+    pub membranes: Vec<MembraneSpec>,
     /// Stages, run in order.
     pub stages: Vec<StageSpec>,
     /// Outputs.
@@ -476,6 +479,50 @@ pub struct SceneFile {
     pub output: OutputSpec,
     /// What `jamdem crosscheck` compares with the peers (ignored by `jamdem run`).
     pub crosscheck: Option<CrosscheckSpec>,
+}
+
+/// A `[[membranes]]` entry: a sleeve on the lateral surface of a cylinder along +z
+/// ([`crate::membrane`]).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MembraneSpec {
+    /// Name (output columns).
+    pub name: String,
+    /// Centre of the bottom end [m].
+    pub base: [f64; 3],
+    /// Radius [m].
+    pub radius: f64,
+    /// Length along +z [m].
+    pub length: f64,
+    /// Largest node spacing [m]; default the smallest grain radius (so no grain passes),
+    /// or 1.5 mm without grains.
+    pub spacing: Option<f64>,
+    /// Sleeve thickness `t` [m].
+    pub thickness: f64,
+    /// Sleeve Young's modulus `E` [Pa] (edge springs `k = (√3/2) E t`).
+    pub young: f64,
+    /// Sleeve density [kg/m³] (node mass = density × t × the node's area).
+    pub density: f64,
+    /// Material of the nodes in contacts with grains and walls.
+    pub material: String,
+    /// Follower pressure [Pa]: > 0 presses inwards (the vacuum), < 0 inflates. Default 0.
+    #[serde(default)]
+    pub pressure: f64,
+    /// Damping ratio `ζ` of the edge dashpots `c = 2 ζ √(k m)`. Default 0.3: damps the
+    /// node-scale oscillation within a few periods, and barely the slow sample modes.
+    #[serde(default = "default_membrane_damping")]
+    pub damping: f64,
+    /// Hold the two end rings in place (clamped to the platens). Default true.
+    #[serde(default = "default_true")]
+    pub clamp_ends: bool,
+}
+
+fn default_membrane_damping() -> f64 {
+    0.3
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// `[crosscheck]` table: the quantities `jamdem crosscheck` compares with the peers.
@@ -1330,7 +1377,28 @@ impl Scene {
                 out.push_sphere(p, v, w, r, mats[mi].density, MaterialId(mi as u32));
             }
         }
+        let r_grain = out.radius.iter().cloned().fold(f64::INFINITY, f64::min);
+        for (k, m) in self.file.membranes.iter().enumerate() {
+            let lat = self.lattice(m, r_grain);
+            let mi = self.material_index(format!("membranes.{k}.material"), &m.material)?;
+            for (x, a) in lat.nodes.iter().zip(lat.node_areas()) {
+                out.push_node(
+                    *x,
+                    0.5 * lat.side,
+                    m.density * m.thickness * a,
+                    MaterialId(mi as u32),
+                );
+            }
+        }
         Ok(out)
+    }
+
+    /// The lattice of membrane `m` (spacing: its own, else the smallest grain radius `r_grain`).
+    pub fn lattice(&self, m: &MembraneSpec, r_grain: f64) -> crate::membrane::Lattice {
+        let spacing = m
+            .spacing
+            .unwrap_or(if r_grain.is_finite() { r_grain } else { 1.5e-3 });
+        crate::membrane::Lattice::cylinder(Vec3::from(m.base), m.radius, m.length, spacing)
     }
 
     /// Random fill of `region` as resting spheres `(pos, vel, omega, radius)`; errors name `key`.
@@ -1502,6 +1570,9 @@ impl Scene {
         let mut rayleigh = f64::INFINITY;
         let mut which = (0usize, 0.0f64);
         for i in 0..particles.len() {
+            if particles.kind[i] != crate::particles::ParticleKind::Grain {
+                continue;
+            }
             let m = particles.material[i].0 as usize;
             let t = materials[m].rayleigh_time(particles.radius[i]);
             if t < rayleigh {
@@ -1517,13 +1588,39 @@ impl Scene {
             },
             StepSpec::Auto(_) => {
                 let s = self.file.time.safety;
-                StepChoice {
-                    dt: s * rayleigh,
-                    rayleigh,
-                    reason: format!(
-                        "auto: {s} × Rayleigh time {rayleigh:.6e} s of material \"{}\" at radius {:.4e} m (no spring constraint is stiffer)",
-                        materials[which.0].name, which.1
-                    ),
+                // Springs: an interior membrane node sits on 6 edges; Δt ≤ s · 2√(m / 6k).
+                let mut spring = (f64::INFINITY, String::new());
+                let r_grain = (0..particles.len())
+                    .filter(|&i| particles.kind[i] == crate::particles::ParticleKind::Grain)
+                    .map(|i| particles.radius[i])
+                    .fold(f64::INFINITY, f64::min);
+                for m in &self.file.membranes {
+                    let lat = self.lattice(m, r_grain);
+                    let k = 3f64.sqrt() / 2.0 * m.young * m.thickness;
+                    let a = lat.node_areas().iter().cloned().fold(f64::INFINITY, f64::min);
+                    let t = s * 2.0 * (m.density * m.thickness * a / (6.0 * k)).sqrt();
+                    if t < spring.0 {
+                        spring = (t, m.name.clone());
+                    }
+                }
+                if spring.0 < s * rayleigh {
+                    StepChoice {
+                        dt: spring.0,
+                        rayleigh,
+                        reason: format!(
+                            "auto: {s} × 2√(m/Σk) of the edge springs of membrane \"{}\" ({:.6e} s), stiffer than {s} × the Rayleigh time {rayleigh:.6e} s",
+                            spring.1, spring.0
+                        ),
+                    }
+                } else {
+                    StepChoice {
+                        dt: s * rayleigh,
+                        rayleigh,
+                        reason: format!(
+                            "auto: {s} × Rayleigh time {rayleigh:.6e} s of material \"{}\" at radius {:.4e} m (no spring constraint is stiffer)",
+                            materials[which.0].name, which.1
+                        ),
+                    }
                 }
             }
         }
@@ -1582,6 +1679,25 @@ impl Scene {
             skin,
         );
         sim.limits = self.file.limits;
+        let grains = sim
+            .particles
+            .kind
+            .iter()
+            .filter(|k| **k == crate::particles::ParticleKind::Grain)
+            .count();
+        let r_grain = (0..sim.particles.len())
+            .filter(|&i| sim.particles.kind[i] == crate::particles::ParticleKind::Grain)
+            .map(|i| sim.particles.radius[i])
+            .fold(f64::INFINITY, f64::min);
+        let slot = sim.particles.index_of_ids();
+        let mut first = grains;
+        for m in &self.file.membranes {
+            let lat = self.lattice(m, r_grain);
+            let n = lat.nodes.len();
+            let slots: Vec<u32> = (first..first + n).map(|id| slot[id] as u32).collect();
+            sim.add_membrane(crate::simulation::MembraneState::new(m, &lat, slots));
+            first += n;
+        }
         Ok((sim, choice))
     }
 }

@@ -24,7 +24,7 @@ use crate::contact::lanes::{evaluate_chunk, ChunkBuf, CHUNK};
 use crate::contact::{ContactOptions, WallGeometry};
 use crate::material::{effective_modulus, Material};
 use crate::neighbor::VerletList;
-use crate::particles::Particles;
+use crate::particles::{ParticleKind, Particles};
 use crate::walls::{Motion, Wall, WallMaterial};
 use crate::Vec3;
 use rayon::prelude::*;
@@ -231,6 +231,79 @@ pub struct Simulation {
     xcol_pair: Vec<u32>,
     /// Lowest index of a particle whose overlap broke the limit in the last evaluation.
     overlap_breach: u32,
+    /// Membranes (edge springs, dashpots and follower pressure on node particles).
+    pub membranes: Vec<MembraneState>,
+    /// Membrane forces on each particle this step (empty without membranes).
+    ext_force: Vec<Vec3>,
+}
+
+/// A membrane in the simulation: its lattice by particle slot, springs and pressure.
+#[derive(Clone, Debug)]
+pub struct MembraneState {
+    /// Name (output columns).
+    pub name: String,
+    /// Particle slot of each lattice node.
+    pub slots: Vec<u32>,
+    /// Triangles (lattice node indices, outward).
+    pub triangles: Vec<[u32; 3]>,
+    /// Edges (lattice node indices) and their rest lengths [m].
+    pub edges: Vec<([u32; 2], f64)>,
+    /// End-ring polygons (lattice node indices), bottom then top.
+    pub caps: [Vec<u32>; 2],
+    /// Edge spring stiffness `k = (√3/2) E t` [N/m].
+    pub k: f64,
+    /// Edge dashpot [N·s/m].
+    pub c: f64,
+    /// Follower pressure [Pa] (> 0 presses inwards).
+    pub pressure: f64,
+    /// Lattice nodes held in place.
+    pub clamped: Vec<u32>,
+}
+
+impl MembraneState {
+    /// From the scene entry, its lattice and the particle slots of the lattice nodes.
+    pub fn new(
+        spec: &crate::scene::MembraneSpec,
+        lat: &crate::membrane::Lattice,
+        slots: Vec<u32>,
+    ) -> MembraneState {
+        let k = 3f64.sqrt() / 2.0 * spec.young * spec.thickness;
+        let areas = lat.node_areas();
+        let m_mean = spec.density * spec.thickness * areas.iter().sum::<f64>() / areas.len() as f64;
+        let edges = lat
+            .edges
+            .iter()
+            .map(|e| {
+                let l = (lat.nodes[e[0] as usize] - lat.nodes[e[1] as usize]).norm();
+                (*e, l)
+            })
+            .collect();
+        MembraneState {
+            name: spec.name.clone(),
+            slots,
+            triangles: lat.triangles.clone(),
+            edges,
+            caps: lat.caps(),
+            k,
+            // Two nodes of mass m on a spring: reduced mass m/2.
+            c: 2.0 * spec.damping * (k * 0.5 * m_mean).sqrt(),
+            pressure: spec.pressure,
+            clamped: if spec.clamp_ends {
+                lat.end_rings()
+            } else {
+                Vec::new()
+            },
+        }
+    }
+
+    /// Volume enclosed by the membrane and its two end caps [m³].
+    pub fn volume(&self, pos: &[Vec3]) -> f64 {
+        crate::membrane::enclosed_volume(
+            |i| pos[self.slots[i as usize] as usize],
+            &self.triangles,
+            &self.caps,
+        )
+    }
 }
 
 /// Pair table entry for materials `a`, `b`, with optional overrides of `μ, e, μ_r`;
@@ -360,10 +433,22 @@ impl Simulation {
             record_slots: true,
             xcol_start: Vec::new(),
             xcol_pair: Vec::new(),
+            membranes: Vec::new(),
+            ext_force: Vec::new(),
             overlap_breach: u32::MAX,
         };
         sim.derive_particle_constants();
         sim
+    }
+
+    /// Add a membrane: its nodes stop spinning, its clamped nodes stop moving, and its
+    /// node pairs leave the contact list.
+    pub fn add_membrane(&mut self, m: MembraneState) {
+        self.membranes.push(m);
+        self.ext_force = vec![Vec3::zeros(); self.particles.len()];
+        self.derive_particle_constants();
+        self.travel = f64::INFINITY;
+        self.forces_ready = false;
     }
 
     /// Recompute what is derived from the particle arrays (after building or restoring).
@@ -371,8 +456,21 @@ impl Simulation {
         let p = &self.particles;
         let half = 0.5 * self.dt;
         self.half_inv = (0..p.len())
-            .map(|i| (half / p.mass[i], half / p.inertia[i]))
+            .map(|i| {
+                // A membrane node is a piece of sheet, not a ball: it does not spin.
+                let rot = if p.kind[i] == ParticleKind::MembraneNode {
+                    0.0
+                } else {
+                    half / p.inertia[i]
+                };
+                (half / p.mass[i], rot)
+            })
             .collect();
+        for m in &self.membranes {
+            for &c in &m.clamped {
+                self.half_inv[m.slots[c as usize] as usize] = (0.0, 0.0);
+            }
+        }
         self.r_min = p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         let n = p.len();
         self.row_blocks = (0..n)
@@ -440,7 +538,17 @@ impl Simulation {
 
     fn rebuild(&mut self) {
         let p = &self.particles;
-        self.verlet.rebuild(&p.pos, &p.radius, self.opts.rolling);
+        if self.membranes.is_empty() {
+            self.verlet.rebuild(&p.pos, &p.radius, self.opts.rolling);
+        } else {
+            let bonded: Vec<bool> = p
+                .kind
+                .iter()
+                .map(|k| *k == ParticleKind::MembraneNode)
+                .collect();
+            self.verlet
+                .rebuild_excluding(&p.pos, &p.radius, self.opts.rolling, &bonded);
+        }
         let n = p.len();
         self.derive_pair_owners();
         self.pair_out = vec![SlotOut::default(); self.verlet.len()];
@@ -567,8 +675,9 @@ impl Simulation {
             self.record_slots = last;
             self.compute_pairs();
             let t3 = std::time::Instant::now();
-            // 5. wall forces
+            // 5. wall and membrane forces
             self.compute_walls();
+            self.compute_membranes();
             let t4 = std::time::Instant::now();
             // 6. gather and second half-kick (fused with 1. of the next step)
             let fused = self.gather_kick(!last);
@@ -681,6 +790,45 @@ impl Simulation {
     fn compute_forces(&mut self) {
         self.compute_pairs();
         self.compute_walls();
+        self.compute_membranes();
+    }
+
+    /// Membrane forces: edge springs and dashpots, then the follower pressure, summed in
+    /// the fixed order of the edge and triangle lists (one thread: a few thousand nodes).
+    fn compute_membranes(&mut self) {
+        if self.membranes.is_empty() {
+            return;
+        }
+        let p = &self.particles;
+        let ext = &mut self.ext_force;
+        for m in &self.membranes {
+            for &s in &m.slots {
+                ext[s as usize] = Vec3::zeros();
+            }
+        }
+        for m in &self.membranes {
+            let slot = |i: u32| m.slots[i as usize] as usize;
+            for &([a, b], rest) in &m.edges {
+                let (ia, ib) = (slot(a), slot(b));
+                let d = p.pos[ib] - p.pos[ia];
+                let len = d.norm();
+                let u = d / len;
+                let f = m.k * (len - rest) + m.c * (p.vel[ib] - p.vel[ia]).dot(&u);
+                ext[ia] += u * f;
+                ext[ib] -= u * f;
+            }
+            if m.pressure != 0.0 {
+                for t in &m.triangles {
+                    let [a, b, c] = t.map(slot);
+                    // −p A n / 3 on each node, A n = area2 / 2.
+                    let f =
+                        crate::membrane::area2(p.pos[a], p.pos[b], p.pos[c]) * (-m.pressure / 6.0);
+                    ext[a] += f;
+                    ext[b] += f;
+                    ext[c] += f;
+                }
+            }
+        }
     }
 
     /// Step 4: pair forces.
@@ -858,6 +1006,8 @@ impl Simulation {
         let wo = &self.wall_out;
         let ws = &self.wall_list.start;
         let rt = &self.row_total;
+        let ext = &self.ext_force;
+        let has_ext = !ext.is_empty();
         let half_inv = &self.half_inv;
         let p = &mut self.particles;
         // Chunks of ROW_BLOCK particles, as the pair pass uses: rayon then splits both
@@ -884,6 +1034,9 @@ impl Simulation {
                         let o = &wo[k as usize];
                         fs += o.force;
                         ts += o.torque;
+                    }
+                    if has_ext {
+                        fs += ext[i];
                     }
                     if !drift {
                         // The stored totals are read only between batches (outputs, the

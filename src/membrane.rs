@@ -1,0 +1,203 @@
+//! The sleeve of a vacuum-packed sample: a triangulated lattice of node particles on a
+//! cylinder's lateral surface, held together by edge springs and loaded by the vacuum as a
+//! follower pressure (PHYSICS.md §4).
+//!
+//! - Lattice: rings of `n_θ` nodes around the axis, every other ring turned by half a
+//!   spacing, ring distance `(√3/2) a`: near-equilateral triangles of side `a ≤` the
+//!   requested spacing. Rest lengths are the initial edge lengths, so the sleeve starts
+//!   unstressed.
+//! - Edge springs `k = (√3/2) E t` (the in-plane modulus `E t` of a triangular spring
+//!   lattice, whose Poisson ratio is 1/3), with a dashpot `c = 2 ζ √(k m)` along the edge.
+//! - Pressure: every step, each triangle of current area `A` and outward normal `n` adds
+//!   `−p A n / 3` to each of its nodes; `p > 0` presses inwards (the vacuum), `p < 0`
+//!   inflates.
+//! - Enclosed volume `V = Σ (x_f · n_f) A_f / 3` over the triangles and the two end caps
+//!   (the polygons of the end rings), the divergence theorem on the closed surface.
+//! - The nodes of the two end rings can be clamped (held in place, as by the platens).
+//!
+//! Nodes are particles of kind [`crate::particles::ParticleKind::MembraneNode`]: grains
+//! touch them through the contact law with the sleeve's material; node–node pairs are left
+//! out of the contact list (the springs hold them).
+
+use crate::Vec3;
+
+/// A cylindrical sleeve lattice in its reference state.
+#[derive(Clone, Debug)]
+pub struct Lattice {
+    /// Node positions [m].
+    pub nodes: Vec<Vec3>,
+    /// Triangles (node indices), counter-clockwise seen from outside.
+    pub triangles: Vec<[u32; 3]>,
+    /// Edges (node indices, each once).
+    pub edges: Vec<[u32; 2]>,
+    /// Nodes per ring.
+    pub per_ring: usize,
+    /// Rings.
+    pub rings: usize,
+    /// Lattice side `a` [m] (the ring's node spacing).
+    pub side: f64,
+}
+
+impl Lattice {
+    /// Lattice on the lateral surface of the cylinder with bottom centre `base` (axis +z),
+    /// radius `radius` and length `length`, node spacing at most `spacing`.
+    pub fn cylinder(base: Vec3, radius: f64, length: f64, spacing: f64) -> Lattice {
+        let tau = std::f64::consts::TAU;
+        let per_ring = ((tau * radius / spacing).ceil() as usize).max(3);
+        let side = tau * radius / per_ring as f64;
+        let h = side * 3f64.sqrt() / 2.0;
+        let rings = ((length / h).round() as usize).max(1) + 1;
+        let dz = length / (rings - 1) as f64;
+        let mut nodes = Vec::with_capacity(per_ring * rings);
+        for r in 0..rings {
+            let shift = if r % 2 == 1 { 0.5 } else { 0.0 };
+            for k in 0..per_ring {
+                let phi = tau * (k as f64 + shift) / per_ring as f64;
+                nodes.push(base + Vec3::new(radius * phi.cos(), radius * phi.sin(), r as f64 * dz));
+            }
+        }
+        let id = |r: usize, k: usize| (r * per_ring + k % per_ring) as u32;
+        let mut triangles = Vec::new();
+        let mut edges = Vec::new();
+        for r in 0..rings {
+            for k in 0..per_ring {
+                edges.push([id(r, k), id(r, k + 1)]);
+            }
+        }
+        for r in 0..rings - 1 {
+            for k in 0..per_ring {
+                // Even ring r: node k of ring r+1 sits between k and k+1 of ring r;
+                // odd ring r: node k of ring r sits between k and k+1 of ring r+1.
+                if r % 2 == 0 {
+                    let (a, b, c, d) = (id(r, k), id(r, k + 1), id(r + 1, k), id(r + 1, k + 1));
+                    triangles.push([a, b, c]);
+                    triangles.push([b, d, c]);
+                    edges.push([a, c]);
+                    edges.push([b, c]);
+                } else {
+                    let (a, b, c, d) = (id(r, k), id(r, k + 1), id(r + 1, k), id(r + 1, k + 1));
+                    triangles.push([a, d, c]);
+                    triangles.push([a, b, d]);
+                    edges.push([a, c]);
+                    edges.push([a, d]);
+                }
+            }
+        }
+        Lattice {
+            nodes,
+            triangles,
+            edges,
+            per_ring,
+            rings,
+            side,
+        }
+    }
+
+    /// Indices of the nodes of the first and last rings.
+    pub fn end_rings(&self) -> Vec<u32> {
+        let n = self.per_ring;
+        let last = (self.rings - 1) * n;
+        (0..n).chain(last..last + n).map(|i| i as u32).collect()
+    }
+
+    /// The first and last rings, each as a polygon of node indices in order around z.
+    pub fn caps(&self) -> [Vec<u32>; 2] {
+        let n = self.per_ring;
+        let last = (self.rings - 1) * n;
+        [
+            (0..n).map(|i| i as u32).collect(),
+            (last..last + n).map(|i| i as u32).collect(),
+        ]
+    }
+
+    /// Area each node carries (a third of each adjacent triangle) [m²].
+    pub fn node_areas(&self) -> Vec<f64> {
+        let mut a = vec![0.0; self.nodes.len()];
+        for t in &self.triangles {
+            let [p, q, r] = t.map(|i| self.nodes[i as usize]);
+            let area = 0.5 * (q - p).cross(&(r - p)).norm();
+            for &i in t {
+                a[i as usize] += area / 3.0;
+            }
+        }
+        a
+    }
+}
+
+/// `2 × area vector` of a triangle: `(q − p) × (r − p)` (outward for counter-clockwise
+/// nodes seen from outside).
+#[inline]
+pub fn area2(p: Vec3, q: Vec3, r: Vec3) -> Vec3 {
+    (q - p).cross(&(r - p))
+}
+
+/// Volume enclosed by triangles plus end-cap polygons, positions by node index:
+/// `Σ (x_c · A_f) / 3` with `x_c` the centroid and `A_f` the outward area vector. The
+/// bottom cap's outward normal is −z: its polygon is taken in reverse order.
+pub fn enclosed_volume(
+    pos: impl Fn(u32) -> Vec3,
+    triangles: &[[u32; 3]],
+    caps: &[Vec<u32>; 2],
+) -> f64 {
+    let mut v = 0.0;
+    for t in triangles {
+        let [p, q, r] = t.map(&pos);
+        v += ((p + q + r) / 3.0).dot(&area2(p, q, r)) / 6.0;
+    }
+    for (c, ring) in caps.iter().enumerate() {
+        // Fan from the polygon's centroid; the top ring runs counter-clockwise seen from
+        // above (outward +z), the bottom one is reversed (outward −z).
+        let pts: Vec<Vec3> = ring.iter().map(|&i| pos(i)).collect();
+        let centre = pts.iter().sum::<Vec3>() / pts.len() as f64;
+        let n = pts.len();
+        for k in 0..n {
+            let (a, b) = (pts[k], pts[(k + 1) % n]);
+            let (a, b) = if c == 0 { (b, a) } else { (a, b) };
+            v += ((centre + a + b) / 3.0).dot(&area2(centre, a, b)) / 6.0;
+        }
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lattice_is_near_equilateral_and_closes_the_volume() {
+        let (r, l) = (0.0255, 0.1);
+        let lat = Lattice::cylinder(Vec3::zeros(), r, l, 1.5e-3);
+        assert!(lat.side <= 1.5e-3);
+        // Every edge within 2 % of the lattice side (chords and the fitted ring distance).
+        for e in &lat.edges {
+            let d = (lat.nodes[e[0] as usize] - lat.nodes[e[1] as usize]).norm();
+            assert!(
+                (d / lat.side - 1.0).abs() < 0.02,
+                "edge {d} vs {}",
+                lat.side
+            );
+        }
+        // Euler: a closed-off tube has E = V + F − 0 for the lateral surface of genus 0
+        // with two boundary loops: V − E + F = 0.
+        let (v, e, f) = (lat.nodes.len(), lat.edges.len(), lat.triangles.len());
+        assert_eq!(v as i64 - e as i64 + f as i64, 0);
+        // The enclosed volume is that of the prism over the ring polygon (≈ π r² l).
+        let vol = enclosed_volume(|i| lat.nodes[i as usize], &lat.triangles, &lat.caps());
+        let n = lat.per_ring as f64;
+        let polygon = 0.5 * n * r * r * (std::f64::consts::TAU / n).sin();
+        // Odd rings are turned by half a step: the surface between rings is not a prism
+        // face, so allow the sagitta's order (1e-3 here).
+        assert!(
+            (vol / (polygon * l) - 1.0).abs() < 2e-3,
+            "{vol} vs {}",
+            polygon * l
+        );
+        // Outward orientation: every triangle's area vector points away from the axis.
+        for t in &lat.triangles {
+            let [p, q, rr] = t.map(|i| lat.nodes[i as usize]);
+            let c = (p + q + rr) / 3.0;
+            let radial = Vec3::new(c.x, c.y, 0.0);
+            assert!(area2(p, q, rr).dot(&radial) > 0.0);
+        }
+    }
+}
