@@ -15,7 +15,7 @@ use std::time::Instant;
 const PROGRESS_BATCH: u64 = 500;
 
 /// Format version of `checkpoint.bin`.
-const CHECKPOINT_VERSION: u32 = 1;
+const CHECKPOINT_VERSION: u32 = 2;
 
 /// What the user asked for.
 #[derive(Clone, Debug, Default)]
@@ -468,6 +468,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         let fresh = !(resume && k == stage0);
         if fresh {
             sim.begin_stage(scene.stage_motions(k));
+            sim.begin_stage_membranes(&scene.stage_membranes(k));
             stage_steps = 0;
             reports.push(StageReport {
                 name: st.name.clone(),

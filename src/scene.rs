@@ -385,6 +385,21 @@ pub struct StageSpec {
     /// Motion of named walls during the stage (others stay where they are).
     #[serde(default)]
     pub walls: BTreeMap<String, MotionSpec>,
+    /// Pressure of named membranes during the stage (others keep theirs).
+    #[serde(default)]
+    pub membranes: BTreeMap<String, MembraneStageSpec>,
+}
+
+/// A membrane's pressure in a stage: ramped linearly from its value at the stage start to
+/// `pressure` over `ramp` seconds, then held.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MembraneStageSpec {
+    /// Target pressure [Pa] (> 0 presses inwards).
+    pub pressure: f64,
+    /// Ramp duration [s]; 0 (default) applies the target at once.
+    #[serde(default)]
+    pub ramp: f64,
 }
 
 /// Axis-aligned box for the Love–Weber stress.
@@ -515,6 +530,9 @@ pub struct MembraneSpec {
     /// Hold the two end rings in place (clamped to the platens). Default true.
     #[serde(default = "default_true")]
     pub clamp_ends: bool,
+    /// Walls the bottom and top rings move with (the platens), e.g. `["bottom", "top"]`;
+    /// default none (the clamped rings stay where they are).
+    pub clamp_to: Option<[String; 2]>,
 }
 
 fn default_membrane_damping() -> f64 {
@@ -1143,6 +1161,69 @@ impl Scene {
             }
         }
         let walls = self.wall_names();
+        for (k, m) in f.membranes.iter().enumerate() {
+            let key = |s: &str| format!("membranes.{k}.{s}");
+            for (name, v) in [
+                ("radius", m.radius),
+                ("length", m.length),
+                ("thickness", m.thickness),
+                ("young", m.young),
+                ("density", m.density),
+            ] {
+                self.positive(key(name), v)?;
+            }
+            if let Some(sp) = m.spacing {
+                self.positive(key("spacing"), sp)?;
+            }
+            self.in_range(
+                key("damping"),
+                m.damping,
+                0.0,
+                1.0,
+                "damping ratio of the edge dashpots",
+            )?;
+            if let Some(cl) = &m.clamp_to {
+                for (i, w) in cl.iter().enumerate() {
+                    if !walls.contains(w) {
+                        return Err(self.e(
+                            key(&format!("clamp_to.{i}")),
+                            format!("\"{w}\""),
+                            format!("a wall name ({})", walls.join(", ")),
+                        ));
+                    }
+                }
+            }
+        }
+        for (k, st) in f.stages.iter().enumerate() {
+            for (name, t) in &st.membranes {
+                let key = format!("stages.{k}.membranes.{name}");
+                if !f.membranes.iter().any(|m| &m.name == name) {
+                    let names: Vec<&str> = f.membranes.iter().map(|m| m.name.as_str()).collect();
+                    return Err(self.e(
+                        key,
+                        format!("\"{name}\""),
+                        format!(
+                            "a membrane name ({})",
+                            if names.is_empty() {
+                                "the scene has none".to_string()
+                            } else {
+                                names.join(", ")
+                            }
+                        ),
+                    ));
+                }
+                if !(t.ramp.is_finite() && t.ramp >= 0.0) {
+                    return Err(self.e(format!("{key}.ramp"), t.ramp, "a duration ≥ 0 s"));
+                }
+                if !t.pressure.is_finite() {
+                    return Err(self.e(
+                        format!("{key}.pressure"),
+                        t.pressure,
+                        "a finite pressure in Pa",
+                    ));
+                }
+            }
+        }
         for (k, p) in f.output.probes.iter().enumerate() {
             // Particle ids are checked against the count when the scene is built.
             crate::probe::parse(p, &walls, usize::MAX).map_err(|allowed| {
@@ -1565,6 +1646,17 @@ impl Scene {
             .collect()
     }
 
+    /// Membrane pressure targets of stage `k`: `(target, ramp)` per membrane, `None` to
+    /// keep the pressure.
+    pub fn stage_membranes(&self, k: usize) -> Vec<Option<(f64, f64)>> {
+        let stage = &self.file.stages[k];
+        self.file
+            .membranes
+            .iter()
+            .map(|m| stage.membranes.get(&m.name).map(|t| (t.pressure, t.ramp)))
+            .collect()
+    }
+
     /// Choose the time step from the scene and the generated particles.
     pub fn time_step(&self, particles: &Particles, materials: &[Material]) -> StepChoice {
         let mut rayleigh = f64::INFINITY;
@@ -1695,7 +1787,17 @@ impl Scene {
             let lat = self.lattice(m, r_grain);
             let n = lat.nodes.len();
             let slots: Vec<u32> = (first..first + n).map(|id| slot[id] as u32).collect();
-            sim.add_membrane(crate::simulation::MembraneState::new(m, &lat, slots));
+            let mut ms = crate::simulation::MembraneState::new(m, &lat, slots);
+            if let Some([a, b]) = &m.clamp_to {
+                let wall = |n: &String| {
+                    self.wall_names()
+                        .iter()
+                        .position(|w| w == n)
+                        .expect("validated")
+                };
+                ms.clamp_walls = Some([wall(a), wall(b)]);
+            }
+            sim.add_membrane(ms);
             first += n;
         }
         Ok((sim, choice))

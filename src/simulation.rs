@@ -166,6 +166,8 @@ pub struct DynamicState {
     pub stage_start_time: f64,
     /// Whether the forces of the current state have been computed.
     pub forces_ready: bool,
+    /// Each membrane's pressure and its stage ramp (start, target, duration).
+    pub membranes: Vec<(f64, (f64, f64, f64))>,
 }
 
 /// Everything needed to advance the system by one step.
@@ -256,8 +258,12 @@ pub struct MembraneState {
     pub c: f64,
     /// Follower pressure [Pa] (> 0 presses inwards).
     pub pressure: f64,
-    /// Lattice nodes held in place.
+    /// Lattice nodes held in place (the bottom ring, then the top ring).
     pub clamped: Vec<u32>,
+    /// Walls the bottom and top rings move with (their velocity), if any.
+    pub clamp_walls: Option<[usize; 2]>,
+    /// Pressure at the start of the stage, target, and ramp duration [Pa, Pa, s].
+    pub ramp: (f64, f64, f64),
 }
 
 impl MembraneState {
@@ -293,6 +299,8 @@ impl MembraneState {
             } else {
                 Vec::new()
             },
+            clamp_walls: None,
+            ramp: (spec.pressure, spec.pressure, 0.0),
         }
     }
 
@@ -536,6 +544,23 @@ impl Simulation {
         self.stage_origin = self.walls.iter().map(|w| w.offset).collect();
     }
 
+    /// Set the membranes' pressure targets for the stage just begun: `(target, ramp)` per
+    /// membrane, ramped from the current pressure; `None` keeps the current one.
+    pub fn begin_stage_membranes(&mut self, targets: &[Option<(f64, f64)>]) {
+        for (m, t) in self.membranes.iter_mut().zip(targets) {
+            let (target, ramp) = t.unwrap_or((m.pressure, 0.0));
+            m.ramp = (m.pressure, target, ramp);
+            // Clamped rings take their platen's velocity before the stage's first drift.
+            if let Some([wa, wb]) = m.clamp_walls {
+                let half = m.clamped.len() / 2;
+                for (q, &c) in m.clamped.iter().enumerate() {
+                    let w = if q < half { wa } else { wb };
+                    self.particles.vel[m.slots[c as usize] as usize] = self.motions[w].at(0.0).1;
+                }
+            }
+        }
+    }
+
     fn rebuild(&mut self) {
         let p = &self.particles;
         if self.membranes.is_empty() {
@@ -564,6 +589,11 @@ impl Simulation {
         };
         let mut o = 0usize;
         for i in 0..n {
+            // Clamped membrane nodes ride on their platens: no wall contacts.
+            if self.half_inv[i] == (0.0, 0.0) && p.kind[i] == ParticleKind::MembraneNode {
+                wl.start[i + 1] = wl.particle.len() as u32;
+                continue;
+            }
             for (w, wall) in self.walls.iter().enumerate() {
                 let near = wall
                     .touch(&p.pos[i])
@@ -622,6 +652,23 @@ impl Simulation {
             let (d, v) = self.motions[k].at(tau);
             w.offset = self.stage_origin[k] + d;
             w.velocity = v;
+        }
+        // Membranes: the pressure ramp, and the clamped rings carried by their platens
+        // (their velocity is the wall's; the drift moves them, as it moves every node).
+        for m in &mut self.membranes {
+            let (p0, p1, ramp) = m.ramp;
+            m.pressure = if ramp > 0.0 && tau < ramp {
+                p0 + (p1 - p0) * (tau / ramp)
+            } else {
+                p1
+            };
+            if let Some([wa, wb]) = m.clamp_walls {
+                let half = m.clamped.len() / 2;
+                for (q, &c) in m.clamped.iter().enumerate() {
+                    let w = if q < half { wa } else { wb };
+                    self.particles.vel[m.slots[c as usize] as usize] = self.walls[w].velocity;
+                }
+            }
         }
     }
 
@@ -1085,6 +1132,11 @@ impl Simulation {
             time: self.time,
             stage_start_time: self.stage_start_time,
             forces_ready: self.forces_ready,
+            membranes: self
+                .membranes
+                .iter()
+                .map(|m| (m.pressure, m.ramp))
+                .collect(),
         }
     }
 
@@ -1108,6 +1160,10 @@ impl Simulation {
         self.time = s.time;
         self.stage_start_time = s.stage_start_time;
         self.forces_ready = s.forces_ready;
+        for (m, (p, ramp)) in self.membranes.iter_mut().zip(s.membranes) {
+            m.pressure = p;
+            m.ramp = ramp;
+        }
         self.derive_particle_constants();
         self.derive_block_bounds();
     }

@@ -54,3 +54,86 @@ fn inflated_cylinder_follows_thin_wall_theory() {
         assert!((rr - r).abs() < 1e-12 && (ps.pos[i].z.min((ps.pos[i].z - l).abs())) < 1e-12);
     }
 }
+
+#[test]
+fn pressure_ramps_per_stage_and_clamped_rings_ride_on_their_platens() {
+    // A small sleeve (R 10 mm, L 20 mm) between two platens; stage 1 ramps the vacuum to
+    // 2 kPa over 2 ms while the top platen rises at 0.1 m/s; stage 2 holds.
+    let text = r#"
+version = 1
+[time]
+step = "auto"
+[[materials]]
+name = "pe"
+young = 1.0e7
+poisson = 0.45
+density = 950.0
+[[particles]]
+kind = "list"
+material = "pe"
+spheres = []
+[[walls]]
+kind = "plane"
+name = "bottom"
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 0.0, 1.0]
+[[walls]]
+kind = "plane"
+name = "top"
+point = [0.0, 0.0, 0.02]
+normal = [0.0, 0.0, -1.0]
+[[membranes]]
+name = "sleeve"
+base = [0.0, 0.0, 0.0]
+radius = 0.01
+length = 0.02
+spacing = 0.0015
+thickness = 1.5e-4
+young = 1.0e7
+density = 950.0
+material = "pe"
+clamp_to = ["bottom", "top"]
+[[stages]]
+name = "ramp"
+duration = 4e-3
+walls.top = { velocity = [0.0, 0.0, 0.1] }
+membranes.sleeve = { pressure = 2000.0, ramp = 2e-3 }
+[[stages]]
+name = "hold"
+duration = 1e-3
+"#;
+    let scene = jamdem::scene::Scene::from_str(text, std::path::Path::new("inline.toml"), &[])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = build(&scene);
+    let dt = sim.dt;
+    sim.begin_stage(scene.stage_motions(0));
+    sim.begin_stage_membranes(&scene.stage_membranes(0));
+    let half = steps_for(1e-3, dt);
+    sim.step_many(half).unwrap();
+    let tau = sim.time - sim.stage_start_time;
+    let p_half = sim.membranes[0].pressure;
+    assert!(
+        rel(p_half, 2000.0 * tau / 2e-3) < 1e-9,
+        "pressure {p_half} at {tau} s"
+    );
+    sim.step_many(steps_for(4e-3, dt) - half).unwrap();
+    assert_eq!(sim.membranes[0].pressure, 2000.0);
+    // The top ring rose with the platen: 0.1 m/s × the stage's time.
+    let m = &sim.membranes[0];
+    let rise = 0.1 * (sim.time - sim.stage_start_time);
+    let n = m.clamped.len() / 2;
+    for (q, &c) in m.clamped.iter().enumerate() {
+        let z = sim.particles.pos[m.slots[c as usize] as usize].z;
+        let want = if q < n { 0.0 } else { 0.02 + rise };
+        assert!((z - want).abs() < 1e-12, "ring node {q}: z {z} vs {want}");
+    }
+    // The vacuum pulls the sleeve in: the enclosed volume is below that of the cylinder
+    // between the platens.
+    let v = m.volume(&sim.particles.pos);
+    let cyl = std::f64::consts::PI * 0.01 * 0.01 * (0.02 + rise);
+    assert!(v < cyl, "volume {v} vs {cyl}");
+    sim.begin_stage(scene.stage_motions(1));
+    sim.begin_stage_membranes(&scene.stage_membranes(1));
+    sim.step_many(10).unwrap();
+    assert_eq!(sim.membranes[0].pressure, 2000.0, "held in the next stage");
+}
