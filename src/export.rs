@@ -318,6 +318,18 @@ fn check_common(scene: &Scene, sim: &Simulation, peer: Peer) -> Result<(), Expor
             "the scene has membrane nodes: LIGGGHTS-PUBLIC has no membrane, and the YADE export writes spheres only",
         );
     }
+    for st in &scene.file.stages {
+        if !st.remove_walls.is_empty() {
+            return refuse(
+                peer,
+                format!(
+                    "stage \"{}\" removes walls ({}); removing walls between stages is not exported",
+                    st.name,
+                    st.remove_walls.join(", ")
+                ),
+            );
+        }
+    }
     for (k, st) in scene.file.stages.iter().enumerate() {
         for (w, m) in scene.stage_motions(k).iter().zip(scene.wall_names()) {
             if let Motion::Program { displacements, .. } = w {

@@ -386,6 +386,10 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         let step = ck.state.step;
         sim.restore(ck.state);
         sim.motions = scene.stage_motions(stage0.min(scene.file.stages.len() - 1));
+        sim.set_active_walls(
+            &scene.stage_active_walls(stage0.min(scene.file.stages.len() - 1)),
+            false,
+        );
         truncate_series(&series_path, step)?;
         log(&format!(
             "resuming {} at step {step}, stage {stage0} ({} steps into it)",
@@ -468,6 +472,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         let fresh = !(resume && k == stage0);
         if fresh {
             sim.begin_stage(scene.stage_motions(k));
+            sim.set_active_walls(&scene.stage_active_walls(k), true);
             sim.begin_stage_membranes(&scene.stage_membranes(k));
             stage_steps = 0;
             reports.push(StageReport {

@@ -388,6 +388,9 @@ pub struct StageSpec {
     /// Pressure of named membranes during the stage (others keep theirs).
     #[serde(default)]
     pub membranes: BTreeMap<String, MembraneStageSpec>,
+    /// Walls removed from this stage on (e.g. the mould once the vacuum holds the sample).
+    #[serde(default)]
+    pub remove_walls: Vec<String>,
 }
 
 /// A membrane's pressure in a stage: ramped linearly from its value at the stage start to
@@ -1195,6 +1198,15 @@ impl Scene {
             }
         }
         for (k, st) in f.stages.iter().enumerate() {
+            for (i, w) in st.remove_walls.iter().enumerate() {
+                if !walls.contains(w) {
+                    return Err(self.e(
+                        format!("stages.{k}.remove_walls.{i}"),
+                        format!("\"{w}\""),
+                        format!("a wall name ({})", walls.join(", ")),
+                    ));
+                }
+            }
             for (name, t) in &st.membranes {
                 let key = format!("stages.{k}.membranes.{name}");
                 if !f.membranes.iter().any(|m| &m.name == name) {
@@ -1547,6 +1559,7 @@ impl Scene {
                         restitution: *restitution,
                         offset: Vec3::zeros(),
                         velocity: Vec3::zeros(),
+                        active: true,
                     });
                 }
                 continue;
@@ -1617,6 +1630,7 @@ impl Scene {
                 restitution: *restitution,
                 offset: Vec3::zeros(),
                 velocity: Vec3::zeros(),
+                active: true,
             });
         }
         Ok(out)
@@ -1643,6 +1657,19 @@ impl Scene {
                     _ => Motion::Fixed,
                 },
             })
+            .collect()
+    }
+
+    /// Which walls take part in contacts during stage `k`: all but those removed by a
+    /// stage up to `k`.
+    pub fn stage_active_walls(&self, k: usize) -> Vec<bool> {
+        let removed: Vec<&String> = self.file.stages[..=k]
+            .iter()
+            .flat_map(|s| s.remove_walls.iter())
+            .collect();
+        self.wall_names()
+            .iter()
+            .map(|w| !removed.contains(&w))
             .collect()
     }
 

@@ -544,6 +544,20 @@ impl Simulation {
         self.stage_origin = self.walls.iter().map(|w| w.offset).collect();
     }
 
+    /// Switch walls on or off (a removed mould); the wall list is rebuilt at the next step
+    /// when a wall changed. After [`Simulation::restore`], pass `rebuild = false`: the
+    /// restored lists were built with these flags.
+    pub fn set_active_walls(&mut self, active: &[bool], rebuild: bool) {
+        for (w, &a) in self.walls.iter_mut().zip(active) {
+            if w.active != a {
+                w.active = a;
+                if rebuild {
+                    self.travel = f64::INFINITY;
+                }
+            }
+        }
+    }
+
     /// Set the membranes' pressure targets for the stage just begun: `(target, ramp)` per
     /// membrane, ramped from the current pressure; `None` keeps the current one.
     pub fn begin_stage_membranes(&mut self, targets: &[Option<(f64, f64)>]) {
@@ -595,9 +609,10 @@ impl Simulation {
                 continue;
             }
             for (w, wall) in self.walls.iter().enumerate() {
-                let near = wall
-                    .touch(&p.pos[i])
-                    .is_some_and(|t| t.dist < p.radius[i] + skin);
+                let near = wall.active
+                    && wall
+                        .touch(&p.pos[i])
+                        .is_some_and(|t| t.dist < p.radius[i] + skin);
                 if !near {
                     continue;
                 }
@@ -972,7 +987,7 @@ impl Simulation {
             let wall = &walls[w];
             let r = p.radius[i];
             let touch = match wall.touch(&p.pos[i]) {
-                Some(t) if t.dist < r => t,
+                Some(t) if t.dist < r && wall.active => t,
                 _ => {
                     *out = SlotOut::default();
                     *state = 0;

@@ -139,6 +139,8 @@ pub struct Wall {
     pub offset: Vec3,
     /// Current velocity [m/s].
     pub velocity: Vec3,
+    /// Takes part in contacts (false once a stage has removed it, e.g. a mould).
+    pub active: bool,
 }
 
 impl Wall {
@@ -316,6 +318,7 @@ mod tests {
             restitution: None,
             offset: Vec3::zeros(),
             velocity: Vec3::zeros(),
+            active: true,
         };
         let t = w.touch(&Vec3::new(0.015, 0.0, 0.05)).unwrap();
         assert!((t.dist - 0.005).abs() < 1e-15);
@@ -340,6 +343,7 @@ mod tests {
             restitution: None,
             offset: Vec3::new(0.0, 0.0, 0.5),
             velocity: Vec3::zeros(),
+            active: true,
         };
         let t = w.touch(&Vec3::new(0.2, 0.3, 0.75)).unwrap();
         assert!((t.dist - 0.25).abs() < 1e-12);
