@@ -514,6 +514,37 @@ fn stl_text(name: &str, tris: &[[Vec3; 3]]) -> String {
     s
 }
 
+/// The comment header of a deck or script (`#` lines): what wrote it, the scene, the
+/// command, and the notes, after adding the rigid-wall note when the scene has one.
+fn header(
+    scene: &Scene,
+    sim: &Simulation,
+    notes: &mut Vec<String>,
+    what: &str,
+    to: &str,
+    command: &str,
+    wall_kind: &str,
+) -> String {
+    if sim
+        .walls
+        .iter()
+        .any(|w| matches!(w.material, WallMaterial::Rigid))
+    {
+        notes.push(format!(
+            "rigid walls: the peer has none; their {wall_kind} gets E = {RIGID_YOUNG:e} Pa (compliance below 1e-6 of the spheres')"
+        ));
+    }
+    let mut s = format!(
+        "# {what} written by jamdem {} (`jamdem export --to {to}`)\n# scene: {}\n# run:   {command}\n",
+        env!("CARGO_PKG_VERSION"),
+        scene.path.display()
+    );
+    for n in notes.iter() {
+        let _ = writeln!(s, "# note: {n}");
+    }
+    s
+}
+
 fn liggghts_deck(
     scene: &Scene,
     sim: &Simulation,
@@ -628,25 +659,15 @@ fn liggghts_deck(
         lwalls.push(lw);
     }
 
-    if sim
-        .walls
-        .iter()
-        .any(|w| matches!(w.material, WallMaterial::Rigid))
-    {
-        notes.push(format!(
-            "rigid walls: LIGGGHTS has none; their atom type gets E = {RIGID_YOUNG:e} Pa (compliance below 1e-6 of the spheres')"
-        ));
-    }
-    let mut d = String::new();
-    let _ = writeln!(
-        d,
-        "# LIGGGHTS-PUBLIC 3.8 deck written by jamdem {} (`jamdem export --to liggghts`)\n# scene: {}\n# run:   OMP_NUM_THREADS=1 liggghts -in in.jamdem",
-        env!("CARGO_PKG_VERSION"),
-        scene.path.display()
+    let mut d = header(
+        scene,
+        sim,
+        notes,
+        "LIGGGHTS-PUBLIC 3.8 deck",
+        "liggghts",
+        "OMP_NUM_THREADS=1 liggghts -in in.jamdem",
+        "atom type",
     );
-    for n in notes.iter() {
-        let _ = writeln!(d, "# note: {n}");
-    }
     d.push_str(
         "atom_style      granular\natom_modify     map array\nboundary        f f f\nnewton          off\ncommunicate     single vel yes\nunits           si\nhard_particles  yes\n",
     );
@@ -909,25 +930,15 @@ fn yade_script(
             }
         }
     }
-    if sim
-        .walls
-        .iter()
-        .any(|w| matches!(w.material, WallMaterial::Rigid))
-    {
-        notes.push(format!(
-            "rigid walls: their YADE material gets E = {RIGID_YOUNG:e} Pa (compliance below 1e-6 of the spheres')"
-        ));
-    }
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "# YADE 2023.02a script written by jamdem {} (`jamdem export --to yade`)\n# scene: {}\n# run:   yade -j1 -n -x run.py",
-        env!("CARGO_PKG_VERSION"),
-        scene.path.display()
+    let mut s = header(
+        scene,
+        sim,
+        notes,
+        "YADE 2023.02a script",
+        "yade",
+        "yade -j1 -n -x run.py",
+        "material",
     );
-    for n in notes.iter() {
-        let _ = writeln!(s, "# note: {n}");
-    }
     s.push_str("import math\n\n");
     let _ = writeln!(s, "DT = {:e}", sim.dt);
     let _ = writeln!(s, "SKIN = {:e}", sim.verlet.skin);

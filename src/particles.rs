@@ -73,8 +73,23 @@ impl Particles {
         density: f64,
         material: MaterialId,
     ) -> ParticleId {
-        let id = ParticleId(self.pos.len() as u32);
         let mass = density * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3);
+        self.push(pos, vel, omega, radius, mass, material, ParticleKind::Grain)
+    }
+
+    /// Append one particle of any kind (inertia of a solid sphere).
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        pos: Vec3,
+        vel: Vec3,
+        omega: Vec3,
+        radius: f64,
+        mass: f64,
+        material: MaterialId,
+        kind: ParticleKind,
+    ) -> ParticleId {
+        let id = ParticleId(self.pos.len() as u32);
         self.id.push(id);
         self.pos.push(pos);
         self.vel.push(vel);
@@ -85,7 +100,7 @@ impl Particles {
         self.mass.push(mass);
         self.inertia.push(0.4 * mass * radius * radius);
         self.material.push(material);
-        self.kind.push(ParticleKind::Grain);
+        self.kind.push(kind);
         id
     }
 
@@ -97,19 +112,16 @@ impl Particles {
         mass: f64,
         material: MaterialId,
     ) -> ParticleId {
-        let id = ParticleId(self.pos.len() as u32);
-        self.id.push(id);
-        self.pos.push(pos);
-        self.vel.push(Vec3::zeros());
-        self.omega.push(Vec3::zeros());
-        self.force.push(Vec3::zeros());
-        self.torque.push(Vec3::zeros());
-        self.radius.push(radius);
-        self.mass.push(mass);
-        self.inertia.push(0.4 * mass * radius * radius);
-        self.material.push(material);
-        self.kind.push(ParticleKind::MembraneNode);
-        id
+        let z = Vec3::zeros();
+        self.push(
+            pos,
+            z,
+            z,
+            radius,
+            mass,
+            material,
+            ParticleKind::MembraneNode,
+        )
     }
 
     /// Reorder storage so that index `k` holds what index `order[k]` held.
