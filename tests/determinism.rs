@@ -406,3 +406,69 @@ fn big_bed_with_rolling_resistance_is_thread_count_independent() {
         first_difference(&finals[0], &finals[1])
     );
 }
+
+/// The settling bed of `SCENE` inside a pressurised sleeve clamped to the floor and the
+/// lid and slightly inflated (an empty vacuum bag would collapse onto the falling grains):
+/// grains, nodes, springs and the follower pressure together.
+fn membrane_scene(dir: &Path) -> PathBuf {
+    let text = SCENE
+        .replace(
+            r#"kind = "random_box"
+material = "pom"
+count = 300
+min = [0.0, 0.0, 0.0]
+max = [0.02, 0.02, 0.04]"#,
+            r#"kind = "random_cylinder"
+material = "pom"
+count = 160
+base = [0.01, 0.01, 0.0016]
+cylinder_radius = 0.0080
+length = 0.0368"#,
+        )
+        .replace("steps = 100000", "steps = 3000")
+        .replace("steps = 10000", "steps = 2000")
+        .replace(
+            "[output]",
+            r#"[[materials]]
+name = "pe"
+young = 1.0e7
+poisson = 0.45
+density = 950.0
+
+[[membranes]]
+name = "sleeve"
+base = [0.01, 0.01, 0.0]
+radius = 0.0090
+length = 0.04
+thickness = 1.5e-4
+young = 1.0e7
+density = 950.0
+material = "pe"
+pressure = -200.0
+clamp_to = ["box_zlo", "box_zhi"]
+
+[output]"#,
+        );
+    let p = dir.join("membrane.toml");
+    fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn membrane_runs_are_identical_on_one_and_two_threads_and_after_resume() {
+    let dir = temp_dir("det_membrane");
+    let scene = membrane_scene(dir.path());
+    let a = go(&scene, &dir.path().join("t1"), 1, None);
+    assert!(a.sim.membranes.len() == 1 && a.sim.particles.len() > 1000);
+    go(&scene, &dir.path().join("t2"), 2, None);
+    // Interrupted mid-stage and resumed on the other thread count.
+    go(&scene, &dir.path().join("r"), 1, Some(3500));
+    resume(&dir.path().join("r"), 2);
+    let f1 = read(dir.path().join("t1/final.csv"));
+    assert_eq!(f1, read(dir.path().join("t2/final.csv")), "1 vs 2 threads");
+    assert_eq!(f1, read(dir.path().join("r/final.csv")), "resumed");
+    assert_eq!(
+        read(dir.path().join("t1/series.csv")),
+        read(dir.path().join("t2/series.csv"))
+    );
+}
