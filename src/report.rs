@@ -87,6 +87,33 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
         };
         let _ = writeln!(s, "stage {k} \"{}\": {end}", st.name);
     }
+    for m in &sim.membranes {
+        let node = |i: u32| m.slots[i as usize] as usize;
+        let mass: f64 = m
+            .slots
+            .iter()
+            .map(|&i| sim.particles.mass[i as usize])
+            .sum::<f64>()
+            / m.slots.len() as f64;
+        let side = m.edges.iter().map(|e| e.1).sum::<f64>() / m.edges.len() as f64;
+        let _ = writeln!(
+            s,
+            "membrane \"{}\": {} nodes, {} triangles, {} edges (mean length {:.4e} m), k = {:.4e} N/m, dashpot {:.4e} N·s/m, mean node mass {:.4e} kg (spring step of a mean node 0.2·2√(m/6k) = {:.4e} s), pressure {} Pa, {} clamped nodes{}; volume {:.6e} m³",
+            m.name,
+            m.slots.len(),
+            m.triangles.len(),
+            m.edges.len(),
+            side,
+            m.k,
+            m.c,
+            mass,
+            0.4 * (mass / (6.0 * m.k)).sqrt(),
+            m.pressure,
+            m.clamped.len(),
+            if m.clamp_walls.is_some() { " (riding on their walls)" } else { "" },
+            crate::membrane::enclosed_volume(|i| sim.particles.pos[node(i)], &m.triangles, &m.caps)
+        );
+    }
     s
 }
 
@@ -97,9 +124,18 @@ pub fn initial_overlaps(sim: &Simulation) -> String {
     let p = &sim.particles;
     let (rows, partner) = crate::neighbor::pairs_cells(&p.pos, &p.radius, 0.0);
     let mut worst_pair = (0.0f64, 0u32, 0u32);
+    use crate::particles::ParticleKind::MembraneNode;
+    let clamped: std::collections::HashSet<usize> = sim
+        .membranes
+        .iter()
+        .flat_map(|m| m.clamped.iter().map(|&c| m.slots[c as usize] as usize))
+        .collect();
     for i in 0..p.len() {
         for k in rows[i]..rows[i + 1] {
             let j = partner[k as usize] as usize;
+            if p.kind[i] == MembraneNode && p.kind[j] == MembraneNode {
+                continue; // bonded by springs, never in contact
+            }
             let d = (p.pos[i] - p.pos[j]).norm();
             let ratio = (p.radius[i] + p.radius[j] - d) / p.radius[i].min(p.radius[j]);
             if ratio > worst_pair.0 {
@@ -110,6 +146,9 @@ pub fn initial_overlaps(sim: &Simulation) -> String {
     let mut worst_wall = 0.0f64;
     let mut behind = 0usize;
     for i in 0..p.len() {
+        if clamped.contains(&i) {
+            continue; // rides on its platen, no wall contact
+        }
         for w in &sim.walls {
             if let Some(t) = w.touch(&p.pos[i]) {
                 if t.dist < 0.0 {
