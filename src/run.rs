@@ -237,6 +237,11 @@ fn with_frame<R>(sim: &Simulation, f: impl FnOnce(&Frame) -> R) -> R {
     let ids: Vec<u32> = p.id.iter().map(|i| i.0).collect();
     let (pos, vel, omega) = (arr(&p.pos), arr(&p.vel), arr(&p.omega));
     let material: Vec<u32> = p.material.iter().map(|m| m.0).collect();
+    let kind: Vec<u32> = p
+        .kind
+        .iter()
+        .map(|k| (*k == crate::particles::ParticleKind::MembraneNode) as u32)
+        .collect();
     let contacts = sim.contacts();
     let pairs: Vec<[u32; 2]> = contacts
         .iter()
@@ -253,6 +258,7 @@ fn with_frame<R>(sim: &Simulation, f: impl FnOnce(&Frame) -> R) -> R {
         omega: &omega,
         radius: &p.radius,
         material: &material,
+        kind: &kind,
         contact_pairs: &pairs,
         contact_force: &force,
         contact_point: &point,

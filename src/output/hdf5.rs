@@ -13,6 +13,7 @@
 //! | `/particles/angular_velocity` | f64  | N×3 |
 //! | `/particles/radius`           | f64  | N |
 //! | `/particles/material`         | u32  | N |
+//! | `/particles/kind`             | u32  | N (0 grain, 1 membrane node) |
 //! | `/contacts/pairs`             | u32  | M×2 (particle ids) |
 //! | `/contacts/force`             | f64  | M×3 (force on the first id of the pair) |
 //! | `/contacts/point`             | f64  | M×3 |
@@ -93,6 +94,7 @@ fn check_lengths(path: &Path, frame: &Frame) -> io::Result<()> {
         ("omega", frame.omega.len()),
         ("radius", frame.radius.len()),
         ("material", frame.material.len()),
+        ("kind", frame.kind.len()),
     ];
     for (name, len) in particle {
         if len != n {
@@ -153,6 +155,10 @@ fn build_file(frame: &Frame) -> FileBuilder {
     particles
         .create_dataset("material")
         .with_u32_data(frame.material)
+        .with_shape(&[n as u64]);
+    particles
+        .create_dataset("kind")
+        .with_u32_data(frame.kind)
         .with_shape(&[n as u64]);
     fb.add_group(particles.finish());
 

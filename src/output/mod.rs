@@ -24,6 +24,8 @@ pub struct Frame<'a> {
     pub radius: &'a [f64],
     /// Material index of each particle.
     pub material: &'a [u32],
+    /// Kind of each particle: 0 grain, 1 membrane node.
+    pub kind: &'a [u32],
     /// Particle-particle contacts in touch: (id i, id j) pairs.
     pub contact_pairs: &'a [[u32; 2]],
     /// Force on particle i from particle j for each contact \[N\].

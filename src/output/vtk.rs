@@ -58,7 +58,7 @@ impl VtkSeries {
     }
 
     /// Write one frame as an UnstructuredGrid of VTK_VERTEX cells with point data
-    /// `id`, `radius`, `velocity` (3), `angular_velocity` (3), `material`; then rewrite the .pvd (atomically: tmp + rename).
+    /// `id`, `radius`, `velocity` (3), `angular_velocity` (3), `material`, `kind`; then rewrite the .pvd (atomically: tmp + rename).
     ///
     /// Writing the same step twice overwrites that frame's `.vtu` and keeps a
     /// single index entry for it (with the newer time).
@@ -129,6 +129,7 @@ fn check_frame(path: &Path, frame: &Frame) -> io::Result<()> {
         ("omega", frame.omega.len()),
         ("radius", frame.radius.len()),
         ("material", frame.material.len()),
+        ("kind", frame.kind.len()),
     ];
     for (name, len) in lens {
         if len != n {
@@ -162,6 +163,9 @@ fn write_particles_vtu<W: Write>(w: &mut W, frame: &Frame) -> io::Result<()> {
     vec3_array(w, "angular_velocity", frame.omega)?;
     array_begin(w, "material", "UInt32", 1)?;
     join_lines(w, frame.material.iter())?;
+    array_end(w)?;
+    array_begin(w, "kind", "UInt32", 1)?;
+    join_lines(w, frame.kind.iter())?;
     array_end(w)?;
     writeln!(w, "      </PointData>")?;
 

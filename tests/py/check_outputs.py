@@ -69,6 +69,7 @@ PARTICLE_SETS = {  # name -> trailing shape (after N)
     "angular_velocity": (3,),
     "radius": (),
     "material": (),
+    "kind": (),
 }
 CONTACT_SETS = {"pairs": (2,), "force": (3,), "point": (3,)}
 
