@@ -221,11 +221,11 @@ fn needed_probes(spec: &[CompareSpec]) -> Vec<String> {
                     }
                 }
             }
-            CompareSpec::Rebound { a, quantities, .. } => {
+            CompareSpec::Rebound { a, .. } => {
+                // All six: the error of each listed component is relative to |v| or |ω|.
                 for q in ["vx", "vy", "vz", "wx", "wy", "wz"] {
                     add(format!("{a}.{q}"));
                 }
-                let _ = quantities;
             }
             CompareSpec::Curve { x, y, .. } => {
                 add(x.clone());
@@ -356,8 +356,8 @@ fn peer_version(peer: Peer) -> String {
         .unwrap_or_else(|| "unknown (not a Debian package?)".into())
 }
 
-/// Turn LIGGGHTS's `final.dump` into jamdem's `final.csv` columns.
-fn liggghts_final(dir: &Path, n_ids_from_zero: bool) -> Result<Table, String> {
+/// Turn LIGGGHTS's `final.dump` into jamdem's `final.csv` columns (ids from 0, as jamdem's).
+fn liggghts_final(dir: &Path) -> Result<Table, String> {
     let p = dir.join("final.dump");
     let text = fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
     let mut lines = text.lines();
@@ -383,10 +383,8 @@ fn liggghts_final(dir: &Path, n_ids_from_zero: bool) -> Result<Table, String> {
             continue;
         }
         let mut r: Vec<String> = k.iter().map(|&c| f[c].to_string()).collect();
-        if n_ids_from_zero {
-            let id: i64 = r[0].parse().map_err(|_| "bad id in final.dump")?;
-            r[0] = (id - 1).to_string();
-        }
+        let id: i64 = r[0].parse().map_err(|_| "bad id in final.dump")?;
+        r[0] = (id - 1).to_string();
         rows.push(r);
     }
     Ok(Table {
@@ -523,7 +521,7 @@ pub fn crosscheck(
                 read(pe_dir.join("probes.csv"))?
             },
             finals: match peer {
-                Peer::Liggghts => liggghts_final(&pe_dir, true)?,
+                Peer::Liggghts => liggghts_final(&pe_dir)?,
                 Peer::Yade => read(pe_dir.join("final.csv"))?,
             },
         };
