@@ -356,7 +356,8 @@ fn peer_version(peer: Peer) -> String {
         .unwrap_or_else(|| "unknown (not a Debian package?)".into())
 }
 
-/// Turn LIGGGHTS's `final.dump` into jamdem's `final.csv` columns (ids from 0, as jamdem's).
+/// Turn LIGGGHTS's `final.dump` into jamdem's `final.csv` columns (ids and materials from
+/// 0, as jamdem's).
 fn liggghts_final(dir: &Path) -> Result<Table, String> {
     let p = dir.join("final.dump");
     let text = fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
@@ -383,8 +384,11 @@ fn liggghts_final(dir: &Path) -> Result<Table, String> {
             continue;
         }
         let mut r: Vec<String> = k.iter().map(|&c| f[c].to_string()).collect();
-        let id: i64 = r[0].parse().map_err(|_| "bad id in final.dump")?;
-        r[0] = (id - 1).to_string();
+        // LIGGGHTS counts atoms and types from 1.
+        for c in [0, 11] {
+            let v: i64 = r[c].parse().map_err(|_| "bad id or type in final.dump")?;
+            r[c] = (v - 1).to_string();
+        }
         rows.push(r);
     }
     Ok(Table {
