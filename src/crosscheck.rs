@@ -91,11 +91,11 @@ impl Table {
 /// Contact time, maximum overlap, maximum force and restitution of one impact.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ImpactMetrics {
-    /// Contact duration [s] (overlap crossings interpolated linearly).
+    /// Contact duration \[s\] (overlap crossings interpolated linearly).
     pub contact_time: f64,
-    /// Largest overlap [m].
+    /// Largest overlap \[m\].
     pub max_overlap: f64,
-    /// Largest normal contact force [N].
+    /// Largest normal contact force \[N\].
     pub max_force: f64,
     /// Rebound restitution: minus the normal relative velocity after over before [-].
     pub restitution: f64,

@@ -22,7 +22,7 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-/// Young's modulus given to a rigid wall in a peer that has no rigid walls [Pa]: the
+/// Young's modulus given to a rigid wall in a peer that has no rigid walls \[Pa\]: the
 /// wall's compliance is then below 1e-6 of any sphere's here.
 pub const RIGID_YOUNG: f64 = 1e16;
 /// Poisson ratio of that stand-in material [-].

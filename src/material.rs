@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 pub struct Material {
     /// Name used in the scene file.
     pub name: String,
-    /// Young's modulus `E` [Pa].
+    /// Young's modulus `E` \[Pa\].
     pub young: f64,
     /// Poisson ratio `ν` [-].
     pub poisson: f64,
@@ -22,7 +22,7 @@ pub struct Material {
 }
 
 impl Material {
-    /// Shear modulus `G = E / (2(1+ν))` [Pa].
+    /// Shear modulus `G = E / (2(1+ν))` \[Pa\].
     pub fn shear_modulus(&self) -> f64 {
         self.young / (2.0 * (1.0 + self.poisson))
     }
@@ -37,7 +37,7 @@ impl Material {
         2.0 * (2.0 - self.poisson) * (1.0 + self.poisson) / self.young
     }
 
-    /// Rayleigh time step `t_R = π R √(ρ/G) / (0.1631 ν + 0.8766)` for radius `r` [s].
+    /// Rayleigh time step `t_R = π R √(ρ/G) / (0.1631 ν + 0.8766)` for radius `r` \[s\].
     ///
     /// ```
     /// # use jamdem::material::Material;
@@ -52,7 +52,7 @@ impl Material {
     }
 }
 
-/// Effective modulus `E*` from two compliances: `1/E* = c₁ + c₂` [Pa].
+/// Effective modulus `E*` from two compliances: `1/E* = c₁ + c₂` \[Pa\].
 pub fn effective_modulus(c1: f64, c2: f64) -> f64 {
     1.0 / (c1 + c2)
 }

@@ -24,7 +24,7 @@ use crate::Vec3;
 /// A cylindrical sleeve lattice in its reference state.
 #[derive(Clone, Debug)]
 pub struct Lattice {
-    /// Node positions [m].
+    /// Node positions \[m\].
     pub nodes: Vec<Vec3>,
     /// Triangles (node indices), counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
@@ -34,7 +34,7 @@ pub struct Lattice {
     pub per_ring: usize,
     /// Rings.
     pub rings: usize,
-    /// Lattice side `a` [m] (the ring's node spacing).
+    /// Lattice side `a` \[m\] (the ring's node spacing).
     pub side: f64,
 }
 
@@ -110,7 +110,7 @@ impl Lattice {
         ]
     }
 
-    /// Area each node carries (a third of each adjacent triangle) [m²].
+    /// Area each node carries (a third of each adjacent triangle) \[m²\].
     pub fn node_areas(&self) -> Vec<f64> {
         let mut a = vec![0.0; self.nodes.len()];
         for t in &self.triangles {

@@ -20,7 +20,7 @@ const ROW_CHUNK: usize = 256;
 /// Verlet half list with per-pair contact history.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct VerletList {
-    /// Skin distance added to `R_i + R_j` when listing candidate pairs [m].
+    /// Skin distance added to `R_i + R_j` when listing candidate pairs \[m\].
     pub skin: f64,
     /// Row offsets: pairs of particle `i` are `row_start[i]..row_start[i+1]`.
     pub row_start: Vec<u32>,
@@ -210,7 +210,7 @@ pub fn pairs_kdtree(pos: &[Vec3], radius: &[f64], skin: f64) -> (Vec<u32>, Vec<u
 }
 
 impl VerletList {
-    /// An empty list with the given skin [m]; call [`VerletList::rebuild`] before use.
+    /// An empty list with the given skin \[m\]; call [`VerletList::rebuild`] before use.
     pub fn new(skin: f64) -> Self {
         VerletList {
             skin,

@@ -30,19 +30,19 @@ pub struct Particles {
     /// Stable id of the particle stored at each index (storage is sorted in space for
     /// cache locality, so index and id differ; outputs are written by id).
     pub id: Vec<ParticleId>,
-    /// Centre position [m].
+    /// Centre position \[m\].
     pub pos: Vec<Vec3>,
     /// Translational velocity [m/s].
     pub vel: Vec<Vec3>,
     /// Angular velocity [rad/s].
     pub omega: Vec<Vec3>,
-    /// Total force of the current step [N].
+    /// Total force of the current step \[N\].
     pub force: Vec<Vec3>,
     /// Total torque about the centre of the current step [N·m].
     pub torque: Vec<Vec3>,
-    /// Radius [m].
+    /// Radius \[m\].
     pub radius: Vec<f64>,
-    /// Mass `ρ (4/3) π R³` [kg], possibly scaled.
+    /// Mass `ρ (4/3) π R³` \[kg\], possibly scaled.
     pub mass: Vec<f64>,
     /// Moment of inertia of a solid sphere `(2/5) m R²` [kg·m²].
     pub inertia: Vec<f64>,
@@ -180,7 +180,7 @@ impl Particles {
         idx
     }
 
-    /// Total kinetic energy, translational plus rotational [J].
+    /// Total kinetic energy, translational plus rotational \[J\].
     pub fn kinetic_energy(&self) -> f64 {
         let mut e = 0.0;
         for i in 0..self.len() {
@@ -190,7 +190,7 @@ impl Particles {
         e
     }
 
-    /// Total volume of the spheres [m³].
+    /// Total volume of the spheres \[m³\].
     pub fn solid_volume(&self) -> f64 {
         self.radius
             .iter()

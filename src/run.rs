@@ -84,7 +84,7 @@ pub struct StageReport {
     pub name: String,
     /// Steps run in this stage.
     pub steps: u64,
-    /// Wall-clock time [s].
+    /// Wall-clock time \[s\].
     pub wall_seconds: f64,
     /// `particles × steps / wall_seconds`.
     pub particle_steps_per_second: f64,
@@ -101,11 +101,11 @@ pub struct Summary {
     pub name: String,
     /// jamdem version.
     pub jamdem_version: String,
-    /// Time step [s].
+    /// Time step \[s\].
     pub time_step: f64,
     /// Why this step.
     pub time_step_reason: String,
-    /// Rayleigh time [s].
+    /// Rayleigh time \[s\].
     pub rayleigh_time: f64,
     /// Rayon threads.
     pub threads: usize,
@@ -113,7 +113,7 @@ pub struct Summary {
     pub particles: usize,
     /// Steps in all.
     pub steps: u64,
-    /// Simulated time at the end [s].
+    /// Simulated time at the end \[s\].
     pub time: f64,
     /// Neighbour-list rebuilds.
     pub neighbor_rebuilds: u64,

@@ -48,7 +48,7 @@ impl std::error::Error for SceneError {}
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(untagged)]
 pub enum StepSpec {
-    /// Fixed step [s].
+    /// Fixed step \[s\].
     Fixed(f64),
     /// `"auto"`: `safety × ` the smallest Rayleigh time.
     Auto(String),
@@ -58,7 +58,7 @@ pub enum StepSpec {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TimeSpec {
-    /// Step [s] or `"auto"`. Default `"auto"`.
+    /// Step \[s\] or `"auto"`. Default `"auto"`.
     pub step: StepSpec,
     /// Fraction of the Rayleigh time used by `"auto"`. Default 0.2 (PHYSICS.md §2; the
     /// Rayleigh wave carries ~all contact energy, 0.2 keeps ≥ 20 steps per contact).
@@ -78,7 +78,7 @@ impl Default for TimeSpec {
 #[derive(Clone, Debug, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct NeighborSpec {
-    /// Verlet skin [m]. Default 0.1 × the mean diameter: a dense bed then lists ~7
+    /// Verlet skin \[m\]. Default 0.1 × the mean diameter: a dense bed then lists ~7
     /// partners a sphere and rebuilds rarely; see `benches/README.md` for the trade-off.
     pub skin: Option<f64>,
 }
@@ -89,7 +89,7 @@ pub struct NeighborSpec {
 pub struct MaterialSpec {
     /// Name referred to by particles and walls.
     pub name: String,
-    /// Young's modulus [Pa].
+    /// Young's modulus \[Pa\].
     pub young: f64,
     /// Poisson ratio [-].
     pub poisson: f64,
@@ -138,9 +138,9 @@ pub struct InteractionSpec {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SphereSpec {
-    /// Centre [m].
+    /// Centre \[m\].
     pub pos: [f64; 3],
-    /// Radius [m].
+    /// Radius \[m\].
     pub radius: f64,
     /// Velocity [m/s].
     #[serde(default)]
@@ -154,13 +154,13 @@ pub struct SphereSpec {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum RadiusSpec {
-    /// Every sphere the same [m].
+    /// Every sphere the same \[m\].
     Fixed(f64),
-    /// Uniform in `[min, max]` [m].
+    /// Uniform in `[min, max]` \[m\].
     Uniform {
-        /// Smallest radius [m].
+        /// Smallest radius \[m\].
         min: f64,
-        /// Largest radius [m].
+        /// Largest radius \[m\].
         max: f64,
     },
 }
@@ -180,13 +180,13 @@ pub enum ParticleSpec {
     Lattice {
         /// Material name.
         material: String,
-        /// Centre of the first sphere [m].
+        /// Centre of the first sphere \[m\].
         origin: [f64; 3],
-        /// Centre-to-centre spacing along x, y, z [m].
+        /// Centre-to-centre spacing along x, y, z \[m\].
         spacing: [f64; 3],
         /// Number along x, y, z.
         count: [u32; 3],
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
         /// Initial velocity of all [m/s].
         #[serde(default)]
@@ -198,9 +198,9 @@ pub enum ParticleSpec {
         material: String,
         /// Number of spheres.
         count: u32,
-        /// Lower corner [m].
+        /// Lower corner \[m\].
         min: [f64; 3],
-        /// Upper corner [m].
+        /// Upper corner \[m\].
         max: [f64; 3],
         /// Radii.
         radius: RadiusSpec,
@@ -213,11 +213,11 @@ pub enum ParticleSpec {
         material: String,
         /// Number of spheres.
         count: u32,
-        /// Centre of the bottom face [m].
+        /// Centre of the bottom face \[m\].
         base: [f64; 3],
-        /// Cylinder radius [m].
+        /// Cylinder radius \[m\].
         cylinder_radius: f64,
-        /// Cylinder length along z [m].
+        /// Cylinder length along z \[m\].
         length: f64,
         /// Radii.
         radius: RadiusSpec,
@@ -241,7 +241,7 @@ pub enum WallSpec {
     Plane {
         /// Name (output columns, stage motions).
         name: String,
-        /// A point of the plane [m].
+        /// A point of the plane \[m\].
         point: [f64; 3],
         /// Normal towards the particles (normalised on load).
         normal: [f64; 3],
@@ -257,13 +257,13 @@ pub enum WallSpec {
     Cylinder {
         /// Name.
         name: String,
-        /// Centre of the first end [m].
+        /// Centre of the first end \[m\].
         base: [f64; 3],
         /// Axis direction (normalised on load).
         axis: [f64; 3],
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
-        /// Length [m].
+        /// Length \[m\].
         length: f64,
         /// `inside` (default) or `outside`.
         #[serde(default = "default_inside")]
@@ -281,9 +281,9 @@ pub enum WallSpec {
     Box {
         /// Name prefix of the six planes.
         name: String,
-        /// Lower corner [m].
+        /// Lower corner \[m\].
         min: [f64; 3],
-        /// Upper corner [m].
+        /// Upper corner \[m\].
         max: [f64; 3],
         /// Faces to leave out, e.g. `["zhi"]` for an open top.
         #[serde(default)]
@@ -344,9 +344,9 @@ impl WallSpec {
 pub struct MotionSpec {
     /// Constant velocity [m/s].
     pub velocity: Option<[f64; 3]>,
-    /// Program times from the stage start [s].
+    /// Program times from the stage start \[s\].
     pub times: Option<Vec<f64>>,
-    /// Program displacements at those times [m].
+    /// Program displacements at those times \[m\].
     pub displacements: Option<Vec<[f64; 3]>>,
 }
 
@@ -354,14 +354,14 @@ pub struct MotionSpec {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UntilSpec {
-    /// End when the kinetic energy is below this [J].
+    /// End when the kinetic energy is below this \[J\].
     pub kinetic_energy_below: Option<f64>,
     /// End when the unbalanced-force ratio is below this [-].
     pub unbalanced_force_below: Option<f64>,
     /// Steps between checks. Default 1000 (checks cost a pass over all contacts).
     #[serde(default = "default_check_every")]
     pub check_every: u64,
-    /// Give up after this much simulated time in the stage [s] (the run goes on to the
+    /// Give up after this much simulated time in the stage \[s\] (the run goes on to the
     /// next stage and says so).
     pub max_duration: f64,
 }
@@ -376,7 +376,7 @@ fn default_check_every() -> u64 {
 pub struct StageSpec {
     /// Name (summary, progress).
     pub name: String,
-    /// End after this much simulated time [s].
+    /// End after this much simulated time \[s\].
     pub duration: Option<f64>,
     /// End after this many steps.
     pub steps: Option<u64>,
@@ -398,9 +398,9 @@ pub struct StageSpec {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MembraneStageSpec {
-    /// Target pressure [Pa] (> 0 presses inwards).
+    /// Target pressure \[Pa\] (> 0 presses inwards).
     pub pressure: f64,
-    /// Ramp duration [s]; 0 (default) applies the target at once.
+    /// Ramp duration \[s\]; 0 (default) applies the target at once.
     #[serde(default)]
     pub ramp: f64,
 }
@@ -409,9 +409,9 @@ pub struct MembraneStageSpec {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoxSpec {
-    /// Lower corner [m].
+    /// Lower corner \[m\].
     pub min: [f64; 3],
-    /// Upper corner [m].
+    /// Upper corner \[m\].
     pub max: [f64; 3],
 }
 
@@ -506,24 +506,24 @@ pub struct SceneFile {
 pub struct MembraneSpec {
     /// Name (output columns).
     pub name: String,
-    /// Centre of the bottom end [m].
+    /// Centre of the bottom end \[m\].
     pub base: [f64; 3],
-    /// Radius [m].
+    /// Radius \[m\].
     pub radius: f64,
-    /// Length along +z [m].
+    /// Length along +z \[m\].
     pub length: f64,
-    /// Largest node spacing [m]; default the smallest grain radius (so no grain passes),
+    /// Largest node spacing \[m\]; default the smallest grain radius (so no grain passes),
     /// or 1.5 mm without grains.
     pub spacing: Option<f64>,
-    /// Sleeve thickness `t` [m].
+    /// Sleeve thickness `t` \[m\].
     pub thickness: f64,
-    /// Sleeve Young's modulus `E` [Pa] (edge springs `k = (√3/2) E t`).
+    /// Sleeve Young's modulus `E` \[Pa\] (edge springs `k = (√3/2) E t`).
     pub young: f64,
     /// Sleeve density [kg/m³] (node mass = density × t × the node's area).
     pub density: f64,
     /// Material of the nodes in contacts with grains and walls.
     pub material: String,
-    /// Follower pressure [Pa]: > 0 presses inwards (the vacuum), < 0 inflates. Default 0.
+    /// Follower pressure \[Pa\]: > 0 presses inwards (the vacuum), < 0 inflates. Default 0.
     #[serde(default)]
     pub pressure: f64,
     /// Damping ratio `ζ` of the edge dashpots `c = 2 ζ √(k m)`. Default 0.3: damps the
@@ -634,9 +634,9 @@ pub struct Scene {
 /// How the time step was chosen, for the run log and `summary.json`.
 #[derive(Clone, Debug, Serialize)]
 pub struct StepChoice {
-    /// The step [s].
+    /// The step \[s\].
     pub dt: f64,
-    /// Smallest Rayleigh time over the particles [s].
+    /// Smallest Rayleigh time over the particles \[s\].
     pub rayleigh: f64,
     /// A sentence saying why.
     pub reason: String,
@@ -1835,18 +1835,18 @@ impl Scene {
 pub enum Region {
     /// Axis-aligned box.
     Box {
-        /// Lower corner [m].
+        /// Lower corner \[m\].
         min: Vec3,
-        /// Upper corner [m].
+        /// Upper corner \[m\].
         max: Vec3,
     },
     /// Cylinder along z.
     Cylinder {
-        /// Centre of the bottom face [m].
+        /// Centre of the bottom face \[m\].
         base: Vec3,
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
-        /// Length [m].
+        /// Length \[m\].
         length: f64,
     },
 }

@@ -41,7 +41,7 @@ const ROW_BLOCK: usize = 512;
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 pub struct SlotOut {
     /// Pairs: force on the first particle `i` (the second gets `−force`); walls: force on
-    /// the particle [N].
+    /// the particle \[N\].
     pub force: Vec3,
     /// Pairs: torque on the second particle `j`; walls: torque on the particle [N·m].
     pub torque: Vec3,
@@ -63,7 +63,7 @@ pub struct WallList {
     pub hist_t: Vec<Vec3>,
     /// Rolling history of each entry.
     pub hist_r: Vec<Vec3>,
-    /// Wall offsets at the last rebuild [m].
+    /// Wall offsets at the last rebuild \[m\].
     pub ref_offset: Vec<Vec3>,
 }
 
@@ -127,11 +127,11 @@ impl std::fmt::Display for Unstable {
 /// The time-varying state of walls, saved in checkpoints.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct WallState {
-    /// Offset of each wall [m].
+    /// Offset of each wall \[m\].
     pub offset: Vec<Vec3>,
     /// Velocity of each wall [m/s].
     pub velocity: Vec<Vec3>,
-    /// Offset of each wall when the current stage began [m].
+    /// Offset of each wall when the current stage began \[m\].
     pub stage_origin: Vec<Vec3>,
 }
 
@@ -154,15 +154,15 @@ pub struct DynamicState {
     pub wall_out: Vec<SlotOut>,
     /// Wall contact states of the last evaluation.
     pub wall_state: Vec<SlotState>,
-    /// Conservative bound on the travel of any particle since the last rebuild [m].
+    /// Conservative bound on the travel of any particle since the last rebuild \[m\].
     pub travel: f64,
     /// Wall positions and velocities.
     pub walls: WallState,
     /// Steps since the run started.
     pub step: u64,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub time: f64,
-    /// Time at which the current stage started [s].
+    /// Time at which the current stage started \[s\].
     pub stage_start_time: f64,
     /// Whether the forces of the current state have been computed.
     pub forces_ready: bool,
@@ -180,7 +180,7 @@ pub struct Simulation {
     pub walls: Vec<Wall>,
     /// Gravity [m/s²].
     pub gravity: Vec3,
-    /// Time step [s].
+    /// Time step \[s\].
     pub dt: f64,
     /// Contact law options.
     pub opts: ContactOptions,
@@ -194,11 +194,11 @@ pub struct Simulation {
     pub motions: Vec<Motion>,
     /// Steps since the start of the run.
     pub step: u64,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub time: f64,
-    /// Time at which the current stage started [s].
+    /// Time at which the current stage started \[s\].
     pub stage_start_time: f64,
-    /// Wall offsets at the stage start [m].
+    /// Wall offsets at the stage start \[m\].
     pub stage_origin: Vec<Vec3>,
     /// Time spent in each phase since the simulation was built.
     pub phase_times: PhaseTimes,
@@ -207,7 +207,7 @@ pub struct Simulation {
     n_mat: usize,
     /// `½Δt/m` and `½Δt/I` of every particle.
     half_inv: Vec<(f64, f64)>,
-    /// Smallest radius [m] (the travel guard uses it).
+    /// Smallest radius \[m\] (the travel guard uses it).
     r_min: f64,
     /// First member `i` of each pair.
     pair_first: Vec<u32>,
@@ -248,7 +248,7 @@ pub struct MembraneState {
     pub slots: Vec<u32>,
     /// Triangles (lattice node indices, outward).
     pub triangles: Vec<[u32; 3]>,
-    /// Edges (lattice node indices) and their rest lengths [m].
+    /// Edges (lattice node indices) and their rest lengths \[m\].
     pub edges: Vec<([u32; 2], f64)>,
     /// End-ring polygons (lattice node indices), bottom then top.
     pub caps: [Vec<u32>; 2],
@@ -256,7 +256,7 @@ pub struct MembraneState {
     pub k: f64,
     /// Edge dashpot [N·s/m].
     pub c: f64,
-    /// Follower pressure [Pa] (> 0 presses inwards).
+    /// Follower pressure \[Pa\] (> 0 presses inwards).
     pub pressure: f64,
     /// Lattice nodes held in place (the bottom ring, then the top ring).
     pub clamped: Vec<u32>,
@@ -304,7 +304,7 @@ impl MembraneState {
         }
     }
 
-    /// Volume enclosed by the membrane and its two end caps [m³].
+    /// Volume enclosed by the membrane and its two end caps \[m³\].
     pub fn volume(&self, pos: &[Vec3]) -> f64 {
         crate::membrane::enclosed_volume(
             |i| pos[self.slots[i as usize] as usize],
@@ -1183,7 +1183,7 @@ impl Simulation {
         self.derive_block_bounds();
     }
 
-    /// Force exerted by the particles on each wall [N] and its torque about the wall's
+    /// Force exerted by the particles on each wall \[N\] and its torque about the wall's
     /// anchor [N·m], from the last force evaluation.
     pub fn wall_loads(&self) -> Vec<(Vec3, Vec3)> {
         let mut loads = vec![(Vec3::zeros(), Vec3::zeros()); self.walls.len()];
@@ -1261,7 +1261,7 @@ impl Simulation {
         out
     }
 
-    /// Love–Weber stress over the axis-aligned box `[lo, hi]`, compression positive [Pa]:
+    /// Love–Weber stress over the axis-aligned box `[lo, hi]`, compression positive \[Pa\]:
     /// `σ = −(1/V)(Σ_c f ⊗ l − Σ_p m v ⊗ v)`, summed over particles whose centre lies in
     /// the box, `l` from the centre to the contact point, walls included.
     pub fn love_weber(&self, lo: Vec3, hi: Vec3) -> [[f64; 3]; 3] {

@@ -24,29 +24,29 @@ pub enum CylinderSide {
 pub enum Shape {
     /// Infinite plane through `point` with unit `normal` pointing to the particles' side.
     Plane {
-        /// A point of the plane [m].
+        /// A point of the plane \[m\].
         point: Vec3,
         /// Unit normal towards the particles.
         normal: Vec3,
     },
     /// Lateral surface of a finite cylinder (no end caps).
     Cylinder {
-        /// Centre of the first end face [m].
+        /// Centre of the first end face \[m\].
         base: Vec3,
         /// Unit axis from the first end to the second.
         axis: Vec3,
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
-        /// Length along the axis [m]; contacts exist only for `0 ≤ (x−base)·axis ≤ length`.
+        /// Length along the axis \[m\]; contacts exist only for `0 ≤ (x−base)·axis ≤ length`.
         length: f64,
         /// Inside or outside contact.
         side: CylinderSide,
     },
     /// A triangle mesh, two-sided; contact with the closest point of its surface.
     Mesh {
-        /// The mesh, in wall coordinates [m].
+        /// The mesh, in wall coordinates \[m\].
         mesh: Arc<TriMesh>,
-        /// Its vertices, kept for output [m].
+        /// Its vertices, kept for output \[m\].
         vertices: Vec<Vec3>,
         /// Its triangles, kept for output.
         triangles: Vec<[u32; 3]>,
@@ -81,11 +81,11 @@ pub enum Motion {
     /// Constant velocity [m/s].
     Velocity(Vec3),
     /// Piecewise-linear displacement `d(t)` through the points `(t_k, d_k)`, time from the
-    /// stage start [s], displacement [m]; held at the last point after the last time.
+    /// stage start \[s\], displacement \[m\]; held at the last point after the last time.
     Program {
-        /// Increasing times [s], first one 0.
+        /// Increasing times \[s\], first one 0.
         times: Vec<f64>,
-        /// Displacement at each time [m].
+        /// Displacement at each time \[m\].
         displacements: Vec<Vec3>,
     },
 }
@@ -118,7 +118,7 @@ impl Motion {
 pub struct WallTouch {
     /// Unit normal from the wall to the sphere centre.
     pub n: Vec3,
-    /// Distance from the sphere centre to the wall surface [m] (overlap is `R − dist`).
+    /// Distance from the sphere centre to the wall surface \[m\] (overlap is `R − dist`).
     pub dist: f64,
 }
 
@@ -135,7 +135,7 @@ pub struct Wall {
     pub friction: Option<f64>,
     /// Restitution override for contacts with this wall (else the particle's material) [-].
     pub restitution: Option<f64>,
-    /// Current displacement from the reference geometry [m].
+    /// Current displacement from the reference geometry \[m\].
     pub offset: Vec3,
     /// Current velocity [m/s].
     pub velocity: Vec3,
@@ -144,7 +144,7 @@ pub struct Wall {
 }
 
 impl Wall {
-    /// Reference point about which the wall's torque is reported (moves with the wall) [m].
+    /// Reference point about which the wall's torque is reported (moves with the wall) \[m\].
     pub fn anchor(&self) -> Vec3 {
         let p = match &self.shape {
             Shape::Plane { point, .. } => *point,

@@ -19,9 +19,9 @@ const DAMP_PREFACTOR: f64 = 1.825_741_858_350_553_8;
 /// Constants of one material pair, computed once per pair of materials.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PairConstants {
-    /// Effective Young's modulus `E*` [Pa].
+    /// Effective Young's modulus `E*` \[Pa\].
     pub e_star: f64,
-    /// Effective shear modulus `G*` [Pa].
+    /// Effective shear modulus `G*` \[Pa\].
     pub g_star: f64,
     /// Friction coefficient `μ` [-].
     pub friction: f64,
@@ -65,11 +65,11 @@ impl PairConstants {
 pub struct Kinematics {
     /// Unit normal from the partner to sphere `i`.
     pub n: Vec3,
-    /// Overlap `δ` [m] (> 0 in contact).
+    /// Overlap `δ` \[m\] (> 0 in contact).
     pub overlap: f64,
-    /// Effective radius `R*` [m].
+    /// Effective radius `R*` \[m\].
     pub r_star: f64,
-    /// Effective mass `m*` [kg].
+    /// Effective mass `m*` \[kg\].
     pub m_star: f64,
     /// Normal relative velocity `v_rel · n` [m/s] (negative when approaching).
     pub vn: f64,
@@ -82,13 +82,13 @@ pub struct Kinematics {
 /// Result of the normal part.
 #[derive(Clone, Copy, Debug)]
 pub struct Normal {
-    /// Total normal force magnitude along `n` on sphere `i` [N] (may be negative in tension).
+    /// Total normal force magnitude along `n` on sphere `i` \[N\] (may be negative in tension).
     pub force: f64,
     /// Normal stiffness `k_n = (4/3) E* a` [N/m].
     pub kn: f64,
     /// `√(S_n m*)` [kg/s], reused by the tangential damping.
     pub damp_root: f64,
-    /// Contact radius `a = √(R* δ)` [m].
+    /// Contact radius `a = √(R* δ)` \[m\].
     pub a: f64,
 }
 
@@ -208,9 +208,9 @@ pub fn rolling_torque(
 /// What one contact does to sphere `i` this step.
 #[derive(Clone, Copy, Debug)]
 pub struct ContactResult {
-    /// Total contact force on `i` [N] (normal plus tangential).
+    /// Total contact force on `i` \[N\] (normal plus tangential).
     pub force: Vec3,
-    /// Tangential part of `force` [N]; its torque on a sphere is `(lever × (−n)) × F_t`
+    /// Tangential part of `force` \[N\]; its torque on a sphere is `(lever × (−n)) × F_t`
     /// for `i` and the same with `j`'s lever for `j` (both spin the same way).
     pub tangential: Vec3,
     /// Rolling-resistance torque on `i` [N·m] (zero when off; `j` receives its negative).

@@ -216,17 +216,17 @@ impl V3 {
 /// [`evaluate_chunk`], and reads the outputs; the history arrays are read and rewritten.
 #[derive(Clone, Debug)]
 pub struct ChunkBuf {
-    /// `x_i − x_j` [m].
+    /// `x_i − x_j` \[m\].
     pub d: [[f64; CHUNK]; 3],
-    /// `|x_i − x_j|²` [m²].
+    /// `|x_i − x_j|²` \[m²\].
     pub dist2: [f64; CHUNK],
-    /// Radii [m].
+    /// Radii \[m\].
     pub ri: [f64; CHUNK],
-    /// Radii [m].
+    /// Radii \[m\].
     pub rj: [f64; CHUNK],
-    /// Masses [kg].
+    /// Masses \[kg\].
     pub mi: [f64; CHUNK],
-    /// Masses [kg].
+    /// Masses \[kg\].
     pub mj: [f64; CHUNK],
     /// `v_i − v_j` [m/s].
     pub dv: [[f64; CHUNK]; 3],
@@ -241,7 +241,7 @@ pub struct ChunkBuf {
     pub hr: [[f64; CHUNK]; 3],
     /// Pair constants `E*`, `G*`, `μ`, damping factor, `√(S_t/S_n)`, `μ_r`.
     pub k: [[f64; CHUNK]; 6],
-    /// Out: total contact force on `i` [N].
+    /// Out: total contact force on `i` \[N\].
     pub force: [[f64; CHUNK]; 3],
     /// Out: `(n × F_t) l_i`, subtracted from the torque on `i` [N·m].
     pub lever_i: [[f64; CHUNK]; 3],
