@@ -237,14 +237,6 @@ fn needed_probes(spec: &[CompareSpec]) -> Vec<String> {
     p
 }
 
-fn column(probe: &str) -> String {
-    match probe.rsplit_once('.') {
-        Some((t, q)) if t.parse::<usize>().is_ok() => format!("p{t}_{q}"),
-        Some((t, q)) => format!("{t}_{q}"),
-        None => probe.to_string(),
-    }
-}
-
 fn vec3(t: &Table, prefix: &str) -> Result<Vec<Vec3>, String> {
     let (x, y, z) = (
         t.col(&format!("{prefix}x"))?,
@@ -337,7 +329,11 @@ fn interp(x: &[f64], y: &[f64], x0: f64) -> Option<f64> {
 
 /// Rows of a probes table whose stage starts with `prefix`, as a sorted `(x, y)` curve.
 fn curve(t: &Table, x: &str, y: &str, prefix: &str) -> Result<(Vec<f64>, Vec<f64>), String> {
-    let (xs, ys, st) = (t.col(&column(x))?, t.col(&column(y))?, t.text("stage")?);
+    let (xs, ys, st) = (
+        t.col(&crate::probe::column(x))?,
+        t.col(&crate::probe::column(y))?,
+        t.text("stage")?,
+    );
     let mut pts: Vec<(f64, f64)> = (0..xs.len())
         .filter(|&k| st[k].starts_with(prefix))
         .map(|k| (xs[k], ys[k]))

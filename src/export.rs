@@ -271,8 +271,14 @@ pub fn export(scene: &Scene, peer: Peer, dir: &Path) -> Result<Export, ExportErr
     };
     let command = match peer {
         Peer::Liggghts => {
-            let deck = liggghts_deck(scene, &sim, &steps, &probes, &mut notes)?;
-            write("particles.data", &liggghts_data(scene, &sim)?, &mut files)?;
+            // One simulation box for the data file and the mesh walls of the deck.
+            let bounds = domain(&sim, total_time(&sim, &steps));
+            let deck = liggghts_deck(scene, &sim, &steps, bounds, &probes, &mut notes)?;
+            write(
+                "particles.data",
+                &liggghts_data(scene, &sim, bounds),
+                &mut files,
+            )?;
             for (name, stl) in &deck.meshes {
                 write(name, stl, &mut files)?;
             }
@@ -426,10 +432,7 @@ fn total_time(sim: &Simulation, steps: &[u64]) -> f64 {
     steps.iter().sum::<u64>() as f64 * sim.dt
 }
 
-fn liggghts_data(scene: &Scene, sim: &Simulation) -> Result<String, ExportError> {
-    let mut notes = Vec::new();
-    let steps = stage_steps(scene, sim.dt, &mut notes);
-    let (lo, hi) = domain(sim, total_time(sim, &steps));
+fn liggghts_data(scene: &Scene, sim: &Simulation, (lo, hi): (Vec3, Vec3)) -> String {
     let p = &sim.particles;
     let n_types = sim.materials.len() + sim.walls.len();
     let mut s = format!(
@@ -477,7 +480,7 @@ fn liggghts_data(scene: &Scene, sim: &Simulation) -> Result<String, ExportError>
             w.z
         );
     }
-    Ok(s)
+    s
 }
 
 struct Deck {
@@ -549,6 +552,7 @@ fn liggghts_deck(
     scene: &Scene,
     sim: &Simulation,
     steps: &[u64],
+    (lo, hi): (Vec3, Vec3),
     probes: &[crate::probe::Probe],
     notes: &mut Vec<String>,
 ) -> Result<Deck, ExportError> {
@@ -556,7 +560,6 @@ fn liggghts_deck(
     let o = sim.opts;
     let n_mat = sim.materials.len();
     let n_types = n_mat + sim.walls.len();
-    let (lo, hi) = domain(sim, total_time(sim, steps));
     let moving: Vec<bool> = (0..sim.walls.len())
         .map(|w| {
             (0..scene.file.stages.len())

@@ -37,6 +37,16 @@ pub struct Probe {
     pub column: String,
 }
 
+/// The CSV column of probe `TARGET.QUANTITY`: `p{id}_{q}` for a particle, `{wall}_{q}`
+/// for a wall (no validation; [`parse`] checks the probe).
+pub fn column(probe: &str) -> String {
+    match probe.rsplit_once('.') {
+        Some((t, q)) if t.parse::<usize>().is_ok() => format!("p{t}_{q}"),
+        Some((t, q)) => format!("{t}_{q}"),
+        None => probe.to_string(),
+    }
+}
+
 /// Parse `TARGET.QUANTITY` against the wall names and the particle count; the error says
 /// what is allowed.
 pub fn parse(s: &str, walls: &[String], particles: usize) -> Result<Probe, String> {
@@ -58,7 +68,7 @@ pub fn parse(s: &str, walls: &[String], particles: usize) -> Result<Probe, Strin
         return Ok(Probe {
             target: Target::Particle(id),
             quantity: q.into(),
-            column: format!("p{id}_{q}"),
+            column: column(s),
         });
     }
     let Some(w) = walls.iter().position(|n| n == t) else {
@@ -80,7 +90,7 @@ pub fn parse(s: &str, walls: &[String], particles: usize) -> Result<Probe, Strin
     Ok(Probe {
         target: Target::Wall(w),
         quantity: q.into(),
-        column: format!("{t}_{q}"),
+        column: column(s),
     })
 }
 

@@ -125,11 +125,6 @@ pub fn initial_overlaps(sim: &Simulation) -> String {
     let (rows, partner) = crate::neighbor::pairs_cells(&p.pos, &p.radius, 0.0);
     let mut worst_pair = (0.0f64, 0u32, 0u32);
     use crate::particles::ParticleKind::MembraneNode;
-    let clamped: std::collections::HashSet<usize> = sim
-        .membranes
-        .iter()
-        .flat_map(|m| m.clamped.iter().map(|&c| m.slots[c as usize] as usize))
-        .collect();
     for i in 0..p.len() {
         for k in rows[i]..rows[i + 1] {
             let j = partner[k as usize] as usize;
@@ -146,7 +141,7 @@ pub fn initial_overlaps(sim: &Simulation) -> String {
     let mut worst_wall = 0.0f64;
     let mut behind = 0usize;
     for i in 0..p.len() {
-        if clamped.contains(&i) {
+        if sim.is_clamped(i) {
             continue; // rides on its platen, no wall contact
         }
         for w in &sim.walls {

@@ -237,6 +237,8 @@ pub struct Simulation {
     pub membranes: Vec<MembraneState>,
     /// Membrane forces on each particle this step (empty without membranes).
     ext_force: Vec<Vec3>,
+    /// Particles held by a membrane clamp (they move with their platen, touch no wall).
+    clamped: Vec<bool>,
 }
 
 /// A membrane in the simulation: its lattice by particle slot, springs and pressure.
@@ -443,6 +445,7 @@ impl Simulation {
             xcol_pair: Vec::new(),
             membranes: Vec::new(),
             ext_force: Vec::new(),
+            clamped: Vec::new(),
             overlap_breach: u32::MAX,
         };
         sim.derive_particle_constants();
@@ -474,9 +477,12 @@ impl Simulation {
                 (half / p.mass[i], rot)
             })
             .collect();
+        self.clamped = vec![false; p.len()];
         for m in &self.membranes {
             for &c in &m.clamped {
-                self.half_inv[m.slots[c as usize] as usize] = (0.0, 0.0);
+                let i = m.slots[c as usize] as usize;
+                self.half_inv[i] = (0.0, 0.0);
+                self.clamped[i] = true;
             }
         }
         self.r_min = p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -564,15 +570,17 @@ impl Simulation {
         for (m, t) in self.membranes.iter_mut().zip(targets) {
             let (target, ramp) = t.unwrap_or((m.pressure, 0.0));
             m.ramp = (m.pressure, target, ramp);
-            // Clamped rings take their platen's velocity before the stage's first drift.
-            if let Some([wa, wb]) = m.clamp_walls {
-                let half = m.clamped.len() / 2;
-                for (q, &c) in m.clamped.iter().enumerate() {
-                    let w = if q < half { wa } else { wb };
-                    self.particles.vel[m.slots[c as usize] as usize] = self.motions[w].at(0.0).1;
-                }
-            }
         }
+        // Clamped rings take their platen's velocity before the stage's first drift.
+        let motions = &self.motions;
+        carry_clamped_rings(&self.membranes, &mut self.particles.vel, |w| {
+            motions[w].at(0.0).1
+        });
+    }
+
+    /// Whether particle slot `i` is held by a membrane clamp.
+    pub fn is_clamped(&self, i: usize) -> bool {
+        self.clamped.get(i).copied().unwrap_or(false)
     }
 
     fn rebuild(&mut self) {
@@ -604,7 +612,7 @@ impl Simulation {
         let mut o = 0usize;
         for i in 0..n {
             // Clamped membrane nodes ride on their platens: no wall contacts.
-            if self.half_inv[i] == (0.0, 0.0) && p.kind[i] == ParticleKind::MembraneNode {
+            if self.clamped[i] {
                 wl.start[i + 1] = wl.particle.len() as u32;
                 continue;
             }
@@ -668,8 +676,7 @@ impl Simulation {
             w.offset = self.stage_origin[k] + d;
             w.velocity = v;
         }
-        // Membranes: the pressure ramp, and the clamped rings carried by their platens
-        // (their velocity is the wall's; the drift moves them, as it moves every node).
+        // Membranes: the pressure ramp, and the clamped rings carried by their platens.
         for m in &mut self.membranes {
             let (p0, p1, ramp) = m.ramp;
             m.pressure = if ramp > 0.0 && tau < ramp {
@@ -677,14 +684,11 @@ impl Simulation {
             } else {
                 p1
             };
-            if let Some([wa, wb]) = m.clamp_walls {
-                let half = m.clamped.len() / 2;
-                for (q, &c) in m.clamped.iter().enumerate() {
-                    let w = if q < half { wa } else { wb };
-                    self.particles.vel[m.slots[c as usize] as usize] = self.walls[w].velocity;
-                }
-            }
         }
+        let walls = &self.walls;
+        carry_clamped_rings(&self.membranes, &mut self.particles.vel, |w| {
+            walls[w].velocity
+        });
     }
 
     /// Compute the forces of the current state if they are not yet known (first step).
@@ -732,23 +736,16 @@ impl Simulation {
                 self.rebuild();
             }
             let t2 = std::time::Instant::now();
-            // 4. pair forces (every slot on the last step, which outputs may read)
+            self.phase_times.neighbors += (t2 - t1).as_secs_f64();
+            // 4.–5. pair, wall and membrane forces (every slot on the last step, which
+            // outputs may read)
             let last = s == count;
             self.record_slots = last;
-            self.compute_pairs();
-            let t3 = std::time::Instant::now();
-            // 5. wall and membrane forces
-            self.compute_walls();
-            self.compute_membranes();
+            self.compute_forces();
             let t4 = std::time::Instant::now();
             // 6. gather and second half-kick (fused with 1. of the next step)
             let fused = self.gather_kick(!last);
-            let t5 = std::time::Instant::now();
-            let pt = &mut self.phase_times;
-            pt.neighbors += (t2 - t1).as_secs_f64();
-            pt.pairs += (t3 - t2).as_secs_f64();
-            pt.walls += (t4 - t3).as_secs_f64();
-            pt.gather += (t5 - t4).as_secs_f64();
+            self.phase_times.gather += t4.elapsed().as_secs_f64();
             self.check_overlap()?;
             if let Some((max_v2, bad)) = fused {
                 self.finish_drift(max_v2, bad)?;
@@ -849,10 +846,15 @@ impl Simulation {
         })
     }
 
+    /// Steps 4–5, the one place they run (for the first evaluation and every step), timed.
     fn compute_forces(&mut self) {
+        let t0 = std::time::Instant::now();
         self.compute_pairs();
+        let t1 = std::time::Instant::now();
         self.compute_walls();
         self.compute_membranes();
+        self.phase_times.pairs += (t1 - t0).as_secs_f64();
+        self.phase_times.walls += t1.elapsed().as_secs_f64();
     }
 
     /// Membrane forces: edge springs and dashpots, then the follower pressure, summed in
@@ -1303,6 +1305,24 @@ impl Simulation {
         let vol: f64 = (0..3).map(|k| hi[k] - lo[k]).product();
         let s = -s / vol;
         [0, 1, 2].map(|a| [0, 1, 2].map(|b| s[(a, b)]))
+    }
+}
+
+/// Give every clamped ring the velocity of the wall it rides on; the drift then moves it
+/// with the wall (the rings have no inverse mass, so forces leave that velocity alone).
+fn carry_clamped_rings(
+    membranes: &[MembraneState],
+    vel: &mut [Vec3],
+    wall_velocity: impl Fn(usize) -> Vec3,
+) {
+    for m in membranes {
+        if let Some([wa, wb]) = m.clamp_walls {
+            let half = m.clamped.len() / 2;
+            for (q, &c) in m.clamped.iter().enumerate() {
+                let w = if q < half { wa } else { wb };
+                vel[m.slots[c as usize] as usize] = wall_velocity(w);
+            }
+        }
     }
 }
 
