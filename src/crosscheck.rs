@@ -460,6 +460,7 @@ pub fn crosscheck(
             progress: false,
             halt_at_step: None,
             verbose: false,
+            start_from: None,
         })
         .map_err(|e| format!("jamdem run failed: {e}"))?;
         // The peer.

@@ -17,6 +17,7 @@ pub mod probe;
 pub mod report;
 pub mod rng;
 pub mod run;
+pub mod sample;
 pub mod scene;
 pub mod simulation;
 pub mod walls;

@@ -11,6 +11,8 @@ Examples:
   jamdem run scenes/bench_settle8k.toml --out runs/settle --threads 2
   jamdem run scenes/two_sphere.toml --set materials.0.restitution=0.5 --set stages.0.duration=5e-5
   jamdem run --resume runs/settle          # continue from the last checkpoint
+  jamdem run scenes/vpp_small.toml --start-from runs/vpp_small/state_settle.bin \
+      --set stages.2.membranes.sleeve.pressure=9e4 --out runs/vpp_90kPa   # reuse a prepared sample
   jamdem check scenes/two_sphere.toml      # validate and print derived quantities
   jamdem export --to liggghts scenes/two_sphere.toml --out peers/two_sphere
   jamdem crosscheck scenes/crosscheck/two_sphere_e05.toml --with both";
@@ -45,6 +47,10 @@ enum Command {
         /// Stop after this step with a checkpoint, as if interrupted (for tests and batch queues).
         #[arg(long, value_name = "STEP")]
         halt_at_step: Option<u64>,
+        /// Start from a state saved at the end of a stage (`save_state = true`, e.g. a
+        /// prepared sample: runs/prep/state_settle.bin) and run the stages after it.
+        #[arg(long, value_name = "FILE", conflicts_with = "resume")]
+        start_from: Option<PathBuf>,
         /// No progress bar and no log.
         #[arg(long, short)]
         quiet: bool,
@@ -104,6 +110,7 @@ fn main() -> ExitCode {
             resume,
             halt_at_step,
             quiet,
+            start_from,
         } => {
             let cfg = RunConfig {
                 scene: scene.unwrap_or_default(),
@@ -114,6 +121,7 @@ fn main() -> ExitCode {
                 progress: !quiet,
                 halt_at_step,
                 verbose: !quiet,
+                start_from,
             };
             match run(&cfg) {
                 Ok(o) => {
@@ -208,6 +216,9 @@ fn main() -> ExitCode {
 
 fn check(path: &std::path::Path, set: &[String]) -> Result<String, jamdem::scene::SceneError> {
     let scene = Scene::load(path, set)?;
-    let (sim, choice) = scene.build()?;
+    let (mut sim, choice) = scene.build()?;
+    // The start as the first stage sees it (a held sleeve, a mould already removed).
+    sim.set_active_walls(&scene.stage_active_walls(0), false);
+    sim.set_membrane_holds(&scene.stage_membrane_holds(0), false);
     Ok(jamdem::report::derived(&scene, &sim, &choice))
 }

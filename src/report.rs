@@ -76,6 +76,13 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
     }
     let _ = writeln!(s, "time step {:.6e} s: {}", choice.dt, choice.reason);
     let _ = writeln!(s, "neighbour skin {:.4e} m", sim.verlet.skin);
+    if sim.radius_scale() != 1.0 {
+        let _ = writeln!(
+            s,
+            "grains inserted at {} of their radius (masses and time step are those of the full size); stages with radius_scale grow them",
+            sim.radius_scale()
+        );
+    }
     let _ = writeln!(s, "{}", initial_overlaps(sim));
     for (k, st) in scene.file.stages.iter().enumerate() {
         let end = if let Some(d) = st.duration {

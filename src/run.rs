@@ -2,6 +2,7 @@
 //! progress, timing and `summary.json`. The physics lives in [`crate::simulation`].
 
 use crate::output::{hdf5, vtk::VtkSeries, Frame};
+use crate::sample::{Reference, Sample};
 use crate::scene::{Scene, SceneError, StepChoice};
 use crate::simulation::{DynamicState, Simulation, Unstable};
 use crate::Vec3;
@@ -15,7 +16,7 @@ use std::time::Instant;
 const PROGRESS_BATCH: u64 = 500;
 
 /// Format version of `checkpoint.bin`.
-const CHECKPOINT_VERSION: u32 = 2;
+const CHECKPOINT_VERSION: u32 = 3;
 
 /// What the user asked for.
 #[derive(Clone, Debug, Default)]
@@ -36,6 +37,9 @@ pub struct RunConfig {
     pub halt_at_step: Option<u64>,
     /// Print the log lines to stderr.
     pub verbose: bool,
+    /// Start from a state saved at the end of a stage (`save_state = true`), e.g. a
+    /// prepared sample, and run the scene's stages after that one.
+    pub start_from: Option<PathBuf>,
 }
 
 /// Why a run failed.
@@ -119,6 +123,8 @@ pub struct Summary {
     pub neighbor_rebuilds: u64,
     /// Per-stage figures.
     pub stages: Vec<StageReport>,
+    /// Mass scaling factor (`time.mass_scale`; 1 = real inertia).
+    pub mass_scale: f64,
 }
 
 /// What `checkpoint.bin` holds.
@@ -131,6 +137,8 @@ struct Checkpoint {
     /// Reports of finished stages (and the partial one).
     reports: Vec<StageReport>,
     state: DynamicState,
+    /// Strain reference of the sample (gap, volume) and whether loading has begun.
+    sample_ref: Option<(Reference, bool)>,
 }
 
 /// Result of a finished run.
@@ -151,6 +159,20 @@ struct Outputs {
     vtk: Option<VtkSeries>,
     /// `probes.csv` and its sampler, when the scene lists probes.
     probes: Option<(BufWriter<File>, crate::probe::Sampler)>,
+    /// `stress_strain.csv`, when the scene has a sample (a membrane clamped to platens).
+    sample: Option<SampleOut>,
+}
+
+/// The sample's output: writer, measures, strain reference.
+struct SampleOut {
+    file: BufWriter<File>,
+    sample: Sample,
+    /// Strain reference and whether it is the start of loading (else the sample as built).
+    reference: (Reference, bool),
+    /// Inertial number above 1e-3 already reported in this stage.
+    warned: bool,
+    /// Last row written.
+    last: Option<crate::sample::Row>,
 }
 
 fn series_header(sim: &Simulation, with_stress: bool) -> String {
@@ -278,6 +300,56 @@ fn write_checkpoint(dir: &Path, ck: &Checkpoint) -> Result<(), RunError> {
     fs::rename(&tmp, &path).map_err(io_err("cannot rename onto", &path))
 }
 
+/// The plotting script of `stress_strain.png` (matplotlib).
+const SAMPLE_PLOT_PY: &str = include_str!("sample_plot.py");
+
+/// Draw `dir/stress_strain.png` with python3 and matplotlib.
+fn plot_stress_strain(dir: &Path) -> Result<(), String> {
+    use std::process::{Command, Stdio};
+    let mut child = Command::new("python3")
+        .arg("-")
+        .arg(dir)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("python3 not found ({e}); install python3 and matplotlib (`pip install matplotlib`), or plot stress_strain.csv yourself"))?;
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(SAMPLE_PLOT_PY.as_bytes())
+        .map_err(|e| e.to_string())?;
+    let out = child.wait_with_output().map_err(|e| e.to_string())?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err.lines().last().unwrap_or("").to_string();
+        Err(format!(
+            "the plot script failed ({last}); it needs matplotlib (`pip install matplotlib`)"
+        ))
+    }
+}
+
+fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
+    let bytes = fs::read(path).map_err(io_err("cannot read", path))?;
+    let ck: Checkpoint = bincode::deserialize(&bytes).map_err(|e| {
+        RunError::Io(format!(
+            "{} is not a readable checkpoint: {e}",
+            path.display()
+        ))
+    })?;
+    if ck.version != CHECKPOINT_VERSION {
+        return Err(RunError::Io(format!(
+            "{} has checkpoint version {}, this jamdem reads {CHECKPOINT_VERSION}",
+            path.display(),
+            ck.version
+        )));
+    }
+    Ok(ck)
+}
+
 /// Keep only the `series.csv` rows up to `step` (used on resume).
 fn truncate_series(path: &Path, step: u64) -> Result<(), RunError> {
     let text = fs::read_to_string(path).map_err(io_err("cannot read", path))?;
@@ -353,6 +425,12 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         "time step {:.6e} s — {}",
         choice.dt, choice.reason
     ));
+    let f = scene.file.time.mass_scale;
+    if f != 1.0 {
+        log(&format!(
+            "mass scaling: every mass × {f} (time.mass_scale); inertial forces are {f} × too large, so dynamics are not physical: check the inertial number in stress_strain.csv stays ≲ 1e-3"
+        ));
+    }
     if choice.dt > 0.3 * choice.rayleigh {
         log(&format!(
             "warning: the step is {:.2} × the Rayleigh time; above ~0.3 a Hertz contact gets too few steps \
@@ -370,38 +448,74 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
     let mut stage0 = 0usize;
     let mut stage_steps = 0u64;
     let mut reports: Vec<StageReport> = Vec::new();
+    let mut sample_ref: Option<(Reference, bool)> = None;
     if resume {
-        let path = dir.join("checkpoint.bin");
-        let bytes = fs::read(&path).map_err(io_err("cannot read", &path))?;
-        let ck: Checkpoint = bincode::deserialize(&bytes).map_err(|e| {
-            RunError::Io(format!(
-                "{} is not a readable checkpoint: {e}",
-                path.display()
-            ))
-        })?;
-        if ck.version != CHECKPOINT_VERSION {
-            return Err(RunError::Io(format!(
-                "{} has checkpoint version {}, this jamdem reads {CHECKPOINT_VERSION}",
-                path.display(),
-                ck.version
-            )));
-        }
+        let ck = read_checkpoint(&dir.join("checkpoint.bin"))?;
         stage0 = ck.stage;
         stage_steps = ck.stage_steps;
         reports = ck.reports;
+        sample_ref = ck.sample_ref;
         let step = ck.state.step;
         sim.restore(ck.state);
         sim.motions = scene.stage_motions(stage0.min(scene.file.stages.len() - 1));
-        sim.set_active_walls(
-            &scene.stage_active_walls(stage0.min(scene.file.stages.len() - 1)),
-            false,
-        );
+        let last = stage0.min(scene.file.stages.len() - 1);
+        sim.set_active_walls(&scene.stage_active_walls(last), false);
+        sim.set_membrane_holds(&scene.stage_membrane_holds(last), false);
+        sim.set_stage_friction(scene.file.stages[last].friction);
         truncate_series(&series_path, step)?;
         log(&format!(
             "resuming {} at step {step}, stage {stage0} ({} steps into it)",
             dir.display(),
             stage_steps
         ));
+    } else if let Some(path) = &cfg.start_from {
+        let ck = read_checkpoint(path)?;
+        let n_stages = scene.file.stages.len();
+        let saved = ck
+            .reports
+            .last()
+            .map(|r| r.name.clone())
+            .unwrap_or_default();
+        if ck.stage == 0 || ck.stage > n_stages || scene.file.stages[ck.stage - 1].name != saved {
+            return Err(RunError::Io(format!(
+                "{} holds the state after stage \"{saved}\" (stage {} of its run), but stage {} of {} is \"{}\": start from a state saved by the same scene's stages",
+                path.display(),
+                ck.stage.saturating_sub(1),
+                ck.stage.saturating_sub(1),
+                scene.path.display(),
+                scene.file.stages.get(ck.stage.saturating_sub(1)).map_or("none", |s| s.name.as_str())
+            )));
+        }
+        if ck.state.particles.len() != sim.particles.len() {
+            return Err(RunError::Io(format!(
+                "{} holds {} particles but {} builds {}: the particles, membranes and seed must be those of the run that saved it",
+                path.display(),
+                ck.state.particles.len(),
+                scene.path.display(),
+                sim.particles.len()
+            )));
+        }
+        stage0 = ck.stage;
+        reports = ck.reports;
+        sample_ref = ck.sample_ref;
+        let step = ck.state.step;
+        sim.restore(ck.state);
+        let last = stage0 - 1;
+        sim.set_active_walls(&scene.stage_active_walls(last), false);
+        sim.set_membrane_holds(&scene.stage_membrane_holds(last), false);
+        log(&format!(
+            "starting from {} (after stage \"{saved}\", step {step})",
+            path.display()
+        ));
+        fs::write(dir.join("scene.resolved.toml"), &scene.resolved)
+            .map_err(io_err("cannot write", &dir))?;
+        fs::write(dir.join("scene.path"), scene.path.display().to_string())
+            .map_err(io_err("cannot write", &dir))?;
+        fs::write(
+            &series_path,
+            series_header(&sim, stress_box.is_some()) + "\n",
+        )
+        .map_err(io_err("cannot write", &series_path))?;
     } else {
         fs::write(dir.join("scene.resolved.toml"), &scene.resolved)
             .map_err(io_err("cannot write", &dir))?;
@@ -440,6 +554,33 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         .append(true)
         .open(&series_path)
         .map_err(io_err("cannot open", &series_path))?;
+    let ss_path = dir.join("stress_strain.csv");
+    let sample = match Sample::find(&sim) {
+        Some(s) => {
+            if resume {
+                truncate_series(&ss_path, sim.step)?;
+            } else {
+                fs::write(&ss_path, crate::sample::COLUMNS.join(",") + "\n")
+                    .map_err(io_err("cannot write", &ss_path))?;
+                let meta = dir.join("stress_strain.json");
+                fs::write(&meta, crate::sample::describe(&s) + "\n")
+                    .map_err(io_err("cannot write", &meta))?;
+            }
+            let f = fs::OpenOptions::new()
+                .append(true)
+                .open(&ss_path)
+                .map_err(io_err("cannot open", &ss_path))?;
+            let reference = sample_ref.unwrap_or((s.reference(&sim), false));
+            Some(SampleOut {
+                file: BufWriter::new(f),
+                sample: s,
+                reference,
+                warned: false,
+                last: None,
+            })
+        }
+        None => None,
+    };
     let mut out = Outputs {
         dir: dir.clone(),
         series: BufWriter::new(series),
@@ -452,6 +593,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
             None
         },
         probes,
+        sample,
     };
     if spec.snapshot_every > 0 {
         fs::create_dir_all(dir.join("snapshots")).map_err(io_err("cannot create", &dir))?;
@@ -479,7 +621,10 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         if fresh {
             sim.begin_stage(scene.stage_motions(k));
             sim.set_active_walls(&scene.stage_active_walls(k), true);
+            sim.set_membrane_holds(&scene.stage_membrane_holds(k), true);
             sim.begin_stage_membranes(&scene.stage_membranes(k));
+            sim.begin_stage_growth(scene.stage_growth(k));
+            sim.set_stage_friction(st.friction);
             stage_steps = 0;
             reports.push(StageReport {
                 name: st.name.clone(),
@@ -490,7 +635,20 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
             });
         }
         sim.prepare().map_err(|u| unstable(u, &dir))?;
-        if sim.step == 0 {
+        if let Some(s) = out.sample.as_mut() {
+            if fresh {
+                s.warned = false;
+                // Strains count from the start of the first loading stage.
+                if st.name.starts_with("load") && !s.reference.1 {
+                    s.reference = (s.sample.reference(&sim), true);
+                    if sim.step > 0 && spec.series_every > 0 {
+                        // The reference row: the loading stage's first state.
+                        emit(&mut out, &sim, &st.name, stress_box, spec, true)?;
+                    }
+                }
+            }
+        }
+        if sim.step == 0 || (cfg.start_from.is_some() && k == stage0) {
             emit(&mut out, &sim, &st.name, stress_box, spec, true)?;
         }
         let target: Option<u64> = st
@@ -592,6 +750,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
                         stage_steps,
                         reports: reports.clone(),
                         state: sim.dynamic_state(),
+                        sample_ref: out.sample.as_ref().map(|s| s.reference),
                     },
                 )?;
             }
@@ -621,6 +780,13 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
             0.0
         };
         r.end = end;
+        if let Some(s) = out.sample.as_ref() {
+            let row = s.sample.row(&sim, s.reference.0);
+            log(&format!(
+                "sample after {}: packing fraction {:.4}, vacuum {:.4e} Pa, mean stress {:.4e} Pa, deviator {:.4e} Pa, machine force {:.4e} N, axial strain {:.4e}, grains outside {}",
+                st.name, row.packing, row.vacuum, row.p_mean, row.q_dev, row.force, row.strain_axial, row.outside
+            ));
+        }
         log(&format!(
             "stage {:<12} {:>9} steps {:>8.2} s  {:.3e} particle-steps/s  ({})",
             st.name,
@@ -631,6 +797,27 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         ));
         if halted {
             break;
+        }
+        if st.save_state {
+            let path = dir.join(format!("state_{}.bin", st.name));
+            let ck = Checkpoint {
+                version: CHECKPOINT_VERSION,
+                stage: k + 1,
+                stage_steps: 0,
+                reports: reports.clone(),
+                state: sim.dynamic_state(),
+                sample_ref: out.sample.as_ref().map(|s| s.reference),
+            };
+            let bytes = bincode::serialize(&ck).expect("state encodes");
+            let tmp = path.with_extension("bin.tmp");
+            fs::write(&tmp, bytes)
+                .and_then(|_| fs::rename(&tmp, &path))
+                .map_err(io_err("cannot write", &path))?;
+            log(&format!(
+                "state after stage \"{}\" saved in {}",
+                st.name,
+                path.display()
+            ));
         }
     }
     let pt = sim.phase_times;
@@ -653,10 +840,21 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
                 stage_steps: 0,
                 reports: reports.clone(),
                 state: sim.dynamic_state(),
+                sample_ref: out.sample.as_ref().map(|s| s.reference),
             },
         )?;
         let fp = dir.join("final.csv");
         write_final(&fp, &sim).map_err(io_err("cannot write", &fp))?;
+        if let Some(s) = out.sample.as_mut() {
+            s.file.flush().map_err(io_err("cannot write", &ss_path))?;
+            match plot_stress_strain(&dir) {
+                Ok(()) => log(&format!(
+                    "stress–strain plot: {}",
+                    dir.join("stress_strain.png").display()
+                )),
+                Err(e) => eprintln!("warning: no stress_strain.png: {e}"),
+            }
+        }
     }
     let summary = Summary {
         scene: scene.path.display().to_string(),
@@ -671,6 +869,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         time: sim.time,
         neighbor_rebuilds: sim.verlet.builds,
         stages: reports,
+        mass_scale: scene.file.time.mass_scale,
     };
     let sp = dir.join("summary.json");
     fs::write(&sp, serde_json::to_string_pretty(&summary).unwrap() + "\n")
@@ -702,6 +901,27 @@ fn emit(
                     out.dir.display()
                 ))
             })?;
+    }
+    if let Some(s) = out.sample.as_mut() {
+        if due(spec.series_every) {
+            let row = s.sample.row(sim, s.reference.0);
+            writeln!(s.file, "{}", row.csv(stage, sim.time, sim.step))
+                .and_then(|_| s.file.flush())
+                .map_err(|e| {
+                    RunError::Io(format!(
+                        "cannot write stress_strain.csv in {}: {e}",
+                        out.dir.display()
+                    ))
+                })?;
+            if stage.starts_with("load") && row.inertial > 1e-3 && !s.warned {
+                s.warned = true;
+                eprintln!(
+                    "warning: stage \"{stage}\": inertial number {:.2e} > 1e-3 (strain rate too high for a quasi-static test at this vacuum); slow the platen or report the curve as dynamic",
+                    row.inertial
+                );
+            }
+            s.last = Some(row);
+        }
     }
     if let Some((w, smp)) = out.probes.as_mut() {
         if due(spec.probe_every) {

@@ -63,6 +63,11 @@ pub struct TimeSpec {
     /// Fraction of the Rayleigh time used by `"auto"`. Default 0.2 (PHYSICS.md §2; the
     /// Rayleigh wave carries ~all contact energy, 0.2 keeps ≥ 20 steps per contact).
     pub safety: f64,
+    /// Mass scaling factor `f` for quasi-static runs: every mass and moment of inertia is
+    /// multiplied by `f`, so the automatic step grows by `√f`. Default 1 (off): inertia is
+    /// real. With `f > 1` inertial forces are `f` times too large; keep the inertial
+    /// number (reported in `stress_strain.csv`, computed with the scaled density) ≲ 1e-3.
+    pub mass_scale: f64,
 }
 
 impl Default for TimeSpec {
@@ -70,6 +75,7 @@ impl Default for TimeSpec {
         TimeSpec {
             step: StepSpec::Auto("auto".into()),
             safety: 0.2,
+            mass_scale: 1.0,
         }
     }
 }
@@ -196,8 +202,15 @@ pub enum ParticleSpec {
     RandomBox {
         /// Material name.
         material: String,
-        /// Number of spheres.
-        count: u32,
+        /// Number of spheres (or give `packing`).
+        count: Option<u32>,
+        /// Packing fraction of the full-size spheres in the region, instead of `count`:
+        /// `count = round(packing × V / mean sphere volume)`.
+        packing: Option<f64>,
+        /// Insert the spheres at this fraction of their radius (default 1); a stage with
+        /// `radius_scale = 1` grows them to full size (dense preparation).
+        #[serde(default = "default_one")]
+        insert_scale: f64,
         /// Lower corner \[m\].
         min: [f64; 3],
         /// Upper corner \[m\].
@@ -211,8 +224,15 @@ pub enum ParticleSpec {
     RandomCylinder {
         /// Material name.
         material: String,
-        /// Number of spheres.
-        count: u32,
+        /// Number of spheres (or give `packing`).
+        count: Option<u32>,
+        /// Packing fraction of the full-size spheres in the cylinder, instead of `count`:
+        /// `count = round(packing × V / mean sphere volume)`.
+        packing: Option<f64>,
+        /// Insert the spheres at this fraction of their radius (default 1); a stage with
+        /// `radius_scale = 1` grows them to full size (dense preparation).
+        #[serde(default = "default_one")]
+        insert_scale: f64,
         /// Centre of the bottom face \[m\].
         base: [f64; 3],
         /// Cylinder radius \[m\].
@@ -348,6 +368,22 @@ pub struct MotionSpec {
     pub times: Option<Vec<f64>>,
     /// Program displacements at those times \[m\].
     pub displacements: Option<Vec<[f64; 3]>>,
+    /// Force control instead of a prescribed path (planes only).
+    pub servo: Option<ServoSpec>,
+}
+
+/// A force-controlled plane: speed `gain × (F − force)` along its normal, capped.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServoSpec {
+    /// Target machine force \[N\], compression positive. Default 0: the platen floats
+    /// (the sample's equilibrium under vacuum).
+    #[serde(default)]
+    pub force: f64,
+    /// Speed per newton of force error \[m/(s·N)\].
+    pub gain: f64,
+    /// Largest speed \[m/s\].
+    pub max_speed: f64,
 }
 
 /// End of a stage by a threshold, checked every `check_every` steps.
@@ -391,6 +427,16 @@ pub struct StageSpec {
     /// Walls removed from this stage on (e.g. the mould once the vacuum holds the sample).
     #[serde(default)]
     pub remove_walls: Vec<String>,
+    /// Grain radius scale reached at the end of the stage, ramped linearly from the
+    /// current one over the stage's `duration` (preparation by radius growth).
+    pub radius_scale: Option<f64>,
+    /// Friction coefficient of every contact during this stage (a preparation friction);
+    /// default: the materials' and interactions' values.
+    pub friction: Option<f64>,
+    /// Save the state at the end of the stage as `state_NAME.bin` in the run folder, for
+    /// `jamdem run SCENE --start-from FILE` (a prepared sample reused). Default false.
+    #[serde(default)]
+    pub save_state: bool,
 }
 
 /// A membrane's pressure in a stage: ramped linearly from its value at the stage start to
@@ -398,8 +444,12 @@ pub struct StageSpec {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MembraneStageSpec {
-    /// Target pressure \[Pa\] (> 0 presses inwards).
-    pub pressure: f64,
+    /// Target pressure \[Pa\] (> 0 presses inwards); default: keep the current one.
+    pub pressure: Option<f64>,
+    /// Hold every node in place during the stage (the sleeve lining its mould while the
+    /// sample is prepared). Default false.
+    #[serde(default)]
+    pub hold: bool,
     /// Ramp duration \[s\]; 0 (default) applies the target at once.
     #[serde(default)]
     pub ramp: f64,
@@ -536,6 +586,39 @@ pub struct MembraneSpec {
     /// Walls the bottom and top rings move with (the platens), e.g. `["bottom", "top"]`;
     /// default none (the clamped rings stay where they are).
     pub clamp_to: Option<[String; 2]>,
+    /// Edge spring law: `"tension_only"` (default: a thin sleeve wrinkles rather than
+    /// carry in-plane compression; with linear springs a sleeve shrunk by the vacuum
+    /// would carry part of it as hoop compression) or `"linear"`.
+    #[serde(default)]
+    pub springs: SpringLaw,
+    /// Clamped rings on their platens: `"fixed"` (default: held at their radius, a
+    /// sleeve sealed round a platen disk) or `"free"` (only the axial position follows
+    /// the platen; the ring slides radially with the sample, a sealed end that does not
+    /// restrain it).
+    #[serde(default)]
+    pub clamp_radial: ClampRadial,
+}
+
+/// How clamped rings are held in the plane of their platen.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClampRadial {
+    /// Held at their radius.
+    #[default]
+    Fixed,
+    /// Free to slide radially (and around).
+    Free,
+}
+
+/// Edge spring law of a membrane.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpringLaw {
+    /// Force only when stretched beyond the rest length.
+    #[default]
+    TensionOnly,
+    /// Force in tension and compression.
+    Linear,
 }
 
 fn default_membrane_damping() -> f64 {
@@ -845,6 +928,13 @@ impl Scene {
             1.0,
             "fraction of the Rayleigh time",
         )?;
+        self.in_range(
+            "time.mass_scale".into(),
+            f.time.mass_scale,
+            1.0,
+            1e8,
+            "mass scaling factor (1 = real inertia)",
+        )?;
         if let Some(s) = f.neighbor.skin {
             self.positive("neighbor.skin".into(), s)?;
         }
@@ -948,6 +1038,33 @@ impl Scene {
                     }
                 }
             };
+            let check_fill = |count: &Option<u32>,
+                              packing: &Option<f64>,
+                              scale: f64|
+             -> Result<(), SceneError> {
+                match (count, packing) {
+                    (Some(_), None) => {}
+                    (None, Some(phi)) => self.in_range(
+                        key("packing"),
+                        *phi,
+                        1e-6,
+                        0.74,
+                        "packing fraction of the full-size spheres (below close packing, 0.74)",
+                    )?,
+                    _ => return Err(self.e(
+                        key("count"),
+                        "",
+                        "give either `count` (spheres) or `packing` (target fraction), not both",
+                    )),
+                }
+                self.in_range(
+                    key("insert_scale"),
+                    scale,
+                    0.05,
+                    1.0,
+                    "fraction of the radius at insertion",
+                )
+            };
             match p {
                 ParticleSpec::List { material, spheres } => {
                     self.material_index(key("material"), material)?;
@@ -981,10 +1098,14 @@ impl Scene {
                     min,
                     max,
                     radius,
+                    count,
+                    packing,
+                    insert_scale,
                     ..
                 } => {
                     self.material_index(key("material"), material)?;
                     check_radius(radius)?;
+                    check_fill(count, packing, *insert_scale)?;
                     for q in 0..3 {
                         if max[q] <= min[q] {
                             return Err(self.e(
@@ -1000,10 +1121,14 @@ impl Scene {
                     cylinder_radius,
                     length,
                     radius,
+                    count,
+                    packing,
+                    insert_scale,
                     ..
                 } => {
                     self.material_index(key("material"), material)?;
                     check_radius(radius)?;
+                    check_fill(count, packing, *insert_scale)?;
                     self.positive(key("cylinder_radius"), *cylinder_radius)?;
                     self.positive(key("length"), *length)?;
                 }
@@ -1108,6 +1233,31 @@ impl Scene {
             if let Some(d) = s.duration {
                 self.positive(key("duration"), d)?;
             }
+            if let Some(mu) = s.friction {
+                self.in_range(
+                    key("friction"),
+                    mu,
+                    0.0,
+                    10.0,
+                    "friction coefficient of the stage",
+                )?;
+            }
+            if let Some(r) = s.radius_scale {
+                self.in_range(
+                    key("radius_scale"),
+                    r,
+                    1e-3,
+                    1.0,
+                    "grain radius scale at the stage end",
+                )?;
+                if s.duration.is_none() {
+                    return Err(self.e(
+                        key("radius_scale"),
+                        r,
+                        "grains grow over the stage's `duration`: give `duration` [s] as its end condition",
+                    ));
+                }
+            }
             if s.steps == Some(0) {
                 return Err(self.e(key("steps"), 0, "must be ≥ 1"));
             }
@@ -1133,6 +1283,29 @@ impl Scene {
                         "",
                         format!("no wall of that name; walls: {names:?}"),
                     ));
+                }
+                if let Some(sv) = &m.servo {
+                    let plane = self.file.walls.iter().any(|w| {
+                        matches!(w, WallSpec::Plane { name, .. } if name == wname)
+                            || matches!(w, WallSpec::Box { name, .. } if wname.starts_with(&format!("{name}_")))
+                    });
+                    if !plane || m.velocity.is_some() || m.times.is_some() {
+                        return Err(self.e(
+                            format!("{wkey}.servo"),
+                            "",
+                            "a servo drives a plane alone: no `velocity` or program beside it",
+                        ));
+                    }
+                    self.positive(format!("{wkey}.servo.gain"), sv.gain)?;
+                    self.positive(format!("{wkey}.servo.max_speed"), sv.max_speed)?;
+                    if !sv.force.is_finite() {
+                        return Err(self.e(
+                            format!("{wkey}.servo.force"),
+                            sv.force,
+                            "a finite force in N",
+                        ));
+                    }
+                    continue;
                 }
                 match (&m.velocity, &m.times, &m.displacements) {
                     (Some(_), None, None) => {}
@@ -1162,6 +1335,25 @@ impl Scene {
                     )),
                 }
             }
+        }
+        let scales: Vec<f64> = f
+            .particles
+            .iter()
+            .map(|p| match p {
+                ParticleSpec::RandomBox { insert_scale, .. }
+                | ParticleSpec::RandomCylinder { insert_scale, .. } => *insert_scale,
+                _ => 1.0,
+            })
+            .collect();
+        if let Some(k) = scales.iter().position(|s| *s != scales[0]) {
+            return Err(self.e(
+                format!("particles.{k}.insert_scale"),
+                scales[k],
+                format!(
+                    "the same for every [[particles]] entry (grains grow together; particles.0 has {})",
+                    scales[0]
+                ),
+            ));
         }
         let walls = self.wall_names();
         for (k, m) in f.membranes.iter().enumerate() {
@@ -1227,12 +1419,8 @@ impl Scene {
                 if !(t.ramp.is_finite() && t.ramp >= 0.0) {
                     return Err(self.e(format!("{key}.ramp"), t.ramp, "a duration ≥ 0 s"));
                 }
-                if !t.pressure.is_finite() {
-                    return Err(self.e(
-                        format!("{key}.pressure"),
-                        t.pressure,
-                        "a finite pressure in Pa",
-                    ));
+                if let Some(p) = t.pressure.filter(|p| !p.is_finite()) {
+                    return Err(self.e(format!("{key}.pressure"), p, "a finite pressure in Pa"));
                 }
             }
         }
@@ -1420,6 +1608,8 @@ impl Scene {
                 ParticleSpec::RandomBox {
                     material,
                     count,
+                    packing,
+                    insert_scale,
                     min,
                     max,
                     radius,
@@ -1429,14 +1619,17 @@ impl Scene {
                         min: (*min).into(),
                         max: (*max).into(),
                     };
+                    let n = fill_count(&region, *count, *packing, radius);
                     (
                         material,
-                        self.fill(&region, *count, radius, *seed, &key("count"))?,
+                        self.fill(&region, n, radius, *insert_scale, *seed, &key("count"))?,
                     )
                 }
                 ParticleSpec::RandomCylinder {
                     material,
                     count,
+                    packing,
+                    insert_scale,
                     base,
                     cylinder_radius,
                     length,
@@ -1448,9 +1641,10 @@ impl Scene {
                         radius: *cylinder_radius,
                         length: *length,
                     };
+                    let n = fill_count(&region, *count, *packing, radius);
                     (
                         material,
-                        self.fill(&region, *count, radius, *seed, &key("count"))?,
+                        self.fill(&region, n, radius, *insert_scale, *seed, &key("count"))?,
                     )
                 }
                 ParticleSpec::File { material, path } => {
@@ -1494,25 +1688,34 @@ impl Scene {
         crate::membrane::Lattice::cylinder(Vec3::from(m.base), m.radius, m.length, spacing)
     }
 
-    /// Random fill of `region` as resting spheres `(pos, vel, omega, radius)`; errors name `key`.
+    /// Random fill of `region` as resting spheres `(pos, vel, omega, full radius)`,
+    /// inserted without overlap at `scale ×` their radius; errors name `key`.
     fn fill(
         &self,
         region: &Region,
         count: u32,
         radius: &RadiusSpec,
+        scale: f64,
         seed: Option<u64>,
         key: &str,
     ) -> Result<Vec<(Vec3, Vec3, Vec3, f64)>, SceneError> {
+        let scaled = match radius {
+            RadiusSpec::Fixed(r) => RadiusSpec::Fixed(r * scale),
+            RadiusSpec::Uniform { min, max } => RadiusSpec::Uniform {
+                min: min * scale,
+                max: max * scale,
+            },
+        };
         let spheres = random_fill(
             region,
             count as usize,
-            radius,
+            &scaled,
             seed.unwrap_or(self.file.seed),
         )
         .map_err(|m| self.e(key, count, m))?;
         Ok(spheres
             .into_iter()
-            .map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r))
+            .map(|(p, r)| (p, Vec3::zeros(), Vec3::zeros(), r / scale))
             .collect())
     }
 
@@ -1649,6 +1852,14 @@ impl Scene {
             .map(|w| match stage.walls.get(w) {
                 None => Motion::Fixed,
                 Some(m) => match (&m.velocity, &m.times, &m.displacements) {
+                    _ if m.servo.is_some() => {
+                        let s = m.servo.as_ref().unwrap();
+                        Motion::Servo {
+                            force: s.force,
+                            gain: s.gain,
+                            max_speed: s.max_speed,
+                        }
+                    }
                     (Some(v), _, _) => Motion::Velocity((*v).into()),
                     (None, Some(t), Some(d)) => Motion::Program {
                         times: t.clone(),
@@ -1680,8 +1891,45 @@ impl Scene {
         self.file
             .membranes
             .iter()
-            .map(|m| stage.membranes.get(&m.name).map(|t| (t.pressure, t.ramp)))
+            .map(|m| {
+                stage
+                    .membranes
+                    .get(&m.name)
+                    .and_then(|t| t.pressure.map(|p| (p, t.ramp)))
+            })
             .collect()
+    }
+
+    /// Whether stage `k` holds each membrane's nodes in place.
+    pub fn stage_membrane_holds(&self, k: usize) -> Vec<bool> {
+        let stage = &self.file.stages[k];
+        self.file
+            .membranes
+            .iter()
+            .map(|m| stage.membranes.get(&m.name).is_some_and(|t| t.hold))
+            .collect()
+    }
+
+    /// Grain growth of stage `k`: `(target scale, duration)`, if it grows grains.
+    pub fn stage_growth(&self, k: usize) -> Option<(f64, f64)> {
+        let st = &self.file.stages[k];
+        st.radius_scale.map(|s| (s, st.duration.unwrap_or(0.0)))
+    }
+
+    /// The scale at which generated grains are inserted (1 unless a random fill asks for
+    /// `insert_scale`; validation makes all generators agree).
+    pub fn insert_scale(&self) -> f64 {
+        self.file
+            .particles
+            .iter()
+            .find_map(|p| match p {
+                ParticleSpec::RandomBox { insert_scale, .. }
+                | ParticleSpec::RandomCylinder { insert_scale, .. } => {
+                    (*insert_scale != 1.0).then_some(*insert_scale)
+                }
+                _ => None,
+            })
+            .unwrap_or(1.0)
     }
 
     /// Choose the time step from the scene and the generated particles.
@@ -1699,7 +1947,15 @@ impl Scene {
                 which = (m, particles.radius[i]);
             }
         }
-        match &self.file.time.step {
+        // Mass scaling: every time scale of the contacts and springs grows by √f.
+        let f = self.file.time.mass_scale;
+        rayleigh *= f.sqrt();
+        let scaled = if f != 1.0 {
+            format!(" (masses scaled by time.mass_scale = {f})")
+        } else {
+            String::new()
+        };
+        let choice = match &self.file.time.step {
             StepSpec::Fixed(dt) => StepChoice {
                 dt: *dt,
                 rayleigh,
@@ -1717,7 +1973,7 @@ impl Scene {
                     let lat = self.lattice(m, r_grain);
                     let k = 3f64.sqrt() / 2.0 * m.young * m.thickness;
                     let a = lat.node_areas().iter().cloned().fold(f64::INFINITY, f64::min);
-                    let t = s * 2.0 * (m.density * m.thickness * a / (6.0 * k)).sqrt();
+                    let t = s * 2.0 * (f * m.density * m.thickness * a / (6.0 * k)).sqrt();
                     if t < spring.0 {
                         spring = (t, m.name.clone());
                     }
@@ -1742,6 +1998,10 @@ impl Scene {
                     }
                 }
             }
+        };
+        StepChoice {
+            reason: choice.reason + &scaled,
+            ..choice
         }
     }
 
@@ -1776,6 +2036,13 @@ impl Scene {
         particles.sort_spatially();
         let materials = self.materials();
         let walls = self.walls()?;
+        let f = self.file.time.mass_scale;
+        if f != 1.0 {
+            for i in 0..particles.len() {
+                particles.mass[i] *= f;
+                particles.inertia[i] *= f;
+            }
+        }
         let choice = self.time_step(&particles, &materials);
         let mut overrides = Vec::new();
         for (k, it) in self.file.interactions.iter().enumerate() {
@@ -1827,7 +2094,47 @@ impl Scene {
             sim.add_membrane(ms);
             first += n;
         }
+        let scale = self.insert_scale();
+        if scale != 1.0 {
+            let full = sim.particles.radius.clone();
+            sim.set_full_radii(full, scale);
+        }
         Ok((sim, choice))
+    }
+}
+
+/// Spheres of a random fill: `count`, or `packing × V / mean sphere volume` (mean of
+/// `r³` over the uniform radius distribution).
+fn fill_count(
+    region: &Region,
+    count: Option<u32>,
+    packing: Option<f64>,
+    radius: &RadiusSpec,
+) -> u32 {
+    if let Some(c) = count {
+        return c;
+    }
+    let phi = packing.unwrap_or(0.0);
+    let mean_r3 = match radius {
+        RadiusSpec::Fixed(r) => r.powi(3),
+        RadiusSpec::Uniform { min, max } if max > min => {
+            (max.powi(4) - min.powi(4)) / (4.0 * (max - min))
+        }
+        RadiusSpec::Uniform { min, .. } => min.powi(3),
+    };
+    let v = 4.0 / 3.0 * std::f64::consts::PI * mean_r3;
+    (phi * region.volume() / v).round() as u32
+}
+
+impl Region {
+    /// Volume \[m³\].
+    pub fn volume(&self) -> f64 {
+        match self {
+            Region::Box { min, max } => (max - min).product(),
+            Region::Cylinder { radius, length, .. } => {
+                std::f64::consts::PI * radius * radius * length
+            }
+        }
     }
 }
 
@@ -1872,12 +2179,7 @@ pub fn random_fill(
     while out.len() < count {
         attempts += 1;
         if attempts > max_attempts {
-            let vol = match region {
-                Region::Box { min, max } => (max - min).product(),
-                Region::Cylinder { radius, length, .. } => {
-                    std::f64::consts::PI * radius * radius * length
-                }
-            };
+            let vol = region.volume();
             let solid: f64 = out
                 .iter()
                 .map(|(_, r)| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3))

@@ -168,6 +168,8 @@ pub struct DynamicState {
     pub forces_ready: bool,
     /// Each membrane's pressure and its stage ramp (start, target, duration).
     pub membranes: Vec<(f64, (f64, f64, f64))>,
+    /// Grain radius scale and its stage ramp (start, target, duration).
+    pub growth: (f64, (f64, f64, f64)),
 }
 
 /// Everything needed to advance the system by one step.
@@ -239,6 +241,14 @@ pub struct Simulation {
     ext_force: Vec<Vec3>,
     /// Particles held by a membrane clamp (they move with their platen, touch no wall).
     clamped: Vec<bool>,
+    /// Full-size radius of every particle \[m\]; grains have `radius_scale ×` this.
+    full_radius: Vec<f64>,
+    /// Current grain radius scale [-] (1 outside a growth stage).
+    radius_scale: f64,
+    /// Radius scale at the stage start, target and duration [-, -, s].
+    growth: (f64, f64, f64),
+    /// The scene's friction of each pair and wall table entry (a stage may override it).
+    base_friction: (Vec<f64>, Vec<f64>),
 }
 
 /// A membrane in the simulation: its lattice by particle slot, springs and pressure.
@@ -266,6 +276,19 @@ pub struct MembraneState {
     pub clamp_walls: Option<[usize; 2]>,
     /// Pressure at the start of the stage, target, and ramp duration [Pa, Pa, s].
     pub ramp: (f64, f64, f64),
+    /// Every node held in place (the sleeve lining the mould during preparation).
+    pub held: bool,
+    /// Edge springs carry tension only (a thin sleeve wrinkles instead of carrying
+    /// in-plane compression).
+    pub tension_only: bool,
+    /// Contact radius of the nodes \[m\].
+    pub node_radius: f64,
+    /// The clamped rings slide radially on their platens (only the axial position is
+    /// tied to the platen), instead of being held at their radius.
+    pub radial_free: bool,
+    /// Signed distance of each clamped node to its platen's plane as built \[m\] (filled
+    /// by `Simulation::add_membrane` when `radial_free`).
+    pub ring_offset: Vec<f64>,
 }
 
 impl MembraneState {
@@ -303,6 +326,44 @@ impl MembraneState {
             },
             clamp_walls: None,
             ramp: (spec.pressure, spec.pressure, 0.0),
+            held: false,
+            radial_free: spec.clamp_radial == crate::scene::ClampRadial::Free,
+            ring_offset: Vec::new(),
+            tension_only: spec.springs == crate::scene::SpringLaw::TensionOnly,
+            node_radius: 0.5 * lat.side,
+        }
+    }
+
+    /// Lateral area of the membrane (the sum of its triangles) \[m²\].
+    pub fn area(&self, pos: &[Vec3]) -> f64 {
+        let slot = |i: u32| pos[self.slots[i as usize] as usize];
+        self.triangles
+            .iter()
+            .map(|t| 0.5 * crate::membrane::area2(slot(t[0]), slot(t[1]), slot(t[2])).norm())
+            .sum()
+    }
+
+    /// Area vector of end cap `end` (0 bottom, 1 top), pointing out of the enclosed
+    /// volume \[m²\].
+    pub fn cap_area(&self, pos: &[Vec3], end: usize) -> Vec3 {
+        let ring = &self.caps[end];
+        let x = |k: usize| pos[self.slots[ring[k] as usize] as usize];
+        let c = (0..ring.len()).map(x).sum::<Vec3>() / ring.len() as f64;
+        let mut a = Vec3::zeros();
+        for k in 0..ring.len() {
+            a += (x(k) - c).cross(&(x((k + 1) % ring.len()) - c));
+        }
+        let a = 0.5 * a;
+        // Orient outwards: the bottom cap faces away from the top ring and vice versa.
+        let other = &self.caps[1 - end];
+        let co = (0..other.len())
+            .map(|k| pos[self.slots[other[k] as usize] as usize])
+            .sum::<Vec3>()
+            / other.len() as f64;
+        if a.dot(&(c - co)) < 0.0 {
+            -a
+        } else {
+            a
         }
     }
 
@@ -447,14 +508,193 @@ impl Simulation {
             ext_force: Vec::new(),
             clamped: Vec::new(),
             overlap_breach: u32::MAX,
+            full_radius: Vec::new(),
+            radius_scale: 1.0,
+            growth: (1.0, 1.0, 0.0),
+            base_friction: (Vec::new(), Vec::new()),
         };
+        sim.base_friction = (
+            sim.pair_consts.iter().map(|c| c.friction).collect(),
+            sim.wall_consts.iter().map(|c| c.friction).collect(),
+        );
+        sim.full_radius = sim.particles.radius.clone();
         sim.derive_particle_constants();
         sim
     }
 
+    /// Give the grains their full-size radii `full` (by slot) and start them at
+    /// `scale × full` (a growth stage brings them to full size; masses stay those of the
+    /// full size).
+    pub fn set_full_radii(&mut self, full: Vec<f64>, scale: f64) {
+        assert_eq!(full.len(), self.particles.len());
+        let p = &mut self.particles;
+        for ((r, k), f) in p.radius.iter_mut().zip(&p.kind).zip(&full) {
+            if *k == ParticleKind::Grain {
+                *r = f * scale;
+            }
+        }
+        self.full_radius = full;
+        self.radius_scale = scale;
+        self.growth = (scale, scale, 0.0);
+        self.derive_particle_constants();
+        self.travel = f64::INFINITY;
+        self.forces_ready = false;
+    }
+
+    /// Friction of every contact (pairs and walls) for the stage just begun, e.g. a low
+    /// preparation friction; `None` restores the scene's values.
+    pub fn set_stage_friction(&mut self, mu: Option<f64>) {
+        for (c, b) in self.pair_consts.iter_mut().zip(&self.base_friction.0) {
+            c.friction = mu.unwrap_or(*b);
+        }
+        for (c, b) in self.wall_consts.iter_mut().zip(&self.base_friction.1) {
+            c.friction = mu.unwrap_or(*b);
+        }
+    }
+
+    /// Current grain radius scale [-] (1 unless grains are growing to full size).
+    pub fn radius_scale(&self) -> f64 {
+        self.radius_scale
+    }
+
+    /// Set the grain radius scale target of the stage just begun: ramped linearly from
+    /// the current scale to `target` over `duration`; `None` keeps the current scale.
+    pub fn begin_stage_growth(&mut self, target: Option<(f64, f64)>) {
+        let (t, d) = target.unwrap_or((self.radius_scale, 0.0));
+        self.growth = (self.radius_scale, t, d);
+    }
+
+    /// Hold (or release) every node of each membrane: `holds[m]`. Held nodes stop where
+    /// they are and touch no wall (a sleeve lining its mould). After
+    /// [`Simulation::restore`] pass `rebuild = false`.
+    pub fn set_membrane_holds(&mut self, holds: &[bool], rebuild: bool) {
+        let mut changed = false;
+        for (m, &h) in self.membranes.iter_mut().zip(holds) {
+            if m.held != h {
+                m.held = h;
+                changed = true;
+            }
+        }
+        if !changed {
+            return;
+        }
+        for m in &self.membranes {
+            if m.held {
+                for &s in &m.slots {
+                    self.particles.vel[s as usize] = Vec3::zeros();
+                }
+            }
+        }
+        self.derive_particle_constants();
+        if rebuild {
+            self.travel = f64::INFINITY;
+        }
+    }
+
+    /// Whether any wall is force-controlled in the current stage.
+    fn has_servo(&self) -> bool {
+        self.motions
+            .iter()
+            .any(|m| matches!(m, Motion::Servo { .. }))
+    }
+
+    /// Machine force on wall `w` \[N\]: the force the machine must add to keep the wall on
+    /// its path, `−(F_particles + F_ring + p A_cap n)`, where `F_ring` is what the
+    /// clamped membrane rings riding on the wall push on it and the last term is the
+    /// vacuum on the sealed platen (cap area `A_cap`, normal `n` towards the sample).
+    /// Read after a step whose forces were stored (outputs, servo steps).
+    pub fn machine_force_vector(&self, w: usize) -> Vec3 {
+        let wall = &self.walls[w];
+        let mut f = -self.wall_load(w);
+        let pos = &self.particles.pos;
+        for m in &self.membranes {
+            let Some(cw) = m.clamp_walls else { continue };
+            let half = m.clamped.len() / 2;
+            for (end, &wall_end) in cw.iter().enumerate() {
+                if wall_end != w {
+                    continue;
+                }
+                let ring = if end == 0 {
+                    &m.clamped[..half]
+                } else {
+                    &m.clamped[half..]
+                };
+                let n = wall_plane(wall).map(|(_, n)| n);
+                for &c in ring {
+                    let fc = self.particles.force[m.slots[c as usize] as usize];
+                    // A radially free ring pushes on its platen only along the normal.
+                    f -= match n.filter(|_| m.radial_free) {
+                        Some(n) => n * fc.dot(&n),
+                        None => fc,
+                    };
+                }
+                // The cap's outward area vector points away from the sample: the outside
+                // pressure pushes the platen along −A.
+                f += m.pressure * m.cap_area(pos, end);
+            }
+        }
+        f
+    }
+
+    /// Axial machine force on plane `w` \[N\], compression positive (along the plane's
+    /// normal towards the particles); 0 for other shapes.
+    pub fn machine_force(&self, w: usize) -> f64 {
+        match &self.walls[w].shape {
+            crate::walls::Shape::Plane { normal, .. } => self.machine_force_vector(w).dot(normal),
+            _ => 0.0,
+        }
+    }
+
+    /// Force exerted by the particles on wall `w` \[N\], from the last force evaluation.
+    pub fn wall_load(&self, w: usize) -> Vec3 {
+        let wl = &self.wall_list;
+        let mut f = Vec3::zeros();
+        for k in 0..wl.particle.len() {
+            if self.wall_state[k] != 0 && wl.wall[k] as usize == w {
+                f -= self.wall_out[k].force;
+            }
+        }
+        f
+    }
+
+    /// Set the speed of every force-controlled wall from its machine force (before a step).
+    fn servo_update(&mut self) {
+        for w in 0..self.walls.len() {
+            if let Motion::Servo {
+                force,
+                gain,
+                max_speed,
+            } = self.motions[w]
+            {
+                let crate::walls::Shape::Plane { normal, .. } = self.walls[w].shape else {
+                    continue;
+                };
+                let err = self.machine_force(w) - force;
+                let speed = (gain * err).clamp(-max_speed, max_speed);
+                self.walls[w].velocity = -normal * speed;
+            }
+        }
+    }
+
     /// Add a membrane: its nodes stop spinning, its clamped nodes stop moving, and its
     /// node pairs leave the contact list.
-    pub fn add_membrane(&mut self, m: MembraneState) {
+    pub fn add_membrane(&mut self, mut m: MembraneState) {
+        // Distances of radially free rings to their platens, from the built geometry (so a
+        // resumed run, rebuilt from the scene, has the same).
+        if let (true, Some([wa, wb])) = (m.radial_free, m.clamp_walls) {
+            let half = m.clamped.len() / 2;
+            m.ring_offset = m
+                .clamped
+                .iter()
+                .enumerate()
+                .map(|(q, &c)| {
+                    let w = &self.walls[if q < half { wa } else { wb }];
+                    wall_plane(w).map_or(0.0, |(x0, n)| {
+                        (self.particles.pos[m.slots[c as usize] as usize] - x0).dot(&n)
+                    })
+                })
+                .collect();
+        }
         self.membranes.push(m);
         self.ext_force = vec![Vec3::zeros(); self.particles.len()];
         self.derive_particle_constants();
@@ -479,9 +719,19 @@ impl Simulation {
             .collect();
         self.clamped = vec![false; p.len()];
         for m in &self.membranes {
-            for &c in &m.clamped {
-                let i = m.slots[c as usize] as usize;
-                self.half_inv[i] = (0.0, 0.0);
+            let held = m.slots.iter().map(|&s| s as usize);
+            let rings = m.clamped.iter().map(|&c| m.slots[c as usize] as usize);
+            let fixed: Vec<usize> = if m.held {
+                held.collect()
+            } else {
+                rings.collect()
+            };
+            for i in fixed {
+                // Radially free rings keep their mass: the drift moves them in the plane
+                // of their platen, and `carry_clamped_rings` ties their axial position.
+                if m.held || !m.radial_free || m.clamp_walls.is_none() {
+                    self.half_inv[i] = (0.0, 0.0);
+                }
                 self.clamped[i] = true;
             }
         }
@@ -573,8 +823,13 @@ impl Simulation {
         }
         // Clamped rings take their platen's velocity before the stage's first drift.
         let motions = &self.motions;
-        carry_clamped_rings(&self.membranes, &mut self.particles.vel, |w| {
-            motions[w].at(0.0).1
+        let walls = &self.walls;
+        carry_clamped_rings(&self.membranes, &mut self.particles, |w| {
+            let v = match motions[w] {
+                Motion::Servo { .. } => walls[w].velocity,
+                _ => motions[w].at(0.0).1,
+            };
+            (wall_plane(&walls[w]), v)
         });
     }
 
@@ -672,9 +927,35 @@ impl Simulation {
     fn move_walls(&mut self) {
         let tau = self.time - self.stage_start_time;
         for (k, w) in self.walls.iter_mut().enumerate() {
+            if let Motion::Servo { .. } = self.motions[k] {
+                // Speed set by `servo_update` before the step.
+                w.offset += w.velocity * self.dt;
+                continue;
+            }
             let (d, v) = self.motions[k].at(tau);
             w.offset = self.stage_origin[k] + d;
             w.velocity = v;
+        }
+        // Grain growth (preparation): radii follow the stage's scale ramp; the travel
+        // bound grows by the largest radius change, so the lists stay valid.
+        let (s0, s1, dur) = self.growth;
+        let s = if dur > 0.0 && tau < dur {
+            s0 + (s1 - s0) * (tau / dur)
+        } else {
+            s1
+        };
+        if s != self.radius_scale {
+            let p = &mut self.particles;
+            let mut grow = 0.0f64;
+            for i in 0..p.len() {
+                if p.kind[i] == ParticleKind::Grain {
+                    let r = self.full_radius[i] * s;
+                    grow = grow.max((r - p.radius[i]).abs());
+                    p.radius[i] = r;
+                }
+            }
+            self.radius_scale = s;
+            self.travel += grow;
         }
         // Membranes: the pressure ramp, and the clamped rings carried by their platens.
         for m in &mut self.membranes {
@@ -686,9 +967,10 @@ impl Simulation {
             };
         }
         let walls = &self.walls;
-        carry_clamped_rings(&self.membranes, &mut self.particles.vel, |w| {
-            walls[w].velocity
+        let moved = carry_clamped_rings(&self.membranes, &mut self.particles, |w| {
+            (wall_plane(&walls[w]), walls[w].velocity)
         });
+        self.travel += moved;
     }
 
     /// Compute the forces of the current state if they are not yet known (first step).
@@ -717,6 +999,19 @@ impl Simulation {
     /// pass over the particles; the arithmetic is exactly that of `count` calls to
     /// [`Simulation::step`], so results do not depend on how a run is cut into calls.
     pub fn step_many(&mut self, count: u64) -> Result<(), Unstable> {
+        if self.has_servo() {
+            // A servo reads the stored forces of the previous step: no fusion.
+            for _ in 0..count {
+                self.prepare()?;
+                self.servo_update();
+                self.step_block(1)?;
+            }
+            return Ok(());
+        }
+        self.step_block(count)
+    }
+
+    fn step_block(&mut self, count: u64) -> Result<(), Unstable> {
         if count == 0 {
             return Ok(());
         }
@@ -877,6 +1172,9 @@ impl Simulation {
                 let d = p.pos[ib] - p.pos[ia];
                 let len = d.norm();
                 let u = d / len;
+                if m.tension_only && len <= rest {
+                    continue;
+                }
                 let f = m.k * (len - rest) + m.c * (p.vel[ib] - p.vel[ia]).dot(&u);
                 ext[ia] += u * f;
                 ext[ib] -= u * f;
@@ -1154,6 +1452,7 @@ impl Simulation {
                 .iter()
                 .map(|m| (m.pressure, m.ramp))
                 .collect(),
+            growth: (self.radius_scale, self.growth),
         }
     }
 
@@ -1181,6 +1480,7 @@ impl Simulation {
             m.pressure = p;
             m.ramp = ramp;
         }
+        (self.radius_scale, self.growth) = s.growth;
         self.derive_particle_constants();
         self.derive_block_bounds();
     }
@@ -1223,7 +1523,10 @@ impl Simulation {
     /// (YADE's `unbalancedForce`); 0 when nothing touches.
     pub fn unbalanced_force(&self) -> f64 {
         let p = &self.particles;
-        let net: f64 = p.force.iter().map(|f| f.norm()).sum();
+        // Particles held by a clamp are not free: their net force is the clamp's reaction.
+        let free = (0..p.len()).filter(|&i| !self.is_clamped(i));
+        let n_free = free.clone().count().max(1);
+        let net: f64 = free.map(|i| p.force[i].norm()).sum();
         let mut contact = 0.0;
         let mut count = 0usize;
         let slots = self
@@ -1240,7 +1543,53 @@ impl Simulation {
         if count == 0 || contact == 0.0 {
             return 0.0;
         }
-        (net / p.len() as f64) / (contact / count as f64)
+        (net / n_free as f64) / (contact / count as f64)
+    }
+
+    /// Contacts of the grains: coordination (contacts per grain, with grains, membrane
+    /// nodes and walls), the same without rattlers (grains with fewer than 2 contacts),
+    /// and the fraction of sliding contacts among all touching ones.
+    pub fn grain_contact_stats(&self) -> (f64, f64, f64) {
+        let p = &self.particles;
+        let mut count = vec![0u32; p.len()];
+        let (mut touching, mut sliding) = (0usize, 0usize);
+        for (k, &st) in self.pair_state.iter().enumerate() {
+            if st == 0 {
+                continue;
+            }
+            touching += 1;
+            sliding += (st == 2) as usize;
+            count[self.pair_first[k] as usize] += 1;
+            count[self.verlet.partner[k] as usize] += 1;
+        }
+        for (k, &st) in self.wall_state.iter().enumerate() {
+            if st == 0 {
+                continue;
+            }
+            touching += 1;
+            sliding += (st == 2) as usize;
+            count[self.wall_list.particle[k] as usize] += 1;
+        }
+        let (mut n, mut c, mut n2, mut c2) = (0usize, 0u64, 0usize, 0u64);
+        for (i, &ci) in count.iter().enumerate() {
+            if p.kind[i] != ParticleKind::Grain {
+                continue;
+            }
+            n += 1;
+            c += ci as u64;
+            if ci >= 2 {
+                n2 += 1;
+                c2 += count[i] as u64;
+            }
+        }
+        let z = if n > 0 { c as f64 / n as f64 } else { 0.0 };
+        let zm = if n2 > 0 { c2 as f64 / n2 as f64 } else { 0.0 };
+        let sf = if touching > 0 {
+            sliding as f64 / touching as f64
+        } else {
+            0.0
+        };
+        (z, zm, sf)
     }
 
     /// Touching particle pairs as `(index i, index j, force on i, contact point)`
@@ -1267,8 +1616,47 @@ impl Simulation {
     /// `σ = −(1/V)(Σ_c f ⊗ l − Σ_p m v ⊗ v)`, summed over particles whose centre lies in
     /// the box, `l` from the centre to the contact point, walls included.
     pub fn love_weber(&self, lo: Vec3, hi: Vec3) -> [[f64; 3]; 3] {
-        let p = &self.particles;
         let inside = |x: &Vec3| (0..3).all(|k| x[k] >= lo[k] && x[k] <= hi[k]);
+        let vol: f64 = (0..3).map(|k| hi[k] - lo[k]).product();
+        self.love_weber_of(inside, vol)
+    }
+
+    /// Love–Weber stress of every particle (grains and membrane nodes) over the volume
+    /// `vol`, compression positive \[Pa\]: the grain skeleton with its boundary. Pairs
+    /// enter with their whole branch vector, wall contacts from the centre to the contact
+    /// point, kinetic term subtracted.
+    pub fn love_weber_body(&self, vol: f64) -> [[f64; 3]; 3] {
+        self.love_weber_of(|_| true, vol)
+    }
+
+    /// The part of the membranes' edge springs and dashpots in the stress of a sample
+    /// over `vol` (tension negative) \[Pa\]: `−(1/V) Σ_e f_e l_e u_e ⊗ u_e`. Added to
+    /// [`Simulation::love_weber_body`] it gives the stress of grains and sleeve as one
+    /// body, which at rest equals the load on its boundary (the vacuum, the platens).
+    pub fn membrane_stress(&self, vol: f64) -> [[f64; 3]; 3] {
+        let p = &self.particles;
+        let mut s = nalgebra::Matrix3::<f64>::zeros();
+        for m in &self.membranes {
+            let slot = |i: u32| m.slots[i as usize] as usize;
+            for &([a, b], rest) in &m.edges {
+                let (ia, ib) = (slot(a), slot(b));
+                let d = p.pos[ib] - p.pos[ia];
+                let len = d.norm();
+                if m.tension_only && len <= rest {
+                    continue;
+                }
+                let u = d / len;
+                let f = m.k * (len - rest) + m.c * (p.vel[ib] - p.vel[ia]).dot(&u);
+                // Force on a is u f, branch from a to b is d.
+                s += (u * f) * d.transpose();
+            }
+        }
+        let s = -s / vol;
+        [0, 1, 2].map(|a| [0, 1, 2].map(|b| s[(a, b)]))
+    }
+
+    fn love_weber_of(&self, inside: impl Fn(&Vec3) -> bool, vol: f64) -> [[f64; 3]; 3] {
+        let p = &self.particles;
         let mut s = nalgebra::Matrix3::<f64>::zeros();
         for (k, o) in self.pair_out.iter().enumerate() {
             if self.pair_state[k] == 0 {
@@ -1302,28 +1690,55 @@ impl Simulation {
                 s -= p.vel[i] * p.vel[i].transpose() * p.mass[i];
             }
         }
-        let vol: f64 = (0..3).map(|k| hi[k] - lo[k]).product();
         let s = -s / vol;
         [0, 1, 2].map(|a| [0, 1, 2].map(|b| s[(a, b)]))
     }
 }
 
-/// Give every clamped ring the velocity of the wall it rides on; the drift then moves it
-/// with the wall (the rings have no inverse mass, so forces leave that velocity alone).
+/// Current point and unit normal of a plane wall (`None` for other shapes).
+fn wall_plane(w: &Wall) -> Option<(Vec3, Vec3)> {
+    match w.shape {
+        crate::walls::Shape::Plane { point, normal } => Some((point + w.offset, normal)),
+        _ => None,
+    }
+}
+
+/// Carry every clamped ring with the wall it rides on. Held rings (no inverse mass) get
+/// the wall's velocity, so the drift moves them with it; radially free rings on a plane
+/// keep their in-plane motion and are put back at their distance from the plane, with
+/// the plane's normal velocity. Returns the largest such correction \[m\] (it adds to the
+/// travel bound of the neighbour lists).
 fn carry_clamped_rings(
     membranes: &[MembraneState],
-    vel: &mut [Vec3],
-    wall_velocity: impl Fn(usize) -> Vec3,
-) {
+    p: &mut Particles,
+    wall: impl Fn(usize) -> (Option<(Vec3, Vec3)>, Vec3),
+) -> f64 {
+    let mut moved = 0.0f64;
     for m in membranes {
-        if let Some([wa, wb]) = m.clamp_walls {
-            let half = m.clamped.len() / 2;
-            for (q, &c) in m.clamped.iter().enumerate() {
-                let w = if q < half { wa } else { wb };
-                vel[m.slots[c as usize] as usize] = wall_velocity(w);
+        let Some([wa, wb]) = m.clamp_walls else {
+            continue;
+        };
+        if m.held {
+            continue;
+        }
+        let half = m.clamped.len() / 2;
+        let radial = m.radial_free && m.ring_offset.len() == m.clamped.len();
+        for (q, &c) in m.clamped.iter().enumerate() {
+            let i = m.slots[c as usize] as usize;
+            let (plane, v) = wall(if q < half { wa } else { wb });
+            match plane.filter(|_| radial) {
+                Some((x0, n)) => {
+                    let err = (p.pos[i] - x0).dot(&n) - m.ring_offset[q];
+                    p.pos[i] -= n * err;
+                    moved = moved.max(err.abs());
+                    let vi = p.vel[i];
+                    p.vel[i] = vi - n * vi.dot(&n) + n * v.dot(&n);
+                }
+                None => p.vel[i] = v,
             }
         }
     }
+    moved
 }
 
 /// Read-only inputs of the pair loop.

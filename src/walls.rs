@@ -88,6 +88,18 @@ pub enum Motion {
         /// Displacement at each time \[m\].
         displacements: Vec<Vec3>,
     },
+    /// Force-controlled plane (a servo): before every step the wall's speed along its
+    /// normal is set to `gain × (F − force)`, capped at `max_speed`, where `F` is its
+    /// machine force (compression positive, see `Simulation::machine_force`); it moves
+    /// away from the particles while `F` exceeds the target.
+    Servo {
+        /// Target machine force \[N\], compression positive.
+        force: f64,
+        /// Speed per newton of force error \[m/(s·N)\].
+        gain: f64,
+        /// Largest speed \[m/s\].
+        max_speed: f64,
+    },
 }
 
 impl Motion {
@@ -96,6 +108,8 @@ impl Motion {
         match self {
             Motion::Fixed => (Vec3::zeros(), Vec3::zeros()),
             Motion::Velocity(v) => (v * tau, *v),
+            // The servo's displacement is integrated by the simulation, not prescribed.
+            Motion::Servo { .. } => (Vec3::zeros(), Vec3::zeros()),
             Motion::Program {
                 times,
                 displacements,

@@ -1,0 +1,494 @@
+//! The vacuum-packed sample as a whole (issue 4, PHYSICS.md §4–5): the homogenised
+//! quantities of `stress_strain.csv`, one row per output step.
+//!
+//! A scene has a sample when a membrane is clamped to two planes (`clamp_to`): the
+//! platens. Everything is measured from the particle state and the last force
+//! evaluation:
+//!
+//! - **gap** `L`: distance between the two platens along the bottom platen's normal;
+//!   **axial strain** `(L_ref − L) / L_ref` and **volumetric strain** `(V_ref − V) / V_ref`,
+//!   compression positive. The reference is the state at the start of the first stage
+//!   whose name starts with `load`; rows before it refer to the sample as built.
+//! - **machine force**: the mean over the two platens of
+//!   [`Simulation::machine_force`] (grains + clamped ring + vacuum on the sealed platen),
+//!   compression positive, zero at equilibrium under vacuum alone; **engineering
+//!   stress** = machine force / `A0`, `A0 = π R²` with `R` the sleeve's inner radius as
+//!   built (node-centre radius less the node radius: the mould).
+//! - **enclosed volume** `V`: sleeve plus the two end caps (node centres), the volume of
+//!   the Love–Weber stress of grains and nodes together
+//!   ([`Simulation::love_weber_body`]): under a uniform vacuum at rest it equals `p I`.
+//! - **packing fraction**: grain volume over `V − r_n A_sleeve` (the enclosed volume less
+//!   the shell of one node radius that grains cannot enter).
+//! - **inertial number** `I = ε̇ d √(ρ/p)`, `ε̇` the platens' relative speed over the gap,
+//!   `d` the mean grain diameter, `ρ` the grain density, `p` the vacuum (or the mean
+//!   stress when there is no vacuum).
+
+use crate::particles::ParticleKind;
+use crate::simulation::Simulation;
+use crate::walls::Shape;
+use crate::Vec3;
+
+/// Column names of `stress_strain.csv`, in order: `step`, then the 21 names downstream
+/// tools rely on (fixed), then further columns (which may grow).
+pub const COLUMNS: [&str; 29] = [
+    "step",
+    "stage",
+    "time_s",
+    "vacuum_pa",
+    "strain_axial",
+    "gap_m",
+    "force_machine_n",
+    "stress_eng_pa",
+    "strain_vol",
+    "packing_fraction",
+    "sxx_pa",
+    "syy_pa",
+    "szz_pa",
+    "sxy_pa",
+    "sxz_pa",
+    "syz_pa",
+    "p_mean_pa",
+    "q_dev_pa",
+    "coordination",
+    "sliding_fraction",
+    "kinetic_j",
+    "inertial_number",
+    "volume_m3",
+    "coordination_no_rattlers",
+    "unbalanced",
+    "grains_outside",
+    "p_skeleton_pa",
+    "q_skeleton_pa",
+    "packing_core",
+];
+
+/// Reference state of the strains: gap \[m\] and enclosed volume \[m³\].
+pub type Reference = (f64, f64);
+
+/// The sample of a scene: which membrane and platens, and its constants.
+#[derive(Clone, Debug)]
+pub struct Sample {
+    /// Membrane index.
+    pub membrane: usize,
+    /// Bottom and top platen (wall indices).
+    pub platens: [usize; 2],
+    /// Initial cross-section `A0 = π R²` \[m²\].
+    pub area0: f64,
+    /// Mean grain diameter \[m\].
+    pub d_mean: f64,
+    /// Mean grain density [kg/m³].
+    pub rho: f64,
+}
+
+/// One row of `stress_strain.csv` (see [`COLUMNS`]).
+#[derive(Clone, Debug, Default)]
+pub struct Row {
+    /// Vacuum \[Pa\].
+    pub vacuum: f64,
+    /// Axial strain, compression positive [-].
+    pub strain_axial: f64,
+    /// Platen gap \[m\].
+    pub gap: f64,
+    /// Machine force, compression positive \[N\].
+    pub force: f64,
+    /// Engineering stress \[Pa\].
+    pub stress_eng: f64,
+    /// Volumetric strain, compaction positive [-].
+    pub strain_vol: f64,
+    /// Enclosed volume \[m³\].
+    pub volume: f64,
+    /// Packing fraction [-].
+    pub packing: f64,
+    /// Love–Weber stress, compression positive \[Pa\].
+    pub sigma: [[f64; 3]; 3],
+    /// Mean stress \[Pa\].
+    pub p_mean: f64,
+    /// Deviator `q = √(3/2 s:s)` \[Pa\].
+    pub q_dev: f64,
+    /// Mean stress and deviator of the grain skeleton alone (without the sleeve's
+    /// springs) \[Pa\].
+    pub skeleton: (f64, f64),
+    /// Coordination, with and without rattlers [-].
+    pub z: (f64, f64),
+    /// Sliding fraction [-].
+    pub sliding: f64,
+    /// Kinetic energy \[J\].
+    pub kinetic: f64,
+    /// Inertial number [-].
+    pub inertial: f64,
+    /// Unbalanced-force ratio [-].
+    pub unbalanced: f64,
+    /// Grains whose centre lies outside the sleeve's current radius at their height, or
+    /// beyond a platen.
+    pub outside: usize,
+    /// Packing fraction of the core, away from the sleeve and the platens [-].
+    pub packing_core: f64,
+}
+
+impl Sample {
+    /// The sample of `sim`: its first membrane clamped to two planes.
+    pub fn find(sim: &Simulation) -> Option<Sample> {
+        let (membrane, m) = sim
+            .membranes
+            .iter()
+            .enumerate()
+            .find(|(_, m)| m.clamp_walls.is_some())?;
+        let platens = m.clamp_walls?;
+        if !platens
+            .iter()
+            .all(|&w| matches!(sim.walls[w].shape, Shape::Plane { .. }))
+        {
+            return None;
+        }
+        // Sleeve radius as built: node distance from the axis through the cap centres.
+        let pos = &sim.particles.pos;
+        let centre = |end: usize| {
+            let ring = &m.caps[end];
+            ring.iter()
+                .map(|&c| pos[m.slots[c as usize] as usize])
+                .sum::<Vec3>()
+                / ring.len() as f64
+        };
+        let (c0, c1) = (centre(0), centre(1));
+        let axis = (c1 - c0).normalize();
+        let r_nodes = m
+            .slots
+            .iter()
+            .map(|&s| {
+                let d = pos[s as usize] - c0;
+                (d - axis * d.dot(&axis)).norm()
+            })
+            .sum::<f64>()
+            / m.slots.len() as f64;
+        let r = r_nodes - m.node_radius;
+        let p = &sim.particles;
+        let grains: Vec<usize> = (0..p.len())
+            .filter(|&i| p.kind[i] == ParticleKind::Grain)
+            .collect();
+        let n = grains.len().max(1) as f64;
+        let d_mean = 2.0 * grains.iter().map(|&i| p.radius[i]).sum::<f64>()
+            / n
+            / sim.radius_scale().max(1e-300);
+        // From the masses, so a mass-scaled run reports its scaled density.
+        let scale = sim.radius_scale().max(1e-300);
+        let rho = grains
+            .iter()
+            .map(|&i| {
+                p.mass[i] / (4.0 / 3.0 * std::f64::consts::PI * (p.radius[i] / scale).powi(3))
+            })
+            .sum::<f64>()
+            / n;
+        Some(Sample {
+            membrane,
+            platens,
+            area0: std::f64::consts::PI * r * r,
+            d_mean,
+            rho,
+        })
+    }
+
+    /// Point of platen `w` and its unit normal (towards the sample).
+    fn plane(sim: &Simulation, w: usize) -> (Vec3, Vec3) {
+        match sim.walls[w].shape {
+            Shape::Plane { point, normal } => (point + sim.walls[w].offset, normal),
+            _ => unreachable!("platens are planes"),
+        }
+    }
+
+    /// Platen gap \[m\].
+    pub fn gap(&self, sim: &Simulation) -> f64 {
+        let (x0, n0) = Self::plane(sim, self.platens[0]);
+        let (x1, _) = Self::plane(sim, self.platens[1]);
+        (x1 - x0).dot(&n0)
+    }
+
+    /// Enclosed volume \[m³\].
+    pub fn volume(&self, sim: &Simulation) -> f64 {
+        sim.membranes[self.membrane].volume(&sim.particles.pos)
+    }
+
+    /// The reference state as it is now (gap, volume).
+    pub fn reference(&self, sim: &Simulation) -> Reference {
+        (self.gap(sim), self.volume(sim))
+    }
+
+    /// Measure the row of the current state against `reference`.
+    pub fn row(&self, sim: &Simulation, reference: Reference) -> Row {
+        let m = &sim.membranes[self.membrane];
+        let p = &sim.particles;
+        let gap = self.gap(sim);
+        let volume = self.volume(sim);
+        let inner = volume - m.node_radius * m.area(&p.pos);
+        let grain_vol: f64 = (0..p.len())
+            .filter(|&i| p.kind[i] == ParticleKind::Grain)
+            .map(|i| 4.0 / 3.0 * std::f64::consts::PI * p.radius[i].powi(3))
+            .sum();
+        let force = 0.5 * (sim.machine_force(self.platens[0]) + sim.machine_force(self.platens[1]));
+        let skeleton = sim.love_weber_body(volume);
+        let sleeve = sim.membrane_stress(volume);
+        let sigma = [0, 1, 2].map(|a| [0, 1, 2].map(|b| skeleton[a][b] + sleeve[a][b]));
+        let (p_mean, q_dev) = invariants(&sigma);
+        let (p_skel, q_skel) = invariants(&skeleton);
+        let (z, zm, sliding) = sim.grain_contact_stats();
+        let (_, n0) = Self::plane(sim, self.platens[0]);
+        let rate = (sim.walls[self.platens[0]].velocity - sim.walls[self.platens[1]].velocity)
+            .dot(&n0)
+            .abs()
+            / gap;
+        let confining = if m.pressure > 0.0 { m.pressure } else { p_mean };
+        let inertial = if confining > 0.0 {
+            rate * self.d_mean * (self.rho / confining).sqrt()
+        } else {
+            0.0
+        };
+        Row {
+            vacuum: m.pressure,
+            strain_axial: (reference.0 - gap) / reference.0,
+            gap,
+            force,
+            stress_eng: force / self.area0,
+            strain_vol: (reference.1 - volume) / reference.1,
+            volume,
+            packing: grain_vol / inner,
+            sigma,
+            p_mean,
+            q_dev,
+            skeleton: (p_skel, q_skel),
+            z: (z, zm),
+            sliding,
+            kinetic: p.kinetic_energy(),
+            inertial,
+            unbalanced: sim.unbalanced_force(),
+            outside: self.grains_outside(sim),
+            packing_core: self.packing_core(sim),
+        }
+    }
+
+    /// Packing fraction of the core cylinder: coaxial with the sleeve, radius the sleeve's
+    /// mean inner radius less two mean diameters, from two diameters above the bottom
+    /// platen to two below the top one. Each grain counts with the part of its volume
+    /// inside, the cylinder's surfaces taken as flat at the grain's scale. Unlike
+    /// `packing_fraction` it does not depend on how grains nest into the sleeve's
+    /// lattice, so it compares the mould and the sleeve like for like.
+    pub fn packing_core(&self, sim: &Simulation) -> f64 {
+        let m = &sim.membranes[self.membrane];
+        let p = &sim.particles;
+        let (x0, n0) = Self::plane(sim, self.platens[0]);
+        let gap = self.gap(sim);
+        let d = self.d_mean;
+        let centre = |end: usize| {
+            let ring = &m.caps[end];
+            ring.iter()
+                .map(|&c| p.pos[m.slots[c as usize] as usize])
+                .sum::<Vec3>()
+                / ring.len() as f64
+        };
+        let c0 = centre(0);
+        let radial = |x: Vec3| {
+            let r = x - c0;
+            (r - n0 * r.dot(&n0)).norm()
+        };
+        let r_sleeve = m
+            .slots
+            .iter()
+            .map(|&s| radial(p.pos[s as usize]))
+            .sum::<f64>()
+            / m.slots.len() as f64
+            - m.node_radius;
+        let r_core = r_sleeve - 2.0 * d;
+        let (z_lo, z_hi) = (2.0 * d, gap - 2.0 * d);
+        if r_core <= 0.0 || z_hi <= z_lo {
+            return 0.0;
+        }
+        // Fraction of a sphere of radius r whose centre lies t inside a flat cut.
+        let inside = |t: f64, r: f64| {
+            if t >= r {
+                1.0
+            } else if t <= -r {
+                0.0
+            } else {
+                let h = r - t; // height of the cap outside
+                1.0 - h * h * (3.0 * r - h) / (4.0 * r.powi(3))
+            }
+        };
+        let mut solid = 0.0;
+        for i in 0..p.len() {
+            if p.kind[i] != ParticleKind::Grain {
+                continue;
+            }
+            let r = p.radius[i];
+            let x = p.pos[i];
+            let z = (x - x0).dot(&n0);
+            let f = inside(r_core - radial(x), r) * inside(z - z_lo, r) * inside(z_hi - z, r);
+            if f > 0.0 {
+                solid += f * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+            }
+        }
+        solid / (std::f64::consts::PI * r_core * r_core * (z_hi - z_lo))
+    }
+
+    /// Grains that have left the sample: centre beyond a platen, or farther from the axis
+    /// than the sleeve there: than the four nodes around its azimuth on the two rings
+    /// that bracket its height (the lattice keeps its ring order and its nodes' angular
+    /// order).
+    pub fn grains_outside(&self, sim: &Simulation) -> usize {
+        let m = &sim.membranes[self.membrane];
+        let p = &sim.particles;
+        let (x0, n0) = Self::plane(sim, self.platens[0]);
+        let (x1, n1) = Self::plane(sim, self.platens[1]);
+        let per_ring = m.caps[0].len();
+        let rings = m.slots.len() / per_ring;
+        let node = |q: usize, k: usize| p.pos[m.slots[q * per_ring + k % per_ring] as usize];
+        // Each ring: centre, height above the bottom platen, and a reference direction.
+        let centre: Vec<Vec3> = (0..rings)
+            .map(|q| (0..per_ring).map(|k| node(q, k)).sum::<Vec3>() / per_ring as f64)
+            .collect();
+        let height: Vec<f64> = centre.iter().map(|c| (c - x0).dot(&n0)).collect();
+        let e1 = {
+            let d = node(0, 0) - centre[0];
+            (d - n0 * d.dot(&n0)).normalize()
+        };
+        let e2 = n0.cross(&e1);
+        let tau = std::f64::consts::TAU;
+        let mut out = 0;
+        for i in 0..p.len() {
+            if p.kind[i] != ParticleKind::Grain {
+                continue;
+            }
+            let x = p.pos[i];
+            if (x - x0).dot(&n0) < 0.0 || (x - x1).dot(&n1) < 0.0 {
+                out += 1;
+                continue;
+            }
+            let h = (x - x0).dot(&n0);
+            let above = height.partition_point(|&z| z < h).min(rings - 1);
+            let below = above.saturating_sub(1);
+            let mut reach = 0.0f64;
+            let mut rho = 0.0;
+            for q in [below, above] {
+                let d = x - centre[q];
+                let d = d - n0 * d.dot(&n0);
+                rho = d.norm();
+                let theta = d.dot(&e2).atan2(d.dot(&e1)).rem_euclid(tau);
+                // Odd rings are turned by half a spacing.
+                let shift = if q % 2 == 1 { 0.5 } else { 0.0 };
+                let k0 = ((theta / tau * per_ring as f64 - shift).floor() as i64)
+                    .rem_euclid(per_ring as i64) as usize;
+                for k in [k0, k0 + 1] {
+                    let r = node(q, k) - centre[q];
+                    reach = reach.max((r - n0 * r.dot(&n0)).norm());
+                }
+            }
+            if rho > reach {
+                out += 1;
+            }
+        }
+        out
+    }
+}
+
+/// Mean stress and deviator `q = √(3/2 s:s)` of a stress tensor.
+pub fn invariants(s: &[[f64; 3]; 3]) -> (f64, f64) {
+    let p = (s[0][0] + s[1][1] + s[2][2]) / 3.0;
+    let mut ss = 0.0;
+    for (a, row) in s.iter().enumerate() {
+        for (b, v) in row.iter().enumerate() {
+            let d = v - if a == b { p } else { 0.0 };
+            ss += d * d;
+        }
+    }
+    (p, (1.5 * ss).sqrt())
+}
+
+impl Row {
+    /// The CSV line for stage `stage` at `time` and `step`, in [`COLUMNS`] order.
+    pub fn csv(&self, stage: &str, time: f64, step: u64) -> String {
+        let s = &self.sigma;
+        let v = [
+            time,
+            self.vacuum,
+            self.strain_axial,
+            self.gap,
+            self.force,
+            self.stress_eng,
+            self.strain_vol,
+            self.packing,
+            s[0][0],
+            s[1][1],
+            s[2][2],
+            s[0][1],
+            s[0][2],
+            s[1][2],
+            self.p_mean,
+            self.q_dev,
+            self.z.0,
+            self.sliding,
+            self.kinetic,
+            self.inertial,
+        ];
+        let mut line = format!("{step},{stage}");
+        for x in v {
+            line.push_str(&format!(",{x:e}"));
+        }
+        line.push_str(&format!(
+            ",{:e},{:e},{:e},{},{:e},{:e},{:e}",
+            self.volume,
+            self.z.1,
+            self.unbalanced,
+            self.outside,
+            self.skeleton.0,
+            self.skeleton.1,
+            self.packing_core
+        ));
+        line
+    }
+}
+
+/// `stress_strain.json`: what every column of `stress_strain.csv` means, its unit, and
+/// the sample's constants (for Python and the calibration pipeline).
+pub fn describe(s: &Sample) -> String {
+    let units = [
+        ("step", "-", "step number"),
+        ("stage", "-", "stage name; loading stages start with \"load\""),
+        ("time_s", "s", "simulated time"),
+        ("vacuum_pa", "Pa", "pressure on the sleeve (outside minus inside)"),
+        ("strain_axial", "-", "(L_ref - gap) / L_ref, compression positive"),
+        ("gap_m", "m", "distance between the platens"),
+        ("force_machine_n", "N", "machine force, mean of both platens, compression positive; 0 at equilibrium under vacuum"),
+        ("stress_eng_pa", "Pa", "machine force / A0, compression positive"),
+        ("strain_vol", "-", "(V_ref - V) / V_ref, compaction positive"),
+        ("packing_fraction", "-", "grain volume / (V - node radius x sleeve area)"),
+        ("sxx_pa", "Pa", "Love-Weber stress of grains and sleeve as one body over V (contacts incl. sleeve and platens, the sleeve's edge springs), compression positive, kinetic term subtracted"),
+        ("syy_pa", "Pa", "as sxx_pa"),
+        ("szz_pa", "Pa", "as sxx_pa (axial)"),
+        ("sxy_pa", "Pa", "as sxx_pa"),
+        ("sxz_pa", "Pa", "as sxx_pa"),
+        ("syz_pa", "Pa", "as sxx_pa"),
+        ("p_mean_pa", "Pa", "trace / 3, compression positive"),
+        ("q_dev_pa", "Pa", "sqrt(3/2 s:s) of the deviatoric part"),
+        ("coordination", "-", "contacts per grain (grains, sleeve nodes, platens)"),
+        ("sliding_fraction", "-", "sliding contacts / touching contacts"),
+        ("kinetic_j", "J", "kinetic energy of all particles"),
+        ("inertial_number", "-", "strain rate x mean diameter x sqrt(density / vacuum)"),
+        ("volume_m3", "m^3", "V: volume enclosed by the sleeve's node centres and the end caps"),
+        ("coordination_no_rattlers", "-", "coordination over grains with at least 2 contacts"),
+        ("unbalanced", "-", "mean net force / mean contact force"),
+        ("grains_outside", "-", "grains whose centre is beyond a platen or the sleeve"),
+        ("p_skeleton_pa", "Pa", "mean stress of the grain skeleton alone (contacts only, without the sleeve's springs)"),
+        ("q_skeleton_pa", "Pa", "deviator of the grain skeleton alone"),
+        ("packing_core", "-", "packing fraction of the core: a coaxial cylinder two mean diameters inside the sleeve and the platens (sphere parts inside it, the cut surfaces taken locally flat)"),
+    ];
+    let cols: Vec<serde_json::Value> = units
+        .iter()
+        .map(|(n, u, d)| serde_json::json!({"name": n, "unit": u, "meaning": d}))
+        .collect();
+    let v = serde_json::json!({
+        "columns": cols,
+        "area0_m2": s.area0,
+        "grain_mean_diameter_m": s.d_mean,
+        "grain_density_kg_m3": s.rho,
+        "reference": "strains count from the start of the first stage named load*; rows before it refer to the sample as built",
+        "sign": "compression positive for stresses, forces and strains",
+    });
+    serde_json::to_string_pretty(&v).unwrap()
+}

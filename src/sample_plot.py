@@ -1,0 +1,74 @@
+"""Stress-strain plot of one or more jamdem VPP runs (stress_strain.csv).
+
+jamdem runs this itself at the end of a run with a sample (python3 - RUN_DIR, the script
+on stdin) and writes RUN_DIR/stress_strain.png. By hand, several runs on one figure:
+
+    python3 src/sample_plot.py runs/p10 runs/p50 runs/p90 --out vpp.png
+
+Only rows of stages whose name starts with "load" are drawn (the loading and unloading
+of the test); the legend gives each run's vacuum.
+"""
+import csv
+import os
+import sys
+
+
+def read(run):
+    with open(os.path.join(run, "stress_strain.csv")) as f:
+        rows = [r for r in csv.DictReader(f) if r["stage"].startswith("load")]
+    return rows
+
+
+def main(argv):
+    out = None
+    runs = []
+    it = iter(argv)
+    for a in it:
+        if a == "--out":
+            out = next(it)
+        else:
+            runs.append(a)
+    if not runs:
+        print(__doc__)
+        return 2
+    if out is None:
+        out = os.path.join(runs[0], "stress_strain.png")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    drawn = 0
+    for run in runs:
+        rows = read(run)
+        if not rows:
+            continue
+        eps = [100 * float(r["strain_axial"]) for r in rows]
+        sig = [1e-3 * float(r["stress_eng_pa"]) for r in rows]
+        vol = [100 * float(r["strain_vol"]) for r in rows]
+        p = float(rows[0]["vacuum_pa"])
+        label = f"{p / 1e6:.2f} MPa" if len(runs) > 1 else f"vacuum {p / 1e6:.3f} MPa"
+        ax1.plot(eps, sig, label=label)
+        ax2.plot(eps, vol, label=label)
+        drawn += 1
+    ax1.set_xlabel("axial strain [%] (compression +)")
+    ax1.set_ylabel("engineering stress [kPa] (compression +)")
+    ax1.axhline(0, color="0.7", lw=0.5)
+    ax2.set_xlabel("axial strain [%] (compression +)")
+    ax2.set_ylabel("volumetric strain [%] (compaction +)")
+    ax2.axhline(0, color="0.7", lw=0.5)
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        if drawn:
+            ax.legend()
+    title = os.path.basename(os.path.normpath(runs[0])) if len(runs) == 1 else "jamdem VPP"
+    fig.suptitle(f"{title}: machine force / A0 and volume change while loading")
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    print(f"wrote {out} ({drawn} curve(s))")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
