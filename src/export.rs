@@ -324,7 +324,37 @@ fn check_common(scene: &Scene, sim: &Simulation, peer: Peer) -> Result<(), Expor
             "the scene has membrane nodes: LIGGGHTS-PUBLIC has no membrane, and the YADE export writes spheres only",
         );
     }
+    if scene.file.time.mass_scale != 1.0 {
+        return refuse(
+            peer,
+            "mass scaling (time.mass_scale) is not exported; cross-check with real inertia",
+        );
+    }
+    if sim.radius_scale() != 1.0 {
+        return refuse(
+            peer,
+            "grains inserted below full size (insert_scale) and grown in stages are not exported",
+        );
+    }
     for st in &scene.file.stages {
+        if st.radius_scale.is_some() || st.friction.is_some() {
+            return refuse(
+                peer,
+                format!(
+                    "stage \"{}\" grows grains or sets a stage friction; neither is exported",
+                    st.name
+                ),
+            );
+        }
+        if st.walls.values().any(|m| m.servo.is_some()) {
+            return refuse(
+                peer,
+                format!(
+                    "stage \"{}\" has a force-controlled (servo) wall; only prescribed motions are exported",
+                    st.name
+                ),
+            );
+        }
         if !st.remove_walls.is_empty() {
             return refuse(
                 peer,

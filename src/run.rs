@@ -675,13 +675,15 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
                     let ub = sim.unbalanced_force();
                     let ok_ke = u.kinetic_energy_below.is_none_or(|x| ke < x);
                     let ok_ub = u.unbalanced_force_below.is_none_or(|x| ub < x);
-                    if ok_ke && ok_ub {
-                        end = format!("threshold met at step {stage_steps}: kinetic energy {ke:.3e} J, unbalanced force {ub:.3e}");
+                    let se = sim.servo_error();
+                    let ok_se = u.servo_error_below.is_none_or(|x| se < x);
+                    if ok_ke && ok_ub && ok_se {
+                        end = format!("threshold met at step {stage_steps}: kinetic energy {ke:.3e} J, unbalanced force {ub:.3e}, servo error {se:.3e}");
                         break;
                     }
                 }
                 if stage_steps >= max_steps.unwrap_or(u64::MAX) {
-                    end = format!("max_duration reached before the threshold (kinetic energy {:.3e} J, unbalanced force {:.3e})", sim.particles.kinetic_energy(), sim.unbalanced_force());
+                    end = format!("max_duration reached before the threshold (kinetic energy {:.3e} J, unbalanced force {:.3e}, servo error {:.3e})", sim.particles.kinetic_energy(), sim.unbalanced_force(), sim.servo_error());
                     bar.suspend(|| log(&format!("warning: stage \"{}\": {end}", st.name)));
                     break;
                 }

@@ -492,3 +492,39 @@ pub fn describe(s: &Sample) -> String {
     });
     serde_json::to_string_pretty(&v).unwrap()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_description_names_every_column_in_order() {
+        let s = Sample {
+            membrane: 0,
+            platens: [0, 1],
+            area0: 1.0,
+            d_mean: 3e-3,
+            rho: 1410.0,
+        };
+        let v: serde_json::Value = serde_json::from_str(&describe(&s)).unwrap();
+        let names: Vec<&str> = v["columns"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, COLUMNS.to_vec());
+        let row = Row::default().csv("load", 0.0, 0);
+        assert_eq!(row.split(',').count(), COLUMNS.len());
+    }
+
+    #[test]
+    fn invariants_of_a_uniaxial_stress() {
+        // σ = diag(0, 0, s): p = s/3, q = |s| (von Mises of uniaxial stress).
+        let (p, q) = invariants(&[[0.0; 3], [0.0; 3], [0.0, 0.0, 6.0]]);
+        assert!(
+            (p - 2.0).abs() < 1e-12 && (q - 6.0).abs() < 1e-12,
+            "{p} {q}"
+        );
+    }
+}

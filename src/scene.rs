@@ -394,6 +394,10 @@ pub struct UntilSpec {
     pub kinetic_energy_below: Option<f64>,
     /// End when the unbalanced-force ratio is below this [-].
     pub unbalanced_force_below: Option<f64>,
+    /// End when every force-controlled wall's machine force is within this fraction of
+    /// its target, relative to the vacuum load `p A` on its sealed end (in N where it
+    /// seals no membrane) [-].
+    pub servo_error_below: Option<f64>,
     /// Steps between checks. Default 1000 (checks cost a pass over all contacts).
     #[serde(default = "default_check_every")]
     pub check_every: u64,
@@ -1262,11 +1266,14 @@ impl Scene {
                 return Err(self.e(key("steps"), 0, "must be ≥ 1"));
             }
             if let Some(u) = &s.until {
-                if u.kinetic_energy_below.is_none() && u.unbalanced_force_below.is_none() {
+                if u.kinetic_energy_below.is_none()
+                    && u.unbalanced_force_below.is_none()
+                    && u.servo_error_below.is_none()
+                {
                     return Err(self.e(
                         key("until"),
                         "",
-                        "needs `kinetic_energy_below` [J] and/or `unbalanced_force_below` [-]",
+                        "needs `kinetic_energy_below` [J], `unbalanced_force_below` [-] and/or `servo_error_below` [-]",
                     ));
                 }
                 self.positive(key("until.max_duration"), u.max_duration)?;

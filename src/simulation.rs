@@ -249,6 +249,8 @@ pub struct Simulation {
     growth: (f64, f64, f64),
     /// The scene's friction of each pair and wall table entry (a stage may override it).
     base_friction: (Vec<f64>, Vec<f64>),
+    /// Membrane work arrays: edge forces, triangle loads, node totals.
+    membrane_scratch: (Vec<Vec3>, Vec<Vec3>, Vec<Vec3>),
 }
 
 /// A membrane in the simulation: its lattice by particle slot, springs and pressure.
@@ -286,6 +288,11 @@ pub struct MembraneState {
     /// The clamped rings slide radially on their platens (only the axial position is
     /// tied to the platen), instead of being held at their radius.
     pub radial_free: bool,
+    /// Edges of each lattice node (CSR: offsets, then `2 × edge + side`, side 1 where the
+    /// node is the edge's second end), in edge order.
+    pub node_edges: (Vec<u32>, Vec<u32>),
+    /// Triangles of each lattice node (CSR: offsets, triangle indices), in order.
+    pub node_tris: (Vec<u32>, Vec<u32>),
     /// Signed distance of each clamped node to its platen's plane as built \[m\] (filled
     /// by `Simulation::add_membrane` when `radial_free`).
     pub ring_offset: Vec<f64>,
@@ -309,7 +316,30 @@ impl MembraneState {
                 (*e, l)
             })
             .collect();
+        let n = lat.nodes.len();
+        let csr = |lists: Vec<Vec<u32>>| {
+            let mut start = vec![0u32];
+            let mut items = Vec::new();
+            for l in lists {
+                items.extend(l);
+                start.push(items.len() as u32);
+            }
+            (start, items)
+        };
+        let mut ne = vec![Vec::new(); n];
+        for (e, [a, b]) in lat.edges.iter().enumerate() {
+            ne[*a as usize].push(2 * e as u32);
+            ne[*b as usize].push(2 * e as u32 + 1);
+        }
+        let mut nt = vec![Vec::new(); n];
+        for (t, tri) in lat.triangles.iter().enumerate() {
+            for &v in tri {
+                nt[v as usize].push(t as u32);
+            }
+        }
         MembraneState {
+            node_edges: csr(ne),
+            node_tris: csr(nt),
             name: spec.name.clone(),
             slots,
             triangles: lat.triangles.clone(),
@@ -512,6 +542,7 @@ impl Simulation {
             radius_scale: 1.0,
             growth: (1.0, 1.0, 0.0),
             base_friction: (Vec::new(), Vec::new()),
+            membrane_scratch: (Vec::new(), Vec::new(), Vec::new()),
         };
         sim.base_friction = (
             sim.pair_consts.iter().map(|c| c.friction).collect(),
@@ -655,6 +686,32 @@ impl Simulation {
             }
         }
         f
+    }
+
+    /// Largest relative force error of the force-controlled walls: `|F − target|` over
+    /// the vacuum load `p A_cap` on the sealed end riding on that wall (over 1 N where
+    /// none); 0 without servos.
+    pub fn servo_error(&self) -> f64 {
+        let mut worst = 0.0f64;
+        for w in 0..self.walls.len() {
+            let Motion::Servo { force, .. } = self.motions[w] else {
+                continue;
+            };
+            let mut load = 0.0;
+            for m in &self.membranes {
+                if let Some(cw) = m.clamp_walls {
+                    for (end, &we) in cw.iter().enumerate() {
+                        if we == w {
+                            load +=
+                                (m.pressure * m.cap_area(&self.particles.pos, end).norm()).abs();
+                        }
+                    }
+                }
+            }
+            let scale = if load > 0.0 { load } else { 1.0 };
+            worst = worst.max((self.machine_force(w) - force).abs() / scale);
+        }
+        worst
     }
 
     /// Set the speed of every force-controlled wall from its machine force (before a step).
@@ -1160,35 +1217,63 @@ impl Simulation {
         }
         let p = &self.particles;
         let ext = &mut self.ext_force;
-        for m in &self.membranes {
-            for &s in &m.slots {
-                ext[s as usize] = Vec3::zeros();
-            }
-        }
+        let (edge_f, tri_f, node_f) = &mut self.membrane_scratch;
         for m in &self.membranes {
             let slot = |i: u32| m.slots[i as usize] as usize;
-            for &([a, b], rest) in &m.edges {
-                let (ia, ib) = (slot(a), slot(b));
-                let d = p.pos[ib] - p.pos[ia];
-                let len = d.norm();
-                let u = d / len;
-                if m.tension_only && len <= rest {
-                    continue;
-                }
-                let f = m.k * (len - rest) + m.c * (p.vel[ib] - p.vel[ia]).dot(&u);
-                ext[ia] += u * f;
-                ext[ib] -= u * f;
-            }
-            if m.pressure != 0.0 {
-                for t in &m.triangles {
+            // Each edge's force on its first node, each triangle's load on each of its
+            // nodes, in parallel; then each node sums its own in the fixed order of its
+            // incidence lists, so the result does not depend on the thread count.
+            m.edges
+                .par_iter()
+                .with_min_len(1024)
+                .map(|&([a, b], rest)| {
+                    let (ia, ib) = (slot(a), slot(b));
+                    let d = p.pos[ib] - p.pos[ia];
+                    let len = d.norm();
+                    if m.tension_only && len <= rest {
+                        return Vec3::zeros();
+                    }
+                    let u = d / len;
+                    u * (m.k * (len - rest) + m.c * (p.vel[ib] - p.vel[ia]).dot(&u))
+                })
+                .collect_into_vec(edge_f);
+            let pressure = m.pressure;
+            m.triangles
+                .par_iter()
+                .with_min_len(1024)
+                .map(|t| {
                     let [a, b, c] = t.map(slot);
                     // −p A n / 3 on each node, A n = area2 / 2.
-                    let f =
-                        crate::membrane::area2(p.pos[a], p.pos[b], p.pos[c]) * (-m.pressure / 6.0);
-                    ext[a] += f;
-                    ext[b] += f;
-                    ext[c] += f;
-                }
+                    crate::membrane::area2(p.pos[a], p.pos[b], p.pos[c]) * (-pressure / 6.0)
+                })
+                .collect_into_vec(tri_f);
+            (0..m.slots.len())
+                .into_par_iter()
+                .with_min_len(512)
+                .map(|q| {
+                    let mut f = Vec3::zeros();
+                    for &e in
+                        &m.node_edges.1[m.node_edges.0[q] as usize..m.node_edges.0[q + 1] as usize]
+                    {
+                        let fe = edge_f[(e >> 1) as usize];
+                        if e & 1 == 0 {
+                            f += fe;
+                        } else {
+                            f -= fe;
+                        }
+                    }
+                    if pressure != 0.0 {
+                        for &t in
+                            &m.node_tris.1[m.node_tris.0[q] as usize..m.node_tris.0[q + 1] as usize]
+                        {
+                            f += tri_f[t as usize];
+                        }
+                    }
+                    f
+                })
+                .collect_into_vec(node_f);
+            for (q, &s) in m.slots.iter().enumerate() {
+                ext[s as usize] = node_f[q];
             }
         }
     }

@@ -1,0 +1,238 @@
+//! The vacuum-packed sample (issue 4): `scenes/vpp_small.toml` (≈ 1,030 grains in a
+//! 25.5 × 50 mm sleeve) prepared once, then vacuum, equilibrium and loading at several
+//! vacuum levels, read back from `stress_strain.csv`.
+//!
+//! To fit the default suite every run here scales masses by 10 (`time.mass_scale`, the
+//! step grows by √10) and loads at 1 /s; the inertial number is then 1.2e-3 at 0.09 MPa
+//! and 3.6e-3 at 0.01 MPa (the run warns). The checks below are statics (equilibrium
+//! under vacuum, containment, ordering of strengths), which this does not change.
+
+mod common;
+use common::*;
+use jamdem::run::{run, RunConfig};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+const SCENE: &str = "scenes/vpp_small.toml";
+/// Overrides every run of this file shares.
+const BASE: &[&str] = &["time.mass_scale=10", "output.series_every=200"];
+/// The small sample's cross-section A0 = π R², R = 12.75 mm (the mould) [m²].
+const AREA0: f64 = std::f64::consts::PI * 0.01275 * 0.01275;
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("jamdem_vpp_{}_{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Run the sample scene with `overrides` (after [`BASE`]), optionally from a saved state.
+fn run_vpp(name: &str, overrides: &[String], from: Option<&Path>, threads: usize) -> PathBuf {
+    let dir = out_dir(name);
+    let mut ov: Vec<String> = BASE.iter().map(|s| s.to_string()).collect();
+    ov.extend(overrides.iter().cloned());
+    run(&RunConfig {
+        scene: scene_path(SCENE),
+        out: Some(dir.clone()),
+        overrides: ov,
+        threads: Some(threads),
+        start_from: from.map(Path::to_path_buf),
+        ..Default::default()
+    })
+    .unwrap_or_else(|e| panic!("{name}: {e}"));
+    dir
+}
+
+/// `stress_strain.csv` as rows of column → text.
+fn rows(dir: &Path) -> Vec<HashMap<String, String>> {
+    let text = std::fs::read_to_string(dir.join("stress_strain.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            head.iter()
+                .cloned()
+                .zip(l.split(',').map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
+fn num(r: &HashMap<String, String>, k: &str) -> f64 {
+    r[k].parse()
+        .unwrap_or_else(|_| panic!("column {k}: {:?}", r.get(k)))
+}
+
+/// Stage durations that skip a stage (one step).
+const SKIP: &str = "1e-5";
+
+/// The prepared sample (grains grown to full size in the mould, sleeve held), shared by
+/// the tests: the state after stage "settle".
+fn prepared() -> &'static PathBuf {
+    static PREP: OnceLock<PathBuf> = OnceLock::new();
+    PREP.get_or_init(|| {
+        let ov: Vec<String> = [
+            format!("stages.2.duration={SKIP}"),
+            "stages.3.until.max_duration=1e-5".into(),
+            format!("stages.4.duration={SKIP}"),
+            format!("stages.5.duration={SKIP}"),
+            format!("stages.6.duration={SKIP}"),
+        ]
+        .into();
+        let dir = run_vpp("prep", &ov, None, 1);
+        dir.join("state_settle.bin")
+    })
+}
+
+/// From the prepared sample: vacuum `p`, equilibrium, then the top platen at `speed`
+/// (m/s along z, negative compresses) for `duration` seconds.
+fn load_run(name: &str, p: f64, speed: f64, duration: f64) -> Vec<HashMap<String, String>> {
+    let ov: Vec<String> = vec![
+        format!("stages.2.membranes.sleeve.pressure={p}"),
+        format!("stages.4.walls.top.velocity=[0.0, 0.0, {speed}]"),
+        format!("stages.4.duration={duration}"),
+        format!("stages.5.duration={SKIP}"),
+        format!("stages.6.duration={SKIP}"),
+    ];
+    rows(&run_vpp(name, &ov, Some(prepared()), 1))
+}
+
+/// Engineering stress at axial strain `eps` (compression positive), interpolated
+/// linearly between the two loading rows around it.
+fn stress_at(rows: &[HashMap<String, String>], eps: f64) -> f64 {
+    let load: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r["stage"] == "load")
+        .map(|r| (num(r, "strain_axial"), num(r, "stress_eng_pa")))
+        .collect();
+    for w in load.windows(2) {
+        let ((e0, s0), (e1, s1)) = (w[0], w[1]);
+        if (e0 - eps) * (e1 - eps) <= 0.0 && e1 != e0 {
+            return s0 + (s1 - s0) * (eps - e0) / (e1 - e0);
+        }
+    }
+    panic!("the loading rows do not reach a strain of {eps}");
+}
+
+#[test]
+fn preparation_reaches_the_target_packing_fraction() {
+    let dir = prepared().parent().unwrap().to_path_buf();
+    let rs = rows(&dir);
+    let settled = rs.iter().rfind(|r| r["stage"] == "settle").unwrap();
+    let phi = num(settled, "packing_fraction");
+    println!("packing fraction after preparation {phi:.4} (target 0.57)");
+    assert!((phi - 0.57).abs() <= 0.005, "packing fraction {phi}");
+    // The grains are at full size and the mould holds them at rest (no stored stress to
+    // burst the sleeve when the mould goes): mean stress well below the smallest vacuum.
+    let p = num(settled, "p_mean_pa");
+    assert!(p.abs() < 0.1 * 1e4, "prepared sample's mean stress {p} Pa");
+}
+
+/// Under vacuum alone at equilibrium (PHYSICS.md §5): Love–Weber mean stress = p within
+/// 5 %, deviator below 0.1 p, machine force below 1 % of p A0, no grain outside.
+#[test]
+fn vacuum_alone_loads_the_sample_isotropically() {
+    for p in [1e4, 9e4] {
+        let rs = load_run(&format!("vac{p}"), p, 0.0, SKIP.parse().unwrap());
+        let eq = rs.iter().rfind(|r| r["stage"] == "equilibrate").unwrap();
+        let (pm, q, f) = (
+            num(eq, "p_mean_pa"),
+            num(eq, "q_dev_pa"),
+            num(eq, "force_machine_n"),
+        );
+        println!(
+            "p = {p:e} Pa: mean stress {pm:.4e} ({:+.2} %), deviator {q:.3e} ({:.3} p), machine force {f:.3e} N ({:.3} % of p A0), unbalanced {}",
+            100.0 * (pm / p - 1.0),
+            q / p,
+            100.0 * f.abs() / (p * AREA0),
+            eq["unbalanced"]
+        );
+        assert!((pm - p).abs() < 0.05 * p, "mean stress {pm} at p = {p}");
+        assert!(q < 0.1 * p, "deviator {q} at p = {p}");
+        assert!(f.abs() < 0.01 * p * AREA0, "machine force {f} at p = {p}");
+        for r in &rs {
+            assert_eq!(
+                r["grains_outside"], "0",
+                "stage {} time {}",
+                r["stage"], r["time_s"]
+            );
+        }
+    }
+}
+
+/// Compression at 5 % strain rises with the vacuum over 0.01 … 0.09 MPa; tension at 5 %
+/// stays below compression at each level; no grain leaves the sleeve up to 20 %
+/// compression and 5 % tension at 0.01 and 0.09 MPa.
+#[test]
+fn strength_grows_with_vacuum_and_the_sleeve_holds() {
+    // The small sample is 50 mm long: 1 /s is 50 mm/s.
+    let levels = [1e4, 3e4, 5e4, 7e4, 9e4];
+    let mut comp = Vec::new();
+    let mut tens = Vec::new();
+    for p in levels {
+        let far = p == 1e4 || p == 9e4;
+        let c = load_run(&format!("c{p}"), p, -0.05, if far { 0.2 } else { 0.051 });
+        let t = load_run(&format!("t{p}"), p, 0.05, 0.051);
+        for (rs, what) in [(&c, "compression"), (&t, "tension")] {
+            for r in rs.iter() {
+                assert_eq!(
+                    r["grains_outside"], "0",
+                    "{what} at p = {p}: stage {} strain {}",
+                    r["stage"], r["strain_axial"]
+                );
+            }
+        }
+        if far {
+            let last = c.iter().rfind(|r| r["stage"] == "load").unwrap();
+            assert!(
+                num(last, "strain_axial") > 0.199,
+                "reached {}",
+                last["strain_axial"]
+            );
+        }
+        let sc = stress_at(&c, 0.05);
+        let st = stress_at(&t, -0.05);
+        println!("p = {p:e} Pa: stress at 5 % compression {sc:.4e} Pa, at 5 % tension {st:.4e} Pa (ratio {:.3})", -st / sc);
+        comp.push(sc);
+        tens.push(st);
+    }
+    for k in 1..levels.len() {
+        assert!(
+            comp[k] > comp[k - 1],
+            "compression at 5 %: {} Pa at {} Pa vacuum, {} Pa at {} Pa",
+            comp[k],
+            levels[k],
+            comp[k - 1],
+            levels[k - 1]
+        );
+    }
+    for k in 0..levels.len() {
+        assert!(tens[k] < 0.0, "tension at 5 % should pull: {} Pa", tens[k]);
+        assert!(
+            -tens[k] < comp[k],
+            "tension {} Pa not below compression {} Pa at {} Pa vacuum",
+            -tens[k],
+            comp[k],
+            levels[k]
+        );
+    }
+}
+
+/// The same seed gives the same sample and the same curve on 1 and 2 threads.
+#[test]
+fn same_sample_and_curve_on_one_and_two_threads() {
+    let ov: Vec<String> = vec![
+        "stages.4.duration=0.005".into(),
+        format!("stages.5.duration={SKIP}"),
+        format!("stages.6.duration={SKIP}"),
+    ];
+    let a = run_vpp("det1", &ov, None, 1);
+    let b = run_vpp("det2", &ov, None, 2);
+    for f in ["stress_strain.csv", "final.csv"] {
+        let (x, y) = (
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+        );
+        assert!(x == y, "{f} differs between 1 and 2 threads");
+    }
+}
