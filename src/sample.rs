@@ -30,7 +30,7 @@ use crate::Vec3;
 
 /// Column names of `stress_strain.csv`, in order: `step`, then the 21 names downstream
 /// tools rely on (fixed), then further columns (which may grow).
-pub const COLUMNS: [&str; 29] = [
+pub const COLUMNS: [&str; 35] = [
     "step",
     "stage",
     "time_s",
@@ -60,10 +60,41 @@ pub const COLUMNS: [&str; 29] = [
     "p_skeleton_pa",
     "q_skeleton_pa",
     "packing_core",
+    "w_platen_j",
+    "w_vacuum_j",
+    "e_elastic_change_j",
+    "d_friction_j",
+    "d_damping_j",
+    "energy_residual_j",
 ];
 
-/// Reference state of the strains: gap \[m\] and enclosed volume \[m³\].
-pub type Reference = (f64, f64);
+/// Reference state of the strains and the energy ledger.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct Reference {
+    /// Platen gap \[m\].
+    pub gap: f64,
+    /// Enclosed volume \[m³\].
+    pub volume: f64,
+    /// Energy terms then \[J\]: [`energy_terms`].
+    pub energy: [f64; 7],
+}
+
+/// The ledger's terms of the current state \[J\]: work of the platens and of the vacuum,
+/// dissipation by damping and by friction (all summed since the run began), elastic
+/// energy (contacts and sleeve), kinetic energy, gravity's potential energy.
+pub fn energy_terms(sim: &Simulation) -> [f64; 7] {
+    let l = sim.ledger;
+    let (contacts, springs) = sim.elastic_energy();
+    [
+        l.platen,
+        l.vacuum,
+        l.damping,
+        l.friction,
+        contacts + springs,
+        sim.particles.kinetic_energy(),
+        sim.gravity_energy(),
+    ]
+}
 
 /// The sample of a scene: which membrane and platens, and its constants.
 #[derive(Clone, Debug)]
@@ -123,6 +154,10 @@ pub struct Row {
     pub outside: usize,
     /// Packing fraction of the core, away from the sleeve and the platens [-].
     pub packing_core: f64,
+    /// Energy ledger since the reference \[J\]: work of the platens, work of the vacuum,
+    /// change of elastic energy, dissipated by friction, dissipated by damping, and the
+    /// balance residual (work in − stored − kinetic − gravity − dissipated).
+    pub energy: [f64; 6],
 }
 
 impl Sample {
@@ -140,42 +175,22 @@ impl Sample {
         {
             return None;
         }
-        // Sleeve radius as built: node distance from the axis through the cap centres.
-        let pos = &sim.particles.pos;
-        let centre = |end: usize| {
-            let ring = &m.caps[end];
-            ring.iter()
-                .map(|&c| pos[m.slots[c as usize] as usize])
-                .sum::<Vec3>()
-                / ring.len() as f64
-        };
-        let (c0, c1) = (centre(0), centre(1));
-        let axis = (c1 - c0).normalize();
-        let r_nodes = m
-            .slots
-            .iter()
-            .map(|&s| {
-                let d = pos[s as usize] - c0;
-                (d - axis * d.dot(&axis)).norm()
-            })
-            .sum::<f64>()
-            / m.slots.len() as f64;
+        // The sleeve's inner radius as built (the mould): from the scene, not from the
+        // nodes, so a resumed run has the same A0.
+        let r_nodes = m.radius;
         let r = r_nodes - m.node_radius;
         let p = &sim.particles;
         let grains: Vec<usize> = (0..p.len())
             .filter(|&i| p.kind[i] == ParticleKind::Grain)
             .collect();
         let n = grains.len().max(1) as f64;
-        let d_mean = 2.0 * grains.iter().map(|&i| p.radius[i]).sum::<f64>()
-            / n
-            / sim.radius_scale().max(1e-300);
+        // Full-size radii (grains may still be growing).
+        let full = sim.full_radius();
+        let d_mean = 2.0 * grains.iter().map(|&i| full[i]).sum::<f64>() / n;
         // From the masses, so a mass-scaled run reports its scaled density.
-        let scale = sim.radius_scale().max(1e-300);
         let rho = grains
             .iter()
-            .map(|&i| {
-                p.mass[i] / (4.0 / 3.0 * std::f64::consts::PI * (p.radius[i] / scale).powi(3))
-            })
+            .map(|&i| p.mass[i] / (4.0 / 3.0 * std::f64::consts::PI * full[i].powi(3)))
             .sum::<f64>()
             / n;
         Some(Sample {
@@ -207,9 +222,13 @@ impl Sample {
         sim.membranes[self.membrane].volume(&sim.particles.pos)
     }
 
-    /// The reference state as it is now (gap, volume).
+    /// The reference state as it is now (gap, volume, energy terms).
     pub fn reference(&self, sim: &Simulation) -> Reference {
-        (self.gap(sim), self.volume(sim))
+        Reference {
+            gap: self.gap(sim),
+            volume: self.volume(sim),
+            energy: energy_terms(sim),
+        }
     }
 
     /// Measure the row of the current state against `reference`.
@@ -243,11 +262,11 @@ impl Sample {
         };
         Row {
             vacuum: m.pressure,
-            strain_axial: (reference.0 - gap) / reference.0,
+            strain_axial: (reference.gap - gap) / reference.gap,
             gap,
             force,
             stress_eng: force / self.area0,
-            strain_vol: (reference.1 - volume) / reference.1,
+            strain_vol: (reference.volume - volume) / reference.volume,
             volume,
             packing: grain_vol / inner,
             sigma,
@@ -261,6 +280,17 @@ impl Sample {
             unbalanced: sim.unbalanced_force(),
             outside: self.grains_outside(sim),
             packing_core: self.packing_core(sim),
+            energy: {
+                let now = energy_terms(sim);
+                let d: Vec<f64> = now
+                    .iter()
+                    .zip(&reference.energy)
+                    .map(|(a, b)| a - b)
+                    .collect();
+                // In = work of platens and vacuum; out = what is stored and what is lost.
+                let residual = d[0] + d[1] - (d[4] + d[5] + d[6] + d[2] + d[3]);
+                [d[0], d[1], d[4], d[3], d[2], residual]
+            },
         }
     }
 
@@ -440,6 +470,9 @@ impl Row {
             self.skeleton.1,
             self.packing_core
         ));
+        for e in self.energy {
+            line.push_str(&format!(",{e:e}"));
+        }
         line
     }
 }
@@ -477,6 +510,12 @@ pub fn describe(s: &Sample) -> String {
         ("p_skeleton_pa", "Pa", "mean stress of the grain skeleton alone (contacts only, without the sleeve's springs)"),
         ("q_skeleton_pa", "Pa", "deviator of the grain skeleton alone"),
         ("packing_core", "-", "packing fraction of the core: a coaxial cylinder two mean diameters inside the sleeve and the platens (sphere parts inside it, the cut surfaces taken locally flat)"),
+        ("w_platen_j", "J", "work of the platens on the sample since the reference (contacts and the clamped rings)"),
+        ("w_vacuum_j", "J", "work of the vacuum on the sleeve since the reference"),
+        ("e_elastic_change_j", "J", "change of the elastic energy (contacts: Hertz and tangential springs; sleeve springs) since the reference"),
+        ("d_friction_j", "J", "dissipated by Coulomb sliding since the reference"),
+        ("d_damping_j", "J", "dissipated by the contact and sleeve dashpots since the reference"),
+        ("energy_residual_j", "J", "w_platen + w_vacuum - e_elastic_change - kinetic change - gravity change - d_friction - d_damping"),
     ];
     let cols: Vec<serde_json::Value> = units
         .iter()

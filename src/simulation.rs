@@ -135,6 +135,27 @@ pub struct WallState {
     pub stage_origin: Vec<Vec3>,
 }
 
+/// Energy flows summed over every step since the run began \[J\] (PHYSICS.md §5's
+/// ledger): each step adds the power of the forces of its evaluation (at the new
+/// positions, with the half-step velocities) times the step. The pair contacts' losses
+/// are summed only in scenes with a membrane (the sample's `stress_strain.csv` reads
+/// them), so other runs do not pay for them.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct Ledger {
+    /// Work of the walls on the particles: contact forces times the wall's velocity, and
+    /// the clamps' reactions on the rings riding on them.
+    pub platen: f64,
+    /// Work of the membranes' follower pressure on their nodes.
+    pub vacuum: f64,
+    /// Dissipated by the contact dashpots (normal and tangential) and the sleeve's edge
+    /// dashpots.
+    pub damping: f64,
+    /// Dissipated by Coulomb sliding.
+    pub friction: f64,
+    /// Of `platen`, the part done through the clamped rings.
+    pub clamp: f64,
+}
+
 /// The whole state that a checkpoint stores; with the scene it restores a run exactly.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct DynamicState {
@@ -170,6 +191,8 @@ pub struct DynamicState {
     pub membranes: Vec<(f64, (f64, f64, f64))>,
     /// Grain radius scale and its stage ramp (start, target, duration).
     pub growth: (f64, (f64, f64, f64)),
+    /// Energy flows since the run began.
+    pub ledger: Ledger,
 }
 
 /// Everything needed to advance the system by one step.
@@ -249,9 +272,22 @@ pub struct Simulation {
     growth: (f64, f64, f64),
     /// The scene's friction of each pair and wall table entry (a stage may override it).
     base_friction: (Vec<f64>, Vec<f64>),
-    /// Membrane work arrays: edge forces, triangle loads, node totals.
-    membrane_scratch: (Vec<Vec3>, Vec<Vec3>, Vec<Vec3>),
+    /// Membrane work arrays: edge forces and dashpot losses, triangle loads and their
+    /// work, node totals.
+    membrane_scratch: MembraneScratch,
+    /// Energy flows since the run began.
+    pub ledger: Ledger,
+    /// This step's energy flows, summed by the force passes.
+    step_energy: Ledger,
+    /// Per-block breach and dissipation of the pair pass (work array).
+    block_energy: Vec<(u32, [f64; 2])>,
+    /// Per-block breach, platen work and dissipation of the wall pass (work array).
+    wall_block_energy: Vec<(u32, [f64; 3])>,
 }
+
+/// Work arrays of the membrane forces: each edge's force on its first node and its
+/// dashpot loss this step, each triangle's load on each node and its work, node totals.
+type MembraneScratch = (Vec<(Vec3, f64)>, Vec<(Vec3, f64)>, Vec<Vec3>);
 
 /// A membrane in the simulation: its lattice by particle slot, springs and pressure.
 #[derive(Clone, Debug)]
@@ -285,6 +321,8 @@ pub struct MembraneState {
     pub tension_only: bool,
     /// Contact radius of the nodes \[m\].
     pub node_radius: f64,
+    /// Radius of the node centres' cylinder as built \[m\].
+    pub radius: f64,
     /// The clamped rings slide radially on their platens (only the axial position is
     /// tied to the platen), instead of being held at their radius.
     pub radial_free: bool,
@@ -361,6 +399,7 @@ impl MembraneState {
             ring_offset: Vec::new(),
             tension_only: spec.springs == crate::scene::SpringLaw::TensionOnly,
             node_radius: 0.5 * lat.side,
+            radius: spec.radius,
         }
     }
 
@@ -543,6 +582,10 @@ impl Simulation {
             growth: (1.0, 1.0, 0.0),
             base_friction: (Vec::new(), Vec::new()),
             membrane_scratch: (Vec::new(), Vec::new(), Vec::new()),
+            ledger: Ledger::default(),
+            step_energy: Ledger::default(),
+            block_energy: Vec::new(),
+            wall_block_energy: Vec::new(),
         };
         sim.base_friction = (
             sim.pair_consts.iter().map(|c| c.friction).collect(),
@@ -583,6 +626,11 @@ impl Simulation {
         }
     }
 
+    /// Full-size radius of every particle slot \[m\].
+    pub fn full_radius(&self) -> &[f64] {
+        &self.full_radius
+    }
+
     /// Current grain radius scale [-] (1 unless grains are growing to full size).
     pub fn radius_scale(&self) -> f64 {
         self.radius_scale
@@ -620,6 +668,117 @@ impl Simulation {
         if rebuild {
             self.travel = f64::INFINITY;
         }
+    }
+
+    /// Add this step's energy flows to the ledger, with the clamps' work on the rings
+    /// riding on walls (reaction `−F` on a held ring, its normal part on a radially free
+    /// one, times the ring's velocity).
+    fn add_step_energy(&mut self) {
+        let p = &self.particles;
+        let mut clamp = 0.0;
+        for m in &self.membranes {
+            let Some(cw) = m.clamp_walls else { continue };
+            if m.held {
+                continue;
+            }
+            let half = m.clamped.len() / 2;
+            for (q, &c) in m.clamped.iter().enumerate() {
+                let i = m.slots[c as usize] as usize;
+                let wall = &self.walls[cw[(q >= half) as usize]];
+                // The ring moves with the wall (along its normal, for a radially free
+                // ring) at the time of the forces; the arrays hold later velocities.
+                let f = p.force[i];
+                let v = wall.velocity;
+                clamp -= match wall_plane(wall).filter(|_| m.radial_free) {
+                    Some((_, n)) => f.dot(&n) * v.dot(&n),
+                    None => f.dot(&v),
+                } * self.dt;
+            }
+        }
+        let s = self.step_energy;
+        let l = &mut self.ledger;
+        l.platen += s.platen + clamp;
+        l.clamp += clamp;
+        l.vacuum += s.vacuum;
+        l.damping += s.damping;
+        l.friction += s.friction;
+    }
+
+    /// Elastic energy stored now \[J\]: in the contacts (Hertz `(2/5) k_n δ²`, and the
+    /// tangential spring `|F_t|² / (2 k_t)`, pairs and walls) and in the membranes' edge
+    /// springs `½ k (l − l₀)²` (stretched ones only where springs carry tension only).
+    /// Read after a step whose forces were stored.
+    pub fn elastic_energy(&self) -> (f64, f64) {
+        let p = &self.particles;
+        let tangential = |c: &PairConstants, a: f64, h: Vec3| {
+            let kt = 8.0 * c.g_star * a;
+            if kt <= 0.0 {
+                return 0.0;
+            }
+            match self.opts.tangential_history {
+                crate::contact::TangentialHistory::Incremental => h.norm_squared() / (2.0 * kt),
+                crate::contact::TangentialHistory::Displacement => 0.5 * kt * h.norm_squared(),
+            }
+        };
+        let mut contacts = 0.0;
+        for (k, &st) in self.pair_state.iter().enumerate() {
+            if st == 0 {
+                continue;
+            }
+            let (i, j) = (self.pair_first[k] as usize, self.verlet.partner[k] as usize);
+            let overlap = p.radius[i] + p.radius[j] - (p.pos[i] - p.pos[j]).norm();
+            if overlap <= 0.0 {
+                continue;
+            }
+            let r_star = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j]);
+            let c = self.pair(p.material[i].0 as usize, p.material[j].0 as usize);
+            let a = (r_star * overlap).sqrt();
+            contacts += 0.4 * (4.0 / 3.0) * c.e_star * a * overlap * overlap;
+            contacts += tangential(c, a, self.verlet.hist_t[k]);
+        }
+        let wl = &self.wall_list;
+        for k in 0..wl.particle.len() {
+            if self.wall_state[k] == 0 {
+                continue;
+            }
+            let (i, w) = (wl.particle[k] as usize, wl.wall[k] as usize);
+            let Some(t) = self.walls[w].touch(&p.pos[i]) else {
+                continue;
+            };
+            let overlap = p.radius[i] - t.dist;
+            if overlap <= 0.0 {
+                continue;
+            }
+            let r_star = match self.opts.wall_geometry {
+                WallGeometry::Yade => 0.5 * p.radius[i],
+                _ => p.radius[i],
+            };
+            let c = self.wall_pair(w, p.material[i].0 as usize);
+            let a = (r_star * overlap).sqrt();
+            contacts += 0.4 * (4.0 / 3.0) * c.e_star * a * overlap * overlap;
+            contacts += tangential(c, a, wl.hist_t[k]);
+        }
+        let mut springs = 0.0;
+        for m in &self.membranes {
+            for &([a, b], rest) in &m.edges {
+                let l = (p.pos[m.slots[b as usize] as usize] - p.pos[m.slots[a as usize] as usize])
+                    .norm();
+                if m.tension_only && l <= rest {
+                    continue;
+                }
+                springs += 0.5 * m.k * (l - rest) * (l - rest);
+            }
+        }
+        (contacts, springs)
+    }
+
+    /// Potential energy of gravity, `−Σ m g · x` \[J\] (free particles).
+    pub fn gravity_energy(&self) -> f64 {
+        let p = &self.particles;
+        (0..p.len())
+            .filter(|&i| !self.is_clamped(i))
+            .map(|i| -p.mass[i] * self.gravity.dot(&p.pos[i]))
+            .sum()
     }
 
     /// Whether any wall is force-controlled in the current stage.
@@ -1097,6 +1256,7 @@ impl Simulation {
             let t4 = std::time::Instant::now();
             // 6. gather and second half-kick (fused with 1. of the next step)
             let fused = self.gather_kick(!last);
+            self.add_step_energy();
             self.phase_times.gather += t4.elapsed().as_secs_f64();
             self.check_overlap()?;
             if let Some((max_v2, bad)) = fused {
@@ -1200,6 +1360,7 @@ impl Simulation {
 
     /// Steps 4–5, the one place they run (for the first evaluation and every step), timed.
     fn compute_forces(&mut self) {
+        self.step_energy = Ledger::default();
         let t0 = std::time::Instant::now();
         self.compute_pairs();
         let t1 = std::time::Instant::now();
@@ -1216,6 +1377,7 @@ impl Simulation {
             return;
         }
         let p = &self.particles;
+        let dt = self.dt;
         let ext = &mut self.ext_force;
         let (edge_f, tri_f, node_f) = &mut self.membrane_scratch;
         for m in &self.membranes {
@@ -1231,10 +1393,12 @@ impl Simulation {
                     let d = p.pos[ib] - p.pos[ia];
                     let len = d.norm();
                     if m.tension_only && len <= rest {
-                        return Vec3::zeros();
+                        return (Vec3::zeros(), 0.0);
                     }
                     let u = d / len;
-                    u * (m.k * (len - rest) + m.c * (p.vel[ib] - p.vel[ia]).dot(&u))
+                    let stretch_rate = (p.vel[ib] - p.vel[ia]).dot(&u);
+                    let f = m.k * (len - rest) + m.c * stretch_rate;
+                    (u * f, m.c * stretch_rate * stretch_rate * dt)
                 })
                 .collect_into_vec(edge_f);
             let pressure = m.pressure;
@@ -1244,7 +1408,9 @@ impl Simulation {
                 .map(|t| {
                     let [a, b, c] = t.map(slot);
                     // −p A n / 3 on each node, A n = area2 / 2.
-                    crate::membrane::area2(p.pos[a], p.pos[b], p.pos[c]) * (-pressure / 6.0)
+                    let f =
+                        crate::membrane::area2(p.pos[a], p.pos[b], p.pos[c]) * (-pressure / 6.0);
+                    (f, f.dot(&(p.vel[a] + p.vel[b] + p.vel[c])) * dt)
                 })
                 .collect_into_vec(tri_f);
             (0..m.slots.len())
@@ -1255,7 +1421,7 @@ impl Simulation {
                     for &e in
                         &m.node_edges.1[m.node_edges.0[q] as usize..m.node_edges.0[q + 1] as usize]
                     {
-                        let fe = edge_f[(e >> 1) as usize];
+                        let fe = edge_f[(e >> 1) as usize].0;
                         if e & 1 == 0 {
                             f += fe;
                         } else {
@@ -1266,7 +1432,7 @@ impl Simulation {
                         for &t in
                             &m.node_tris.1[m.node_tris.0[q] as usize..m.node_tris.0[q + 1] as usize]
                         {
-                            f += tri_f[t as usize];
+                            f += tri_f[t as usize].0;
                         }
                     }
                     f
@@ -1274,6 +1440,11 @@ impl Simulation {
                 .collect_into_vec(node_f);
             for (q, &s) in m.slots.iter().enumerate() {
                 ext[s as usize] = node_f[q];
+            }
+            // Energy flows, summed in list order.
+            self.step_energy.damping += edge_f.iter().map(|e| e.1).sum::<f64>();
+            if pressure != 0.0 {
+                self.step_energy.vacuum += tri_f.iter().map(|t| t.1).sum::<f64>();
             }
         }
     }
@@ -1320,6 +1491,7 @@ impl Simulation {
             gravity: g,
             ratio,
             record: self.record_slots,
+            energy: !self.membranes.is_empty(),
         };
         outs.into_par_iter()
             .zip(states)
@@ -1329,9 +1501,29 @@ impl Simulation {
             .enumerate()
             .map(|(b, ((((out, state), ht), hr), total))| {
                 let rows = blocks[b]..blocks[b + 1];
-                pair_block::<ROLLING>(&ctx, rows, pair_bounds[b], out, state, ht, hr, total)
+                let mut diss = [0.0; 2];
+                let breach = pair_block::<ROLLING>(
+                    &ctx,
+                    rows,
+                    pair_bounds[b],
+                    out,
+                    state,
+                    ht,
+                    hr,
+                    total,
+                    &mut diss,
+                );
+                (breach, diss)
             })
-            .reduce(|| u32::MAX, u32::min)
+            .collect_into_vec(&mut self.block_energy);
+        // Block sums in block order: the same total on any number of threads.
+        let mut breach = u32::MAX;
+        for (b, d) in &self.block_energy {
+            breach = breach.min(*b);
+            self.step_energy.damping += d[0];
+            self.step_energy.friction += d[1];
+        }
+        breach
     }
 
     /// Step 5: sphere–wall forces.
@@ -1365,7 +1557,8 @@ impl Simulation {
                    out: &mut SlotOut,
                    state: &mut SlotState,
                    ht: &mut Vec3,
-                   hr: &mut Vec3|
+                   hr: &mut Vec3,
+                   energy: &mut [f64; 3]|
          -> u32 {
             let i = owner[k] as usize;
             let w = which[k] as usize;
@@ -1407,6 +1600,11 @@ impl Simulation {
                 torque: -n.cross(&res.tangential) * lever + res.torque_roll,
             };
             *state = 1 + res.sliding as u8;
+            *energy = [
+                res.force.dot(&wall.velocity) * dt,
+                res.dissipated[0],
+                res.dissipated[1],
+            ];
             if overlap > ratio * r {
                 i as u32
             } else {
@@ -1421,19 +1619,33 @@ impl Simulation {
             .map(|(b, (((out, state), ht), hr))| {
                 let mut breach = u32::MAX;
                 let mut no_roll = Vec3::zeros();
+                let mut sum = [0.0; 3];
                 for q in 0..out.len() {
                     let hrq = if ROLLING { &mut hr[q] } else { &mut no_roll };
+                    let mut e = [0.0; 3];
                     breach = breach.min(one(
                         bounds[b] + q,
                         &mut out[q],
                         &mut state[q],
                         &mut ht[q],
                         hrq,
+                        &mut e,
                     ));
+                    for (s, x) in sum.iter_mut().zip(e) {
+                        *s += x;
+                    }
                 }
-                breach
+                (breach, sum)
             })
-            .reduce(|| u32::MAX, u32::min)
+            .collect_into_vec(&mut self.wall_block_energy);
+        let mut breach = u32::MAX;
+        for (b, e) in &self.wall_block_energy {
+            breach = breach.min(*b);
+            self.step_energy.platen += e[0];
+            self.step_energy.damping += e[1];
+            self.step_energy.friction += e[2];
+        }
+        breach
     }
 
     /// Step 6 with the second half-kick; with `drift_next`, also the first half-kick and
@@ -1456,6 +1668,7 @@ impl Simulation {
         let ext = &self.ext_force;
         let has_ext = !ext.is_empty();
         let half_inv = &self.half_inv;
+        let clamped = &self.clamped;
         let p = &mut self.particles;
         // Chunks of ROW_BLOCK particles, as the pair pass uses: rayon then splits both
         // passes at the same particles, so each core mostly reads what it just wrote.
@@ -1485,9 +1698,10 @@ impl Simulation {
                     if has_ext {
                         fs += ext[i];
                     }
-                    if !drift {
+                    if !drift || (has_ext && clamped[i]) {
                         // The stored totals are read only between batches (outputs, the
-                        // next batch's first half-kick); a fused step skips the write.
+                        // next batch's first half-kick) and, for clamped nodes, by the
+                        // energy ledger; a fused step skips the write.
                         *f = fs;
                         *t = ts;
                     }
@@ -1538,6 +1752,7 @@ impl Simulation {
                 .map(|m| (m.pressure, m.ramp))
                 .collect(),
             growth: (self.radius_scale, self.growth),
+            ledger: self.ledger,
         }
     }
 
@@ -1566,6 +1781,7 @@ impl Simulation {
             m.ramp = ramp;
         }
         (self.radius_scale, self.growth) = s.growth;
+        self.ledger = s.ledger;
         self.derive_particle_constants();
         self.derive_block_bounds();
     }
@@ -1839,6 +2055,8 @@ struct PairCtx<'a> {
     ratio: f64,
     /// Write every touching pair's force to its slot (for outputs), not only cross-block ones.
     record: bool,
+    /// Sum the energy the contacts dissipate (the ledger).
+    energy: bool,
 }
 
 /// The hot loop: every pair of the rows `rows`, whose first pair has index `base`.
@@ -1855,6 +2073,7 @@ fn pair_block<const ROLLING: bool>(
     ht: &mut [Vec3],
     hr: &mut [Vec3],
     total: &mut [(Vec3, Vec3)],
+    diss: &mut [f64; 2],
 ) -> u32 {
     let PairCtx {
         p,
@@ -1867,6 +2086,7 @@ fn pair_block<const ROLLING: bool>(
         gravity: g,
         ratio,
         record,
+        energy,
     } = *ctx;
     let mut breach = u32::MAX;
     // `total` first accumulates the reactions of pairs whose second member lies in this
@@ -1901,7 +2121,7 @@ fn pair_block<const ROLLING: bool>(
         ($m:expr) => {{
             let m = $m;
             buf.pad(m, 0);
-            evaluate_chunk::<ROLLING>(&mut buf, m, dt, &opts, ratio);
+            evaluate_chunk::<ROLLING>(&mut buf, m, dt, &opts, ratio, energy);
             for (s, &(q, i, j)) in slot[..m].iter().enumerate() {
                 let (q, i, j) = (q as usize, i as usize, j as usize);
                 let col = |a: &[[f64; CHUNK]; 3]| Vec3::new(a[0][s], a[1][s], a[2][s]);
@@ -1927,6 +2147,10 @@ fn pair_block<const ROLLING: bool>(
                 }
                 ht[q] = col(&buf.ht);
                 state[q] = 1 + buf.sliding[s] as u8;
+                if energy {
+                    diss[0] += buf.d_damp[s];
+                    diss[1] += buf.d_fric[s];
+                }
                 if buf.breach[s] {
                     breach = breach.min(i.min(j) as u32);
                 }

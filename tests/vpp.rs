@@ -175,14 +175,27 @@ fn strengths(p: f64, far: bool) -> (f64, f64) {
             );
         }
     }
+    let last = c.iter().rfind(|r| r["stage"] == "load").unwrap();
     if far {
-        let last = c.iter().rfind(|r| r["stage"] == "load").unwrap();
         assert!(
             num(last, "strain_axial") > 0.199,
             "reached {}",
             last["strain_axial"]
         );
     }
+    // The energy ledger over the compression: its residual below 2 % of the platen work.
+    let (w, res) = (num(last, "w_platen_j"), num(last, "energy_residual_j"));
+    println!(
+        "p = {p:e} Pa: platen work {w:.4e} J, vacuum work {} J, friction {} J, damping {} J, residual {res:.3e} J ({:.3} % of the platen work)",
+        last["w_vacuum_j"],
+        last["d_friction_j"],
+        last["d_damping_j"],
+        100.0 * res / w
+    );
+    assert!(
+        w > 0.0 && res.abs() < 0.02 * w,
+        "ledger residual {res} J of platen work {w} J at p = {p}"
+    );
     let (sc, st) = (stress_at(&c, 0.05), stress_at(&t, -0.05));
     println!(
         "p = {p:e} Pa: stress at 5 % compression {sc:.4e} Pa, at 5 % tension {st:.4e} Pa (ratio {:.3})",
@@ -193,7 +206,8 @@ fn strengths(p: f64, far: bool) -> (f64, f64) {
 }
 
 /// Compression at 5 % strain rises with the vacuum over 0.01 … 0.09 MPa; no grain leaves
-/// the sleeve up to 20 % compression and 5 % tension at 0.01 and 0.09 MPa.
+/// the sleeve up to 20 % compression and 5 % tension at 0.01 and 0.09 MPa; over each
+/// compression the energy ledger closes within 2 % of the platen work.
 #[test]
 fn strength_grows_with_vacuum_and_the_sleeve_holds() {
     let levels = [1e4, 3e4, 5e4, 7e4, 9e4];
@@ -250,5 +264,49 @@ fn same_sample_and_curve_on_one_and_two_threads() {
             std::fs::read(b.join(f)).unwrap(),
         );
         assert!(x == y, "{f} differs between 1 and 2 threads");
+    }
+}
+
+/// A run halted while loading and resumed ends with the same `stress_strain.csv` (strain
+/// reference, energy ledger, every column) and `final.csv` as one run straight through.
+#[test]
+fn a_resumed_sample_run_writes_the_same_curve() {
+    let ov: Vec<String> = [
+        "stages.4.duration=0.01",
+        "stages.5.duration=0.002",
+        "stages.6.duration=0.002",
+        "output.checkpoint_every=3000",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let straight = run_vpp("resume_a", &ov, None, 2);
+    // Step 15000 lies in the loading stage (fill 5,580 + settle 2,790 + vacuum 4,185 +
+    // equilibrium ≥ 500 steps at this step).
+    let dir = out_dir("resume_b");
+    let mut all: Vec<String> = BASE.iter().map(|s| s.to_string()).collect();
+    all.extend(ov.iter().cloned());
+    let halted = run(&RunConfig {
+        scene: scene_path(SCENE),
+        out: Some(dir.clone()),
+        overrides: all,
+        threads: Some(2),
+        halt_at_step: Some(15000),
+        ..Default::default()
+    })
+    .unwrap();
+    assert!(halted.halted);
+    run(&RunConfig {
+        resume: Some(dir.clone()),
+        threads: Some(2),
+        ..Default::default()
+    })
+    .unwrap();
+    for f in ["stress_strain.csv", "final.csv"] {
+        let (x, y) = (
+            std::fs::read_to_string(straight.join(f)).unwrap(),
+            std::fs::read_to_string(dir.join(f)).unwrap(),
+        );
+        assert!(x == y, "{f} differs after resume");
     }
 }

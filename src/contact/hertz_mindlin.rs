@@ -153,7 +153,7 @@ pub fn tangential_force(
     opts: &ContactOptions,
     rotated: Vec3,
     history: &mut Vec3,
-) -> (Vec3, bool) {
+) -> (Vec3, bool, f64, f64) {
     let kt = 8.0 * c.g_star * nrm.a;
     let elastic = match opts.tangential_history {
         TangentialHistory::Incremental => {
@@ -173,12 +173,15 @@ pub fn tangential_force(
         // Sliding: put the spring on the Coulomb cap, no viscous part.
         let scale = cap / e2.sqrt();
         *history *= scale;
-        (elastic * scale, true)
+        // Energy lost to friction: the cap force over the slip (|trial| − cap) / k_t.
+        let slip_work = cap * (e2.sqrt() - cap) / kt;
+        (elastic * scale, true, 0.0, slip_work)
     } else if opts.tangential_damping {
         let gamma_t = c.damp * nrm.damp_root * c.st_over_sn_sqrt;
-        (elastic - k.vt * gamma_t, false)
+        let vt2 = k.vt.norm_squared();
+        (elastic - k.vt * gamma_t, false, gamma_t * vt2 * dt, 0.0)
     } else {
-        (elastic, false)
+        (elastic, false, 0.0, 0.0)
     }
 }
 
@@ -217,6 +220,9 @@ pub struct ContactResult {
     pub torque_roll: Vec3,
     /// The tangential force sits on the Coulomb cap.
     pub sliding: bool,
+    /// Energy dissipated this step \[J\]: by the dashpots (normal and tangential), and by
+    /// friction (the Coulomb force over the slip).
+    pub dissipated: [f64; 2],
 }
 
 /// Evaluate the whole law for one contact in touch (`k.overlap > 0`).
@@ -235,7 +241,10 @@ pub fn evaluate<const ROLLING: bool>(
     let size = contact_size(c, k.r_star, k.m_star, k.overlap);
     let nrm = normal_force(c, k, size, opts.tension);
     let rotated = rotate_into_plane(*hist_t, &k.n);
-    let (ft, sliding) = tangential_force(c, k, &nrm, dt, opts, rotated, hist_t);
+    let (ft, sliding, damp_t, fric) = tangential_force(c, k, &nrm, dt, opts, rotated, hist_t);
+    // The normal force's non-elastic part (the dashpot, and what a tension clip removed)
+    // against the normal relative speed.
+    let damp_n = (nrm.kn * k.overlap - nrm.force) * k.vn * dt;
     let torque_roll = if ROLLING {
         rolling_torque(c, k, &nrm, dt, hist_r)
     } else {
@@ -246,6 +255,7 @@ pub fn evaluate<const ROLLING: bool>(
         tangential: ft,
         torque_roll,
         sliding,
+        dissipated: [damp_n + damp_t, fric],
     }
 }
 
@@ -312,7 +322,7 @@ mod tests {
                 contact_size(&c, k.r_star, k.m_star, k.overlap),
                 true,
             );
-            let mut last = (Vec3::zeros(), false);
+            let mut last = (Vec3::zeros(), false, 0.0, 0.0);
             for _ in 0..1000 {
                 let rot = rotate_into_plane(h, &k.n);
                 last = tangential_force(&c, &k, &nrm, 1e-6, &opts, rot, &mut h);

@@ -247,6 +247,11 @@ pub struct ChunkBuf {
     pub lever_i: [[f64; CHUNK]; 3],
     /// Out: torque on `j` [N·m] (tangential, minus the rolling torque when on).
     pub torque_j: [[f64; CHUNK]; 3],
+    /// Out: energy dissipated this step by the dashpots \[J\] (the scalar law's
+    /// `dissipated[0]`).
+    pub d_damp: [f64; CHUNK],
+    /// Out: energy dissipated this step by friction \[J\] (`dissipated[1]`).
+    pub d_fric: [f64; CHUNK],
     /// Out: the contact slides.
     pub sliding: [bool; CHUNK],
     /// Out: the overlap exceeds the bound `ratio · min(r_i, r_j)`.
@@ -273,6 +278,8 @@ impl Default for ChunkBuf {
             force: v,
             lever_i: v,
             torque_j: v,
+            d_damp: a,
+            d_fric: a,
             sliding: [false; CHUNK],
             breach: [false; CHUNK],
         }
@@ -329,24 +336,26 @@ fn rotate_into_plane(h: V3, n: V3) -> V3 {
 }
 
 /// Evaluate the law for the first `m` contacts of `buf` (padded to whole groups with
-/// [`ChunkBuf::pad`] by the caller). Uses AVX2 when the CPU has it: the results are the
-/// same either way.
+/// [`ChunkBuf::pad`] by the caller); with `energy`, also the energies dissipated
+/// (`d_damp`, `d_fric`). Uses AVX2 when the CPU has it: the results are the same either
+/// way.
 pub fn evaluate_chunk<const ROLLING: bool>(
     buf: &mut ChunkBuf,
     m: usize,
     dt: f64,
     opts: &ContactOptions,
     ratio: f64,
+    energy: bool,
 ) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { evaluate_chunk_avx2::<ROLLING>(buf, m, dt, opts, ratio) };
+            unsafe { evaluate_chunk_avx2::<ROLLING>(buf, m, dt, opts, ratio, energy) };
             return;
         }
     }
-    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, ratio);
+    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, ratio, energy);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -357,8 +366,9 @@ unsafe fn evaluate_chunk_avx2<const ROLLING: bool>(
     dt: f64,
     opts: &ContactOptions,
     ratio: f64,
+    energy: bool,
 ) {
-    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, ratio);
+    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, ratio, energy);
 }
 
 #[inline(always)]
@@ -368,10 +378,11 @@ fn evaluate_chunk_generic<const ROLLING: bool>(
     dt: f64,
     opts: &ContactOptions,
     ratio: f64,
+    energy: bool,
 ) {
     let mut g = 0;
     while g < m {
-        evaluate_group::<ROLLING>(buf, g, dt, opts, ratio);
+        evaluate_group::<ROLLING>(buf, g, dt, opts, ratio, energy);
         g += LANES;
     }
 }
@@ -385,6 +396,7 @@ fn evaluate_group<const ROLLING: bool>(
     dt: f64,
     opts: &ContactOptions,
     ratio: f64,
+    energy: bool,
 ) {
     let zero = Lx::splat(0.0);
     let half = Lx::splat(0.5);
@@ -446,6 +458,19 @@ fn evaluate_group<const ROLLING: bool>(
     } else {
         elastic
     };
+    if energy {
+        // The normal force's non-elastic part against the normal speed; the tangential
+        // dashpot while stuck; the Coulomb force over the slip while sliding.
+        let damp_n = (kn * overlap - fn_) * vn * dt_l;
+        let damp_t = if opts.tangential_damping {
+            let gamma_t = damp * damp_root * st_sn;
+            select(sliding, zero, gamma_t * vt.norm2() * dt_l)
+        } else {
+            zero
+        };
+        (damp_n + damp_t).store(&mut buf.d_damp, g);
+        select(sliding, cap * (e2.sqrt() - cap) / kt, zero).store(&mut buf.d_fric, g);
+    }
     let ft = V3::select(sliding, elastic.scale(scale), stuck);
     hist.store(&mut buf.ht, g);
 
@@ -596,9 +621,9 @@ mod tests {
         }
         buf.pad(m, 0);
         if opts.rolling {
-            evaluate_chunk::<true>(&mut buf, m, dt, opts, ratio);
+            evaluate_chunk::<true>(&mut buf, m, dt, opts, ratio, true);
         } else {
-            evaluate_chunk::<false>(&mut buf, m, dt, opts, ratio);
+            evaluate_chunk::<false>(&mut buf, m, dt, opts, ratio, true);
         }
         let mut slid = 0;
         for (s, (res, h, r, lever, tj, breach)) in scalar.iter().enumerate() {
@@ -613,6 +638,20 @@ mod tests {
             }
             assert_eq!(buf.sliding[s], res.sliding, "sliding {s} {opts:?}");
             assert_eq!(buf.breach[s], *breach, "breach {s} {opts:?}");
+            // The dissipated energies: equal to rounding (the lanes sum the two dashpot
+            // parts in another order than the scalar law where both are on).
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (a.abs() + b.abs()) + 1e-300;
+            assert!(
+                close(buf.d_damp[s], res.dissipated[0]),
+                "damping energy {s} {opts:?}: {} vs {}",
+                buf.d_damp[s],
+                res.dissipated[0]
+            );
+            assert!(
+                close(buf.d_fric[s], res.dissipated[1]),
+                "friction energy {s} {opts:?}"
+            );
+            assert!(res.dissipated[1] >= 0.0, "friction gives energy back {s}");
             slid += res.sliding as usize;
         }
         // The sample exercises both branches of the Coulomb cap.
