@@ -300,6 +300,21 @@ fn write_checkpoint(dir: &Path, ck: &Checkpoint) -> Result<(), RunError> {
     fs::rename(&tmp, &path).map_err(io_err("cannot rename onto", &path))
 }
 
+/// The files a fresh run folder starts with: the resolved scene, its path, and the
+/// header of `series.csv`.
+fn write_run_header(
+    dir: &Path,
+    scene: &Scene,
+    series: &Path,
+    header: &str,
+) -> Result<(), RunError> {
+    fs::write(dir.join("scene.resolved.toml"), &scene.resolved)
+        .map_err(io_err("cannot write", dir))?;
+    fs::write(dir.join("scene.path"), scene.path.display().to_string())
+        .map_err(io_err("cannot write", dir))?;
+    fs::write(series, format!("{header}\n")).map_err(io_err("cannot write", series))
+}
+
 /// The plotting script of `stress_strain.png` (matplotlib).
 const SAMPLE_PLOT_PY: &str = include_str!("sample_plot.py");
 
@@ -507,25 +522,19 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
             "starting from {} (after stage \"{saved}\", step {step})",
             path.display()
         ));
-        fs::write(dir.join("scene.resolved.toml"), &scene.resolved)
-            .map_err(io_err("cannot write", &dir))?;
-        fs::write(dir.join("scene.path"), scene.path.display().to_string())
-            .map_err(io_err("cannot write", &dir))?;
-        fs::write(
+        write_run_header(
+            &dir,
+            &scene,
             &series_path,
-            series_header(&sim, stress_box.is_some()) + "\n",
-        )
-        .map_err(io_err("cannot write", &series_path))?;
+            &series_header(&sim, stress_box.is_some()),
+        )?;
     } else {
-        fs::write(dir.join("scene.resolved.toml"), &scene.resolved)
-            .map_err(io_err("cannot write", &dir))?;
-        fs::write(dir.join("scene.path"), scene.path.display().to_string())
-            .map_err(io_err("cannot write", &dir))?;
-        fs::write(
+        write_run_header(
+            &dir,
+            &scene,
             &series_path,
-            series_header(&sim, stress_box.is_some()) + "\n",
-        )
-        .map_err(io_err("cannot write", &series_path))?;
+            &series_header(&sim, stress_box.is_some()),
+        )?;
     }
     let probes_path = dir.join("probes.csv");
     let sampler = {
