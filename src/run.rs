@@ -893,6 +893,13 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
     })
 }
 
+/// Append one CSV row and flush it (a crash keeps every complete row).
+fn write_row(w: &mut BufWriter<File>, row: &str, name: &str, dir: &Path) -> Result<(), RunError> {
+    writeln!(w, "{row}")
+        .and_then(|_| w.flush())
+        .map_err(|e| RunError::Io(format!("cannot write {name} in {}: {e}", dir.display())))
+}
+
 fn emit(
     out: &mut Outputs,
     sim: &Simulation,
@@ -904,26 +911,13 @@ fn emit(
     let due = |every: u64| every > 0 && (force || sim.step.is_multiple_of(every));
     if due(spec.series_every) {
         let row = series_row(sim, stage, stress_box);
-        writeln!(out.series, "{row}")
-            .and_then(|_| out.series.flush())
-            .map_err(|e| {
-                RunError::Io(format!(
-                    "cannot write series.csv in {}: {e}",
-                    out.dir.display()
-                ))
-            })?;
+        write_row(&mut out.series, &row, "series.csv", &out.dir)?;
     }
     if let Some(s) = out.sample.as_mut() {
         if due(spec.series_every) {
             let row = s.sample.row(sim, s.reference.0);
-            writeln!(s.file, "{}", row.csv(stage, sim.time, sim.step))
-                .and_then(|_| s.file.flush())
-                .map_err(|e| {
-                    RunError::Io(format!(
-                        "cannot write stress_strain.csv in {}: {e}",
-                        out.dir.display()
-                    ))
-                })?;
+            let line = row.csv(stage, sim.time, sim.step);
+            write_row(&mut s.file, &line, "stress_strain.csv", &out.dir)?;
             if stage.starts_with("load") && row.inertial > 1e-3 && !s.warned {
                 s.warned = true;
                 eprintln!(
@@ -936,14 +930,7 @@ fn emit(
     }
     if let Some((w, smp)) = out.probes.as_mut() {
         if due(spec.probe_every) {
-            writeln!(w, "{}", smp.row(sim, stage))
-                .and_then(|_| w.flush())
-                .map_err(|e| {
-                    RunError::Io(format!(
-                        "cannot write probes.csv in {}: {e}",
-                        out.dir.display()
-                    ))
-                })?;
+            write_row(w, &smp.row(sim, stage), "probes.csv", &out.dir)?;
         }
     }
     if due(spec.snapshot_every) {

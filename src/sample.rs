@@ -204,10 +204,9 @@ impl Sample {
 
     /// Point of platen `w` and its unit normal (towards the sample).
     fn plane(sim: &Simulation, w: usize) -> (Vec3, Vec3) {
-        match sim.walls[w].shape {
-            Shape::Plane { point, normal } => (point + sim.walls[w].offset, normal),
-            _ => unreachable!("platens are planes"),
-        }
+        sim.walls[w]
+            .plane()
+            .expect("platens are planes (checked by Sample::find)")
     }
 
     /// Platen gap \[m\].

@@ -689,7 +689,7 @@ impl Simulation {
                 // ring) at the time of the forces; the arrays hold later velocities.
                 let f = p.force[i];
                 let v = wall.velocity;
-                clamp -= match wall_plane(wall).filter(|_| m.radial_free) {
+                clamp -= match wall.plane().filter(|_| m.radial_free) {
                     Some((_, n)) => f.dot(&n) * v.dot(&n),
                     None => f.dot(&v),
                 } * self.dt;
@@ -809,7 +809,7 @@ impl Simulation {
                 } else {
                     &m.clamped[half..]
                 };
-                let n = wall_plane(wall).map(|(_, n)| n);
+                let n = wall.plane().map(|(_, n)| n);
                 for &c in ring {
                     let fc = self.particles.force[m.slots[c as usize] as usize];
                     // A radially free ring pushes on its platen only along the normal.
@@ -905,7 +905,7 @@ impl Simulation {
                 .enumerate()
                 .map(|(q, &c)| {
                     let w = &self.walls[if q < half { wa } else { wb }];
-                    wall_plane(w).map_or(0.0, |(x0, n)| {
+                    w.plane().map_or(0.0, |(x0, n)| {
                         (self.particles.pos[m.slots[c as usize] as usize] - x0).dot(&n)
                     })
                 })
@@ -1045,7 +1045,7 @@ impl Simulation {
                 Motion::Servo { .. } => walls[w].velocity,
                 _ => motions[w].at(0.0).1,
             };
-            (wall_plane(&walls[w]), v)
+            (walls[w].plane(), v)
         });
     }
 
@@ -1184,7 +1184,7 @@ impl Simulation {
         }
         let walls = &self.walls;
         let moved = carry_clamped_rings(&self.membranes, &mut self.particles, |w| {
-            (wall_plane(&walls[w]), walls[w].velocity)
+            (walls[w].plane(), walls[w].velocity)
         });
         self.travel += moved;
     }
@@ -1993,14 +1993,6 @@ impl Simulation {
         }
         let s = -s / vol;
         [0, 1, 2].map(|a| [0, 1, 2].map(|b| s[(a, b)]))
-    }
-}
-
-/// Current point and unit normal of a plane wall (`None` for other shapes).
-fn wall_plane(w: &Wall) -> Option<(Vec3, Vec3)> {
-    match w.shape {
-        crate::walls::Shape::Plane { point, normal } => Some((point + w.offset, normal)),
-        _ => None,
     }
 }
 

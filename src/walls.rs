@@ -158,6 +158,15 @@ pub struct Wall {
 }
 
 impl Wall {
+    /// Current point and unit normal (towards the particles) of a plane wall; `None` for
+    /// other shapes.
+    pub fn plane(&self) -> Option<(Vec3, Vec3)> {
+        match self.shape {
+            Shape::Plane { point, normal } => Some((point + self.offset, normal)),
+            _ => None,
+        }
+    }
+
     /// Reference point about which the wall's torque is reported (moves with the wall) \[m\].
     pub fn anchor(&self) -> Vec3 {
         let p = match &self.shape {

@@ -638,17 +638,17 @@ mod tests {
             }
             assert_eq!(buf.sliding[s], res.sliding, "sliding {s} {opts:?}");
             assert_eq!(buf.breach[s], *breach, "breach {s} {opts:?}");
-            // The dissipated energies: equal to rounding (the lanes sum the two dashpot
-            // parts in another order than the scalar law where both are on).
-            let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (a.abs() + b.abs()) + 1e-300;
-            assert!(
-                close(buf.d_damp[s], res.dissipated[0]),
+            // The dissipated energies: the same operations in the same order, bitwise.
+            assert_eq!(
+                buf.d_damp[s].to_bits(),
+                res.dissipated[0].to_bits(),
                 "damping energy {s} {opts:?}: {} vs {}",
                 buf.d_damp[s],
                 res.dissipated[0]
             );
-            assert!(
-                close(buf.d_fric[s], res.dissipated[1]),
+            assert_eq!(
+                buf.d_fric[s].to_bits(),
+                res.dissipated[1].to_bits(),
                 "friction energy {s} {opts:?}"
             );
             assert!(res.dissipated[1] >= 0.0, "friction gives energy back {s}");
