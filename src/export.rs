@@ -337,7 +337,7 @@ fn check_common(scene: &Scene, sim: &Simulation, peer: Peer) -> Result<(), Expor
         );
     }
     for st in &scene.file.stages {
-        if st.radius_scale.is_some() || st.friction.is_some() {
+        if st.radius_scale.is_some() || st.friction.is_some() || st.rolling_friction.is_some() {
             return refuse(
                 peer,
                 format!(

@@ -131,6 +131,9 @@ pub fn initial_overlaps(sim: &Simulation) -> String {
     let p = &sim.particles;
     let (rows, partner) = crate::neighbor::pairs_cells(&p.pos, &p.radius, 0.0);
     let mut worst_pair = (0.0f64, 0u32, 0u32);
+    // Any overlap above the bound of its contact kind (the run stops at its first step).
+    let mut breaks = false;
+    let mat = |i: usize| p.material[i].0 as usize;
     use crate::particles::ParticleKind::MembraneNode;
     for i in 0..p.len() {
         for k in rows[i]..rows[i + 1] {
@@ -140,6 +143,7 @@ pub fn initial_overlaps(sim: &Simulation) -> String {
             }
             let d = (p.pos[i] - p.pos[j]).norm();
             let ratio = (p.radius[i] + p.radius[j] - d) / p.radius[i].min(p.radius[j]);
+            breaks |= ratio > sim.overlap_limit(mat(i), Some(mat(j))).0;
             if ratio > worst_pair.0 {
                 worst_pair = (ratio, p.id[i].0, p.id[j].0);
             }
@@ -156,12 +160,17 @@ pub fn initial_overlaps(sim: &Simulation) -> String {
                 if t.dist < 0.0 {
                     behind += 1;
                 } else {
-                    worst_wall = worst_wall.max((p.radius[i] - t.dist) / p.radius[i]);
+                    let ratio = (p.radius[i] - t.dist) / p.radius[i];
+                    breaks |= ratio > sim.overlap_limit(mat(i), None).0;
+                    worst_wall = worst_wall.max(ratio);
                 }
             }
         }
     }
-    let limit = sim.limits.max_overlap_ratio;
+    let (limit, limit_m) = (
+        sim.limits().max_overlap_ratio,
+        sim.limits().max_overlap_ratio_membrane,
+    );
     let mut line = format!(
         "initial overlaps: sphere–sphere max {:.3e} of the radius{}, sphere–wall max {:.3e}; centres behind a wall: {behind}",
         worst_pair.0,
@@ -172,9 +181,9 @@ pub fn initial_overlaps(sim: &Simulation) -> String {
         },
         worst_wall
     );
-    if worst_pair.0 > limit || worst_wall > limit || behind > 0 {
+    if breaks || behind > 0 {
         line.push_str(&format!(
-            "\nwarning: this start breaks limits.max_overlap_ratio = {limit} or has spheres behind walls; the run will stop at once"
+            "\nwarning: this start breaks limits.max_overlap_ratio = {limit} (membrane contacts: max_overlap_ratio_membrane = {limit_m}) or has spheres behind walls; the run will stop at once"
         ));
     }
     line

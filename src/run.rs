@@ -476,7 +476,10 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         let last = stage0.min(scene.file.stages.len() - 1);
         sim.set_active_walls(&scene.stage_active_walls(last), false);
         sim.set_membrane_holds(&scene.stage_membrane_holds(last), false);
-        sim.set_stage_friction(scene.file.stages[last].friction);
+        {
+            let st = &scene.file.stages[last];
+            sim.set_stage_friction(st.friction, st.rolling_friction);
+        }
         truncate_series(&series_path, step)?;
         log(&format!(
             "resuming {} at step {step}, stage {stage0} ({} steps into it)",
@@ -633,7 +636,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
             sim.set_membrane_holds(&scene.stage_membrane_holds(k), true);
             sim.begin_stage_membranes(&scene.stage_membranes(k));
             sim.begin_stage_growth(scene.stage_growth(k));
-            sim.set_stage_friction(st.friction);
+            sim.set_stage_friction(st.friction, st.rolling_friction);
             stage_steps = 0;
             reports.push(StageReport {
                 name: st.name.clone(),

@@ -512,7 +512,7 @@ pub fn describe(s: &Sample) -> String {
         ("w_platen_j", "J", "work of the platens on the sample since the reference (contacts and the clamped rings)"),
         ("w_vacuum_j", "J", "work of the vacuum on the sleeve since the reference"),
         ("e_elastic_change_j", "J", "change of the elastic energy (contacts: Hertz and tangential springs; sleeve springs) since the reference"),
-        ("d_friction_j", "J", "dissipated by Coulomb sliding since the reference"),
+        ("d_friction_j", "J", "dissipated by Coulomb sliding and rolling-resistance slip since the reference"),
         ("d_damping_j", "J", "dissipated by the contact and sleeve dashpots since the reference"),
         ("energy_residual_j", "J", "w_platen + w_vacuum - e_elastic_change - kinetic change - gravity change - d_friction - d_damping"),
     ];

@@ -437,6 +437,10 @@ pub struct StageSpec {
     /// Friction coefficient of every contact during this stage (a preparation friction);
     /// default: the materials' and interactions' values.
     pub friction: Option<f64>,
+    /// Rolling friction coefficient of every contact during this stage (with `friction`
+    /// = 0, a frictionless preparation also frees rolling); default: the materials' and
+    /// interactions' values. Acts only with `contact.rolling = true`.
+    pub rolling_friction: Option<f64>,
     /// Save the state at the end of the stage as `state_NAME.bin` in the run folder, for
     /// `jamdem run SCENE --start-from FILE` (a prepared sample reused). Default false.
     #[serde(default)]
@@ -946,6 +950,13 @@ impl Scene {
             "limits.max_overlap_ratio".into(),
             f.limits.max_overlap_ratio,
         )?;
+        self.in_range(
+            "limits.max_overlap_ratio_membrane".into(),
+            f.limits.max_overlap_ratio_membrane,
+            1e-6,
+            1.0,
+            "overlap bound of membrane contacts, a fraction of the node radius",
+        )?;
         self.positive(
             "limits.max_step_travel_ratio".into(),
             f.limits.max_step_travel_ratio,
@@ -1244,6 +1255,15 @@ impl Scene {
                     0.0,
                     10.0,
                     "friction coefficient of the stage",
+                )?;
+            }
+            if let Some(mu_r) = s.rolling_friction {
+                self.in_range(
+                    key("rolling_friction"),
+                    mu_r,
+                    0.0,
+                    1.0,
+                    "rolling coefficient of the stage",
                 )?;
             }
             if let Some(r) = s.radius_scale {
@@ -2071,7 +2091,7 @@ impl Scene {
             self.file.contact,
             skin,
         );
-        sim.limits = self.file.limits;
+        sim.set_limits(self.file.limits);
         let grains = sim
             .particles
             .kind

@@ -89,6 +89,11 @@ pub struct Limits {
     /// Largest allowed overlap as a fraction of the smaller radius [-]. Default 0.05: a
     /// Hertz contact of POM at 5 % of R carries ~50 N, orders above any jamming load.
     pub max_overlap_ratio: f64,
+    /// The same bound for contacts of a membrane's material (its nodes against grains
+    /// and walls) [-]. Default 0.5: a soft sleeve (PE, 10 MPa) on stiff grains indents
+    /// by a quarter to a third of the node radius at 0.05–0.09 MPa; half the radius stops
+    /// a run whose sleeve gives way, before a grain can slip between nodes.
+    pub max_overlap_ratio_membrane: f64,
     /// Largest allowed travel in one step as a fraction of the radius [-]. Default 0.1:
     /// beyond it a contact is crossed in a few steps and the integration is meaningless.
     pub max_step_travel_ratio: f64,
@@ -98,6 +103,7 @@ impl Default for Limits {
     fn default() -> Self {
         Limits {
             max_overlap_ratio: 0.05,
+            max_overlap_ratio_membrane: 0.5,
             max_step_travel_ratio: 0.1,
         }
     }
@@ -150,7 +156,7 @@ pub struct Ledger {
     /// Dissipated by the contact dashpots (normal and tangential) and the sleeve's edge
     /// dashpots.
     pub damping: f64,
-    /// Dissipated by Coulomb sliding.
+    /// Dissipated by Coulomb sliding and by the rolling-resistance cap.
     pub friction: f64,
     /// Of `platen`, the part done through the clamped rings.
     pub clamp: f64,
@@ -209,8 +215,11 @@ pub struct Simulation {
     pub dt: f64,
     /// Contact law options.
     pub opts: ContactOptions,
-    /// Instability guards.
-    pub limits: Limits,
+    /// Instability guards ([`Simulation::set_limits`]).
+    limits: Limits,
+    /// Materials of membrane nodes, by material index: their contacts get
+    /// `limits.max_overlap_ratio_membrane`.
+    membrane_material: Vec<bool>,
     /// Pair list.
     pub verlet: VerletList,
     /// Sphere–wall list.
@@ -271,7 +280,7 @@ pub struct Simulation {
     /// Radius scale at the stage start, target and duration [-, -, s].
     growth: (f64, f64, f64),
     /// The scene's friction of each pair and wall table entry (a stage may override it).
-    base_friction: (Vec<f64>, Vec<f64>),
+    base_friction: Vec<(f64, f64)>,
     /// Membrane work arrays: edge forces and dashpot losses, triangle loads and their
     /// work, node totals.
     membrane_scratch: MembraneScratch,
@@ -548,6 +557,7 @@ impl Simulation {
             dt,
             opts,
             limits: Limits::default(),
+            membrane_material: vec![false; n_mat],
             verlet: VerletList::new(skin),
             wall_list: WallList::default(),
             step: 0,
@@ -580,19 +590,22 @@ impl Simulation {
             full_radius: Vec::new(),
             radius_scale: 1.0,
             growth: (1.0, 1.0, 0.0),
-            base_friction: (Vec::new(), Vec::new()),
+            base_friction: Vec::new(),
             membrane_scratch: (Vec::new(), Vec::new(), Vec::new()),
             ledger: Ledger::default(),
             step_energy: Ledger::default(),
             block_energy: Vec::new(),
             wall_block_energy: Vec::new(),
         };
-        sim.base_friction = (
-            sim.pair_consts.iter().map(|c| c.friction).collect(),
-            sim.wall_consts.iter().map(|c| c.friction).collect(),
-        );
+        sim.base_friction = sim
+            .pair_consts
+            .iter()
+            .chain(&sim.wall_consts)
+            .map(|c| (c.friction, c.rolling_friction))
+            .collect();
         sim.full_radius = sim.particles.radius.clone();
         sim.derive_particle_constants();
+        sim.apply_overlap_limits();
         sim
     }
 
@@ -615,14 +628,52 @@ impl Simulation {
         self.forces_ready = false;
     }
 
-    /// Friction of every contact (pairs and walls) for the stage just begun, e.g. a low
-    /// preparation friction; `None` restores the scene's values.
-    pub fn set_stage_friction(&mut self, mu: Option<f64>) {
-        for (c, b) in self.pair_consts.iter_mut().zip(&self.base_friction.0) {
-            c.friction = mu.unwrap_or(*b);
+    /// The instability guards.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Set the instability guards (the overlap bound of every contact kind with them).
+    pub fn set_limits(&mut self, limits: Limits) {
+        self.limits = limits;
+        self.apply_overlap_limits();
+    }
+
+    /// Overlap bound ratio of a contact between materials `a` and `b` (`None`: a wall)
+    /// and the scene key it comes from.
+    pub fn overlap_limit(&self, a: usize, b: Option<usize>) -> (f64, &'static str) {
+        let mem = &self.membrane_material;
+        if mem[a] || b.is_some_and(|b| mem[b]) {
+            (
+                self.limits.max_overlap_ratio_membrane,
+                "limits.max_overlap_ratio_membrane",
+            )
+        } else {
+            (self.limits.max_overlap_ratio, "limits.max_overlap_ratio")
         }
-        for (c, b) in self.wall_consts.iter_mut().zip(&self.base_friction.1) {
-            c.friction = mu.unwrap_or(*b);
+    }
+
+    /// Write the overlap bounds into the pair and wall constants.
+    fn apply_overlap_limits(&mut self) {
+        let n = self.n_mat;
+        for a in 0..n {
+            for b in 0..n {
+                self.pair_consts[a * n + b].overlap_ratio = self.overlap_limit(a, Some(b)).0;
+            }
+            for w in 0..self.walls.len() {
+                self.wall_consts[w * n + a].overlap_ratio = self.overlap_limit(a, None).0;
+            }
+        }
+    }
+
+    /// Sliding (`mu`) and rolling (`mu_r`) friction of every contact (pairs and walls)
+    /// for the stage just begun, e.g. a frictionless preparation; `None` restores the
+    /// scene's values.
+    pub fn set_stage_friction(&mut self, mu: Option<f64>, mu_r: Option<f64>) {
+        let consts = self.pair_consts.iter_mut().chain(&mut self.wall_consts);
+        for (c, &(b, b_r)) in consts.zip(&self.base_friction) {
+            c.friction = mu.unwrap_or(b);
+            c.rolling_friction = mu_r.unwrap_or(b_r);
         }
     }
 
@@ -704,8 +755,9 @@ impl Simulation {
         l.friction += s.friction;
     }
 
-    /// Elastic energy stored now \[J\]: in the contacts (Hertz `(2/5) k_n δ²`, and the
-    /// tangential spring `|F_t|² / (2 k_t)`, pairs and walls) and in the membranes' edge
+    /// Elastic energy stored now \[J\]: in the contacts (Hertz `(2/5) k_n δ²`, the
+    /// tangential spring `|F_t|² / (2 k_t)` and, with rolling resistance, the rolling
+    /// spring `|M_r|² / (2 k_r)`; pairs and walls) and in the membranes' edge
     /// springs `½ k (l − l₀)²` (stretched ones only where springs carry tension only).
     /// Read after a step whose forces were stored.
     pub fn elastic_energy(&self) -> (f64, f64) {
@@ -718,6 +770,17 @@ impl Simulation {
             match self.opts.tangential_history {
                 crate::contact::TangentialHistory::Incremental => h.norm_squared() / (2.0 * kt),
                 crate::contact::TangentialHistory::Displacement => 0.5 * kt * h.norm_squared(),
+            }
+        };
+        let rolling = |c: &PairConstants, a: f64, r_star: f64, h: Option<&Vec3>| {
+            let kr = crate::contact::hertz_mindlin::rolling_stiffness(
+                c.rolling_friction,
+                (4.0 / 3.0) * c.e_star * a,
+                r_star,
+            );
+            match h {
+                Some(h) if self.opts.rolling && kr > 0.0 => h.norm_squared() / (2.0 * kr),
+                _ => 0.0,
             }
         };
         let mut contacts = 0.0;
@@ -735,6 +798,7 @@ impl Simulation {
             let a = (r_star * overlap).sqrt();
             contacts += 0.4 * (4.0 / 3.0) * c.e_star * a * overlap * overlap;
             contacts += tangential(c, a, self.verlet.hist_t[k]);
+            contacts += rolling(c, a, r_star, self.verlet.hist_r.get(k));
         }
         let wl = &self.wall_list;
         for k in 0..wl.particle.len() {
@@ -757,6 +821,7 @@ impl Simulation {
             let a = (r_star * overlap).sqrt();
             contacts += 0.4 * (4.0 / 3.0) * c.e_star * a * overlap * overlap;
             contacts += tangential(c, a, wl.hist_t[k]);
+            contacts += rolling(c, a, r_star, wl.hist_r.get(k));
         }
         let mut springs = 0.0;
         for m in &self.membranes {
@@ -911,7 +976,11 @@ impl Simulation {
                 })
                 .collect();
         }
+        for &s in &m.slots {
+            self.membrane_material[self.particles.material[s as usize].0 as usize] = true;
+        }
         self.membranes.push(m);
+        self.apply_overlap_limits();
         self.ext_force = vec![Vec3::zeros(); self.particles.len()];
         self.derive_particle_constants();
         self.travel = f64::INFINITY;
@@ -1332,28 +1401,48 @@ impl Simulation {
         let i = i as usize;
         let p = &self.particles;
         let x = p.pos[i];
-        // Find the worst overlap of this particle for the message.
-        let mut worst = 0.0f64;
+        // Find the worst overlap of this particle against its bound, for the message.
+        let mat = |j: usize| p.material[j].0 as usize;
+        let kind = |j: usize| match p.kind[j] {
+            ParticleKind::Grain => "grain",
+            ParticleKind::MembraneNode => "membrane node",
+        };
+        let (mut worst, mut bound) = (0.0f64, self.overlap_limit(mat(i), None));
+        let mut with = String::new();
+        let mut consider = |ratio: f64, lim: (f64, &'static str), what: &dyn Fn() -> String| {
+            if ratio / lim.0 > worst / bound.0 {
+                (worst, bound, with) = (ratio, lim, what());
+            }
+        };
         for (k, s) in self.pair_state.iter().enumerate() {
             let (a, b) = (self.pair_first[k] as usize, self.verlet.partner[k] as usize);
             if *s > 0 && (a == i || b == i) {
                 let d = (p.pos[a] - p.pos[b]).norm();
-                worst = worst.max((p.radius[a] + p.radius[b] - d) / p.radius[a].min(p.radius[b]));
+                let ratio = (p.radius[a] + p.radius[b] - d) / p.radius[a].min(p.radius[b]);
+                let j = if a == i { b } else { a };
+                consider(ratio, self.overlap_limit(mat(a), Some(mat(b))), &|| {
+                    format!("{} {}", kind(j), p.id[j].0)
+                });
             }
         }
         for k in self.wall_list.start[i]..self.wall_list.start[i + 1] {
-            if let Some(t) = self.walls[self.wall_list.wall[k as usize] as usize].touch(&x) {
-                worst = worst.max((p.radius[i] - t.dist) / p.radius[i]);
+            let wall = &self.walls[self.wall_list.wall[k as usize] as usize];
+            if let Some(t) = wall.touch(&x) {
+                consider(
+                    (p.radius[i] - t.dist) / p.radius[i],
+                    self.overlap_limit(mat(i), None),
+                    &|| format!("wall \"{}\"", wall.name),
+                );
             }
         }
         Err(Unstable {
             step: self.step,
             particle: p.id[i].0,
             message: format!(
-                "overlap {worst:.3} of its radius at ({:.4e}, {:.4e}, {:.4e}) m exceeds limits.max_overlap_ratio = {}; \
+                "{} {}: overlap {worst:.3} of the smaller radius with {with} at ({:.4e}, {:.4e}, {:.4e}) m exceeds {} = {}; \
                  the contacts are too soft for the load or the step too large: reduce time.step, slow the walls, \
                  or check that no particle starts inside another or behind a wall",
-                x.x, x.y, x.z, self.limits.max_overlap_ratio
+                kind(i), p.id[i].0, x.x, x.y, x.z, bound.1, bound.0
             ),
         })
     }
@@ -1468,7 +1557,6 @@ impl Simulation {
         let consts = &self.pair_consts;
         let n_mat = self.n_mat;
         let g = self.gravity;
-        let ratio = self.limits.max_overlap_ratio;
         let vl = &mut self.verlet;
         let row_start = &vl.row_start;
         let partner = &vl.partner;
@@ -1489,7 +1577,6 @@ impl Simulation {
             opts,
             dt,
             gravity: g,
-            ratio,
             record: self.record_slots,
             energy: !self.membranes.is_empty(),
         };
@@ -1543,7 +1630,6 @@ impl Simulation {
         let opts = self.opts;
         let consts = &self.wall_consts;
         let n_mat = self.n_mat;
-        let ratio = self.limits.max_overlap_ratio;
         let wl = &mut self.wall_list;
         let (owner, which) = (&wl.particle, &wl.wall);
         // Entries are sorted by particle: split them at the particle blocks of the pair
@@ -1605,7 +1691,7 @@ impl Simulation {
                 res.dissipated[0],
                 res.dissipated[1],
             ];
-            if overlap > ratio * r {
+            if overlap > c.overlap_ratio * r {
                 i as u32
             } else {
                 u32::MAX
@@ -2044,7 +2130,6 @@ struct PairCtx<'a> {
     opts: ContactOptions,
     dt: f64,
     gravity: Vec3,
-    ratio: f64,
     /// Write every touching pair's force to its slot (for outputs), not only cross-block ones.
     record: bool,
     /// Sum the energy the contacts dissipate (the ledger).
@@ -2076,7 +2161,6 @@ fn pair_block<const ROLLING: bool>(
         opts,
         dt,
         gravity: g,
-        ratio,
         record,
         energy,
     } = *ctx;
@@ -2113,7 +2197,7 @@ fn pair_block<const ROLLING: bool>(
         ($m:expr) => {{
             let m = $m;
             buf.pad(m, 0);
-            evaluate_chunk::<ROLLING>(&mut buf, m, dt, &opts, ratio, energy);
+            evaluate_chunk::<ROLLING>(&mut buf, m, dt, &opts, energy);
             for (s, &(q, i, j)) in slot[..m].iter().enumerate() {
                 let (q, i, j) = (q as usize, i as usize, j as usize);
                 let col = |a: &[[f64; CHUNK]; 3]| Vec3::new(a[0][s], a[1][s], a[2][s]);

@@ -9,7 +9,7 @@
 
 mod common;
 use common::*;
-use jamdem::run::{run, RunConfig};
+use jamdem::run::{run, RunConfig, RunError};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -205,47 +205,75 @@ fn strengths(p: f64, far: bool) -> (f64, f64) {
     (sc, st)
 }
 
-/// Compression at 5 % strain rises with the vacuum over 0.01 … 0.09 MPa; no grain leaves
-/// the sleeve up to 20 % compression and 5 % tension at 0.01 and 0.09 MPa; over each
-/// compression the energy ledger closes within 2 % of the platen work.
+/// Compression at 5 % strain rises with the vacuum over 0.01 … 0.09 MPa, and tension at
+/// 5 % stays well below it (under half) at every level; no grain leaves the sleeve up to
+/// 20 % compression and 5 % tension at 0.01 and 0.09 MPa; over each compression the
+/// energy ledger closes within 2 % of the platen work.
+///
+/// Tension is bounded by physics: pulling can at most unload the grains axially, so the
+/// machine then carries the vacuum's load on the sealed ends (p A0) plus the stretched
+/// sleeve (about 12 kPa at 5 % on this small sample). Compression grows with the
+/// grains' friction and rolling resistance (the scene's μ_r = 0.5; with smooth spheres
+/// the ratio was 0.64–1.00).
 #[test]
-fn strength_grows_with_vacuum_and_the_sleeve_holds() {
+fn strength_grows_with_vacuum_and_tension_stays_below_compression() {
     let levels = [1e4, 3e4, 5e4, 7e4, 9e4];
-    let comp: Vec<f64> = levels
+    let res: Vec<(f64, f64)> = levels
         .iter()
-        .map(|&p| strengths(p, p == 1e4 || p == 9e4).0)
+        .map(|&p| strengths(p, p == 1e4 || p == 9e4))
         .collect();
-    for k in 1..levels.len() {
-        assert!(
-            comp[k] > comp[k - 1],
-            "compression at 5 %: {} Pa at {} Pa vacuum, {} Pa at {} Pa",
-            comp[k],
-            levels[k],
-            comp[k - 1],
-            levels[k - 1]
-        );
-    }
-}
-
-/// Issue 4 asks that tension stay well below compression at every vacuum level (here:
-/// below half of it at 5 % strain). It does not yet: measured 2026-12-16, the 5 %
-/// tension/compression ratio was 1.00 at 0.01 MPa, 0.72 at 0.03, 0.67 at 0.05, 0.66 at
-/// 0.07 and 0.64 at 0.09 MPa (the paper's Table 1 gives 0.16–0.23). The DEM sample is
-/// far weaker in compression than the paper's, most at low vacuum, and the stretched
-/// sleeve alone carries about 12 kPa at 5 % extension of this small sample. An open
-/// check until the calibration closes the gap:
-/// `cargo test --release --test vpp -- --ignored`.
-#[test]
-#[ignore = "open: tension is 0.64–1.00 of compression at 5 % (see the doc comment)"]
-fn tension_stays_below_compression_at_every_vacuum() {
-    for p in [1e4, 3e4, 5e4, 7e4, 9e4] {
-        let (sc, st) = strengths(p, false);
+    for (k, &p) in levels.iter().enumerate() {
+        let (sc, st) = res[k];
         assert!(
             -st < 0.5 * sc,
             "tension {} Pa not well below (half of) compression {sc} Pa at {p} Pa vacuum",
             -st
         );
+        if k > 0 {
+            assert!(
+                sc > res[k - 1].0,
+                "compression at 5 %: {sc} Pa at {p} Pa vacuum, {} Pa at {} Pa",
+                res[k - 1].0,
+                levels[k - 1]
+            );
+        }
     }
+}
+
+/// The overlap guard has a bound per kind of contact: the soft sleeve nodes sink into the
+/// grains by about a quarter of their radius at 0.05 MPa, which the default membrane
+/// bound (0.5) lets pass while grain–grain contacts keep 0.05 (every run above). With
+/// the membrane bound lowered to 0.1, the vacuum stops the run, and the message names a
+/// sleeve node and the membrane key, not the grains' one.
+#[test]
+fn membrane_contacts_have_their_own_overlap_bound() {
+    let mut ov: Vec<String> = BASE.iter().map(|s| s.to_string()).collect();
+    ov.push("limits.max_overlap_ratio_membrane=0.1".into());
+    ov.push(format!("stages.4.duration={SKIP}"));
+    let err = run(&RunConfig {
+        scene: scene_path(SCENE),
+        out: Some(out_dir("guard")),
+        overrides: ov,
+        threads: Some(1),
+        start_from: Some(prepared().clone()),
+        ..Default::default()
+    })
+    .err()
+    .expect("the sleeve's indentation should break a 0.1 bound");
+    let RunError::Unstable(u, _) = &err else {
+        panic!("expected an instability, got: {err}");
+    };
+    let msg = err.to_string();
+    println!("{msg}");
+    assert!(
+        msg.contains("exceeds limits.max_overlap_ratio_membrane = 0.1"),
+        "{msg}"
+    );
+    // The contact it names is a grain's with a sleeve node.
+    assert!(
+        msg.contains(&format!("grain {}: ", u.particle)) && msg.contains("with membrane node"),
+        "{msg}"
+    );
 }
 
 /// The same seed gives the same sample and the same curve on 1 and 2 threads.

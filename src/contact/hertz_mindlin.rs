@@ -34,6 +34,10 @@ pub struct PairConstants {
     pub rolling_friction: f64,
     /// Restitution coefficient `e` the damping was made from [-].
     pub restitution: f64,
+    /// Largest overlap before the run stops, as a fraction of the smaller radius [-]
+    /// (`limits.max_overlap_ratio`, or `limits.max_overlap_ratio_membrane` for contacts
+    /// of a membrane's material); set by the simulation, 0.05 here.
+    pub overlap_ratio: f64,
 }
 
 impl PairConstants {
@@ -47,6 +51,7 @@ impl PairConstants {
             st_over_sn_sqrt: (4.0 * g_star / e_star).sqrt(),
             rolling_friction: mu_r,
             restitution,
+            overlap_ratio: 0.05,
         }
     }
 
@@ -185,9 +190,17 @@ pub fn tangential_force(
     }
 }
 
-/// EPSD2 rolling resistance: spring `k_r = 2.25 k_n μ_r² R*²` on the relative rolling
+/// EPSD2 rolling resistance stiffness `k_r = 2.25 k_n μ_r² R*²` [N·m/rad].
+#[inline(always)]
+pub fn rolling_stiffness(mu_r: f64, kn: f64, r_star: f64) -> f64 {
+    2.25 * kn * (mu_r * mu_r) * r_star * r_star
+}
+
+/// EPSD2 rolling resistance: spring [`rolling_stiffness`] on the relative rolling
 /// rotation, capped at `μ_r R* |F_n|`. `history` holds the elastic rolling torque.
-/// Returns the torque on sphere `i` (sphere `j` receives its negative).
+/// Returns the torque on sphere `i` (sphere `j` receives its negative) and the energy
+/// the cap dissipated this step \[J\] (the cap torque over the plastic rolling angle
+/// `(|M_trial| − cap) / k_r`, as the Coulomb slip of the tangential spring).
 #[inline(always)]
 pub fn rolling_torque(
     c: &PairConstants,
@@ -195,17 +208,21 @@ pub fn rolling_torque(
     nrm: &Normal,
     dt: f64,
     history: &mut Vec3,
-) -> Vec3 {
+) -> (Vec3, f64) {
     let w_roll = k.w_rel - k.n * k.w_rel.dot(&k.n);
-    let kr = 2.25 * nrm.kn * c.rolling_friction.powi(2) * k.r_star * k.r_star;
+    let kr = rolling_stiffness(c.rolling_friction, nrm.kn, k.r_star);
     let mut m = rotate_into_plane(*history, &k.n) - w_roll * (kr * dt);
     let cap = c.rolling_friction * k.r_star * nrm.force.abs();
     let m2 = m.norm_squared();
+    let mut work = 0.0;
     if m2 > cap * cap {
+        if kr > 0.0 {
+            work = cap * (m2.sqrt() - cap) / kr;
+        }
         m *= cap / m2.sqrt();
     }
     *history = m;
-    m
+    (m, work)
 }
 
 /// What one contact does to sphere `i` this step.
@@ -221,7 +238,7 @@ pub struct ContactResult {
     /// The tangential force sits on the Coulomb cap.
     pub sliding: bool,
     /// Energy dissipated this step \[J\]: by the dashpots (normal and tangential), and by
-    /// friction (the Coulomb force over the slip).
+    /// friction (the Coulomb force over the slip, plus the rolling cap's loss).
     pub dissipated: [f64; 2],
 }
 
@@ -245,17 +262,17 @@ pub fn evaluate<const ROLLING: bool>(
     // The normal force's non-elastic part (the dashpot, and what a tension clip removed)
     // against the normal relative speed.
     let damp_n = (nrm.kn * k.overlap - nrm.force) * k.vn * dt;
-    let torque_roll = if ROLLING {
+    let (torque_roll, roll_work) = if ROLLING {
         rolling_torque(c, k, &nrm, dt, hist_r)
     } else {
-        Vec3::zeros()
+        (Vec3::zeros(), 0.0)
     };
     ContactResult {
         force: k.n * nrm.force + ft,
         tangential: ft,
         torque_roll,
         sliding,
-        dissipated: [damp_n + damp_t, fric],
+        dissipated: [damp_n + damp_t, fric + roll_work],
     }
 }
 

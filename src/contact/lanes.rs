@@ -239,8 +239,9 @@ pub struct ChunkBuf {
     /// Rolling history (in: last step's, out: the rolling torque on `i`, which is the new
     /// history); used only when rolling is on.
     pub hr: [[f64; CHUNK]; 3],
-    /// Pair constants `E*`, `G*`, `μ`, damping factor, `√(S_t/S_n)`, `μ_r`.
-    pub k: [[f64; CHUNK]; 6],
+    /// Pair constants `E*`, `G*`, `μ`, damping factor, `√(S_t/S_n)`, `μ_r`, overlap
+    /// bound ratio.
+    pub k: [[f64; CHUNK]; 7],
     /// Out: total contact force on `i` \[N\].
     pub force: [[f64; CHUNK]; 3],
     /// Out: `(n × F_t) l_i`, subtracted from the torque on `i` [N·m].
@@ -254,7 +255,7 @@ pub struct ChunkBuf {
     pub d_fric: [f64; CHUNK],
     /// Out: the contact slides.
     pub sliding: [bool; CHUNK],
-    /// Out: the overlap exceeds the bound `ratio · min(r_i, r_j)`.
+    /// Out: the overlap exceeds the bound `overlap_ratio · min(r_i, r_j)`.
     pub breach: [bool; CHUNK],
 }
 
@@ -274,7 +275,7 @@ impl Default for ChunkBuf {
             wj: v,
             ht: v,
             hr: v,
-            k: [a; 6],
+            k: [a; 7],
             force: v,
             lever_i: v,
             torque_j: v,
@@ -296,6 +297,7 @@ impl ChunkBuf {
         self.k[3][s] = c.damp;
         self.k[4][s] = c.st_over_sn_sqrt;
         self.k[5][s] = c.rolling_friction;
+        self.k[6][s] = c.overlap_ratio;
     }
 
     /// Copy the inputs of contact `src` into the slots `m..` up to the next multiple of
@@ -311,7 +313,7 @@ impl ChunkBuf {
                 self.ht[c][s] = self.ht[c][src];
                 self.hr[c][s] = self.hr[c][src];
             }
-            for c in 0..6 {
+            for c in 0..7 {
                 self.k[c][s] = self.k[c][src];
             }
             self.dist2[s] = self.dist2[src];
@@ -344,18 +346,17 @@ pub fn evaluate_chunk<const ROLLING: bool>(
     m: usize,
     dt: f64,
     opts: &ContactOptions,
-    ratio: f64,
     energy: bool,
 ) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { evaluate_chunk_avx2::<ROLLING>(buf, m, dt, opts, ratio, energy) };
+            unsafe { evaluate_chunk_avx2::<ROLLING>(buf, m, dt, opts, energy) };
             return;
         }
     }
-    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, ratio, energy);
+    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, energy);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -365,10 +366,9 @@ unsafe fn evaluate_chunk_avx2<const ROLLING: bool>(
     m: usize,
     dt: f64,
     opts: &ContactOptions,
-    ratio: f64,
     energy: bool,
 ) {
-    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, ratio, energy);
+    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, energy);
 }
 
 #[inline(always)]
@@ -377,12 +377,11 @@ fn evaluate_chunk_generic<const ROLLING: bool>(
     m: usize,
     dt: f64,
     opts: &ContactOptions,
-    ratio: f64,
     energy: bool,
 ) {
     let mut g = 0;
     while g < m {
-        evaluate_group::<ROLLING>(buf, g, dt, opts, ratio, energy);
+        evaluate_group::<ROLLING>(buf, g, dt, opts, energy);
         g += LANES;
     }
 }
@@ -395,7 +394,6 @@ fn evaluate_group<const ROLLING: bool>(
     g: usize,
     dt: f64,
     opts: &ContactOptions,
-    ratio: f64,
     energy: bool,
 ) {
     let zero = Lx::splat(0.0);
@@ -489,13 +487,20 @@ fn evaluate_group<const ROLLING: bool>(
         let mut mr = rotate_into_plane(V3::load(&buf.hr, g), n).sub(w_roll.scale(kr * dt_l));
         let cap_r = mu_r * r_star * fn_.abs();
         let m2 = mr.norm2();
-        mr = V3::select(m2.gt(cap_r * cap_r), mr.scale(cap_r / m2.sqrt()), mr);
+        let rolls = m2.gt(cap_r * cap_r);
+        if energy {
+            // The rolling cap's loss, added after the Coulomb slip's (as the scalar law).
+            let lost = cap_r * (m2.sqrt() - cap_r) / kr;
+            let work = select(rolls, select(kr.gt(zero), lost, zero), zero);
+            (Lx::load(&buf.d_fric, g) + work).store(&mut buf.d_fric, g);
+        }
+        mr = V3::select(rolls, mr.scale(cap_r / m2.sqrt()), mr);
         mr.store(&mut buf.hr, g);
         tj = tj.sub(mr);
     }
     tj.store(&mut buf.torque_j, g);
 
-    let bound = Lx::splat(ratio) * ri.min(rj);
+    let bound = Lx::load(&buf.k[6], g) * ri.min(rj);
     let breach = overlap.gt(bound);
     buf.sliding[g..g + LANES].copy_from_slice(&sliding);
     buf.breach[g..g + LANES].copy_from_slice(&breach);
@@ -571,13 +576,14 @@ mod tests {
                 v3(rng, size)
             };
             let hr = if fresh { Vec3::zeros() } else { v3(rng, 1e-4) };
-            let c = PairConstants::new(
+            let mut c = PairConstants::new(
                 1.5e9 * (1.0 + rng.uniform()),
                 0.6e9 * (1.0 + rng.uniform()),
                 0.3 * rng.uniform(),
                 0.3 + 0.7 * rng.uniform(),
                 0.1 * rng.uniform(),
             );
+            c.overlap_ratio = ratio;
             for k in 0..3 {
                 buf.d[k][s] = d[k];
                 buf.dv[k][s] = dv[k];
@@ -621,9 +627,9 @@ mod tests {
         }
         buf.pad(m, 0);
         if opts.rolling {
-            evaluate_chunk::<true>(&mut buf, m, dt, opts, ratio, true);
+            evaluate_chunk::<true>(&mut buf, m, dt, opts, true);
         } else {
-            evaluate_chunk::<false>(&mut buf, m, dt, opts, ratio, true);
+            evaluate_chunk::<false>(&mut buf, m, dt, opts, true);
         }
         let mut slid = 0;
         for (s, (res, h, r, lever, tj, breach)) in scalar.iter().enumerate() {
