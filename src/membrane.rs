@@ -14,6 +14,11 @@
 //! - Enclosed volume `V = Σ (x_f · n_f) A_f / 3` over the triangles and the two end caps
 //!   (the polygons of the end rings), the divergence theorem on the closed surface.
 //! - The nodes of the two end rings can be clamped (held in place, as by the platens).
+//! - Optional bending stiffness: a harmonic penalty `½ k_b (θ − θ₀)²` on the dihedral
+//!   angle `θ` of every pair of triangles sharing an edge (a hinge), `θ₀` as built. For a
+//!   triangular lattice this energy `k_b Σ (1 − cos Δθ)` at small angles has the
+//!   continuum bending rigidity `κ = (√3/2) k_b` (Seung & Nelson, Phys. Rev. A 38, 1005,
+//!   1988), so `k_b = 2κ/√3` with the plate's `κ = E t³ / (12 (1 − ν²))`, `ν = 1/3`.
 //!
 //! Nodes are particles of kind [`crate::particles::ParticleKind::MembraneNode`]: grains
 //! touch them through the contact law with the sleeve's material; node–node pairs are left
@@ -131,6 +136,69 @@ pub fn area2(p: Vec3, q: Vec3, r: Vec3) -> Vec3 {
     (q - p).cross(&(r - p))
 }
 
+/// The hinges of a triangulated surface: for every edge that two triangles share,
+/// `[w₁, u, v, w₂]` with `u → v` the edge in the first triangle's winding, `w₁` that
+/// triangle's third node and `w₂` the other's. In order of the second triangle.
+pub fn hinges(triangles: &[[u32; 3]]) -> Vec<[u32; 4]> {
+    let mut open = std::collections::BTreeMap::new();
+    let mut out = Vec::new();
+    for t in triangles {
+        for k in 0..3 {
+            let (u, v, w) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+            match open.remove(&(u.min(v), u.max(v))) {
+                Some((u0, v0, w0)) => out.push([w0, u0, v0, w]),
+                None => {
+                    open.insert((u.min(v), u.max(v)), (u, v, w));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Dihedral angle `θ ∈ (−π, π]` of the chain `x₀ x₁ x₂ x₃` (the angle between the planes
+/// `x₀x₁x₂` and `x₁x₂x₃` about the axis `x₁ → x₂`; `±π` when flat with `x₀` and `x₃` on
+/// either side) and its gradient with respect to the four points (the classic
+/// molecular-dynamics form). Degenerate (collinear) chains give a zero gradient.
+pub fn dihedral(x: [Vec3; 4]) -> (f64, [Vec3; 4]) {
+    let b1 = x[1] - x[0];
+    let b2 = x[2] - x[1];
+    let b3 = x[3] - x[2];
+    let m = b1.cross(&b2);
+    let n = b2.cross(&b3);
+    let l2 = b2.norm();
+    let theta = (l2 * b1.dot(&n)).atan2(m.dot(&n));
+    let (m2, n2) = (m.norm_squared(), n.norm_squared());
+    if m2 == 0.0 || n2 == 0.0 || l2 == 0.0 {
+        return (theta, [Vec3::zeros(); 4]);
+    }
+    let g0 = -m * (l2 / m2);
+    let g3 = n * (l2 / n2);
+    let (s1, s3) = (b1.dot(&b2) / (l2 * l2), b3.dot(&b2) / (l2 * l2));
+    let g1 = g3 * s3 - g0 * (1.0 + s1);
+    let g2 = g0 * s1 - g3 * (1.0 + s3);
+    (theta, [g0, g1, g2, g3])
+}
+
+/// `a` wrapped into `(−π, π]`.
+#[inline]
+pub fn wrap_angle(a: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    let w = a - tau * (a / tau).round();
+    if w <= -std::f64::consts::PI {
+        w + tau
+    } else {
+        w
+    }
+}
+
+/// Hinge constant `k_b = 2κ/√3` [N·m] of a sleeve of modulus `young` and thickness
+/// `thickness`, `κ = E t³ / (12 (1 − ν²))` with the lattice's `ν = 1/3`.
+pub fn hinge_stiffness(young: f64, thickness: f64) -> f64 {
+    let kappa = young * thickness.powi(3) / (12.0 * (1.0 - 1.0 / 9.0));
+    2.0 * kappa / 3f64.sqrt()
+}
+
 /// Volume enclosed by triangles plus end-cap polygons, positions by node index:
 /// `Σ (x_c · A_f) / 3` with `x_c` the centroid and `A_f` the outward area vector. The
 /// bottom cap's outward normal is −z: its polygon is taken in reverse order.
@@ -162,6 +230,80 @@ pub fn enclosed_volume(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dihedral_gradient_is_the_derivative_and_exerts_no_net_force_or_torque() {
+        let mut rng = crate::rng::Rng::new(3);
+        let mut v = || Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) - Vec3::repeat(0.5);
+        for _ in 0..50 {
+            let x = [v(), v(), v(), v()];
+            let (theta, g) = dihedral(x);
+            let h = 1e-7;
+            for a in 0..4 {
+                for c in 0..3 {
+                    let (mut xp, mut xm) = (x, x);
+                    xp[a][c] += h;
+                    xm[a][c] -= h;
+                    let d = wrap_angle(dihedral(xp).0 - dihedral(xm).0) / (2.0 * h);
+                    assert!(
+                        (d - g[a][c]).abs() < 1e-5 * (1.0 + d.abs()),
+                        "{d} vs {}",
+                        g[a][c]
+                    );
+                }
+            }
+            // Rigid translations and rotations leave θ alone: Σ g = 0, Σ x × g = 0.
+            let f: Vec3 = g.iter().sum();
+            let t: Vec3 = (0..4).map(|a| x[a].cross(&g[a])).sum();
+            let scale = g.iter().map(|q| q.norm()).fold(0.0, f64::max);
+            assert!(
+                f.norm() < 1e-9 * scale && t.norm() < 1e-9 * scale,
+                "{f} {t}"
+            );
+            assert!(theta.abs() <= std::f64::consts::PI);
+        }
+    }
+
+    /// A flat sheet's lattice rolled onto a cylinder of radius R stores, with the flat
+    /// sheet as rest state, the bending energy of a plate, `κ A / (2 R²)` (one principal
+    /// curvature 1/R), for `k_b = 2κ/√3`: the discrete energy within 3 %.
+    #[test]
+    fn rolled_lattice_stores_the_plate_bending_energy() {
+        let (r, l) = (0.0255, 0.1);
+        let lat = Lattice::cylinder(Vec3::zeros(), r, l, 1.5e-3);
+        let kb = hinge_stiffness(1e7, 1.5e-4);
+        let kappa = 3f64.sqrt() / 2.0 * kb;
+        let mut e = 0.0;
+        for h in hinges(&lat.triangles) {
+            let (theta, _) = dihedral(h.map(|i| lat.nodes[i as usize]));
+            let d = wrap_angle(theta - std::f64::consts::PI);
+            e += 0.5 * kb * d * d;
+        }
+        let area: f64 = lat
+            .triangles
+            .iter()
+            .map(|t| {
+                0.5 * area2(
+                    lat.nodes[t[0] as usize],
+                    lat.nodes[t[1] as usize],
+                    lat.nodes[t[2] as usize],
+                )
+                .norm()
+            })
+            .sum();
+        let plate = kappa * area / (2.0 * r * r);
+        println!("rolled lattice: {e:.4e} J, plate {plate:.4e} J");
+        assert!((e / plate - 1.0).abs() < 0.03, "{e} vs {plate}");
+    }
+
+    #[test]
+    fn every_inner_edge_is_one_hinge() {
+        let lat = Lattice::cylinder(Vec3::zeros(), 0.0255, 0.1, 1.5e-3);
+        let h = hinges(&lat.triangles);
+        // Edges on the two end rings border one triangle; the others two.
+        let ring_edges = 2 * lat.per_ring;
+        assert_eq!(h.len(), lat.edges.len() - ring_edges);
+    }
 
     #[test]
     fn lattice_is_near_equilateral_and_closes_the_volume() {

@@ -605,6 +605,13 @@ pub struct MembraneSpec {
     /// restrain it).
     #[serde(default)]
     pub clamp_radial: ClampRadial,
+    /// Bending stiffness of the sleeve: `true` adds a hinge on every inner edge,
+    /// `½ k_b (θ − θ₀)²` on the dihedral angle with `k_b = 2κ/√3`, `κ = E t³/(12(1 − ν²))`
+    /// (`ν = 1/3`), the rest angles as built. Default false: for the PE sleeve
+    /// (0.15 mm, 10 MPa) `κ = 3.2e-6 N·m`, whose resistance to a fold over a grain is
+    /// about `(t/s)²/8 ≈ 1e-3` of the edge springs'.
+    #[serde(default)]
+    pub bending: bool,
 }
 
 /// How clamped rings are held in the plane of their platen.

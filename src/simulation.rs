@@ -296,7 +296,14 @@ pub struct Simulation {
 
 /// Work arrays of the membrane forces: each edge's force on its first node and its
 /// dashpot loss this step, each triangle's load on each node and its work, node totals.
-type MembraneScratch = (Vec<(Vec3, f64)>, Vec<(Vec3, f64)>, Vec<Vec3>);
+/// Per-edge force and dashpot loss, per-triangle load and its work, per-hinge forces on
+/// its four nodes, per-node sums.
+type MembraneScratch = (
+    Vec<(Vec3, f64)>,
+    Vec<(Vec3, f64)>,
+    Vec<[Vec3; 4]>,
+    Vec<Vec3>,
+);
 
 /// A membrane in the simulation: its lattice by particle slot, springs and pressure.
 #[derive(Clone, Debug)]
@@ -343,6 +350,24 @@ pub struct MembraneState {
     /// Signed distance of each clamped node to its platen's plane as built \[m\] (filled
     /// by `Simulation::add_membrane` when `radial_free`).
     pub ring_offset: Vec<f64>,
+    /// Bending hinges (lattice nodes `[w₁, u, v, w₂]`, [`crate::membrane::hinges`]) and
+    /// their rest dihedral angles \[rad\]; empty without bending.
+    pub hinges: Vec<([u32; 4], f64)>,
+    /// Hinge constant `k_b` [N·m/rad²] ([`crate::membrane::hinge_stiffness`]).
+    pub kb: f64,
+    /// Hinges of each lattice node (CSR: offsets, then `4 × hinge + position`), in order.
+    pub node_hinges: (Vec<u32>, Vec<u32>),
+}
+
+impl MembraneState {
+    /// The bending energy `½ k_b (θ − θ₀)²` of hinge `h` and its forces on the four
+    /// nodes, positions by lattice node.
+    pub fn hinge(&self, h: usize, pos: impl Fn(u32) -> Vec3) -> (f64, [Vec3; 4]) {
+        let (nodes, rest) = self.hinges[h];
+        let (theta, g) = crate::membrane::dihedral(nodes.map(pos));
+        let d = crate::membrane::wrap_angle(theta - rest);
+        (0.5 * self.kb * d * d, g.map(|q| q * (-self.kb * d)))
+    }
 }
 
 impl MembraneState {
@@ -384,7 +409,29 @@ impl MembraneState {
                 nt[v as usize].push(t as u32);
             }
         }
+        let hinges: Vec<([u32; 4], f64)> = if spec.bending {
+            crate::membrane::hinges(&lat.triangles)
+                .into_iter()
+                .map(|h| {
+                    (
+                        h,
+                        crate::membrane::dihedral(h.map(|i| lat.nodes[i as usize])).0,
+                    )
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let mut nh = vec![Vec::new(); n];
+        for (h, (nodes, _)) in hinges.iter().enumerate() {
+            for (q, &v) in nodes.iter().enumerate() {
+                nh[v as usize].push(4 * h as u32 + q as u32);
+            }
+        }
         MembraneState {
+            node_hinges: csr(nh),
+            hinges,
+            kb: crate::membrane::hinge_stiffness(spec.young, spec.thickness),
             node_edges: csr(ne),
             node_tris: csr(nt),
             name: spec.name.clone(),
@@ -591,7 +638,7 @@ impl Simulation {
             radius_scale: 1.0,
             growth: (1.0, 1.0, 0.0),
             base_friction: Vec::new(),
-            membrane_scratch: (Vec::new(), Vec::new(), Vec::new()),
+            membrane_scratch: (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
             ledger: Ledger::default(),
             step_energy: Ledger::default(),
             block_energy: Vec::new(),
@@ -757,7 +804,7 @@ impl Simulation {
 
     /// Elastic energy stored now \[J\]: in the contacts (Hertz `(2/5) k_n δ²`, the
     /// tangential spring `|F_t|² / (2 k_t)` and, with rolling resistance, the rolling
-    /// spring `|M_r|² / (2 k_r)`; pairs and walls) and in the membranes' edge
+    /// spring `|M_r|² / (2 k_r)`; pairs and walls) and in the membranes' hinges and edge
     /// springs `½ k (l − l₀)²` (stretched ones only where springs carry tension only).
     /// Read after a step whose forces were stored.
     pub fn elastic_energy(&self) -> (f64, f64) {
@@ -832,6 +879,9 @@ impl Simulation {
                     continue;
                 }
                 springs += 0.5 * m.k * (l - rest) * (l - rest);
+            }
+            for h in 0..m.hinges.len() {
+                springs += m.hinge(h, |i| p.pos[m.slots[i as usize] as usize]).0;
             }
         }
         (contacts, springs)
@@ -1468,7 +1518,7 @@ impl Simulation {
         let p = &self.particles;
         let dt = self.dt;
         let ext = &mut self.ext_force;
-        let (edge_f, tri_f, node_f) = &mut self.membrane_scratch;
+        let (edge_f, tri_f, hinge_f, node_f) = &mut self.membrane_scratch;
         for m in &self.membranes {
             let slot = |i: u32| m.slots[i as usize] as usize;
             // Each edge's force on its first node, each triangle's load on each of its
@@ -1502,6 +1552,12 @@ impl Simulation {
                     (f, f.dot(&(p.vel[a] + p.vel[b] + p.vel[c])) * dt)
                 })
                 .collect_into_vec(tri_f);
+            m.hinges
+                .par_iter()
+                .enumerate()
+                .with_min_len(1024)
+                .map(|(h, _)| m.hinge(h, |i| p.pos[slot(i)]).1)
+                .collect_into_vec(hinge_f);
             (0..m.slots.len())
                 .into_par_iter()
                 .with_min_len(512)
@@ -1523,6 +1579,10 @@ impl Simulation {
                         {
                             f += tri_f[t as usize].0;
                         }
+                    }
+                    let nh = &m.node_hinges;
+                    for &e in &nh.1[nh.0[q] as usize..nh.0[q + 1] as usize] {
+                        f += hinge_f[(e >> 2) as usize][(e & 3) as usize];
                     }
                     f
                 })
@@ -2036,6 +2096,16 @@ impl Simulation {
                 let f = m.k * (len - rest) + m.c * (p.vel[ib] - p.vel[ia]).dot(&u);
                 // Force on a is u f, branch from a to b is d.
                 s += (u * f) * d.transpose();
+            }
+            // A hinge's four forces sum to zero: their moment −Σ f_q x_qᵀ, about the
+            // hinge's centre for round-off.
+            for h in 0..m.hinges.len() {
+                let x = m.hinges[h].0.map(|i| p.pos[slot(i)]);
+                let c = (x[0] + x[1] + x[2] + x[3]) / 4.0;
+                let (_, f) = m.hinge(h, |i| p.pos[slot(i)]);
+                for q in 0..4 {
+                    s -= f[q] * (x[q] - c).transpose();
+                }
             }
         }
         let s = -s / vol;

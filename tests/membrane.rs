@@ -137,3 +137,78 @@ duration = 1e-3
     sim.step_many(10).unwrap();
     assert_eq!(sim.membranes[0].pressure, 2000.0, "held in the next stage");
 }
+
+/// With `bending = true` the sleeve's forces derive from its energy: a small sleeve
+/// (R 10 mm, L 20 mm, about 600 nodes) ten times
+/// thicker than the PE one (κ a thousand times larger, so the hinges carry a good share),
+/// undamped and unloaded, its free nodes set moving, keeps kinetic + spring + hinge
+/// energy. Velocity Verlet makes the total oscillate by about (ω Δt)²; its drift between
+/// the means of the first and the last tenth of 20,000 steps stays below 1e-3 of it.
+/// The built sleeve is the hinges' rest state: zero bending energy before it moves.
+#[test]
+fn bending_sleeve_conserves_its_energy() {
+    let scene = load(
+        "scenes/membrane_inflate.toml",
+        &[
+            "membranes.0.pressure=0",
+            "membranes.0.damping=0",
+            "membranes.0.thickness=1.5e-3",
+            "membranes.0.bending=true",
+            "membranes.0.radius=0.01",
+            "membranes.0.length=0.02",
+        ],
+    );
+    let mut sim = build(&scene);
+    let hinge_energy = |sim: &jamdem::simulation::Simulation| {
+        let m = &sim.membranes[0];
+        (0..m.hinges.len())
+            .map(|h| {
+                m.hinge(h, |i| sim.particles.pos[m.slots[i as usize] as usize])
+                    .0
+            })
+            .sum::<f64>()
+    };
+    assert!(!sim.membranes[0].hinges.is_empty());
+    assert_eq!(hinge_energy(&sim), 0.0, "the built sleeve should rest");
+    let clamped: std::collections::HashSet<usize> = sim.membranes[0]
+        .clamped
+        .iter()
+        .map(|&c| sim.membranes[0].slots[c as usize] as usize)
+        .collect();
+    for i in 0..sim.particles.len() {
+        if !clamped.contains(&i) {
+            let a = i as f64;
+            sim.particles.vel[i] =
+                jamdem::Vec3::new((17.0 * a).sin(), (23.0 * a).cos(), (5.0 * a).sin()) * 0.05;
+        }
+    }
+    let total = |sim: &jamdem::simulation::Simulation| {
+        sim.particles.kinetic_energy() + sim.elastic_energy().1
+    };
+    // The mean over a window of 2,000 steps, sampled every 10.
+    let (mut bend_max, mut e_max) = (0.0f64, 0.0f64);
+    let mut window = |sim: &mut jamdem::simulation::Simulation| {
+        let mut mean = 0.0;
+        for _ in 0..200 {
+            sim.step_many(10).unwrap();
+            let e = total(sim);
+            mean += e / 200.0;
+            e_max = e_max.max(e);
+            bend_max = bend_max.max(hinge_energy(sim));
+        }
+        mean
+    };
+    let first = window(&mut sim);
+    sim.step_many(16_000).unwrap();
+    let last = window(&mut sim);
+    println!(
+        "bending sleeve: energy {first:.6e} J → {last:.6e} J ({:+.2e}), hinges up to {:.1} % of it",
+        last / first - 1.0,
+        100.0 * bend_max / e_max
+    );
+    assert!(
+        bend_max > 0.05 * e_max,
+        "the hinges carry too little to test"
+    );
+    assert!(rel(last, first) < 1e-3, "energy {first} → {last}");
+}
