@@ -40,6 +40,7 @@ def main(argv):
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     drawn = 0
+    colours = {}
     for run in runs:
         rows = read(run)
         if not rows:
@@ -48,9 +49,14 @@ def main(argv):
         sig = [1e-3 * float(r["stress_eng_pa"]) for r in rows]
         vol = [100 * float(r["strain_vol"]) for r in rows]
         p = float(rows[0]["vacuum_pa"])
+        # One colour per vacuum level; a pulling run (strains below zero) dashed.
+        pull = min(eps) < -abs(max(eps))
         label = f"{p / 1e6:.2f} MPa" if len(runs) > 1 else f"vacuum {p / 1e6:.3f} MPa"
-        ax1.plot(eps, sig, label=label)
-        ax2.plot(eps, vol, label=label)
+        label += ", tension" if pull else ""
+        colour = colours.setdefault(p, f"C{len(colours)}")
+        style = "--" if pull else "-"
+        ax1.plot(eps, sig, style, color=colour, label=label)
+        ax2.plot(eps, vol, style, color=colour, label=label)
         drawn += 1
     ax1.set_xlabel("axial strain [%] (compression +)")
     ax1.set_ylabel("engineering stress [kPa] (compression +)")
