@@ -281,11 +281,7 @@ impl Sample {
             packing_core: self.packing_core(sim),
             energy: {
                 let now = energy_terms(sim);
-                let d: Vec<f64> = now
-                    .iter()
-                    .zip(&reference.energy)
-                    .map(|(a, b)| a - b)
-                    .collect();
+                let d: [f64; 7] = std::array::from_fn(|k| now[k] - reference.energy[k]);
                 // In = work of platens and vacuum; out = what is stored and what is lost.
                 let residual = d[0] + d[1] - (d[4] + d[5] + d[6] + d[2] + d[3]);
                 [d[0], d[1], d[4], d[3], d[2], residual]

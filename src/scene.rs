@@ -579,7 +579,8 @@ pub struct MembraneSpec {
     pub young: f64,
     /// Sleeve density [kg/m³] (node mass = density × t × the node's area).
     pub density: f64,
-    /// Material of the nodes in contacts with grains and walls.
+    /// Material of the nodes in contacts with grains and walls; no grain may use it (the
+    /// sleeve's contacts get `limits.max_overlap_ratio_membrane` by their material).
     pub material: String,
     /// Follower pressure \[Pa\]: > 0 presses inwards (the vacuum), < 0 inflates. Default 0.
     #[serde(default)]
@@ -1702,6 +1703,16 @@ impl Scene {
         for (k, m) in self.file.membranes.iter().enumerate() {
             let lat = self.lattice(m, r_grain);
             let mi = self.material_index(format!("membranes.{k}.material"), &m.material)?;
+            // The sleeve's contacts are told from the grains' by material (their overlap
+            // bound, limits.max_overlap_ratio_membrane): a shared one would loosen the
+            // grain–grain bound too.
+            if out.material.iter().any(|g| g.0 as usize == mi) {
+                return Err(self.e(
+                    format!("membranes.{k}.material"),
+                    format!("\"{}\"", m.material),
+                    "a material of its own: grains use this one, and contacts of a membrane's material get limits.max_overlap_ratio_membrane",
+                ));
+            }
             for (x, a) in lat.nodes.iter().zip(lat.node_areas()) {
                 out.push_node(
                     *x,

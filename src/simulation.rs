@@ -279,10 +279,10 @@ pub struct Simulation {
     radius_scale: f64,
     /// Radius scale at the stage start, target and duration [-, -, s].
     growth: (f64, f64, f64),
-    /// The scene's friction of each pair and wall table entry (a stage may override it).
+    /// The scene's sliding and rolling friction of each pair then each wall table entry
+    /// (a stage may override them).
     base_friction: Vec<(f64, f64)>,
-    /// Membrane work arrays: edge forces and dashpot losses, triangle loads and their
-    /// work, node totals.
+    /// Membrane work arrays ([`MembraneScratch`]).
     membrane_scratch: MembraneScratch,
     /// Energy flows since the run began.
     pub ledger: Ledger,
@@ -295,9 +295,8 @@ pub struct Simulation {
 }
 
 /// Work arrays of the membrane forces: each edge's force on its first node and its
-/// dashpot loss this step, each triangle's load on each node and its work, node totals.
-/// Per-edge force and dashpot loss, per-triangle load and its work, per-hinge forces on
-/// its four nodes, per-node sums.
+/// dashpot loss this step, each triangle's load on each node and its work, each hinge's
+/// forces on its four nodes, node totals.
 type MembraneScratch = (
     Vec<(Vec3, f64)>,
     Vec<(Vec3, f64)>,
@@ -359,7 +358,47 @@ pub struct MembraneState {
     pub node_hinges: (Vec<u32>, Vec<u32>),
 }
 
+/// One edge spring as it is now ([`MembraneState::edge`]).
+#[derive(Clone, Copy, Debug)]
+pub struct EdgeNow {
+    /// Vector from the first node to the second \[m\].
+    pub d: Vec3,
+    /// Unit vector along `d`.
+    pub u: Vec3,
+    /// Stretch `l − l₀` \[m\].
+    pub stretch: f64,
+    /// Stretch rate `(v₂ − v₁) · u` [m/s].
+    pub rate: f64,
+    /// Spring plus dashpot force on the first node along `u` \[N\].
+    pub force: f64,
+}
+
 impl MembraneState {
+    /// Edge `e` at particle positions `pos` and velocities `vel`; `None` while it is
+    /// slack (tension-only springs at or below their rest length).
+    #[inline]
+    pub fn edge(&self, e: usize, pos: &[Vec3], vel: &[Vec3]) -> Option<EdgeNow> {
+        let ([a, b], rest) = self.edges[e];
+        let (ia, ib) = (
+            self.slots[a as usize] as usize,
+            self.slots[b as usize] as usize,
+        );
+        let d = pos[ib] - pos[ia];
+        let len = d.norm();
+        if self.tension_only && len <= rest {
+            return None;
+        }
+        let u = d / len;
+        let rate = (vel[ib] - vel[ia]).dot(&u);
+        Some(EdgeNow {
+            d,
+            u,
+            stretch: len - rest,
+            rate,
+            force: self.k * (len - rest) + self.c * rate,
+        })
+    }
+
     /// The bending energy `½ k_b (θ − θ₀)²` of hinge `h` and its forces on the four
     /// nodes, positions by lattice node.
     pub fn hinge(&self, h: usize, pos: impl Fn(u32) -> Vec3) -> (f64, [Vec3; 4]) {
@@ -368,9 +407,7 @@ impl MembraneState {
         let d = crate::membrane::wrap_angle(theta - rest);
         (0.5 * self.kb * d * d, g.map(|q| q * (-self.kb * d)))
     }
-}
 
-impl MembraneState {
     /// From the scene entry, its lattice and the particle slots of the lattice nodes.
     pub fn new(
         spec: &crate::scene::MembraneSpec,
@@ -872,13 +909,10 @@ impl Simulation {
         }
         let mut springs = 0.0;
         for m in &self.membranes {
-            for &([a, b], rest) in &m.edges {
-                let l = (p.pos[m.slots[b as usize] as usize] - p.pos[m.slots[a as usize] as usize])
-                    .norm();
-                if m.tension_only && l <= rest {
-                    continue;
+            for e in 0..m.edges.len() {
+                if let Some(s) = m.edge(e, &p.pos, &p.vel) {
+                    springs += 0.5 * m.k * s.stretch * s.stretch;
                 }
-                springs += 0.5 * m.k * (l - rest) * (l - rest);
             }
             for h in 0..m.hinges.len() {
                 springs += m.hinge(h, |i| p.pos[m.slots[i as usize] as usize]).0;
@@ -1524,20 +1558,12 @@ impl Simulation {
             // Each edge's force on its first node, each triangle's load on each of its
             // nodes, in parallel; then each node sums its own in the fixed order of its
             // incidence lists, so the result does not depend on the thread count.
-            m.edges
-                .par_iter()
+            (0..m.edges.len())
+                .into_par_iter()
                 .with_min_len(1024)
-                .map(|&([a, b], rest)| {
-                    let (ia, ib) = (slot(a), slot(b));
-                    let d = p.pos[ib] - p.pos[ia];
-                    let len = d.norm();
-                    if m.tension_only && len <= rest {
-                        return (Vec3::zeros(), 0.0);
-                    }
-                    let u = d / len;
-                    let stretch_rate = (p.vel[ib] - p.vel[ia]).dot(&u);
-                    let f = m.k * (len - rest) + m.c * stretch_rate;
-                    (u * f, m.c * stretch_rate * stretch_rate * dt)
+                .map(|e| match m.edge(e, &p.pos, &p.vel) {
+                    Some(s) => (s.u * s.force, m.c * s.rate * s.rate * dt),
+                    None => (Vec3::zeros(), 0.0),
                 })
                 .collect_into_vec(edge_f);
             let pressure = m.pressure;
@@ -2085,17 +2111,11 @@ impl Simulation {
         let mut s = nalgebra::Matrix3::<f64>::zeros();
         for m in &self.membranes {
             let slot = |i: u32| m.slots[i as usize] as usize;
-            for &([a, b], rest) in &m.edges {
-                let (ia, ib) = (slot(a), slot(b));
-                let d = p.pos[ib] - p.pos[ia];
-                let len = d.norm();
-                if m.tension_only && len <= rest {
-                    continue;
+            for e in 0..m.edges.len() {
+                if let Some(x) = m.edge(e, &p.pos, &p.vel) {
+                    // Force on a is u f, branch from a to b is d.
+                    s += (x.u * x.force) * x.d.transpose();
                 }
-                let u = d / len;
-                let f = m.k * (len - rest) + m.c * (p.vel[ib] - p.vel[ia]).dot(&u);
-                // Force on a is u f, branch from a to b is d.
-                s += (u * f) * d.transpose();
             }
             // A hinge's four forces sum to zero: their moment −Σ f_q x_qᵀ, about the
             // hinge's centre for round-off.

@@ -244,7 +244,7 @@ fn strength_grows_with_vacuum_and_tension_stays_below_compression() {
 /// grains by about a quarter of their radius at 0.05 MPa, which the default membrane
 /// bound (0.5) lets pass while grain–grain contacts keep 0.05 (every run above). With
 /// the membrane bound lowered to 0.1, the vacuum stops the run, and the message names a
-/// sleeve node and the membrane key, not the grains' one.
+/// grain, the sleeve node it touches and the membrane key, not the grains' one.
 #[test]
 fn membrane_contacts_have_their_own_overlap_bound() {
     let mut ov: Vec<String> = BASE.iter().map(|s| s.to_string()).collect();
