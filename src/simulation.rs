@@ -20,7 +20,10 @@
 //! the same on any number of threads.
 
 use crate::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
-use crate::contact::lanes::{evaluate_chunk, ChunkBuf, CHUNK};
+use crate::contact::lanes::{
+    add4, evaluate_chunk, pad3, simd_fill, sub4, unpad, ChunkBuf, GroupRows, Packed, Sums, CHUNK,
+    LANES,
+};
 use crate::contact::{ContactOptions, WallGeometry};
 use crate::material::{effective_modulus, Material};
 use crate::neighbor::VerletList;
@@ -36,6 +39,8 @@ const PARTICLE_CHUNK: usize = 1024;
 /// Rows of the pair list processed together by one rayon task. Fixed, so the blocks
 /// (and the result) do not depend on the thread count.
 const ROW_BLOCK: usize = 512;
+/// Candidate pairs the pair loop tests for touch before collecting the touching ones.
+const WINDOW: usize = 256;
 
 /// What one contact slot hands to the gather step.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
@@ -245,6 +250,12 @@ pub struct Simulation {
     r_min: f64,
     /// First member `i` of each pair.
     pair_first: Vec<u32>,
+    /// The particles' numbers packed for the pair loop: written by a fused drift, else
+    /// refreshed by the pair pass.
+    packed: Vec<Packed>,
+    /// `packed` matches the particle arrays (set by a fused drift, cleared by the pair
+    /// pass that reads it and by whatever moves particles in between).
+    packed_fresh: bool,
     /// Particle boundaries of the row blocks.
     row_blocks: Vec<usize>,
     /// Pair-list boundaries of the row blocks (fixed between rebuilds).
@@ -253,7 +264,7 @@ pub struct Simulation {
     wall_block_bounds: Vec<usize>,
     pair_out: Vec<SlotOut>,
     pair_state: Vec<SlotState>,
-    row_total: Vec<(Vec3, Vec3)>,
+    row_total: Vec<Sums>,
     wall_out: Vec<SlotOut>,
     wall_state: Vec<SlotState>,
     travel: f64,
@@ -654,6 +665,8 @@ impl Simulation {
             half_inv: Vec::new(),
             r_min: 0.0,
             pair_first: Vec::new(),
+            packed: Vec::new(),
+            packed_fresh: false,
             row_blocks: Vec::new(),
             pair_block_bounds: Vec::new(),
             wall_block_bounds: Vec::new(),
@@ -1314,6 +1327,7 @@ impl Simulation {
             s1
         };
         if s != self.radius_scale {
+            self.packed_fresh = false;
             let p = &mut self.particles;
             let mut grow = 0.0f64;
             for i in 0..p.len() {
@@ -1340,6 +1354,9 @@ impl Simulation {
             (walls[w].plane(), walls[w].velocity)
         });
         self.travel += moved;
+        if !self.membranes.is_empty() {
+            self.packed_fresh = false;
+        }
     }
 
     /// Compute the forces of the current state if they are not yet known (first step).
@@ -1384,6 +1401,8 @@ impl Simulation {
         if count == 0 {
             return Ok(());
         }
+        // Whatever happened between calls may have moved particles.
+        self.packed_fresh = false;
         self.prepare()?;
         let t0 = std::time::Instant::now();
         // 1. half-kick and drift of the first step
@@ -1421,6 +1440,7 @@ impl Simulation {
 
     /// Phase 1 alone: first half-kick and drift.
     fn kick_drift(&mut self) -> Result<(), Unstable> {
+        self.packed_fresh = false;
         let dt = self.dt;
         let travel_lim2 = (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2);
         let p = &mut self.particles;
@@ -1636,6 +1656,12 @@ impl Simulation {
 
     /// Pair forces by blocks of rows; returns the lowest particle index whose overlap breaks the limit.
     fn pair_pass<const ROLLING: bool>(&mut self) -> u32 {
+        // The records are fresh after a fused drift; anything else that moved particles
+        // since (a first half-kick, carried rings, growing radii) left them stale.
+        if !self.packed_fresh {
+            self.refresh_packed();
+        }
+        self.packed_fresh = false;
         let p = &self.particles;
         let n = p.len();
         let dt = self.dt;
@@ -1644,11 +1670,11 @@ impl Simulation {
         let n_mat = self.n_mat;
         let g = self.gravity;
         let vl = &mut self.verlet;
-        let row_start = &vl.row_start;
+        let first = &self.pair_first;
         let partner = &vl.partner;
         let blocks = &self.row_blocks;
         let pair_bounds = &self.pair_block_bounds;
-        self.row_total.resize(n, (Vec3::zeros(), Vec3::zeros()));
+        self.row_total.resize(n, Sums::default());
         let outs = split_blocks(&mut self.pair_out, pair_bounds);
         let states = split_blocks(&mut self.pair_state, pair_bounds);
         let hts = split_blocks(&mut vl.hist_t, pair_bounds);
@@ -1656,7 +1682,8 @@ impl Simulation {
         let totals = split_blocks(&mut self.row_total, blocks);
         let ctx = PairCtx {
             p,
-            row_start,
+            pk: &self.packed,
+            first,
             partner,
             consts,
             n_mat,
@@ -1697,6 +1724,21 @@ impl Simulation {
             self.step_energy.friction += d[1];
         }
         breach
+    }
+
+    /// Copy the particle arrays into the records the pair loop reads.
+    fn refresh_packed(&mut self) {
+        let p = &self.particles;
+        self.packed.resize(p.len(), Packed::default());
+        self.packed
+            .par_chunks_mut(ROW_BLOCK)
+            .enumerate()
+            .for_each(|(b, chunk)| {
+                for (q, r) in chunk.iter_mut().enumerate() {
+                    let i = b * ROW_BLOCK + q;
+                    *r = Packed::new(&p.pos[i], p.radius[i], &p.vel[i], p.mass[i], &p.omega[i]);
+                }
+            });
     }
 
     /// Step 5: sphere–wall forces.
@@ -1831,70 +1873,53 @@ impl Simulation {
     /// the pairs where it is second (ascending pair index), then its wall slots.
     fn gather_pass(&mut self, kick: bool, drift: bool) -> (f64, u32) {
         let dt = self.dt;
-        let travel_lim2 = (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2);
-        let (xs, xp) = (&self.xcol_start, &self.xcol_pair);
-        let po = &self.pair_out;
-        let wo = &self.wall_out;
-        let ws = &self.wall_list.start;
-        let rt = &self.row_total;
-        let ext = &self.ext_force;
-        let has_ext = !ext.is_empty();
-        let half_inv = &self.half_inv;
-        let clamped = &self.clamped;
-        let p = &mut self.particles;
+        let n = self.particles.len();
+        let Particles {
+            pos,
+            vel,
+            omega,
+            force,
+            torque,
+            radius,
+            mass,
+            ..
+        } = &mut self.particles;
+        let ctx = GatherCtx {
+            xs: &self.xcol_start,
+            xp: &self.xcol_pair,
+            po: &self.pair_out,
+            wo: &self.wall_out,
+            ws: &self.wall_list.start,
+            rt: &self.row_total,
+            ext: &self.ext_force,
+            half_inv: &self.half_inv,
+            clamped: &self.clamped,
+            radius,
+            mass,
+            dt,
+            travel_lim2: (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2),
+            kick,
+            drift,
+        };
+        // A drift also writes the records the next pair pass reads.
+        self.packed.resize(n, Packed::default());
+        let pk = split_blocks_if(drift, &mut self.packed, &self.row_blocks);
         // Chunks of ROW_BLOCK particles, as the pair pass uses: rayon then splits both
         // passes at the same particles, so each core mostly reads what it just wrote.
-        p.force
+        let r = force
             .par_chunks_mut(ROW_BLOCK)
-            .zip(p.torque.par_chunks_mut(ROW_BLOCK))
-            .zip(p.vel.par_chunks_mut(ROW_BLOCK))
-            .zip(p.omega.par_chunks_mut(ROW_BLOCK))
-            .zip(p.pos.par_chunks_mut(ROW_BLOCK))
+            .zip(torque.par_chunks_mut(ROW_BLOCK))
+            .zip(vel.par_chunks_mut(ROW_BLOCK))
+            .zip(omega.par_chunks_mut(ROW_BLOCK))
+            .zip(pos.par_chunks_mut(ROW_BLOCK))
+            .zip(pk)
             .enumerate()
-            .map(|(b, ((((fb, tb), vb), wb), xb))| {
-                let mut acc = (0.0, u32::MAX);
-                let chunk = fb.iter_mut().zip(tb).zip(vb).zip(wb).zip(xb);
-                for (q, ((((f, t), vel), w), x)) in chunk.enumerate() {
-                    let i = b * ROW_BLOCK + q;
-                    let (mut fs, mut ts) = rt[i];
-                    for c in xs[i]..xs[i + 1] {
-                        let o = &po[xp[c as usize] as usize];
-                        fs -= o.force;
-                        ts += o.torque;
-                    }
-                    for k in ws[i]..ws[i + 1] {
-                        let o = &wo[k as usize];
-                        fs += o.force;
-                        ts += o.torque;
-                    }
-                    if has_ext {
-                        fs += ext[i];
-                    }
-                    if !drift || (has_ext && clamped[i]) {
-                        // The stored totals are read only between batches (outputs, the
-                        // next batch's first half-kick) and, for clamped nodes, by the
-                        // energy ledger; a fused step skips the write.
-                        *f = fs;
-                        *t = ts;
-                    }
-                    if !kick {
-                        continue;
-                    }
-                    let (hm, hi) = half_inv[i];
-                    *vel += fs * hm;
-                    *w += ts * hi;
-                    if !drift {
-                        continue;
-                    }
-                    *vel += fs * hm;
-                    *w += ts * hi;
-                    *x += *vel * dt;
-                    acc =
-                        max_speed_first_bad(acc, travel_check(i, vel.norm_squared(), travel_lim2));
-                }
-                acc
+            .map(|(b, (((((f, t), v), w), x), pk))| {
+                gather_block(&ctx, b * ROW_BLOCK, f, t, v, w, x, pk)
             })
-            .reduce(|| (0.0, u32::MAX), max_speed_first_bad)
+            .reduce(|| (0.0, u32::MAX), max_speed_first_bad);
+        self.packed_fresh = drift;
+        r
     }
 
     /// Snapshot of the dynamic state for a checkpoint.
@@ -1904,7 +1929,11 @@ impl Simulation {
             verlet: self.verlet.clone(),
             pair_out: self.pair_out.clone(),
             pair_state: self.pair_state.clone(),
-            row_total: self.row_total.clone(),
+            row_total: self
+                .row_total
+                .iter()
+                .map(|s| (unpad(&s.f), unpad(&s.t)))
+                .collect(),
             wall_list: self.wall_list.clone(),
             wall_out: self.wall_out.clone(),
             wall_state: self.wall_state.clone(),
@@ -1934,7 +1963,14 @@ impl Simulation {
         self.verlet = s.verlet;
         self.pair_out = s.pair_out;
         self.pair_state = s.pair_state;
-        self.row_total = s.row_total;
+        self.row_total = s
+            .row_total
+            .iter()
+            .map(|(f, t)| Sums {
+                f: pad3(f),
+                t: pad3(t),
+            })
+            .collect();
         self.wall_list = s.wall_list;
         self.wall_out = s.wall_out;
         self.wall_state = s.wall_state;
@@ -2213,7 +2249,8 @@ fn carry_clamped_rings(
 /// Read-only inputs of the pair loop.
 struct PairCtx<'a> {
     p: &'a Particles,
-    row_start: &'a [u32],
+    pk: &'a [Packed],
+    first: &'a [u32],
     partner: &'a [u32],
     consts: &'a [PairConstants],
     n_mat: usize,
@@ -2228,7 +2265,10 @@ struct PairCtx<'a> {
 
 /// The hot loop: every pair of the rows `rows`, whose first pair has index `base`.
 /// Writes each pair's slot, state and history, and each row's total; returns the lowest
-/// particle index whose overlap breaks the limit (or `u32::MAX`).
+/// particle index whose overlap breaks the limit (or `u32::MAX`). Runs the AVX2 build of
+/// [`pair_block_impl`] where the CPU has it: the same operations in the same order (AVX2
+/// brings no fused multiply–add), so the same numbers, with the lane columns moved by
+/// shuffles and the padded sums added four at a time.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn pair_block<const ROLLING: bool>(
@@ -2239,12 +2279,57 @@ fn pair_block<const ROLLING: bool>(
     state: &mut [SlotState],
     ht: &mut [Vec3],
     hr: &mut [Vec3],
-    total: &mut [(Vec3, Vec3)],
+    total: &mut [Sums],
     diss: &mut [f64; 2],
+) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if simd_fill() {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe {
+                pair_block_avx2::<ROLLING>(ctx, rows, base, out, state, ht, hr, total, diss)
+            };
+        }
+    }
+    pair_block_impl::<ROLLING>(ctx, rows, base, out, state, ht, hr, total, diss, false)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pair_block_avx2<const ROLLING: bool>(
+    ctx: &PairCtx,
+    rows: std::ops::Range<usize>,
+    base: usize,
+    out: &mut [SlotOut],
+    state: &mut [SlotState],
+    ht: &mut [Vec3],
+    hr: &mut [Vec3],
+    total: &mut [Sums],
+    diss: &mut [f64; 2],
+) -> u32 {
+    pair_block_impl::<ROLLING>(ctx, rows, base, out, state, ht, hr, total, diss, true)
+}
+
+/// [`pair_block`]'s body; `simd` says the caller runs with AVX2.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn pair_block_impl<const ROLLING: bool>(
+    ctx: &PairCtx,
+    rows: std::ops::Range<usize>,
+    base: usize,
+    out: &mut [SlotOut],
+    state: &mut [SlotState],
+    ht: &mut [Vec3],
+    hr: &mut [Vec3],
+    total: &mut [Sums],
+    diss: &mut [f64; 2],
+    simd: bool,
 ) -> u32 {
     let PairCtx {
         p,
-        row_start,
+        pk,
+        first,
         partner,
         consts,
         n_mat,
@@ -2255,24 +2340,21 @@ fn pair_block<const ROLLING: bool>(
         energy,
     } = *ctx;
     let mut breach = u32::MAX;
-    // `total` first accumulates the reactions of pairs whose second member lies in this
-    // block (rows come in ascending order and every pair has j > i, so a row's reactions
-    // are complete when the block ends); reactions on particles of later blocks go to the
-    // pair slots. `own` holds each row's own sums (gravity first, then its pairs in order).
+    // `total` holds each row's sums: gravity first, then every pair of the block in pair
+    // order, as first member (the pair's force) or as second (its reaction). Reactions on
+    // particles of later blocks go to the pair slots and are added by the gather.
     let (r0, r1) = (rows.start, rows.end);
-    for t in total.iter_mut() {
-        *t = (Vec3::zeros(), Vec3::zeros());
-    }
-    // Plain slices hoisted out of the loop: their length checks are then cheap.
-    let (pos, vel, omega) = (&p.pos[..], &p.vel[..], &p.omega[..]);
-    let (radius, mass, material) = (&p.radius[..], &p.mass[..], &p.material[..]);
-    let mut own = [(Vec3::zeros(), Vec3::zeros()); ROW_BLOCK];
-    for i in rows.clone() {
-        own[i - r0].0 = g * mass[i];
+    let (mass, material) = (&p.mass[..], &p.material[..]);
+    for (t, i) in total.iter_mut().zip(rows.clone()) {
+        *t = Sums {
+            f: pad3(&(g * mass[i])),
+            t: [0.0; 4],
+        };
     }
     // Touching pairs are collected into a chunk and evaluated CHUNK at a time by the lane
     // kernel (contact/lanes.rs), which gives the scalar law's results bit for bit.
     let mut buf = ChunkBuf::default();
+    let mut rows: GroupRows = [[[0.0; 4]; LANES]; 5];
     let mut slot = [(0u32, 0u32, 0u32); CHUNK];
     let mut m = 0;
     // One material: the constants are the same for every contact, set once.
@@ -2286,106 +2368,265 @@ fn pair_block<const ROLLING: bool>(
     macro_rules! flush {
         ($m:expr) => {{
             let m = $m;
-            buf.pad(m, 0);
             evaluate_chunk::<ROLLING>(&mut buf, m, dt, &opts, energy);
-            for (s, &(q, i, j)) in slot[..m].iter().enumerate() {
-                let (q, i, j) = (q as usize, i as usize, j as usize);
-                let col = |a: &[[f64; CHUNK]; 3]| Vec3::new(a[0][s], a[1][s], a[2][s]);
-                let force = col(&buf.force);
-                let tj = col(&buf.torque_j);
-                let acc = &mut own[i - r0];
-                acc.0 += force;
-                acc.1 -= col(&buf.lever_i);
-                if ROLLING {
-                    let mr = col(&buf.hr);
-                    acc.1 += mr;
-                    hr[q] = mr;
-                }
-                if j < r1 {
-                    let acc = &mut total[j - r0];
-                    acc.0 -= force;
-                    acc.1 += tj;
-                    if record {
-                        out[q].force = force;
+            for (g, sl) in slot[..m].chunks(LANES).enumerate() {
+                buf.group_rows::<ROLLING>(g * LANES, simd, &mut rows);
+                for (l, &(q, i, j)) in sl.iter().enumerate() {
+                    let s = g * LANES + l;
+                    let (q, i, j) = (q as usize, i as usize, j as usize);
+                    let force = &rows[0][l];
+                    let acc = &mut total[i - r0];
+                    add4(&mut acc.f, force);
+                    sub4(&mut acc.t, &rows[1][l]);
+                    if ROLLING {
+                        add4(&mut acc.t, &rows[4][l]);
+                        hr[q] = unpad(&rows[4][l]);
                     }
-                } else {
-                    out[q] = SlotOut { force, torque: tj };
-                }
-                ht[q] = col(&buf.ht);
-                state[q] = 1 + buf.sliding[s] as u8;
-                if energy {
-                    diss[0] += buf.d_damp[s];
-                    diss[1] += buf.d_fric[s];
-                }
-                if buf.breach[s] {
-                    breach = breach.min(i.min(j) as u32);
+                    if j < r1 {
+                        let acc = &mut total[j - r0];
+                        sub4(&mut acc.f, force);
+                        add4(&mut acc.t, &rows[2][l]);
+                        if record {
+                            out[q].force = unpad(force);
+                        }
+                    } else {
+                        out[q] = SlotOut {
+                            force: unpad(force),
+                            torque: unpad(&rows[2][l]),
+                        };
+                    }
+                    ht[q] = unpad(&rows[3][l]);
+                    state[q] = 1 + buf.sliding[s] as u8;
+                    if energy {
+                        diss[0] += buf.d_damp[s];
+                        diss[1] += buf.d_fric[s];
+                    }
+                    if buf.breach[s] {
+                        breach = breach.min(i.min(j) as u32);
+                    }
                 }
             }
         }};
     }
-    for i in rows.clone() {
-        let (xi, vi, wi) = (pos[i], vel[i], omega[i]);
-        let (ri, mi) = (radius[i], mass[i]);
-        let ci = material[i].0 as usize * n_mat;
-        let (ka, kb) = (row_start[i] as usize, row_start[i + 1] as usize);
-        for (k, &j) in (ka..kb).zip(&partner[ka..kb]) {
+    // Two phases per window of candidates. First the touch test alone, with no branch on
+    // its outcome: the touching candidates' indices are compacted (each index is written,
+    // the count advances by 0 or 1), so the loads of partners overlap instead of waiting
+    // behind a mispredicted branch. Then the touching ones are collected, LANES at a time,
+    // from the packed records (`Packed`: a partner is one or two cache lines, and four of
+    // them become lane columns by shuffles). A partial last group repeats its last contact;
+    // the repeats are computed and dropped.
+    let mut touch = [0u32; WINDOW + LANES];
+    let mut opened = [0u32; WINDOW];
+    let (mut n, mut n_open) = (0, 0);
+    let kend = base + out.len();
+    let mut k0 = base;
+    loop {
+        let k1 = (k0 + WINDOW).min(kend);
+        for (k, (&i, &j)) in (k0..k1).zip(first[k0..k1].iter().zip(&partner[k0..k1])) {
+            let (a, b) = (&pk[i as usize].xr, &pk[j as usize].xr);
             let q = k - base;
-            let j = j as usize;
-            let d = xi - pos[j];
-            let rj = radius[j];
-            let sum = ri + rj;
-            let dist2 = d.norm_squared();
-            if dist2 >= sum * sum {
-                // Apart: clear the slot once, when the contact opens.
-                if state[q] != 0 {
-                    out[q] = SlotOut::default();
-                    state[q] = 0;
-                    ht[q] = Vec3::zeros();
-                    if ROLLING {
-                        hr[q] = Vec3::zeros();
-                    }
-                }
-                continue;
-            }
-            // Touching: collect the contact's inputs (a branch here measured faster than
-            // collecting every candidate and keeping the touching ones).
-            let (dv, wj, h) = (vi - vel[j], omega[j], ht[q]);
-            for c in 0..3 {
-                buf.d[c][m] = d[c];
-                buf.dv[c][m] = dv[c];
-                buf.wi[c][m] = wi[c];
-                buf.wj[c][m] = wj[c];
-                buf.ht[c][m] = h[c];
-            }
+            let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+            let sum = a[3] + b[3];
+            let apart = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] >= sum * sum;
+            touch[n] = k as u32;
+            n += !apart as usize;
+            // Apart but still marked in touch: the contact opened, its slot is cleared
+            // below (listed the same branch-free way).
+            opened[n_open] = q as u32;
+            n_open += (apart as usize) & (state[q] != 0) as usize;
+        }
+        for &q in &opened[..n_open] {
+            let q = q as usize;
+            out[q] = SlotOut::default();
+            state[q] = 0;
+            ht[q] = Vec3::zeros();
             if ROLLING {
-                let h = hr[q];
-                for c in 0..3 {
-                    buf.hr[c][m] = h[c];
+                hr[q] = Vec3::zeros();
+            }
+        }
+        n_open = 0;
+        let last = k1 == kend;
+        let real = n;
+        if last {
+            while n % LANES != 0 {
+                touch[n] = touch[n - 1];
+                n += 1;
+            }
+        }
+        let full = n / LANES * LANES;
+        for g in (0..full).step_by(LANES) {
+            let ks: [usize; LANES] = std::array::from_fn(|l| touch[g + l] as usize);
+            let ij = ks.map(|k| (first[k] as usize, partner[k] as usize));
+            let qs = ks.map(|k| k - base);
+            buf.fill_group::<ROLLING>(
+                m,
+                simd,
+                ij.map(|(i, _)| &pk[i]),
+                ij.map(|(_, j)| &pk[j]),
+                qs.map(|q| &ht[q]),
+                qs.map(|q| if ROLLING { &hr[q] } else { &ht[q] }),
+            );
+            let count = LANES.min(real - g.min(real));
+            for l in 0..LANES {
+                let (i, j) = ij[l];
+                if !uniform {
+                    let ci = material[i].0 as usize * n_mat;
+                    buf.set_constants(m + l, &consts[ci + material[j].0 as usize]);
                 }
+                slot[m + l] = (qs[l] as u32, i as u32, j as u32);
             }
-            buf.dist2[m] = dist2;
-            buf.ri[m] = ri;
-            buf.rj[m] = rj;
-            buf.mi[m] = mi;
-            buf.mj[m] = mass[j];
-            if !uniform {
-                buf.set_constants(m, &consts[ci + material[j].0 as usize]);
-            }
-            slot[m] = (q as u32, i as u32, j as u32);
-            m += 1;
+            m += count;
             if m == CHUNK {
                 flush!(m);
                 m = 0;
             }
         }
+        touch.copy_within(full..n, 0);
+        n -= full;
+        if last {
+            break;
+        }
+        k0 = k1;
     }
     if m > 0 {
         flush!(m);
     }
-    for (t, o) in total.iter_mut().zip(&own) {
-        *t = (o.0 + t.0, o.1 + t.1);
-    }
     breach
+}
+
+/// What every block of the gather pass reads.
+struct GatherCtx<'a> {
+    xs: &'a [u32],
+    xp: &'a [u32],
+    po: &'a [SlotOut],
+    wo: &'a [SlotOut],
+    ws: &'a [u32],
+    rt: &'a [Sums],
+    ext: &'a [Vec3],
+    half_inv: &'a [(f64, f64)],
+    clamped: &'a [bool],
+    radius: &'a [f64],
+    mass: &'a [f64],
+    dt: f64,
+    travel_lim2: f64,
+    kick: bool,
+    drift: bool,
+}
+
+/// One block of the gather pass, from particle `i0`: the AVX2 build where the CPU has it
+/// (the same numbers, as for [`pair_block`]).
+#[allow(clippy::too_many_arguments)]
+fn gather_block(
+    ctx: &GatherCtx,
+    i0: usize,
+    f: &mut [Vec3],
+    t: &mut [Vec3],
+    v: &mut [Vec3],
+    w: &mut [Vec3],
+    x: &mut [Vec3],
+    pk: &mut [Packed],
+) -> (f64, u32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if simd_fill() {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { gather_block_avx2(ctx, i0, f, t, v, w, x, pk) };
+        }
+    }
+    gather_block_impl(ctx, i0, f, t, v, w, x, pk)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn gather_block_avx2(
+    ctx: &GatherCtx,
+    i0: usize,
+    f: &mut [Vec3],
+    t: &mut [Vec3],
+    v: &mut [Vec3],
+    w: &mut [Vec3],
+    x: &mut [Vec3],
+    pk: &mut [Packed],
+) -> (f64, u32) {
+    gather_block_impl(ctx, i0, f, t, v, w, x, pk)
+}
+
+/// Complete every particle's sums in a fixed order: row total (its own pairs and the
+/// reactions of pairs in its block, in pair order), then the reactions of the pairs of
+/// other blocks where it is second (ascending pair index), then its wall slots; then the
+/// kick, and the drift with the packed records when asked.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn gather_block_impl(
+    ctx: &GatherCtx,
+    i0: usize,
+    fb: &mut [Vec3],
+    tb: &mut [Vec3],
+    vb: &mut [Vec3],
+    wb: &mut [Vec3],
+    xb: &mut [Vec3],
+    pk: &mut [Packed],
+) -> (f64, u32) {
+    let GatherCtx {
+        xs,
+        xp,
+        po,
+        wo,
+        ws,
+        rt,
+        ext,
+        half_inv,
+        clamped,
+        radius,
+        mass,
+        dt,
+        travel_lim2,
+        kick,
+        drift,
+    } = *ctx;
+    let has_ext = !ext.is_empty();
+    let mut acc = (0.0, u32::MAX);
+    let chunk = fb.iter_mut().zip(tb).zip(vb).zip(wb).zip(xb);
+    for (q, ((((f, t), vel), w), x)) in chunk.enumerate() {
+        let i = i0 + q;
+        let (mut fs, mut ts) = (unpad(&rt[i].f), unpad(&rt[i].t));
+        for c in xs[i]..xs[i + 1] {
+            let o = &po[xp[c as usize] as usize];
+            fs -= o.force;
+            ts += o.torque;
+        }
+        for k in ws[i]..ws[i + 1] {
+            let o = &wo[k as usize];
+            fs += o.force;
+            ts += o.torque;
+        }
+        if has_ext {
+            fs += ext[i];
+        }
+        if !drift || (has_ext && clamped[i]) {
+            // The stored totals are read only between batches (outputs, the next batch's
+            // first half-kick) and, for clamped nodes, by the energy ledger; a fused step
+            // skips the write.
+            *f = fs;
+            *t = ts;
+        }
+        if !kick {
+            continue;
+        }
+        let (hm, hi) = half_inv[i];
+        *vel += fs * hm;
+        *w += ts * hi;
+        if !drift {
+            continue;
+        }
+        *vel += fs * hm;
+        *w += ts * hi;
+        *x += *vel * dt;
+        pk[q] = Packed::new(x, radius[i], vel, mass[i], w);
+        acc = max_speed_first_bad(acc, travel_check(i, vel.norm_squared(), travel_lim2));
+    }
+    acc
 }
 
 /// Travel guard of one particle: its squared speed, and its index if it is NaN or beyond the limit.

@@ -19,6 +19,7 @@
 
 use super::hertz_mindlin::PairConstants;
 use super::{ContactOptions, TangentialHistory};
+use crate::Vec3;
 
 /// Contacts evaluated together.
 pub const LANES: usize = 4;
@@ -322,6 +323,332 @@ impl ChunkBuf {
             self.mi[s] = self.mi[src];
             self.mj[s] = self.mj[src];
         }
+    }
+}
+
+/// One particle's numbers as the pair loop reads them: three 32-byte records, so a
+/// partner costs one or two cache lines and four partners are turned into lane columns by
+/// a few shuffles ([`ChunkBuf::fill_group`]). Copied from the particle arrays at the start
+/// of each pair pass.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(32))]
+pub struct Packed {
+    /// `[x, y, z, r]` \[m\].
+    pub xr: [f64; 4],
+    /// `[vx, vy, vz, m]` (m/s, kg).
+    pub vm: [f64; 4],
+    /// `[ωx, ωy, ωz, 0]` \[rad/s\].
+    pub w: [f64; 4],
+}
+
+impl Packed {
+    /// The record of one particle.
+    #[inline(always)]
+    pub fn new(x: &Vec3, r: f64, v: &Vec3, m: f64, w: &Vec3) -> Packed {
+        Packed {
+            xr: [x[0], x[1], x[2], r],
+            vm: [v[0], v[1], v[2], m],
+            w: [w[0], w[1], w[2], 0.0],
+        }
+    }
+}
+
+/// Whether [`ChunkBuf::fill_group`] may use AVX2 (asked once, then cached by std).
+#[inline(always)]
+pub fn simd_fill() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+impl ChunkBuf {
+    /// Fill the [`LANES`] slots from `g` with the inputs of contacts `(i, j)` given by their
+    /// records and their stored histories (`hr` read only when `ROLLING`): `d = x_i − x_j`,
+    /// `|d|²` in nalgebra's order, `v_i − v_j`, radii, masses, spins. The numbers are those
+    /// of the scalar loop bit for bit; `simd` (from [`simd_fill`]) only chooses AVX2
+    /// shuffles over element copies.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn fill_group<const ROLLING: bool>(
+        &mut self,
+        g: usize,
+        simd: bool,
+        pi: [&Packed; LANES],
+        pj: [&Packed; LANES],
+        ht: [&Vec3; LANES],
+        hr: [&Vec3; LANES],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd {
+                // SAFETY: `simd` is true only when the CPU has AVX2 (`simd_fill`).
+                unsafe { fill_group_avx2::<ROLLING>(self, g, pi, pj, ht, hr) };
+                return;
+            }
+        }
+        let _ = simd;
+        for l in 0..LANES {
+            let s = g + l;
+            let (a, b) = (pi[l], pj[l]);
+            let mut dist2 = 0.0;
+            for c in 0..3 {
+                let d = a.xr[c] - b.xr[c];
+                self.d[c][s] = d;
+                dist2 = if c == 0 { d * d } else { dist2 + d * d };
+                self.dv[c][s] = a.vm[c] - b.vm[c];
+                self.wi[c][s] = a.w[c];
+                self.wj[c][s] = b.w[c];
+                self.ht[c][s] = ht[l][c];
+                if ROLLING {
+                    self.hr[c][s] = hr[l][c];
+                }
+            }
+            self.dist2[s] = dist2;
+            (self.ri[s], self.rj[s]) = (a.xr[3], b.xr[3]);
+            (self.mi[s], self.mj[s]) = (a.vm[3], b.vm[3]);
+        }
+    }
+}
+
+/// Four 32-byte records as four lane columns (a 4 × 4 transpose: two 128-bit loads per
+/// pair of rows, then unpacks).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn columns(r: [&[f64; 4]; LANES]) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    // Rows 0 and 2 side by side, rows 1 and 3 side by side, low then high halves.
+    let lo02 = _mm256_insertf128_pd(
+        _mm256_castpd128_pd256(_mm_loadu_pd(r[0].as_ptr())),
+        _mm_loadu_pd(r[2].as_ptr()),
+        1,
+    );
+    let lo13 = _mm256_insertf128_pd(
+        _mm256_castpd128_pd256(_mm_loadu_pd(r[1].as_ptr())),
+        _mm_loadu_pd(r[3].as_ptr()),
+        1,
+    );
+    let hi02 = _mm256_insertf128_pd(
+        _mm256_castpd128_pd256(_mm_loadu_pd(r[0].as_ptr().add(2))),
+        _mm_loadu_pd(r[2].as_ptr().add(2)),
+        1,
+    );
+    let hi13 = _mm256_insertf128_pd(
+        _mm256_castpd128_pd256(_mm_loadu_pd(r[1].as_ptr().add(2))),
+        _mm_loadu_pd(r[3].as_ptr().add(2)),
+        1,
+    );
+    [
+        _mm256_unpacklo_pd(lo02, lo13),
+        _mm256_unpackhi_pd(lo02, lo13),
+        _mm256_unpacklo_pd(hi02, hi13),
+        _mm256_unpackhi_pd(hi02, hi13),
+    ]
+}
+
+/// Three stored 3-vectors as three lane columns (the fourth element is never read: each
+/// vector is loaded as one full and one single element).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn columns3(v: [&Vec3; LANES]) -> [std::arch::x86_64::__m256d; 3] {
+    use std::arch::x86_64::*;
+    let p = v.map(|x| x.as_ptr());
+    let lo02 = _mm256_insertf128_pd(
+        _mm256_castpd128_pd256(_mm_loadu_pd(p[0])),
+        _mm_loadu_pd(p[2]),
+        1,
+    );
+    let lo13 = _mm256_insertf128_pd(
+        _mm256_castpd128_pd256(_mm_loadu_pd(p[1])),
+        _mm_loadu_pd(p[3]),
+        1,
+    );
+    [
+        _mm256_unpacklo_pd(lo02, lo13),
+        _mm256_unpackhi_pd(lo02, lo13),
+        _mm256_setr_pd(*p[0].add(2), *p[1].add(2), *p[2].add(2), *p[3].add(2)),
+    ]
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn fill_group_avx2<const ROLLING: bool>(
+    buf: &mut ChunkBuf,
+    g: usize,
+    pi: [&Packed; LANES],
+    pj: [&Packed; LANES],
+    ht: [&Vec3; LANES],
+    hr: [&Vec3; LANES],
+) {
+    use std::arch::x86_64::*;
+    let st = |a: &mut [f64; CHUNK], v: __m256d| {
+        assert!(g + LANES <= CHUNK);
+        _mm256_storeu_pd(a[g..].as_mut_ptr(), v)
+    };
+    let xi = columns(pi.map(|p| &p.xr));
+    let xj = columns(pj.map(|p| &p.xr));
+    let d = [
+        _mm256_sub_pd(xi[0], xj[0]),
+        _mm256_sub_pd(xi[1], xj[1]),
+        _mm256_sub_pd(xi[2], xj[2]),
+    ];
+    let dist2 = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
+        _mm256_mul_pd(d[2], d[2]),
+    );
+    for c in 0..3 {
+        st(&mut buf.d[c], d[c]);
+    }
+    st(&mut buf.dist2, dist2);
+    st(&mut buf.ri, xi[3]);
+    st(&mut buf.rj, xj[3]);
+    let vi = columns(pi.map(|p| &p.vm));
+    let vj = columns(pj.map(|p| &p.vm));
+    for c in 0..3 {
+        st(&mut buf.dv[c], _mm256_sub_pd(vi[c], vj[c]));
+    }
+    st(&mut buf.mi, vi[3]);
+    st(&mut buf.mj, vj[3]);
+    let wi = columns(pi.map(|p| &p.w));
+    let wj = columns(pj.map(|p| &p.w));
+    let h = columns3(ht);
+    for c in 0..3 {
+        st(&mut buf.wi[c], wi[c]);
+        st(&mut buf.wj[c], wj[c]);
+        st(&mut buf.ht[c], h[c]);
+    }
+    if ROLLING {
+        let h = columns3(hr);
+        for c in 0..3 {
+            st(&mut buf.hr[c], h[c]);
+        }
+    }
+}
+
+/// Force and torque sums of one particle, each padded to four numbers (the fourth stays 0),
+/// so one contact adds to them with whole-vector operations.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(32))]
+pub struct Sums {
+    /// Force `[fx, fy, fz, 0]` \[N\].
+    pub f: [f64; 4],
+    /// Torque `[tx, ty, tz, 0]` [N·m].
+    pub t: [f64; 4],
+}
+
+/// `a += b`, element by element.
+#[inline(always)]
+pub fn add4(a: &mut [f64; 4], b: &[f64; 4]) {
+    for l in 0..4 {
+        a[l] += b[l];
+    }
+}
+
+/// `a -= b`, element by element.
+#[inline(always)]
+pub fn sub4(a: &mut [f64; 4], b: &[f64; 4]) {
+    for l in 0..4 {
+        a[l] -= b[l];
+    }
+}
+
+/// A 3-vector padded with 0.
+#[inline(always)]
+pub fn pad3(v: &Vec3) -> [f64; 4] {
+    [v[0], v[1], v[2], 0.0]
+}
+
+/// The first three numbers as a 3-vector.
+#[inline(always)]
+pub fn unpad(a: &[f64; 4]) -> Vec3 {
+    Vec3::new(a[0], a[1], a[2])
+}
+
+/// The results of one group of [`LANES`] contacts, one padded row per contact (the
+/// transpose of the lane columns): `rows[q][l]` is quantity `q` of contact `l`, with `q`
+/// = force on `i`, lever term of `i`, torque on `j`, tangential history, rolling history.
+pub type GroupRows = [[[f64; 4]; LANES]; 5];
+
+impl ChunkBuf {
+    /// Write the outputs of the group at slot `g` as rows into `r` ([`GroupRows`]; the
+    /// rolling row only when `ROLLING`); `simd` as in [`ChunkBuf::fill_group`].
+    #[inline(always)]
+    pub fn group_rows<const ROLLING: bool>(&self, g: usize, simd: bool, r: &mut GroupRows) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd {
+                // SAFETY: `simd` is true only when the CPU has AVX2 (`simd_fill`).
+                unsafe { group_rows_avx2::<ROLLING>(self, g, r) };
+                return;
+            }
+        }
+        let _ = simd;
+        let cols: [&[[f64; CHUNK]; 3]; 5] = [
+            &self.force,
+            &self.lever_i,
+            &self.torque_j,
+            &self.ht,
+            &self.hr,
+        ];
+        for (q, c) in cols.iter().enumerate() {
+            if q == 4 && !ROLLING {
+                break;
+            }
+            for l in 0..LANES {
+                r[q][l] = [c[0][g + l], c[1][g + l], c[2][g + l], 0.0];
+            }
+        }
+    }
+}
+
+/// Three lane columns from slot `g` as four rows `[x, y, z, 0]`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn rows3(c: &[[f64; CHUNK]; 3], g: usize, out: &mut [[f64; 4]; LANES]) {
+    use std::arch::x86_64::*;
+    assert!(g + LANES <= CHUNK);
+    let x = _mm256_loadu_pd(c[0][g..].as_ptr());
+    let y = _mm256_loadu_pd(c[1][g..].as_ptr());
+    let z = _mm256_loadu_pd(c[2][g..].as_ptr());
+    let zero = _mm256_setzero_pd();
+    let xy_lo = _mm256_unpacklo_pd(x, y); // x0 y0 x2 y2
+    let xy_hi = _mm256_unpackhi_pd(x, y); // x1 y1 x3 y3
+    let z0_lo = _mm256_unpacklo_pd(z, zero); // z0 0 z2 0
+    let z0_hi = _mm256_unpackhi_pd(z, zero); // z1 0 z3 0
+    _mm256_storeu_pd(
+        out[0].as_mut_ptr(),
+        _mm256_permute2f128_pd(xy_lo, z0_lo, 0x20),
+    );
+    _mm256_storeu_pd(
+        out[1].as_mut_ptr(),
+        _mm256_permute2f128_pd(xy_hi, z0_hi, 0x20),
+    );
+    _mm256_storeu_pd(
+        out[2].as_mut_ptr(),
+        _mm256_permute2f128_pd(xy_lo, z0_lo, 0x31),
+    );
+    _mm256_storeu_pd(
+        out[3].as_mut_ptr(),
+        _mm256_permute2f128_pd(xy_hi, z0_hi, 0x31),
+    );
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn group_rows_avx2<const ROLLING: bool>(buf: &ChunkBuf, g: usize, r: &mut GroupRows) {
+    rows3(&buf.force, g, &mut r[0]);
+    rows3(&buf.lever_i, g, &mut r[1]);
+    rows3(&buf.torque_j, g, &mut r[2]);
+    rows3(&buf.ht, g, &mut r[3]);
+    if ROLLING {
+        rows3(&buf.hr, g, &mut r[4]);
     }
 }
 
