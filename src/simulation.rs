@@ -21,8 +21,8 @@
 
 use crate::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
 use crate::contact::lanes::{
-    add4, evaluate_chunk, pad3, simd_fill, sub4, unpad, ChunkBuf, GroupRows, Packed, Sums, CHUNK,
-    LANES,
+    add4, evaluate_chunk, pad3, simd_fill, sub4, unpad, ChunkBuf, GroupRows, Packed, Sums,
+    TouchWindow, CHUNK, LANES,
 };
 use crate::contact::{ContactOptions, WallGeometry};
 use crate::material::{effective_modulus, Material};
@@ -1880,8 +1880,6 @@ impl Simulation {
             omega,
             force,
             torque,
-            radius,
-            mass,
             ..
         } = &mut self.particles;
         let ctx = GatherCtx {
@@ -1894,8 +1892,6 @@ impl Simulation {
             ext: &self.ext_force,
             half_inv: &self.half_inv,
             clamped: &self.clamped,
-            radius,
-            mass,
             dt,
             travel_lim2: (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2),
             kick,
@@ -2282,16 +2278,27 @@ fn pair_block<const ROLLING: bool>(
     total: &mut [Sums],
     diss: &mut [f64; 2],
 ) -> u32 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if simd_fill() {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe {
-                pair_block_avx2::<ROLLING>(ctx, rows, base, out, state, ht, hr, total, diss)
-            };
+    CHUNK_BUF.with_borrow_mut(|buf| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd_fill() {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                return unsafe {
+                    pair_block_avx2::<ROLLING>(
+                        ctx, rows, base, out, state, ht, hr, total, diss, buf,
+                    )
+                };
+            }
         }
-    }
-    pair_block_impl::<ROLLING>(ctx, rows, base, out, state, ht, hr, total, diss, false)
+        pair_block_impl::<ROLLING>(ctx, rows, base, out, state, ht, hr, total, diss, buf, false)
+    })
+}
+
+thread_local! {
+    /// Each thread's lane buffer, reused block after block: zeroing a fresh one (20 kB)
+    /// for every block cost about 1 % of a step. Every slot the kernel reads is written
+    /// first in the same block (groups are filled whole, constants set per block).
+    static CHUNK_BUF: std::cell::RefCell<Box<ChunkBuf>> = std::cell::RefCell::new(Box::default());
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -2307,8 +2314,9 @@ unsafe fn pair_block_avx2<const ROLLING: bool>(
     hr: &mut [Vec3],
     total: &mut [Sums],
     diss: &mut [f64; 2],
+    buf: &mut ChunkBuf,
 ) -> u32 {
-    pair_block_impl::<ROLLING>(ctx, rows, base, out, state, ht, hr, total, diss, true)
+    pair_block_impl::<ROLLING>(ctx, rows, base, out, state, ht, hr, total, diss, buf, true)
 }
 
 /// [`pair_block`]'s body; `simd` says the caller runs with AVX2.
@@ -2324,6 +2332,7 @@ fn pair_block_impl<const ROLLING: bool>(
     hr: &mut [Vec3],
     total: &mut [Sums],
     diss: &mut [f64; 2],
+    buf: &mut ChunkBuf,
     simd: bool,
 ) -> u32 {
     let PairCtx {
@@ -2353,7 +2362,6 @@ fn pair_block_impl<const ROLLING: bool>(
     }
     // Touching pairs are collected into a chunk and evaluated CHUNK at a time by the lane
     // kernel (contact/lanes.rs), which gives the scalar law's results bit for bit.
-    let mut buf = ChunkBuf::default();
     let mut rows: GroupRows = [[[0.0; 4]; LANES]; 5];
     let mut slot = [(0u32, 0u32, 0u32); CHUNK];
     let mut m = 0;
@@ -2368,7 +2376,7 @@ fn pair_block_impl<const ROLLING: bool>(
     macro_rules! flush {
         ($m:expr) => {{
             let m = $m;
-            evaluate_chunk::<ROLLING>(&mut buf, m, dt, &opts, energy);
+            evaluate_chunk::<ROLLING>(buf, m, dt, &opts, energy);
             for (g, sl) in slot[..m].chunks(LANES).enumerate() {
                 buf.group_rows::<ROLLING>(g * LANES, simd, &mut rows);
                 for (l, &(q, i, j)) in sl.iter().enumerate() {
@@ -2417,24 +2425,20 @@ fn pair_block_impl<const ROLLING: bool>(
     // the repeats are computed and dropped.
     let mut touch = [0u32; WINDOW + LANES];
     let mut opened = [0u32; WINDOW];
-    let (mut n, mut n_open) = (0, 0);
+    let mut n = 0;
+    let mut n_open;
     let kend = base + out.len();
     let mut k0 = base;
     loop {
         let k1 = (k0 + WINDOW).min(kend);
-        for (k, (&i, &j)) in (k0..k1).zip(first[k0..k1].iter().zip(&partner[k0..k1])) {
-            let (a, b) = (&pk[i as usize].xr, &pk[j as usize].xr);
-            let q = k - base;
-            let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-            let sum = a[3] + b[3];
-            let apart = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] >= sum * sum;
-            touch[n] = k as u32;
-            n += !apart as usize;
-            // Apart but still marked in touch: the contact opened, its slot is cleared
-            // below (listed the same branch-free way).
-            opened[n_open] = q as u32;
-            n_open += (apart as usize) & (state[q] != 0) as usize;
-        }
+        let w = TouchWindow {
+            pk,
+            first,
+            partner,
+            state,
+            base,
+        };
+        (n, n_open) = w.test(k0..k1, simd, &mut touch, n, &mut opened);
         for &q in &opened[..n_open] {
             let q = q as usize;
             out[q] = SlotOut::default();
@@ -2444,7 +2448,6 @@ fn pair_block_impl<const ROLLING: bool>(
                 hr[q] = Vec3::zeros();
             }
         }
-        n_open = 0;
         let last = k1 == kend;
         let real = n;
         if last {
@@ -2505,8 +2508,6 @@ struct GatherCtx<'a> {
     ext: &'a [Vec3],
     half_inv: &'a [(f64, f64)],
     clamped: &'a [bool],
-    radius: &'a [f64],
-    mass: &'a [f64],
     dt: f64,
     travel_lim2: f64,
     kick: bool,
@@ -2578,8 +2579,6 @@ fn gather_block_impl(
         ext,
         half_inv,
         clamped,
-        radius,
-        mass,
         dt,
         travel_lim2,
         kick,
@@ -2623,7 +2622,12 @@ fn gather_block_impl(
         *vel += fs * hm;
         *w += ts * hi;
         *x += *vel * dt;
-        pk[q] = Packed::new(x, radius[i], vel, mass[i], w);
+        // Radius and mass stay as the last refresh wrote them (both are fixed within a
+        // batch; growing radii mark the records stale).
+        let r = &mut pk[q];
+        r.xr[..3].copy_from_slice(x.as_slice());
+        r.vm[..3].copy_from_slice(vel.as_slice());
+        r.w[..3].copy_from_slice(w.as_slice());
         acc = max_speed_first_bad(acc, travel_check(i, vel.norm_squared(), travel_lim2));
     }
     acc

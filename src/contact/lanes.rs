@@ -652,6 +652,121 @@ unsafe fn group_rows_avx2<const ROLLING: bool>(buf: &ChunkBuf, g: usize, r: &mut
     }
 }
 
+/// Candidates ahead whose partner's record the touch test asks the cache for.
+const PREFETCH: usize = 16;
+
+/// Ask the cache for the lines of a record (a hint only: no effect on results).
+#[inline(always)]
+pub fn prefetch<T>(r: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch reads nothing and cannot fault; the address is a valid reference.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let p: *const i8 = (r as *const T).cast();
+        _mm_prefetch::<_MM_HINT_T0>(p);
+        // The record's last byte: its second cache line when it spans two.
+        _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(std::mem::size_of::<T>() - 1));
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = r;
+}
+
+/// The touch test of a run of candidate pairs: pair `k` joins `first[k]` and `partner[k]`,
+/// and its slot (state) is `k − base`.
+pub struct TouchWindow<'a> {
+    /// Packed records of all particles.
+    pub pk: &'a [Packed],
+    /// First member of each pair.
+    pub first: &'a [u32],
+    /// Second member of each pair.
+    pub partner: &'a [u32],
+    /// The block's slot states (0: apart at the last evaluation).
+    pub state: &'a [u8],
+    /// Index of the block's first pair.
+    pub base: usize,
+}
+
+impl TouchWindow<'_> {
+    /// Test pairs `ks` for touch (`|x_i − x_j|² < (r_i + r_j)²`, with the lane kernel's
+    /// own `|d|²`): append the touching ones to `touch` from `n`, and list in `opened` the
+    /// slots of pairs now apart whose state still says touching. Returns the new `n` and
+    /// the number listed in `opened`. No branch depends on a test's outcome: every index is
+    /// written and the counts advance by 0 or 1, so the partners' loads overlap. With
+    /// `simd` (AVX2, from [`simd_fill`]) four pairs at a time; the same outcome either way.
+    #[inline(always)]
+    pub fn test(
+        &self,
+        ks: std::ops::Range<usize>,
+        simd: bool,
+        touch: &mut [u32],
+        mut n: usize,
+        opened: &mut [u32],
+    ) -> (usize, usize) {
+        let mut n_open = 0;
+        let mut k = ks.start;
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd {
+                while k + LANES <= ks.end {
+                    // SAFETY: `simd` is true only when the CPU has AVX2 (`simd_fill`).
+                    let apart = unsafe { self.apart4_avx2(k) };
+                    let q = k - self.base;
+                    let st = &self.state[q..q + LANES];
+                    for l in 0..LANES {
+                        let a = ((apart >> l) & 1) as usize;
+                        touch[n] = (k + l) as u32;
+                        n += a ^ 1;
+                        opened[n_open] = (q + l) as u32;
+                        n_open += a & (st[l] != 0) as usize;
+                    }
+                    k += LANES;
+                }
+            }
+        }
+        let _ = simd;
+        for k in k..ks.end {
+            let (a, b) = (
+                &self.pk[self.first[k] as usize].xr,
+                &self.pk[self.partner[k] as usize].xr,
+            );
+            let q = k - self.base;
+            let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+            let sum = a[3] + b[3];
+            let apart = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] >= sum * sum;
+            touch[n] = k as u32;
+            n += !apart as usize;
+            opened[n_open] = q as u32;
+            n_open += (apart as usize) & (self.state[q] != 0) as usize;
+        }
+        (n, n_open)
+    }
+
+    /// Bit `l` set: pair `k + l` is apart (AVX2).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn apart4_avx2(&self, k: usize) -> u32 {
+        use std::arch::x86_64::*;
+        if let Some(&j) = self.partner.get(k + PREFETCH) {
+            prefetch(&self.pk[j as usize]);
+        }
+        let (fi, pj) = (&self.first[k..k + LANES], &self.partner[k..k + LANES]);
+        let xi = columns(std::array::from_fn(|l| &self.pk[fi[l] as usize].xr));
+        let xj = columns(std::array::from_fn(|l| &self.pk[pj[l] as usize].xr));
+        let dx = _mm256_sub_pd(xi[0], xj[0]);
+        let dy = _mm256_sub_pd(xi[1], xj[1]);
+        let dz = _mm256_sub_pd(xi[2], xj[2]);
+        let dist2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+            _mm256_mul_pd(dz, dz),
+        );
+        let sum = _mm256_add_pd(xi[3], xj[3]);
+        // `>=`, ordered: a NaN distance counts as touching, as in the scalar test.
+        let apart = _mm256_cmp_pd::<_CMP_GE_OQ>(dist2, _mm256_mul_pd(sum, sum));
+        _mm256_movemask_pd(apart) as u32
+    }
+}
+
 /// Rotate stored tangential vectors into the tangent planes, keeping their magnitudes
 /// ([`super::hertz_mindlin::rotate_into_plane`], branches as selects).
 #[inline(always)]
@@ -775,8 +890,13 @@ fn evaluate_group<const ROLLING: bool>(
     let cap = friction * fn_.abs();
     let e2 = elastic.norm2();
     let sliding = e2.gt(cap * cap);
-    let scale = cap / e2.sqrt();
-    hist = V3::select(sliding, hist.scale(scale), hist);
+    // Most groups have no sliding lane: the square root and division of the cap are then
+    // skipped (every select below would keep the stuck values anyway).
+    let any_sliding = sliding.iter().any(|&s| s);
+    let scale = if any_sliding { cap / e2.sqrt() } else { zero };
+    if any_sliding {
+        hist = V3::select(sliding, hist.scale(scale), hist);
+    }
     let stuck = if opts.tangential_damping {
         let gamma_t = damp * damp_root * st_sn;
         elastic.sub(vt.scale(gamma_t))
@@ -794,9 +914,18 @@ fn evaluate_group<const ROLLING: bool>(
             zero
         };
         (damp_n + damp_t).store(&mut buf.d_damp, g);
-        select(sliding, cap * (e2.sqrt() - cap) / kt, zero).store(&mut buf.d_fric, g);
+        let slip = if any_sliding {
+            select(sliding, cap * (e2.sqrt() - cap) / kt, zero)
+        } else {
+            zero
+        };
+        slip.store(&mut buf.d_fric, g);
     }
-    let ft = V3::select(sliding, elastic.scale(scale), stuck);
+    let ft = if any_sliding {
+        V3::select(sliding, elastic.scale(scale), stuck)
+    } else {
+        stuck
+    };
     hist.store(&mut buf.ht, g);
 
     let force = n.scale(fn_).add(ft);
