@@ -1003,6 +1003,141 @@ mod tests {
         }
     }
 
+    /// The AVX2 fill, the read-back of results and the four-pair touch test give exactly
+    /// what their element-by-element versions give, and the fill's `d` and `|d|²` are the
+    /// scalar `x_i − x_j` and nalgebra's `norm_squared` of it, bit for bit. (On a CPU
+    /// without AVX2 both calls take the element path and only the second check bites.)
+    #[test]
+    fn simd_fill_rows_and_touch_match_the_element_paths() {
+        let mut rng = Rng::new(11);
+        let n = 48;
+        let pos: Vec<Vec3> = (0..n).map(|_| v3(&mut rng, 4e-3)).collect();
+        let pk: Vec<Packed> = pos
+            .iter()
+            .map(|x| {
+                let r = 1.5e-3 * (0.9 + 0.2 * rng.uniform());
+                let m = 1e-5 * (1.0 + rng.uniform());
+                Packed::new(x, r, &v3(&mut rng, 0.1), m, &v3(&mut rng, 5.0))
+            })
+            .collect();
+        let hist: Vec<Vec3> = (0..2 * CHUNK).map(|_| v3(&mut rng, 1.0)).collect();
+        let simd = simd_fill();
+        let pair = |s: usize| (s % n, (7 * s + 3) % n);
+        let (mut a, mut b) = (ChunkBuf::default(), ChunkBuf::default());
+        for g in (0..CHUNK).step_by(LANES) {
+            let pi = std::array::from_fn(|l| &pk[pair(g + l).0]);
+            let pj = std::array::from_fn(|l| &pk[pair(g + l).1]);
+            let ht = std::array::from_fn(|l| &hist[g + l]);
+            let hr = std::array::from_fn(|l| &hist[CHUNK + g + l]);
+            a.fill_group::<true>(g, simd, pi, pj, ht, hr);
+            b.fill_group::<true>(g, false, pi, pj, ht, hr);
+        }
+        let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        for c in 0..3 {
+            for (x, y, what) in [
+                (&a.d[c], &b.d[c], "d"),
+                (&a.dv[c], &b.dv[c], "dv"),
+                (&a.wi[c], &b.wi[c], "wi"),
+                (&a.wj[c], &b.wj[c], "wj"),
+                (&a.ht[c], &b.ht[c], "ht"),
+                (&a.hr[c], &b.hr[c], "hr"),
+            ] {
+                assert_eq!(bits(x), bits(y), "{what}[{c}]");
+            }
+        }
+        for (x, y, what) in [
+            (&a.dist2, &b.dist2, "dist2"),
+            (&a.ri, &b.ri, "ri"),
+            (&a.rj, &b.rj, "rj"),
+            (&a.mi, &b.mi, "mi"),
+            (&a.mj, &b.mj, "mj"),
+        ] {
+            assert_eq!(bits(x), bits(y), "{what}");
+        }
+        for s in 0..CHUNK {
+            let (i, j) = pair(s);
+            let d = pos[i] - pos[j];
+            for c in 0..3 {
+                assert_eq!(a.d[c][s].to_bits(), d[c].to_bits(), "d of slot {s}");
+            }
+            assert_eq!(
+                a.dist2[s].to_bits(),
+                d.norm_squared().to_bits(),
+                "|d|² of {s}"
+            );
+        }
+
+        // Results back as rows.
+        for c in 0..3 {
+            for s in 0..CHUNK {
+                a.force[c][s] = rng.uniform() - 0.5;
+                a.lever_i[c][s] = rng.uniform() - 0.5;
+                a.torque_j[c][s] = rng.uniform() - 0.5;
+                a.ht[c][s] = rng.uniform() - 0.5;
+                a.hr[c][s] = rng.uniform() - 0.5;
+            }
+        }
+        let mut r1: GroupRows = [[[1.0; 4]; LANES]; 5];
+        let mut r2: GroupRows = [[[2.0; 4]; LANES]; 5];
+        for g in (0..CHUNK).step_by(LANES) {
+            a.group_rows::<true>(g, simd, &mut r1);
+            a.group_rows::<true>(g, false, &mut r2);
+            assert_eq!(r1, r2, "rows of group {g}");
+            for l in 0..LANES {
+                assert_eq!(
+                    r1[0][l],
+                    [a.force[0][g + l], a.force[1][g + l], a.force[2][g + l], 0.0]
+                );
+                assert_eq!(r1[4][l][1], a.hr[1][g + l]);
+            }
+        }
+
+        // The touch test: pairs at random distances around touching, some marked touching.
+        let np = 203; // not a multiple of LANES: the element tail runs too
+        let first: Vec<u32> = (0..np).map(|k| (k % n) as u32).collect();
+        let partner: Vec<u32> = (0..np).map(|k| ((5 * k + 1) % n) as u32).collect();
+        let state: Vec<u8> = (0..np).map(|k| (k % 3 == 0) as u8).collect();
+        let base = 0;
+        let w = TouchWindow {
+            pk: &pk,
+            first: &first,
+            partner: &partner,
+            state: &state,
+            base,
+        };
+        let (mut t1, mut o1) = (vec![0u32; np + LANES], vec![0u32; np]);
+        let (mut t2, mut o2) = (vec![0u32; np + LANES], vec![0u32; np]);
+        let got = w.test(0..np, simd, &mut t1, 0, &mut o1);
+        let want = w.test(0..np, false, &mut t2, 0, &mut o2);
+        assert_eq!(got, want, "counts");
+        assert_eq!(t1[..got.0], t2[..want.0], "touching pairs");
+        assert_eq!(o1[..got.1], o2[..want.1], "opened slots");
+        let (mut touching, mut opened) = (Vec::new(), Vec::new());
+        for k in 0..np {
+            let (i, j) = (first[k] as usize, partner[k] as usize);
+            let sum = pk[i].xr[3] + pk[j].xr[3];
+            if (pos[i] - pos[j]).norm_squared() < sum * sum {
+                touching.push(k as u32);
+            } else if state[k] != 0 {
+                opened.push(k as u32);
+            }
+        }
+        assert!(
+            !touching.is_empty() && touching.len() < np,
+            "a mix of touching and apart"
+        );
+        assert_eq!(
+            t1[..got.0],
+            touching[..],
+            "touching pairs against the direct test"
+        );
+        assert_eq!(
+            o1[..got.1],
+            opened[..],
+            "opened slots against the direct test"
+        );
+    }
+
     fn check(rng: &mut Rng, opts: &ContactOptions) {
         let dt = 1.1e-6;
         let ratio = 0.001;
