@@ -1206,7 +1206,7 @@ impl Simulation {
         // Clamped rings take their platen's velocity before the stage's first drift.
         let motions = &self.motions;
         let walls = &self.walls;
-        carry_clamped_rings(&self.membranes, &mut self.particles, |w| {
+        carry_clamped_rings(&self.membranes, &mut self.particles, None, |w| {
             let v = match motions[w] {
                 Motion::Servo { .. } => walls[w].velocity,
                 _ => motions[w].at(0.0).1,
@@ -1350,13 +1350,13 @@ impl Simulation {
             };
         }
         let walls = &self.walls;
-        let moved = carry_clamped_rings(&self.membranes, &mut self.particles, |w| {
+        // Fresh records follow the carried nodes (so a sleeve's rings do not cost a
+        // refresh of every record each step).
+        let pk = self.packed_fresh.then_some(&mut self.packed[..]);
+        let moved = carry_clamped_rings(&self.membranes, &mut self.particles, pk, |w| {
             (walls[w].plane(), walls[w].velocity)
         });
         self.travel += moved;
-        if !self.membranes.is_empty() {
-            self.packed_fresh = false;
-        }
     }
 
     /// Compute the forces of the current state if they are not yet known (first step).
@@ -2207,11 +2207,12 @@ impl Simulation {
 /// Carry every clamped ring with the wall it rides on. Held rings (no inverse mass) get
 /// the wall's velocity, so the drift moves them with it; radially free rings on a plane
 /// keep their in-plane motion and are put back at their distance from the plane, with
-/// the plane's normal velocity. Returns the largest such correction \[m\] (it adds to the
-/// travel bound of the neighbour lists).
+/// the plane's normal velocity; with `pk`, the nodes' packed records follow. Returns the
+/// largest such correction \[m\] (it adds to the travel bound of the neighbour lists).
 fn carry_clamped_rings(
     membranes: &[MembraneState],
     p: &mut Particles,
+    mut pk: Option<&mut [Packed]>,
     wall: impl Fn(usize) -> (Option<(Vec3, Vec3)>, Vec3),
 ) -> f64 {
     let mut moved = 0.0f64;
@@ -2236,6 +2237,11 @@ fn carry_clamped_rings(
                     p.vel[i] = vi - n * vi.dot(&n) + n * v.dot(&n);
                 }
                 None => p.vel[i] = v,
+            }
+            if let Some(pk) = pk.as_deref_mut() {
+                let r = &mut pk[i];
+                r.xr[..3].copy_from_slice(p.pos[i].as_slice());
+                r.vm[..3].copy_from_slice(p.vel[i].as_slice());
             }
         }
     }
