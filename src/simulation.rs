@@ -1702,17 +1702,14 @@ impl Simulation {
             .map(|(b, ((((out, state), ht), hr), total))| {
                 let rows = blocks[b]..blocks[b + 1];
                 let mut diss = [0.0; 2];
-                let breach = pair_block::<ROLLING>(
-                    &ctx,
-                    rows,
-                    pair_bounds[b],
+                let blk = PairBlock {
                     out,
                     state,
                     ht,
                     hr,
                     total,
-                    &mut diss,
-                );
+                };
+                let breach = pair_block::<ROLLING>(&ctx, rows, pair_bounds[b], blk, &mut diss);
                 (breach, diss)
             })
             .collect_into_vec(&mut self.block_energy);
@@ -2265,6 +2262,16 @@ struct PairCtx<'a> {
     energy: bool,
 }
 
+/// What the pair pass writes for one block: its pairs' slots, states and histories (from
+/// the block's first pair) and its rows' sums.
+struct PairBlock<'a> {
+    out: &'a mut [SlotOut],
+    state: &'a mut [SlotState],
+    ht: &'a mut [Vec3],
+    hr: &'a mut [Vec3],
+    total: &'a mut [Sums],
+}
+
 /// The hot loop: every pair of the rows `rows`, whose first pair has index `base`.
 /// Writes each pair's slot, state and history, and each row's total; returns the lowest
 /// particle index whose overlap breaks the limit (or `u32::MAX`). Runs the AVX2 build of
@@ -2277,11 +2284,7 @@ fn pair_block<const ROLLING: bool>(
     ctx: &PairCtx,
     rows: std::ops::Range<usize>,
     base: usize,
-    out: &mut [SlotOut],
-    state: &mut [SlotState],
-    ht: &mut [Vec3],
-    hr: &mut [Vec3],
-    total: &mut [Sums],
+    blk: PairBlock,
     diss: &mut [f64; 2],
 ) -> u32 {
     CHUNK_BUF.with_borrow_mut(|buf| {
@@ -2289,14 +2292,10 @@ fn pair_block<const ROLLING: bool>(
         {
             if simd_fill() {
                 // SAFETY: the CPU has AVX2 (checked just above).
-                return unsafe {
-                    pair_block_avx2::<ROLLING>(
-                        ctx, rows, base, out, state, ht, hr, total, diss, buf,
-                    )
-                };
+                return unsafe { pair_block_avx2::<ROLLING>(ctx, rows, base, blk, diss, buf) };
             }
         }
-        pair_block_impl::<ROLLING>(ctx, rows, base, out, state, ht, hr, total, diss, buf, false)
+        pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, buf, false)
     })
 }
 
@@ -2314,15 +2313,11 @@ unsafe fn pair_block_avx2<const ROLLING: bool>(
     ctx: &PairCtx,
     rows: std::ops::Range<usize>,
     base: usize,
-    out: &mut [SlotOut],
-    state: &mut [SlotState],
-    ht: &mut [Vec3],
-    hr: &mut [Vec3],
-    total: &mut [Sums],
+    blk: PairBlock,
     diss: &mut [f64; 2],
     buf: &mut ChunkBuf,
 ) -> u32 {
-    pair_block_impl::<ROLLING>(ctx, rows, base, out, state, ht, hr, total, diss, buf, true)
+    pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, buf, true)
 }
 
 /// [`pair_block`]'s body; `simd` says the caller runs with AVX2.
@@ -2332,15 +2327,18 @@ fn pair_block_impl<const ROLLING: bool>(
     ctx: &PairCtx,
     rows: std::ops::Range<usize>,
     base: usize,
-    out: &mut [SlotOut],
-    state: &mut [SlotState],
-    ht: &mut [Vec3],
-    hr: &mut [Vec3],
-    total: &mut [Sums],
+    blk: PairBlock,
     diss: &mut [f64; 2],
     buf: &mut ChunkBuf,
     simd: bool,
 ) -> u32 {
+    let PairBlock {
+        out,
+        state,
+        ht,
+        hr,
+        total,
+    } = blk;
     let PairCtx {
         p,
         pk,
