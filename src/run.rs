@@ -16,7 +16,7 @@ use std::time::Instant;
 const PROGRESS_BATCH: u64 = 500;
 
 /// Format version of `checkpoint.bin`.
-const CHECKPOINT_VERSION: u32 = 4;
+const CHECKPOINT_VERSION: u32 = 5;
 
 /// What the user asked for.
 #[derive(Clone, Debug, Default)]

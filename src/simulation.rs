@@ -21,7 +21,7 @@
 
 use crate::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
 use crate::contact::lanes::{
-    add4, evaluate_chunk, pad3, simd_fill, sub4, unpad, ChunkBuf, GroupRows, Packed, Sums,
+    add4, evaluate_chunk, has_avx2, pad3, sub4, unpad, ChunkBuf, GroupRows, Packed, Sums,
     TouchWindow, CHUNK, LANES,
 };
 use crate::contact::{ContactOptions, WallGeometry};
@@ -178,8 +178,6 @@ pub struct DynamicState {
     pub pair_out: Vec<SlotOut>,
     /// Pair states of the last force evaluation.
     pub pair_state: Vec<SlotState>,
-    /// Row totals (force, torque) of the last force evaluation.
-    pub row_total: Vec<(Vec3, Vec3)>,
     /// Wall list with histories.
     pub wall_list: WallList,
     /// Wall forces on particles of the last evaluation.
@@ -1896,7 +1894,6 @@ impl Simulation {
         };
         // A drift also writes the records the next pair pass reads.
         self.packed.resize(n, Packed::default());
-        let pk = split_blocks_if(drift, &mut self.packed, &self.row_blocks);
         // Chunks of ROW_BLOCK particles, as the pair pass uses: rayon then splits both
         // passes at the same particles, so each core mostly reads what it just wrote.
         let r = force
@@ -1905,10 +1902,11 @@ impl Simulation {
             .zip(vel.par_chunks_mut(ROW_BLOCK))
             .zip(omega.par_chunks_mut(ROW_BLOCK))
             .zip(pos.par_chunks_mut(ROW_BLOCK))
-            .zip(pk)
+            .zip(self.packed.par_chunks_mut(ROW_BLOCK))
             .enumerate()
             .map(|(b, (((((f, t), v), w), x), pk))| {
-                gather_block(&ctx, b * ROW_BLOCK, f, t, v, w, x, pk)
+                let blk = GatherBlock { f, t, v, w, x, pk };
+                gather_block(&ctx, b * ROW_BLOCK, blk)
             })
             .reduce(|| (0.0, u32::MAX), max_speed_first_bad);
         self.packed_fresh = drift;
@@ -1922,11 +1920,6 @@ impl Simulation {
             verlet: self.verlet.clone(),
             pair_out: self.pair_out.clone(),
             pair_state: self.pair_state.clone(),
-            row_total: self
-                .row_total
-                .iter()
-                .map(|s| (unpad(&s.f), unpad(&s.t)))
-                .collect(),
             wall_list: self.wall_list.clone(),
             wall_out: self.wall_out.clone(),
             wall_state: self.wall_state.clone(),
@@ -1956,14 +1949,6 @@ impl Simulation {
         self.verlet = s.verlet;
         self.pair_out = s.pair_out;
         self.pair_state = s.pair_state;
-        self.row_total = s
-            .row_total
-            .iter()
-            .map(|(f, t)| Sums {
-                f: pad3(f),
-                t: pad3(t),
-            })
-            .collect();
         self.wall_list = s.wall_list;
         self.wall_out = s.wall_out;
         self.wall_state = s.wall_state;
@@ -2236,9 +2221,7 @@ fn carry_clamped_rings(
                 None => p.vel[i] = v,
             }
             if let Some(pk) = pk.as_deref_mut() {
-                let r = &mut pk[i];
-                r.xr[..3].copy_from_slice(p.pos[i].as_slice());
-                r.vm[..3].copy_from_slice(p.vel[i].as_slice());
+                pk[i].set_motion(&p.pos[i], &p.vel[i], &p.omega[i]);
             }
         }
     }
@@ -2278,7 +2261,6 @@ struct PairBlock<'a> {
 /// [`pair_block_impl`] where the CPU has it: the same operations in the same order (AVX2
 /// brings no fused multiply–add), so the same numbers, with the lane columns moved by
 /// shuffles and the padded sums added four at a time.
-#[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn pair_block<const ROLLING: bool>(
     ctx: &PairCtx,
@@ -2290,7 +2272,7 @@ fn pair_block<const ROLLING: bool>(
     CHUNK_BUF.with_borrow_mut(|buf| {
         #[cfg(target_arch = "x86_64")]
         {
-            if simd_fill() {
+            if has_avx2() {
                 // SAFETY: the CPU has AVX2 (checked just above).
                 return unsafe { pair_block_avx2::<ROLLING>(ctx, rows, base, blk, diss, buf) };
             }
@@ -2308,7 +2290,6 @@ thread_local! {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
 unsafe fn pair_block_avx2<const ROLLING: bool>(
     ctx: &PairCtx,
     rows: std::ops::Range<usize>,
@@ -2518,61 +2499,50 @@ struct GatherCtx<'a> {
     drift: bool,
 }
 
+/// One block's particle arrays for the gather pass: forces, torques, velocities, spins,
+/// positions and packed records.
+struct GatherBlock<'a> {
+    f: &'a mut [Vec3],
+    t: &'a mut [Vec3],
+    v: &'a mut [Vec3],
+    w: &'a mut [Vec3],
+    x: &'a mut [Vec3],
+    pk: &'a mut [Packed],
+}
+
 /// One block of the gather pass, from particle `i0`: the AVX2 build where the CPU has it
 /// (the same numbers, as for [`pair_block`]).
-#[allow(clippy::too_many_arguments)]
-fn gather_block(
-    ctx: &GatherCtx,
-    i0: usize,
-    f: &mut [Vec3],
-    t: &mut [Vec3],
-    v: &mut [Vec3],
-    w: &mut [Vec3],
-    x: &mut [Vec3],
-    pk: &mut [Packed],
-) -> (f64, u32) {
+fn gather_block(ctx: &GatherCtx, i0: usize, blk: GatherBlock) -> (f64, u32) {
     #[cfg(target_arch = "x86_64")]
     {
-        if simd_fill() {
+        if has_avx2() {
             // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { gather_block_avx2(ctx, i0, f, t, v, w, x, pk) };
+            return unsafe { gather_block_avx2(ctx, i0, blk) };
         }
     }
-    gather_block_impl(ctx, i0, f, t, v, w, x, pk)
+    gather_block_impl(ctx, i0, blk)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn gather_block_avx2(
-    ctx: &GatherCtx,
-    i0: usize,
-    f: &mut [Vec3],
-    t: &mut [Vec3],
-    v: &mut [Vec3],
-    w: &mut [Vec3],
-    x: &mut [Vec3],
-    pk: &mut [Packed],
-) -> (f64, u32) {
-    gather_block_impl(ctx, i0, f, t, v, w, x, pk)
+unsafe fn gather_block_avx2(ctx: &GatherCtx, i0: usize, blk: GatherBlock) -> (f64, u32) {
+    gather_block_impl(ctx, i0, blk)
 }
 
 /// Complete every particle's sums in a fixed order: row total (its own pairs and the
 /// reactions of pairs in its block, in pair order), then the reactions of the pairs of
 /// other blocks where it is second (ascending pair index), then its wall slots; then the
 /// kick, and the drift with the packed records when asked.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn gather_block_impl(
-    ctx: &GatherCtx,
-    i0: usize,
-    fb: &mut [Vec3],
-    tb: &mut [Vec3],
-    vb: &mut [Vec3],
-    wb: &mut [Vec3],
-    xb: &mut [Vec3],
-    pk: &mut [Packed],
-) -> (f64, u32) {
+fn gather_block_impl(ctx: &GatherCtx, i0: usize, blk: GatherBlock) -> (f64, u32) {
+    let GatherBlock {
+        f: fb,
+        t: tb,
+        v: vb,
+        w: wb,
+        x: xb,
+        pk,
+    } = blk;
     let GatherCtx {
         xs,
         xp,
@@ -2628,10 +2598,7 @@ fn gather_block_impl(
         *x += *vel * dt;
         // Radius and mass stay as the last refresh wrote them (both are fixed within a
         // batch; growing radii mark the records stale).
-        let r = &mut pk[q];
-        r.xr[..3].copy_from_slice(x.as_slice());
-        r.vm[..3].copy_from_slice(vel.as_slice());
-        r.w[..3].copy_from_slice(w.as_slice());
+        pk[q].set_motion(x, vel, w);
         acc = max_speed_first_bad(acc, travel_check(i, vel.norm_squared(), travel_lim2));
     }
     acc

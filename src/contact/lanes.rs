@@ -300,30 +300,6 @@ impl ChunkBuf {
         self.k[5][s] = c.rolling_friction;
         self.k[6][s] = c.overlap_ratio;
     }
-
-    /// Copy the inputs of contact `src` into the slots `m..` up to the next multiple of
-    /// [`LANES`], so a partial last group computes on valid numbers (its results are unused).
-    pub fn pad(&mut self, m: usize, src: usize) {
-        let end = m.div_ceil(LANES) * LANES;
-        for s in m..end {
-            for c in 0..3 {
-                self.d[c][s] = self.d[c][src];
-                self.dv[c][s] = self.dv[c][src];
-                self.wi[c][s] = self.wi[c][src];
-                self.wj[c][s] = self.wj[c][src];
-                self.ht[c][s] = self.ht[c][src];
-                self.hr[c][s] = self.hr[c][src];
-            }
-            for c in 0..7 {
-                self.k[c][s] = self.k[c][src];
-            }
-            self.dist2[s] = self.dist2[src];
-            self.ri[s] = self.ri[src];
-            self.rj[s] = self.rj[src];
-            self.mi[s] = self.mi[src];
-            self.mj[s] = self.mj[src];
-        }
-    }
 }
 
 /// One particle's numbers as the pair loop reads them: three 32-byte records, so a
@@ -351,11 +327,21 @@ impl Packed {
             w: [w[0], w[1], w[2], 0.0],
         }
     }
+
+    /// Update position, velocity and spin; radius and mass stay (they are fixed while
+    /// the records are kept fresh: growing radii mark them stale).
+    #[inline(always)]
+    pub fn set_motion(&mut self, x: &Vec3, v: &Vec3, w: &Vec3) {
+        self.xr[..3].copy_from_slice(x.as_slice());
+        self.vm[..3].copy_from_slice(v.as_slice());
+        self.w[..3].copy_from_slice(w.as_slice());
+    }
 }
 
-/// Whether [`ChunkBuf::fill_group`] may use AVX2 (asked once, then cached by std).
+/// Whether the CPU has AVX2, which the pair and gather passes and the helpers here use
+/// when it is there (asked once, then cached by std).
 #[inline(always)]
-pub fn simd_fill() -> bool {
+pub fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2")
@@ -370,7 +356,7 @@ impl ChunkBuf {
     /// Fill the [`LANES`] slots from `g` with the inputs of contacts `(i, j)` given by their
     /// records and their stored histories (`hr` read only when `ROLLING`): `d = x_i − x_j`,
     /// `|d|²` in nalgebra's order, `v_i − v_j`, radii, masses, spins. The numbers are those
-    /// of the scalar loop bit for bit; `simd` (from [`simd_fill`]) only chooses AVX2
+    /// of the scalar loop bit for bit; `simd` (from [`has_avx2`]) only chooses AVX2
     /// shuffles over element copies.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
@@ -386,7 +372,7 @@ impl ChunkBuf {
         #[cfg(target_arch = "x86_64")]
         {
             if simd {
-                // SAFETY: `simd` is true only when the CPU has AVX2 (`simd_fill`).
+                // SAFETY: `simd` is true only when the CPU has AVX2 (`has_avx2`).
                 unsafe { fill_group_avx2::<ROLLING>(self, g, pi, pj, ht, hr) };
                 return;
             }
@@ -583,7 +569,7 @@ impl ChunkBuf {
         #[cfg(target_arch = "x86_64")]
         {
             if simd {
-                // SAFETY: `simd` is true only when the CPU has AVX2 (`simd_fill`).
+                // SAFETY: `simd` is true only when the CPU has AVX2 (`has_avx2`).
                 unsafe { group_rows_avx2::<ROLLING>(self, g, r) };
                 return;
             }
@@ -692,7 +678,7 @@ impl TouchWindow<'_> {
     /// slots of pairs now apart whose state still says touching. Returns the new `n` and
     /// the number listed in `opened`. No branch depends on a test's outcome: every index is
     /// written and the counts advance by 0 or 1, so the partners' loads overlap. With
-    /// `simd` (AVX2, from [`simd_fill`]) four pairs at a time; the same outcome either way.
+    /// `simd` (AVX2, from [`has_avx2`]) four pairs at a time; the same outcome either way.
     #[inline(always)]
     pub fn test(
         &self,
@@ -708,7 +694,7 @@ impl TouchWindow<'_> {
         {
             if simd {
                 while k + LANES <= ks.end {
-                    // SAFETY: `simd` is true only when the CPU has AVX2 (`simd_fill`).
+                    // SAFETY: `simd` is true only when the CPU has AVX2 (`has_avx2`).
                     let apart = unsafe { self.apart4_avx2(k) };
                     let q = k - self.base;
                     let st = &self.state[q..q + LANES];
@@ -779,8 +765,9 @@ fn rotate_into_plane(h: V3, n: V3) -> V3 {
     V3::select(h2.eq(zero), h, V3::select(p2.eq(zero), V3::zero(), rotated))
 }
 
-/// Evaluate the law for the first `m` contacts of `buf` (padded to whole groups with
-/// [`ChunkBuf::pad`] by the caller); with `energy`, also the energies dissipated
+/// Evaluate the law for the first `m` contacts of `buf`, in whole groups of [`LANES`]
+/// (the caller fills the slots up to the next multiple with valid contacts, whose
+/// results it ignores); with `energy`, also the energies dissipated
 /// (`d_damp`, `d_fric`). Uses AVX2 when the CPU has it: the results are the same either
 /// way.
 pub fn evaluate_chunk<const ROLLING: bool>(
@@ -1008,7 +995,7 @@ mod tests {
     /// scalar `x_i − x_j` and nalgebra's `norm_squared` of it, bit for bit. (On a CPU
     /// without AVX2 both calls take the element path and only the second check bites.)
     #[test]
-    fn simd_fill_rows_and_touch_match_the_element_paths() {
+    fn has_avx2_rows_and_touch_match_the_element_paths() {
         let mut rng = Rng::new(11);
         let n = 48;
         let pos: Vec<Vec3> = (0..n).map(|_| v3(&mut rng, 4e-3)).collect();
@@ -1021,7 +1008,7 @@ mod tests {
             })
             .collect();
         let hist: Vec<Vec3> = (0..2 * CHUNK).map(|_| v3(&mut rng, 1.0)).collect();
-        let simd = simd_fill();
+        let simd = has_avx2();
         let pair = |s: usize| (s % n, (7 * s + 3) % n);
         let (mut a, mut b) = (ChunkBuf::default(), ChunkBuf::default());
         for g in (0..CHUNK).step_by(LANES) {
@@ -1143,8 +1130,10 @@ mod tests {
         let ratio = 0.001;
         let mut buf = ChunkBuf::default();
         let mut scalar = Vec::new();
-        let m = CHUNK - 3; // a partial last group
-        for s in 0..m {
+        // A partial last group: the kernel runs whole groups, so the slots after `m` hold
+        // contacts too (as the pair loop's repeats do); only the first `m` are checked.
+        let m = CHUNK - 3;
+        for s in 0..CHUNK {
             let ri = 1.5e-3 * (0.8 + 0.4 * rng.uniform());
             let rj = 1.5e-3 * (0.8 + 0.4 * rng.uniform());
             let dir = v3(rng, 1.0).normalize();
@@ -1216,14 +1205,13 @@ mod tests {
             let breach = overlap > ratio * ri.min(rj);
             scalar.push((res, h, r, nxf * li, tj, breach));
         }
-        buf.pad(m, 0);
         if opts.rolling {
             evaluate_chunk::<true>(&mut buf, m, dt, opts, true);
         } else {
             evaluate_chunk::<false>(&mut buf, m, dt, opts, true);
         }
         let mut slid = 0;
-        for (s, (res, h, r, lever, tj, breach)) in scalar.iter().enumerate() {
+        for (s, (res, h, r, lever, tj, breach)) in scalar.iter().enumerate().take(m) {
             let col = |a: &[[f64; CHUNK]; 3]| Vec3::new(a[0][s], a[1][s], a[2][s]);
             let same = |a: Vec3, b: Vec3| (0..3).all(|k| a[k].to_bits() == b[k].to_bits());
             assert!(same(col(&buf.force), res.force), "force {s} {opts:?}");
