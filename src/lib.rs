@@ -20,6 +20,7 @@ pub mod run;
 pub mod sample;
 pub mod scene;
 pub mod simulation;
+pub mod team;
 pub mod walls;
 
 /// 3-vector of `f64` used for every position, velocity and force (nalgebra).

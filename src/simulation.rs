@@ -28,10 +28,11 @@ use crate::contact::{ContactOptions, WallGeometry};
 use crate::material::{effective_modulus, Material};
 use crate::neighbor::VerletList;
 use crate::particles::{ParticleKind, Particles};
+use crate::team::Team;
 use crate::walls::{Motion, Wall, WallMaterial};
 use crate::Vec3;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Particles handled by one rayon task in the integration loops.
 const PARTICLE_CHUNK: usize = 1024;
@@ -301,6 +302,10 @@ pub struct Simulation {
     block_energy: Vec<(u32, [f64; 2])>,
     /// Per-block breach, platen work and dissipation of the wall pass (work array).
     wall_block_energy: Vec<(u32, [f64; 3])>,
+    /// The threads that run the step's passes ([`crate::team`]).
+    team: Arc<Team>,
+    /// Per-block largest speed and travel offender of the gather pass (work array).
+    gather_parts: Vec<(f64, u32)>,
 }
 
 /// Work arrays of the membrane forces: each edge's force on its first node and its
@@ -657,6 +662,8 @@ impl Simulation {
             time: 0.0,
             stage_start_time: 0.0,
             phase_times: PhaseTimes::default(),
+            team: Arc::default(),
+            gather_parts: Vec::new(),
             pair_consts,
             wall_consts,
             n_mat,
@@ -1219,6 +1226,8 @@ impl Simulation {
     }
 
     fn rebuild(&mut self) {
+        // The rebuild's own rayon passes need the pool's threads.
+        self.team.dismiss();
         let p = &self.particles;
         if self.membranes.is_empty() {
             self.verlet.rebuild(&p.pos, &p.radius, self.opts.rolling);
@@ -1444,21 +1453,31 @@ impl Simulation {
         let p = &mut self.particles;
         let half_inv = &self.half_inv;
         let (force, torque) = (&p.force, &p.torque);
-        let (max_v2, bad) = p
+        let items: Vec<_> = p
             .pos
-            .par_iter_mut()
-            .zip(p.vel.par_iter_mut())
-            .zip(p.omega.par_iter_mut())
-            .enumerate()
-            .with_min_len(PARTICLE_CHUNK)
-            .map(|(i, ((x, v), w))| {
-                let (hm, hi) = half_inv[i];
-                *v += force[i] * hm;
-                *w += torque[i] * hi;
-                *x += *v * dt;
-                travel_check(i, v.norm_squared(), travel_lim2)
-            })
-            .reduce(|| (0.0, u32::MAX), max_speed_first_bad);
+            .chunks_mut(PARTICLE_CHUNK)
+            .zip(p.vel.chunks_mut(PARTICLE_CHUNK))
+            .zip(p.omega.chunks_mut(PARTICLE_CHUNK))
+            .collect();
+        let mut parts = Vec::new();
+        self.team.map(
+            items,
+            None,
+            |b, ((xs, vs), ws)| {
+                let mut acc = (0.0, u32::MAX);
+                for (q, ((x, v), w)) in xs.iter_mut().zip(vs).zip(ws).enumerate() {
+                    let i = b * PARTICLE_CHUNK + q;
+                    let (hm, hi) = half_inv[i];
+                    *v += force[i] * hm;
+                    *w += torque[i] * hi;
+                    *x += *v * dt;
+                    acc = max_speed_first_bad(acc, travel_check(i, v.norm_squared(), travel_lim2));
+                }
+                acc
+            },
+            &mut parts,
+        );
+        let (max_v2, bad) = parts.into_iter().fold((0.0, u32::MAX), max_speed_first_bad);
         self.finish_drift(max_v2, bad)
     }
 
@@ -1562,7 +1581,7 @@ impl Simulation {
     }
 
     /// Membrane forces: edge springs and dashpots, then the follower pressure, summed in
-    /// the fixed order of the edge and triangle lists (one thread: a few thousand nodes).
+    /// the fixed order of the edge and triangle lists (each list cut into blocks on the team).
     fn compute_membranes(&mut self) {
         if self.membranes.is_empty() {
             return;
@@ -1576,36 +1595,40 @@ impl Simulation {
             // Each edge's force on its first node, each triangle's load on each of its
             // nodes, in parallel; then each node sums its own in the fixed order of its
             // incidence lists, so the result does not depend on the thread count.
-            (0..m.edges.len())
-                .into_par_iter()
-                .with_min_len(1024)
-                .map(|e| match m.edge(e, &p.pos, &p.vel) {
+            let team = &self.team;
+            team.collect(
+                m.edges.len(),
+                1024,
+                |e| match m.edge(e, &p.pos, &p.vel) {
                     Some(s) => (s.u * s.force, m.c * s.rate * s.rate * dt),
                     None => (Vec3::zeros(), 0.0),
-                })
-                .collect_into_vec(edge_f);
+                },
+                edge_f,
+            );
             let pressure = m.pressure;
-            m.triangles
-                .par_iter()
-                .with_min_len(1024)
-                .map(|t| {
-                    let [a, b, c] = t.map(slot);
+            team.collect(
+                m.triangles.len(),
+                1024,
+                |t| {
+                    let [a, b, c] = m.triangles[t].map(slot);
                     // −p A n / 3 on each node, A n = area2 / 2.
                     let f =
                         crate::membrane::area2(p.pos[a], p.pos[b], p.pos[c]) * (-pressure / 6.0);
                     (f, f.dot(&(p.vel[a] + p.vel[b] + p.vel[c])) * dt)
-                })
-                .collect_into_vec(tri_f);
-            m.hinges
-                .par_iter()
-                .enumerate()
-                .with_min_len(1024)
-                .map(|(h, _)| m.hinge(h, |i| p.pos[slot(i)]).1)
-                .collect_into_vec(hinge_f);
-            (0..m.slots.len())
-                .into_par_iter()
-                .with_min_len(512)
-                .map(|q| {
+                },
+                tri_f,
+            );
+            team.collect(
+                m.hinges.len(),
+                1024,
+                |h| m.hinge(h, |i| p.pos[slot(i)]).1,
+                hinge_f,
+            );
+            let (edge_f, tri_f, hinge_f) = (&*edge_f, &*tri_f, &*hinge_f);
+            team.collect(
+                m.slots.len(),
+                512,
+                |q| {
                     let mut f = Vec3::zeros();
                     for &e in
                         &m.node_edges.1[m.node_edges.0[q] as usize..m.node_edges.0[q + 1] as usize]
@@ -1629,8 +1652,9 @@ impl Simulation {
                         f += hinge_f[(e >> 2) as usize][(e & 3) as usize];
                     }
                     f
-                })
-                .collect_into_vec(node_f);
+                },
+                node_f,
+            );
             for (q, &s) in m.slots.iter().enumerate() {
                 ext[s as usize] = node_f[q];
             }
@@ -1691,26 +1715,33 @@ impl Simulation {
             record: self.record_slots,
             energy: !self.membranes.is_empty(),
         };
-        outs.into_par_iter()
+        let items: Vec<_> = outs
+            .into_iter()
             .zip(states)
             .zip(hts)
             .zip(hrs)
             .zip(totals)
-            .enumerate()
-            .map(|(b, ((((out, state), ht), hr), total))| {
+            .map(|((((out, state), ht), hr), total)| PairBlock {
+                out,
+                state,
+                ht,
+                hr,
+                total,
+            })
+            .collect();
+        // Each thread's own blocks are cut by pair counts (the cost), the same cut for the
+        // wall and gather passes.
+        self.team.map(
+            items,
+            Some(pair_bounds),
+            |b, blk| {
                 let rows = blocks[b]..blocks[b + 1];
                 let mut diss = [0.0; 2];
-                let blk = PairBlock {
-                    out,
-                    state,
-                    ht,
-                    hr,
-                    total,
-                };
                 let breach = pair_block::<ROLLING>(&ctx, rows, pair_bounds[b], blk, &mut diss);
                 (breach, diss)
-            })
-            .collect_into_vec(&mut self.block_energy);
+            },
+            &mut self.block_energy,
+        );
         // Block sums in block order: the same total on any number of threads.
         let mut breach = u32::MAX;
         for (b, d) in &self.block_energy {
@@ -1725,15 +1756,18 @@ impl Simulation {
     fn refresh_packed(&mut self) {
         let p = &self.particles;
         self.packed.resize(p.len(), Packed::default());
-        self.packed
-            .par_chunks_mut(ROW_BLOCK)
-            .enumerate()
-            .for_each(|(b, chunk)| {
+        let items: Vec<_> = self.packed.chunks_mut(ROW_BLOCK).collect();
+        self.team.map(
+            items,
+            None,
+            |b, chunk| {
                 for (q, r) in chunk.iter_mut().enumerate() {
                     let i = b * ROW_BLOCK + q;
                     *r = Packed::new(&p.pos[i], p.radius[i], &p.vel[i], p.mass[i], &p.omega[i]);
                 }
-            });
+            },
+            &mut Vec::new(),
+        );
     }
 
     /// Step 5: sphere–wall forces.
@@ -1820,12 +1854,13 @@ impl Simulation {
                 u32::MAX
             }
         };
-        outs.into_par_iter()
-            .zip(states)
-            .zip(hts)
-            .zip(hrs)
-            .enumerate()
-            .map(|(b, (((out, state), ht), hr))| {
+        let items: Vec<_> = outs.into_iter().zip(states).zip(hts).zip(hrs).collect();
+        let pb = &self.pair_block_bounds;
+        let weight = (pb.len() == bounds.len()).then_some(&pb[..]);
+        self.team.map(
+            items,
+            weight,
+            |b, (((out, state), ht), hr)| {
                 let mut breach = u32::MAX;
                 let mut no_roll = Vec3::zeros();
                 let mut sum = [0.0; 3];
@@ -1845,8 +1880,9 @@ impl Simulation {
                     }
                 }
                 (breach, sum)
-            })
-            .collect_into_vec(&mut self.wall_block_energy);
+            },
+            &mut self.wall_block_energy,
+        );
         let mut breach = u32::MAX;
         for (b, e) in &self.wall_block_energy {
             breach = breach.min(*b);
@@ -1894,21 +1930,32 @@ impl Simulation {
         };
         // A drift also writes the records the next pair pass reads.
         self.packed.resize(n, Packed::default());
-        // Chunks of ROW_BLOCK particles, as the pair pass uses: rayon then splits both
-        // passes at the same particles, so each core mostly reads what it just wrote.
-        let r = force
-            .par_chunks_mut(ROW_BLOCK)
-            .zip(torque.par_chunks_mut(ROW_BLOCK))
-            .zip(vel.par_chunks_mut(ROW_BLOCK))
-            .zip(omega.par_chunks_mut(ROW_BLOCK))
-            .zip(pos.par_chunks_mut(ROW_BLOCK))
-            .zip(self.packed.par_chunks_mut(ROW_BLOCK))
-            .enumerate()
-            .map(|(b, (((((f, t), v), w), x), pk))| {
-                let blk = GatherBlock { f, t, v, w, x, pk };
-                gather_block(&ctx, b * ROW_BLOCK, blk)
-            })
-            .reduce(|| (0.0, u32::MAX), max_speed_first_bad);
+        // Chunks of ROW_BLOCK particles, as the pair pass uses.
+        let items: Vec<_> = force
+            .chunks_mut(ROW_BLOCK)
+            .zip(torque.chunks_mut(ROW_BLOCK))
+            .zip(vel.chunks_mut(ROW_BLOCK))
+            .zip(omega.chunks_mut(ROW_BLOCK))
+            .zip(pos.chunks_mut(ROW_BLOCK))
+            .zip(self.packed.chunks_mut(ROW_BLOCK))
+            .map(|(((((f, t), v), w), x), pk)| GatherBlock { f, t, v, w, x, pk })
+            .collect();
+        // The pair pass's cut, so each thread gathers the particles whose pairs it just
+        // computed.
+        let pb = &self.pair_block_bounds;
+        let weight = (pb.len() == items.len() + 1).then_some(&pb[..]);
+        let mut parts = std::mem::take(&mut self.gather_parts);
+        self.team.map(
+            items,
+            weight,
+            |b, blk| gather_block(&ctx, b * ROW_BLOCK, blk),
+            &mut parts,
+        );
+        let r = parts
+            .iter()
+            .copied()
+            .fold((0.0, u32::MAX), max_speed_first_bad);
+        self.gather_parts = parts;
         self.packed_fresh = drift;
         r
     }
