@@ -252,9 +252,13 @@ pub struct Simulation {
     /// The particles' numbers packed for the pair loop: written by a fused drift, else
     /// refreshed by the pair pass.
     packed: Vec<Packed>,
-    /// `packed` matches the particle arrays (set by a fused drift, cleared by the pair
-    /// pass that reads it and by whatever moves particles in between).
+    /// `packed` holds the current positions, velocities and spins (set by a fused drift
+    /// or a refresh, cleared by whatever else moves particles).
     packed_fresh: bool,
+    /// The particle arrays' positions, velocities and spins are behind `packed`: in a
+    /// scene without membranes the fused drift writes only the records, and the last
+    /// step of a batch (or a rebuild, or an error) copies them back ([`Self::sync_soa`]).
+    soa_stale: bool,
     /// Particle boundaries of the row blocks.
     row_blocks: Vec<usize>,
     /// Pair-list boundaries of the row blocks (fixed between rebuilds).
@@ -672,6 +676,7 @@ impl Simulation {
             pair_first: Vec::new(),
             packed: Vec::new(),
             packed_fresh: false,
+            soa_stale: false,
             row_blocks: Vec::new(),
             pair_block_bounds: Vec::new(),
             wall_block_bounds: Vec::new(),
@@ -1228,6 +1233,7 @@ impl Simulation {
     fn rebuild(&mut self) {
         // The rebuild's own rayon passes need the pool's threads.
         self.team.dismiss();
+        self.sync_soa();
         let p = &self.particles;
         if self.membranes.is_empty() {
             self.verlet.rebuild(&p.pos, &p.radius, self.opts.rolling);
@@ -1334,7 +1340,7 @@ impl Simulation {
             s1
         };
         if s != self.radius_scale {
-            self.packed_fresh = false;
+            self.stale_packed();
             let p = &mut self.particles;
             let mut grow = 0.0f64;
             for i in 0..p.len() {
@@ -1409,7 +1415,14 @@ impl Simulation {
             return Ok(());
         }
         // Whatever happened between calls may have moved particles.
-        self.packed_fresh = false;
+        self.stale_packed();
+        let r = self.step_batch(count);
+        // Every exit leaves the particle arrays current (outputs and checkpoints read them).
+        self.sync_soa();
+        r
+    }
+
+    fn step_batch(&mut self, count: u64) -> Result<(), Unstable> {
         self.prepare()?;
         let t0 = std::time::Instant::now();
         // 1. half-kick and drift of the first step
@@ -1447,7 +1460,7 @@ impl Simulation {
 
     /// Phase 1 alone: first half-kick and drift.
     fn kick_drift(&mut self) -> Result<(), Unstable> {
-        self.packed_fresh = false;
+        self.stale_packed();
         let dt = self.dt;
         let travel_lim2 = (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2);
         let p = &mut self.particles;
@@ -1484,6 +1497,7 @@ impl Simulation {
     /// After a drift: stop on the travel guard, else extend the travel bound.
     fn finish_drift(&mut self, max_v2: f64, bad: u32) -> Result<(), Unstable> {
         if bad != u32::MAX {
+            self.sync_soa();
             return Err(self.travel_error(bad as usize));
         }
         self.travel += max_v2.sqrt() * self.dt;
@@ -1514,11 +1528,12 @@ impl Simulation {
         }
     }
 
-    fn check_overlap(&self) -> Result<(), Unstable> {
+    fn check_overlap(&mut self) -> Result<(), Unstable> {
         let i = self.overlap_breach;
         if i == u32::MAX {
             return Ok(());
         }
+        self.sync_soa();
         let i = i as usize;
         let p = &self.particles;
         let x = p.pos[i];
@@ -1683,7 +1698,6 @@ impl Simulation {
         if !self.packed_fresh {
             self.refresh_packed();
         }
-        self.packed_fresh = false;
         let p = &self.particles;
         let n = p.len();
         let dt = self.dt;
@@ -1752,8 +1766,46 @@ impl Simulation {
         breach
     }
 
+    /// Mark the records stale (something moves particles through the particle arrays),
+    /// first bringing the arrays up to date if only the records were.
+    fn stale_packed(&mut self) {
+        self.sync_soa();
+        self.packed_fresh = false;
+    }
+
+    /// Copy the records' positions, velocities and spins back into the particle arrays
+    /// when they are behind.
+    fn sync_soa(&mut self) {
+        if !self.soa_stale {
+            return;
+        }
+        let p = &mut self.particles;
+        let pk = &self.packed;
+        let items: Vec<_> = p
+            .pos
+            .chunks_mut(ROW_BLOCK)
+            .zip(p.vel.chunks_mut(ROW_BLOCK))
+            .zip(p.omega.chunks_mut(ROW_BLOCK))
+            .collect();
+        self.team.map(
+            items,
+            None,
+            |b, ((xs, vs), ws)| {
+                for (q, ((x, v), w)) in xs.iter_mut().zip(vs).zip(ws).enumerate() {
+                    (*x, *v, *w) = pk[b * ROW_BLOCK + q].motion();
+                }
+            },
+            &mut Vec::new(),
+        );
+        self.soa_stale = false;
+    }
+
     /// Copy the particle arrays into the records the pair loop reads.
     fn refresh_packed(&mut self) {
+        debug_assert!(
+            !self.soa_stale,
+            "the particle arrays are current before a refresh"
+        );
         let p = &self.particles;
         self.packed.resize(p.len(), Packed::default());
         let items: Vec<_> = self.packed.chunks_mut(ROW_BLOCK).collect();
@@ -1768,6 +1820,7 @@ impl Simulation {
             },
             &mut Vec::new(),
         );
+        self.packed_fresh = true;
     }
 
     /// Step 5: sphere–wall forces.
@@ -1782,6 +1835,9 @@ impl Simulation {
 
     fn wall_pass<const ROLLING: bool>(&mut self) -> u32 {
         let p = &self.particles;
+        // The pair pass left the records current (the particle arrays may be behind).
+        debug_assert!(self.packed_fresh || self.particles.is_empty());
+        let pk = &self.packed;
         let walls = &self.walls;
         let dt = self.dt;
         let opts = self.opts;
@@ -1807,7 +1863,8 @@ impl Simulation {
             let w = which[k] as usize;
             let wall = &walls[w];
             let r = p.radius[i];
-            let touch = match wall.touch(&p.pos[i]) {
+            let (x, v, spin) = pk[i].motion();
+            let touch = match wall.touch(&x) {
                 Some(t) if t.dist < r && wall.active => t,
                 _ => {
                     *out = SlotOut::default();
@@ -1825,7 +1882,7 @@ impl Simulation {
                 WallGeometry::Liggghts => (r, r - 0.5 * overlap),
                 WallGeometry::Yade => (0.5 * r, touch.dist),
             };
-            let v_rel = p.vel[i] - wall.velocity - (p.omega[i] * lever).cross(&n);
+            let v_rel = v - wall.velocity - (spin * lever).cross(&n);
             let vn = v_rel.dot(&n);
             let kin = Kinematics {
                 n,
@@ -1834,7 +1891,7 @@ impl Simulation {
                 m_star: p.mass[i],
                 vn,
                 vt: v_rel - n * vn,
-                w_rel: p.omega[i],
+                w_rel: spin,
             };
             let c = &consts[w * n_mat + p.material[i].0 as usize];
             let res = evaluate::<ROLLING>(c, &kin, dt, &opts, ht, hr);
@@ -1927,6 +1984,7 @@ impl Simulation {
             travel_lim2: (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2),
             kick,
             drift,
+            soa: !self.membranes.is_empty(),
         };
         // A drift also writes the records the next pair pass reads.
         self.packed.resize(n, Packed::default());
@@ -1945,6 +2003,7 @@ impl Simulation {
         let pb = &self.pair_block_bounds;
         let weight = (pb.len() == items.len() + 1).then_some(&pb[..]);
         let mut parts = std::mem::take(&mut self.gather_parts);
+        let ctx_soa = ctx.soa;
         self.team.map(
             items,
             weight,
@@ -1956,7 +2015,12 @@ impl Simulation {
             .copied()
             .fold((0.0, u32::MAX), max_speed_first_bad);
         self.gather_parts = parts;
-        self.packed_fresh = drift;
+        if kick {
+            // A drift leaves the records current (and the arrays too where membranes
+            // read them); a kick alone writes the arrays.
+            self.packed_fresh = drift;
+            self.soa_stale = drift && !ctx_soa;
+        }
         r
     }
 
@@ -2544,6 +2608,8 @@ struct GatherCtx<'a> {
     travel_lim2: f64,
     kick: bool,
     drift: bool,
+    /// Write the drifted motion to the particle arrays too (membrane scenes read them).
+    soa: bool,
 }
 
 /// One block's particle arrays for the gather pass: forces, torques, velocities, spins,
@@ -2604,6 +2670,7 @@ fn gather_block_impl(ctx: &GatherCtx, i0: usize, blk: GatherBlock) -> (f64, u32)
         travel_lim2,
         kick,
         drift,
+        soa,
     } = *ctx;
     let has_ext = !ext.is_empty();
     let mut acc = (0.0, u32::MAX);
@@ -2634,19 +2701,26 @@ fn gather_block_impl(ctx: &GatherCtx, i0: usize, blk: GatherBlock) -> (f64, u32)
         if !kick {
             continue;
         }
+        // The records are current here (the pair pass refreshed them, or the last drift
+        // wrote them); the arrays may be behind.
+        let (mut xi, mut vi, mut wi) = pk[q].motion();
         let (hm, hi) = half_inv[i];
-        *vel += fs * hm;
-        *w += ts * hi;
+        vi += fs * hm;
+        wi += ts * hi;
         if !drift {
+            (*x, *vel, *w) = (xi, vi, wi);
             continue;
         }
-        *vel += fs * hm;
-        *w += ts * hi;
-        *x += *vel * dt;
+        vi += fs * hm;
+        wi += ts * hi;
+        xi += vi * dt;
         // Radius and mass stay as the last refresh wrote them (both are fixed within a
         // batch; growing radii mark the records stale).
-        pk[q].set_motion(x, vel, w);
-        acc = max_speed_first_bad(acc, travel_check(i, vel.norm_squared(), travel_lim2));
+        pk[q].set_motion(&xi, &vi, &wi);
+        if soa {
+            (*x, *vel, *w) = (xi, vi, wi);
+        }
+        acc = max_speed_first_bad(acc, travel_check(i, vi.norm_squared(), travel_lim2));
     }
     acc
 }

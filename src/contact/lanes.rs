@@ -304,8 +304,9 @@ impl ChunkBuf {
 
 /// One particle's numbers as the pair loop reads them: three 32-byte records, so a
 /// partner costs one or two cache lines and four partners are turned into lane columns by
-/// a few shuffles ([`ChunkBuf::fill_group`]). Copied from the particle arrays at the start
-/// of each pair pass.
+/// a few shuffles ([`ChunkBuf::fill_group`]). Written by the fused drift (where, in scenes
+/// without membranes, they are the only copy of the motion until the batch of steps ends),
+/// else copied from the particle arrays at the start of a pair pass.
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(32))]
 pub struct Packed {
@@ -326,6 +327,19 @@ impl Packed {
             vm: [v[0], v[1], v[2], m],
             w: [w[0], w[1], w[2], 0.0],
         }
+    }
+
+    /// Position, velocity and spin.
+    #[inline(always)]
+    pub fn motion(&self) -> (Vec3, Vec3, Vec3) {
+        let [x, y, z, _] = self.xr;
+        let [vx, vy, vz, _] = self.vm;
+        let [wx, wy, wz, _] = self.w;
+        (
+            Vec3::new(x, y, z),
+            Vec3::new(vx, vy, vz),
+            Vec3::new(wx, wy, wz),
+        )
     }
 
     /// Update position, velocity and spin; radius and mass stay (they are fixed while
