@@ -835,11 +835,11 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         }
     }
     let pt = sim.phase_times;
-    let tot = pt.integrate + pt.neighbors + pt.pairs + pt.walls + pt.gather;
+    let tot = pt.integrate + pt.neighbors + pt.pairs + pt.membranes + pt.gather;
     if tot > 0.0 {
         log(&format!(
-            "{} listed pairs, {} wall entries; phases: integrate {:.1} %, neighbours {:.1} %, pairs {:.1} %, walls {:.1} %, gather {:.1} % of {:.2} s in steps",
-            sim.verlet.len(), sim.wall_list.particle.len(), 100.0 * pt.integrate / tot, 100.0 * pt.neighbors / tot, 100.0 * pt.pairs / tot, 100.0 * pt.walls / tot, 100.0 * pt.gather / tot, tot
+            "{} listed pairs, {} wall entries; phases: integrate {:.1} %, neighbours {:.1} %, pairs and walls {:.1} %, membranes {:.1} %, gather {:.1} % of {:.2} s in steps",
+            sim.verlet.len(), sim.wall_list.particle.len(), 100.0 * pt.integrate / tot, 100.0 * pt.neighbors / tot, 100.0 * pt.pairs / tot, 100.0 * pt.membranes / tot, 100.0 * pt.gather / tot, tot
         ));
     }
     out.series

@@ -80,10 +80,10 @@ pub struct PhaseTimes {
     pub integrate: f64,
     /// Neighbour-list rebuilds.
     pub neighbors: f64,
-    /// Pair forces.
+    /// Pair and sphere–wall forces (one pass).
     pub pairs: f64,
-    /// Wall forces.
-    pub walls: f64,
+    /// Membrane forces (sleeve edges, pressure, hinges).
+    pub membranes: f64,
     /// Force gather and second half-kick.
     pub gather: f64,
 }
@@ -302,10 +302,8 @@ pub struct Simulation {
     pub ledger: Ledger,
     /// This step's energy flows, summed by the force passes.
     step_energy: Ledger,
-    /// Per-block breach and dissipation of the pair pass (work array).
-    block_energy: Vec<(u32, [f64; 2])>,
-    /// Per-block breach, platen work and dissipation of the wall pass (work array).
-    wall_block_energy: Vec<(u32, [f64; 3])>,
+    /// Per-block breach, dissipation and wall work of the pair pass (work array).
+    block_energy: Vec<BlockOut>,
     /// The threads that run the step's passes ([`crate::team`]).
     team: Arc<Team>,
     /// Per-block largest speed and travel offender of the gather pass (work array).
@@ -702,7 +700,6 @@ impl Simulation {
             ledger: Ledger::default(),
             step_energy: Ledger::default(),
             block_energy: Vec::new(),
-            wall_block_energy: Vec::new(),
         };
         sim.base_friction = sim
             .pair_consts
@@ -1589,10 +1586,9 @@ impl Simulation {
         let t0 = std::time::Instant::now();
         self.compute_pairs();
         let t1 = std::time::Instant::now();
-        self.compute_walls();
         self.compute_membranes();
         self.phase_times.pairs += (t1 - t0).as_secs_f64();
-        self.phase_times.walls += t1.elapsed().as_secs_f64();
+        self.phase_times.membranes += t1.elapsed().as_secs_f64();
     }
 
     /// Membrane forces: edge springs and dashpots, then the follower pressure, summed in
@@ -1681,7 +1677,7 @@ impl Simulation {
         }
     }
 
-    /// Step 4: pair forces.
+    /// Steps 4 and 5: pair and sphere–wall forces.
     fn compute_pairs(&mut self) {
         let breach = if self.opts.rolling {
             self.pair_pass::<true>()
@@ -1691,7 +1687,8 @@ impl Simulation {
         self.overlap_breach = breach;
     }
 
-    /// Pair forces by blocks of rows; returns the lowest particle index whose overlap breaks the limit.
+    /// Pair forces by blocks of rows, each block followed by the wall entries of its
+    /// particles; returns the lowest particle index whose overlap breaks the limit.
     fn pair_pass<const ROLLING: bool>(&mut self) -> u32 {
         // The records are fresh after a fused drift; anything else that moved particles
         // since (a first half-kick, carried rings, growing radii) left them stale.
@@ -1716,6 +1713,39 @@ impl Simulation {
         let hts = split_blocks(&mut vl.hist_t, pair_bounds);
         let hrs = split_blocks_if(ROLLING, &mut vl.hist_r, pair_bounds);
         let totals = split_blocks(&mut self.row_total, blocks);
+        // Wall entries are sorted by particle: split at the same particle blocks.
+        let wl = &mut self.wall_list;
+        let wb = &self.wall_block_bounds;
+        let walls: Vec<_> = split_blocks(&mut self.wall_out, wb)
+            .into_iter()
+            .zip(split_blocks(&mut self.wall_state, wb))
+            .zip(split_blocks(&mut wl.hist_t, wb))
+            .zip(split_blocks_if(ROLLING, &mut wl.hist_r, wb))
+            .zip(wb.iter())
+            .map(|((((out, state), ht), hr), &k0)| WallBlock {
+                out,
+                state,
+                ht,
+                hr,
+                k0,
+            })
+            .collect();
+        assert_eq!(
+            walls.len(),
+            outs.len(),
+            "wall entries split at the row blocks"
+        );
+        let wctx = WallCtx {
+            p,
+            pk: &self.packed,
+            walls: &self.walls,
+            owner: &wl.particle,
+            which: &wl.wall,
+            consts: &self.wall_consts,
+            n_mat,
+            opts,
+            dt,
+        };
         let ctx = PairCtx {
             p,
             pk: &self.packed,
@@ -1735,12 +1765,16 @@ impl Simulation {
             .zip(hts)
             .zip(hrs)
             .zip(totals)
-            .map(|((((out, state), ht), hr), total)| PairBlock {
-                out,
-                state,
-                ht,
-                hr,
-                total,
+            .zip(walls)
+            .map(|(((((out, state), ht), hr), total), w)| {
+                let pairs = PairBlock {
+                    out,
+                    state,
+                    ht,
+                    hr,
+                    total,
+                };
+                (pairs, w)
             })
             .collect();
         // Each thread's own blocks are cut by pair counts (the cost), the same cut for the
@@ -1748,20 +1782,31 @@ impl Simulation {
         self.team.map(
             items,
             Some(pair_bounds),
-            |b, blk| {
+            |b, (pairs, w)| {
                 let rows = blocks[b]..blocks[b + 1];
                 let mut diss = [0.0; 2];
-                let breach = pair_block::<ROLLING>(&ctx, rows, pair_bounds[b], blk, &mut diss);
-                (breach, diss)
+                let breach = pair_block::<ROLLING>(&ctx, rows, pair_bounds[b], pairs, &mut diss);
+                let (wall_breach, wall_energy) = wall_block::<ROLLING>(&wctx, w);
+                BlockOut {
+                    breach: breach.min(wall_breach),
+                    pairs: diss,
+                    walls: wall_energy,
+                }
             },
             &mut self.block_energy,
         );
-        // Block sums in block order: the same total on any number of threads.
+        // Block sums in block order, the pairs' then the walls': the same totals on any
+        // number of threads.
         let mut breach = u32::MAX;
-        for (b, d) in &self.block_energy {
-            breach = breach.min(*b);
-            self.step_energy.damping += d[0];
-            self.step_energy.friction += d[1];
+        for b in &self.block_energy {
+            breach = breach.min(b.breach);
+            self.step_energy.damping += b.pairs[0];
+            self.step_energy.friction += b.pairs[1];
+        }
+        for b in &self.block_energy {
+            self.step_energy.platen += b.walls[0];
+            self.step_energy.damping += b.walls[1];
+            self.step_energy.friction += b.walls[2];
         }
         breach
     }
@@ -1821,133 +1866,6 @@ impl Simulation {
             &mut Vec::new(),
         );
         self.packed_fresh = true;
-    }
-
-    /// Step 5: sphere–wall forces.
-    fn compute_walls(&mut self) {
-        let breach = if self.opts.rolling {
-            self.wall_pass::<true>()
-        } else {
-            self.wall_pass::<false>()
-        };
-        self.overlap_breach = self.overlap_breach.min(breach);
-    }
-
-    fn wall_pass<const ROLLING: bool>(&mut self) -> u32 {
-        let p = &self.particles;
-        // The pair pass left the records current (the particle arrays may be behind).
-        debug_assert!(self.packed_fresh || self.particles.is_empty());
-        let pk = &self.packed;
-        let walls = &self.walls;
-        let dt = self.dt;
-        let opts = self.opts;
-        let consts = &self.wall_consts;
-        let n_mat = self.n_mat;
-        let wl = &mut self.wall_list;
-        let (owner, which) = (&wl.particle, &wl.wall);
-        // Entries are sorted by particle: split them at the particle blocks of the pair
-        // pass, so each core handles the walls of the particles it just integrated.
-        let bounds = &self.wall_block_bounds;
-        let outs = split_blocks(&mut self.wall_out, bounds);
-        let states = split_blocks(&mut self.wall_state, bounds);
-        let hts = split_blocks(&mut wl.hist_t, bounds);
-        let hrs = split_blocks_if(ROLLING, &mut wl.hist_r, bounds);
-        let one = |k: usize,
-                   out: &mut SlotOut,
-                   state: &mut SlotState,
-                   ht: &mut Vec3,
-                   hr: &mut Vec3,
-                   energy: &mut [f64; 3]|
-         -> u32 {
-            let i = owner[k] as usize;
-            let w = which[k] as usize;
-            let wall = &walls[w];
-            let r = p.radius[i];
-            let (x, v, spin) = pk[i].motion();
-            let touch = match wall.touch(&x) {
-                Some(t) if t.dist < r && wall.active => t,
-                _ => {
-                    *out = SlotOut::default();
-                    *state = 0;
-                    *ht = Vec3::zeros();
-                    *hr = Vec3::zeros();
-                    return u32::MAX;
-                }
-            };
-            let n = touch.n;
-            let overlap = r - touch.dist;
-            let (r_star, lever) = match opts.wall_geometry {
-                // A rigid (or harder) flat wall keeps its surface: the contact point is on it.
-                WallGeometry::Flat => (r, touch.dist),
-                WallGeometry::Liggghts => (r, r - 0.5 * overlap),
-                WallGeometry::Yade => (0.5 * r, touch.dist),
-            };
-            let v_rel = v - wall.velocity - (spin * lever).cross(&n);
-            let vn = v_rel.dot(&n);
-            let kin = Kinematics {
-                n,
-                overlap,
-                r_star,
-                m_star: p.mass[i],
-                vn,
-                vt: v_rel - n * vn,
-                w_rel: spin,
-            };
-            let c = &consts[w * n_mat + p.material[i].0 as usize];
-            let res = evaluate::<ROLLING>(c, &kin, dt, &opts, ht, hr);
-            *out = SlotOut {
-                force: res.force,
-                torque: -n.cross(&res.tangential) * lever + res.torque_roll,
-            };
-            *state = 1 + res.sliding as u8;
-            *energy = [
-                res.force.dot(&wall.velocity) * dt,
-                res.dissipated[0],
-                res.dissipated[1],
-            ];
-            if overlap > c.overlap_ratio * r {
-                i as u32
-            } else {
-                u32::MAX
-            }
-        };
-        let items: Vec<_> = outs.into_iter().zip(states).zip(hts).zip(hrs).collect();
-        let pb = &self.pair_block_bounds;
-        let weight = (pb.len() == bounds.len()).then_some(&pb[..]);
-        self.team.map(
-            items,
-            weight,
-            |b, (((out, state), ht), hr)| {
-                let mut breach = u32::MAX;
-                let mut no_roll = Vec3::zeros();
-                let mut sum = [0.0; 3];
-                for q in 0..out.len() {
-                    let hrq = if ROLLING { &mut hr[q] } else { &mut no_roll };
-                    let mut e = [0.0; 3];
-                    breach = breach.min(one(
-                        bounds[b] + q,
-                        &mut out[q],
-                        &mut state[q],
-                        &mut ht[q],
-                        hrq,
-                        &mut e,
-                    ));
-                    for (s, x) in sum.iter_mut().zip(e) {
-                        *s += x;
-                    }
-                }
-                (breach, sum)
-            },
-            &mut self.wall_block_energy,
-        );
-        let mut breach = u32::MAX;
-        for (b, e) in &self.wall_block_energy {
-            breach = breach.min(*b);
-            self.step_energy.platen += e[0];
-            self.step_energy.damping += e[1];
-            self.step_energy.friction += e[2];
-        }
-        breach
     }
 
     /// Step 6 with the second half-kick; with `drift_next`, also the first half-kick and
@@ -2591,6 +2509,148 @@ fn pair_block_impl<const ROLLING: bool>(
         flush!(m);
     }
     breach
+}
+
+/// What one block of the pair pass returns.
+#[derive(Clone, Copy, Debug)]
+struct BlockOut {
+    /// Lowest particle whose overlap (with a partner or a wall) breaks its bound.
+    breach: u32,
+    /// Damping and friction losses of the block's pairs \[J\].
+    pairs: [f64; 2],
+    /// Work of the walls, damping and friction losses of the block's wall contacts \[J\].
+    walls: [f64; 3],
+}
+
+/// What the sphere–wall contacts of every block read.
+struct WallCtx<'a> {
+    p: &'a Particles,
+    pk: &'a [Packed],
+    walls: &'a [Wall],
+    owner: &'a [u32],
+    which: &'a [u16],
+    consts: &'a [PairConstants],
+    n_mat: usize,
+    opts: ContactOptions,
+    dt: f64,
+}
+
+/// The wall entries of one block, from entry `k0`: slots, states and histories.
+struct WallBlock<'a> {
+    out: &'a mut [SlotOut],
+    state: &'a mut [SlotState],
+    ht: &'a mut [Vec3],
+    hr: &'a mut [Vec3],
+    k0: usize,
+}
+
+/// The sphere–wall contacts of one block (the AVX2 build where the CPU has it, as for
+/// [`pair_block`]): returns the lowest breaching particle and the block's wall work,
+/// damping and friction losses, summed in entry order.
+fn wall_block<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u32, [f64; 3]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx2() {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { wall_block_avx2::<ROLLING>(c, blk) };
+        }
+    }
+    wall_block_impl::<ROLLING>(c, blk)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn wall_block_avx2<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u32, [f64; 3]) {
+    wall_block_impl::<ROLLING>(c, blk)
+}
+
+#[inline(always)]
+fn wall_block_impl<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u32, [f64; 3]) {
+    let WallBlock {
+        out,
+        state,
+        ht,
+        hr,
+        k0,
+    } = blk;
+    let mut breach = u32::MAX;
+    let mut sum = [0.0; 3];
+    let mut no_roll = Vec3::zeros();
+    for q in 0..out.len() {
+        let hrq = if ROLLING { &mut hr[q] } else { &mut no_roll };
+        let (b, e) = wall_slot::<ROLLING>(c, k0 + q, &mut out[q], &mut state[q], &mut ht[q], hrq);
+        breach = breach.min(b);
+        for (s, x) in sum.iter_mut().zip(e) {
+            *s += x;
+        }
+    }
+    (breach, sum)
+}
+
+/// One sphere–wall entry `k`: writes its slot, state and histories; returns the
+/// breaching particle (or `u32::MAX`) and the wall's work, damping and friction losses.
+#[inline(always)]
+fn wall_slot<const ROLLING: bool>(
+    c: &WallCtx,
+    k: usize,
+    out: &mut SlotOut,
+    state: &mut SlotState,
+    ht: &mut Vec3,
+    hr: &mut Vec3,
+) -> (u32, [f64; 3]) {
+    let i = c.owner[k] as usize;
+    let w = c.which[k] as usize;
+    let wall = &c.walls[w];
+    let r = c.p.radius[i];
+    // The pair pass keeps the records current (the particle arrays may be behind).
+    let (x, v, spin) = c.pk[i].motion();
+    let touch = match wall.touch(&x) {
+        Some(t) if t.dist < r && wall.active => t,
+        _ => {
+            *out = SlotOut::default();
+            *state = 0;
+            *ht = Vec3::zeros();
+            *hr = Vec3::zeros();
+            return (u32::MAX, [0.0; 3]);
+        }
+    };
+    let n = touch.n;
+    let overlap = r - touch.dist;
+    let (r_star, lever) = match c.opts.wall_geometry {
+        // A rigid (or harder) flat wall keeps its surface: the contact point is on it.
+        WallGeometry::Flat => (r, touch.dist),
+        WallGeometry::Liggghts => (r, r - 0.5 * overlap),
+        WallGeometry::Yade => (0.5 * r, touch.dist),
+    };
+    let v_rel = v - wall.velocity - (spin * lever).cross(&n);
+    let vn = v_rel.dot(&n);
+    let kin = Kinematics {
+        n,
+        overlap,
+        r_star,
+        m_star: c.p.mass[i],
+        vn,
+        vt: v_rel - n * vn,
+        w_rel: spin,
+    };
+    let pc = &c.consts[w * c.n_mat + c.p.material[i].0 as usize];
+    let res = evaluate::<ROLLING>(pc, &kin, c.dt, &c.opts, ht, hr);
+    *out = SlotOut {
+        force: res.force,
+        torque: -n.cross(&res.tangential) * lever + res.torque_roll,
+    };
+    *state = 1 + res.sliding as u8;
+    let energy = [
+        res.force.dot(&wall.velocity) * c.dt,
+        res.dissipated[0],
+        res.dissipated[1],
+    ];
+    let breach = if overlap > pc.overlap_ratio * r {
+        i as u32
+    } else {
+        u32::MAX
+    };
+    (breach, energy)
 }
 
 /// What every block of the gather pass reads.
