@@ -3,8 +3,8 @@
 //! - `neighbor8k/cells`, `neighbor8k/kdtree`: one candidate-pair build of the settled
 //!   8,000-sphere bed (`scenes/data/settled_8000.txt`, skin 0.15 mm) with the cell grid
 //!   (the engine's hot path) and with the kiddo kd-tree.
-//! - `settled8k/step`: 100 steps of `scenes/bench_settle8k.toml` started from the settled
-//!   bed; throughput in particle-steps/s (8,000 × 100 elements per iteration).
+//! - `settled8k/step`: `Simulation::step_many(100)` of `scenes/bench_settle8k.toml` started
+//!   from the settled bed; throughput in particle-steps/s (8,000 × 100 elements per iteration).
 //! - `random_fill8k/fill`: seeded random insertion of 8,000 spheres (kiddo kd-tree).
 //!
 //! Everything runs inside a rayon pool of `JAMDEM_BENCH_THREADS` threads (default 1, the
@@ -91,11 +91,8 @@ fn step(c: &mut Criterion) {
     g.throughput(Throughput::Elements(N * STEPS_PER_ITER));
     g.bench_function("step", |b| {
         pool.install(|| {
-            b.iter(|| {
-                for _ in 0..STEPS_PER_ITER {
-                    sim.step().unwrap();
-                }
-            })
+            // One batch, as a run between two outputs steps (the fused kick and drift).
+            b.iter(|| sim.step_many(STEPS_PER_ITER).unwrap())
         })
     });
     g.finish();

@@ -187,6 +187,21 @@ LGVER="$(dpkg-query -W -f='${Version}' liggghts 2>/dev/null || echo '?')"
         echo "| jamdem $COMMIT | $t | $(fmt "$MED") | $(fmt_range "$MIN" "$MAX") | $RATIO |"
     done
     echo
+    # Each round runs the codes back to back, so a round's ratio sees one load: the
+    # median of the rounds' ratios moves less with the machine than the ratio of medians.
+    FIRST_T="${THREADS%% *}"
+    echo "Ratios within a round, median (min–max) over the $RUNS rounds:"
+    for t in $THREADS; do
+        read -r MED MIN MAX <<<"$(paste <(printf '%s' "${RES[t$t]}") <(printf '%s' "${RES[lg]}") \
+            | awk '{ printf "%.6e\n", $1 / $2 }' | stats)"
+        printf -- '- jamdem %s thread(s) / LIGGGHTS: %.2f (%.2f–%.2f)\n' "$t" "$MED" "$MIN" "$MAX"
+        if [ "$t" != "$FIRST_T" ]; then
+            read -r MED MIN MAX <<<"$(paste <(printf '%s' "${RES[t$t]}") <(printf '%s' "${RES[t$FIRST_T]}") \
+                | awk '{ printf "%.6e\n", $1 / $2 }' | stats)"
+            printf -- '- jamdem %s threads / jamdem %s thread: %.2f (%.2f–%.2f)\n' "$t" "$FIRST_T" "$MED" "$MIN" "$MAX"
+        fi
+    done
+    echo
     if awk -v l="${LOAD_START%% *}" -v c="$CORES" 'BEGIN { exit !(l > 0.5 * c) }'; then
         echo "Warning: the machine was busy (1-min load ${LOAD_START%% *} on $CORES cores at start); the figures are noisy."
         echo

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The project's test command: installs what the tests need when it is missing, then runs
 # every test (unit, doc and integration) in release mode.
-#   bash scripts/test.sh                 # the default suite (~5 minutes on 2 cores)
+#   bash scripts/test.sh                 # the default suite (~12 minutes on 2 cores, build included)
 #   bash scripts/test.sh -- --ignored    # extra cargo test arguments pass through
 set -euo pipefail
 cd "$(dirname "$0")/.."
