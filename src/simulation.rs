@@ -1708,31 +1708,25 @@ impl Simulation {
         let blocks = &self.row_blocks;
         let pair_bounds = &self.pair_block_bounds;
         self.row_total.resize(n, Sums::default());
-        let outs = split_blocks(&mut self.pair_out, pair_bounds);
-        let states = split_blocks(&mut self.pair_state, pair_bounds);
-        let hts = split_blocks(&mut vl.hist_t, pair_bounds);
-        let hrs = split_blocks_if(ROLLING, &mut vl.hist_r, pair_bounds);
+        let pair_slots = split_slots(
+            ROLLING,
+            (&mut self.pair_out, &mut self.pair_state),
+            (&mut vl.hist_t, &mut vl.hist_r),
+            pair_bounds,
+        );
         let totals = split_blocks(&mut self.row_total, blocks);
         // Wall entries are sorted by particle: split at the same particle blocks.
         let wl = &mut self.wall_list;
         let wb = &self.wall_block_bounds;
-        let walls: Vec<_> = split_blocks(&mut self.wall_out, wb)
-            .into_iter()
-            .zip(split_blocks(&mut self.wall_state, wb))
-            .zip(split_blocks(&mut wl.hist_t, wb))
-            .zip(split_blocks_if(ROLLING, &mut wl.hist_r, wb))
-            .zip(wb.iter())
-            .map(|((((out, state), ht), hr), &k0)| WallBlock {
-                out,
-                state,
-                ht,
-                hr,
-                k0,
-            })
-            .collect();
+        let wall_slots = split_slots(
+            ROLLING,
+            (&mut self.wall_out, &mut self.wall_state),
+            (&mut wl.hist_t, &mut wl.hist_r),
+            wb,
+        );
         assert_eq!(
-            walls.len(),
-            outs.len(),
+            wall_slots.len(),
+            pair_slots.len(),
             "wall entries split at the row blocks"
         );
         let wctx = WallCtx {
@@ -1759,22 +1753,12 @@ impl Simulation {
             record: self.record_slots,
             energy: !self.membranes.is_empty(),
         };
-        let items: Vec<_> = outs
+        let items: Vec<_> = pair_slots
             .into_iter()
-            .zip(states)
-            .zip(hts)
-            .zip(hrs)
             .zip(totals)
-            .zip(walls)
-            .map(|(((((out, state), ht), hr), total), w)| {
-                let pairs = PairBlock {
-                    out,
-                    state,
-                    ht,
-                    hr,
-                    total,
-                };
-                (pairs, w)
+            .zip(wall_slots.into_iter().zip(wb.iter()))
+            .map(|((slots, total), (w, &k0))| {
+                (PairBlock { slots, total }, WallBlock { slots: w, k0 })
             })
             .collect();
         // Each thread's own blocks are cut by pair counts (the cost), the same cut for the
@@ -2274,13 +2258,35 @@ struct PairCtx<'a> {
     energy: bool,
 }
 
-/// What the pair pass writes for one block: its pairs' slots, states and histories (from
-/// the block's first pair) and its rows' sums.
-struct PairBlock<'a> {
+/// One block's contact slots (pairs or wall entries), from the block's first: results,
+/// states, tangential and rolling histories (the last empty without rolling resistance).
+struct SlotBlock<'a> {
     out: &'a mut [SlotOut],
     state: &'a mut [SlotState],
     ht: &'a mut [Vec3],
     hr: &'a mut [Vec3],
+}
+
+/// Split slot arrays at the ascending `bounds` into [`SlotBlock`]s (the rolling history
+/// only `with_rolling`).
+fn split_slots<'a>(
+    with_rolling: bool,
+    (out, state): (&'a mut [SlotOut], &'a mut [SlotState]),
+    (ht, hr): (&'a mut [Vec3], &'a mut [Vec3]),
+    bounds: &[usize],
+) -> Vec<SlotBlock<'a>> {
+    split_blocks(out, bounds)
+        .into_iter()
+        .zip(split_blocks(state, bounds))
+        .zip(split_blocks(ht, bounds))
+        .zip(split_blocks_if(with_rolling, hr, bounds))
+        .map(|(((out, state), ht), hr)| SlotBlock { out, state, ht, hr })
+        .collect()
+}
+
+/// What the pair pass writes for one block: its pairs' slots and its rows' sums.
+struct PairBlock<'a> {
+    slots: SlotBlock<'a>,
     total: &'a mut [Sums],
 }
 
@@ -2343,10 +2349,7 @@ fn pair_block_impl<const ROLLING: bool>(
     simd: bool,
 ) -> u32 {
     let PairBlock {
-        out,
-        state,
-        ht,
-        hr,
+        slots: SlotBlock { out, state, ht, hr },
         total,
     } = blk;
     let PairCtx {
@@ -2535,12 +2538,9 @@ struct WallCtx<'a> {
     dt: f64,
 }
 
-/// The wall entries of one block, from entry `k0`: slots, states and histories.
+/// The wall entries of one block, from entry `k0`.
 struct WallBlock<'a> {
-    out: &'a mut [SlotOut],
-    state: &'a mut [SlotState],
-    ht: &'a mut [Vec3],
-    hr: &'a mut [Vec3],
+    slots: SlotBlock<'a>,
     k0: usize,
 }
 
@@ -2567,10 +2567,7 @@ unsafe fn wall_block_avx2<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (
 #[inline(always)]
 fn wall_block_impl<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u32, [f64; 3]) {
     let WallBlock {
-        out,
-        state,
-        ht,
-        hr,
+        slots: SlotBlock { out, state, ht, hr },
         k0,
     } = blk;
     let mut breach = u32::MAX;

@@ -57,6 +57,8 @@ pub struct Team {
     ranges: Vec<Padded<AtomicU64>>,
     /// Threads taking part in the current pass.
     threads: AtomicUsize,
+    /// Highest helper index ever spawned: every pass waits for all of them that joined it.
+    most: AtomicUsize,
 }
 
 // SAFETY: `job` is written by the calling thread only between passes (after every
@@ -84,6 +86,7 @@ impl Default for Team {
             job: UnsafeCell::new(None),
             ranges: (0..MAX_THREADS).map(|_| Padded::default()).collect(),
             threads: AtomicUsize::new(1),
+            most: AtomicUsize::new(0),
         }
     }
 }
@@ -101,7 +104,8 @@ impl<T> Slots<T> {
 }
 
 /// Closes the pass when it ends, also when the calling thread's part panics: no helper
-/// may still be inside the pass once the borrowed data goes away.
+/// may still be inside the pass once the borrowed data goes away. Waits for every helper
+/// that announced this pass, whether or not the pass counts it.
 struct CloseGuard<'a> {
     team: &'a Team,
     epoch: u64,
@@ -137,6 +141,7 @@ impl Team {
             return;
         }
         self.dismissed.store(false, SeqCst);
+        self.most.fetch_max(threads - 1, SeqCst);
         for k in 1..threads {
             if !self.alive[k].0.load(SeqCst) {
                 self.alive[k].0.store(true, SeqCst);
@@ -181,7 +186,7 @@ impl Team {
         let _close = CloseGuard {
             team: self,
             epoch,
-            helpers: threads - 1,
+            helpers: self.most.load(SeqCst),
         };
         self.epoch.store(epoch, SeqCst);
         self.work(0, threads, f);
@@ -234,14 +239,14 @@ impl Team {
                 // Announce, then check the pass is still open (the calling thread
                 // closes, then waits for announced helpers: one of the two sees the other).
                 self.running[k].0.store(e, SeqCst);
-                if self.closed.load(SeqCst) < e {
-                    let threads = self.threads.load(SeqCst);
-                    // SAFETY: the pass is open, so `job` is its closure, alive until
+                // The calling thread waits for every announced helper before it ends the
+                // pass, so while the pass is open, `threads` and `job` are this pass's. A
+                // helper beyond the pass's thread count stays out of it.
+                if self.closed.load(SeqCst) < e && k < self.threads.load(SeqCst) {
+                    // SAFETY: the pass is open, so `job` is its closure, kept alive until
                     // this helper clears `running` below.
                     let job = unsafe { (*self.job.get()).expect("a pass publishes its job") };
-                    if k < threads {
-                        unsafe { (*job)(k) };
-                    }
+                    unsafe { (*job)(k) };
                 }
                 self.running[k].0.store(0, SeqCst);
                 since = Instant::now();
