@@ -1,11 +1,12 @@
 //! A spinning team of threads for the step loop's short parallel passes.
 //!
-//! A step of the 8,000-sphere bench takes about half a millisecond on two threads and
-//! has three parallel passes (pairs, gather and kick, walls). Run as rayon fork–joins,
-//! the second thread often went to sleep between passes and had to be woken by the
-//! kernel (futex wake-ups were about 7 % of the CPU time on two threads), and rayon's
-//! work stealing gave each pass's blocks to whichever thread came first, so a core
-//! seldom found in its cache the particles it had handled the step before.
+//! A step of the 8,000-sphere bench takes under half a millisecond on two threads and
+//! has a few parallel passes (pair and wall forces, then the gather with the kick and
+//! drift). Run as rayon fork–joins, the second thread often went to sleep between passes
+//! and had to be woken by the kernel (futex wake-ups were about 7 % of the CPU time on
+//! two threads), and rayon's work stealing gave each pass's blocks to whichever thread
+//! came first, so a core seldom found in its cache the particles it had handled the step
+//! before.
 //!
 //! A [`Team`] keeps its helpers (rayon jobs of the current pool) spinning between
 //! passes, and hands out the blocks of a pass from per-thread ranges: thread `k` works
