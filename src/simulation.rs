@@ -34,10 +34,10 @@ use crate::Vec3;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// Particles handled by one rayon task in the integration loops.
+/// Particles in one block of the first half-kick pass (run on the team).
 const PARTICLE_CHUNK: usize = 1024;
 
-/// Rows of the pair list processed together by one rayon task. Fixed, so the blocks
+/// Rows of the pair list processed together as one block of the team. Fixed, so the blocks
 /// (and the result) do not depend on the thread count.
 const ROW_BLOCK: usize = 512;
 /// Candidate pairs the pair loop tests for touch before collecting the touching ones.
