@@ -1959,6 +1959,9 @@ impl Simulation {
     /// Restore a checkpointed state (the scene must be the one that produced it).
     pub fn restore(&mut self, s: DynamicState) {
         self.particles = s.particles;
+        // The restored arrays are the state; the records are refreshed from them.
+        self.soa_stale = false;
+        self.packed_fresh = false;
         self.verlet = s.verlet;
         self.pair_out = s.pair_out;
         self.pair_state = s.pair_state;
