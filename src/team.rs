@@ -266,7 +266,8 @@ impl Team {
         self.alive[k].0.store(false, SeqCst);
     }
 
-    /// `out[b] = f(b, items[b])` for every item, each item moved into one call.
+    /// `out[b] = f(b, items[b])` for every item, each item moved into one call; the
+    /// results are written straight into `out`'s buffer (reused from pass to pass).
     pub fn map<T: Send, R: Send>(
         self: &Arc<Self>,
         items: Vec<T>,
@@ -275,25 +276,27 @@ impl Team {
         out: &mut Vec<R>,
     ) {
         let n = items.len();
+        // Same layout: this reuses the items' allocation.
         let mut items: Vec<MaybeUninit<T>> = items.into_iter().map(MaybeUninit::new).collect();
-        let mut res: Vec<MaybeUninit<R>> = Vec::with_capacity(n);
-        res.resize_with(n, MaybeUninit::uninit);
+        out.clear();
+        out.reserve(n);
         let src = Slots(items.as_mut_ptr());
-        let dst = Slots(res.as_mut_ptr());
+        let dst = Slots(out.as_mut_ptr());
         let done = AtomicUsize::new(0);
         self.run(n, weight, &|b| {
-            // SAFETY: block `b` runs once; item `b` is read once and slot `b` written once.
+            // SAFETY: block `b` runs once; item `b` is read once and slot `b` (within
+            // `out`'s capacity) written once.
             unsafe {
                 let item = (*src.ptr(b)).assume_init_read();
-                (*dst.ptr(b)).write(f(b, item));
+                dst.ptr(b).write(f(b, item));
             }
             done.fetch_add(1, Relaxed);
         });
         assert_eq!(done.load(SeqCst), n, "every block of a pass runs");
-        // The items were all moved out; the results were all written.
+        // The items were all moved out (MaybeUninit drops nothing); every result is written.
         drop(items);
-        out.clear();
-        out.extend(res.into_iter().map(|r| unsafe { r.assume_init() }));
+        // SAFETY: slots 0..n were all written above.
+        unsafe { out.set_len(n) };
     }
 
     /// `out[i] = f(i)` for `i < n`, in blocks of `chunk` indices.
