@@ -21,8 +21,8 @@
 
 use crate::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
 use crate::contact::lanes::{
-    add4, evaluate_chunk, has_avx2, pad3, sub4, unpad, ChunkBuf, GroupRows, Packed, Sums,
-    TouchWindow, CHUNK, LANES,
+    add4, contact_group, has_avx2, pad3, sub4, unpad, GroupConsts, GroupRefs, Packed, Sums,
+    TouchWindow, LANES,
 };
 use crate::contact::{ContactOptions, WallGeometry};
 use crate::material::{effective_modulus, Material};
@@ -2307,23 +2307,14 @@ fn pair_block<const ROLLING: bool>(
     blk: PairBlock,
     diss: &mut [f64; 2],
 ) -> u32 {
-    CHUNK_BUF.with_borrow_mut(|buf| {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if has_avx2() {
-                // SAFETY: the CPU has AVX2 (checked just above).
-                return unsafe { pair_block_avx2::<ROLLING>(ctx, rows, base, blk, diss, buf) };
-            }
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx2() {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { pair_block_avx2::<ROLLING>(ctx, rows, base, blk, diss) };
         }
-        pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, buf, false)
-    })
-}
-
-thread_local! {
-    /// Each thread's lane buffer, reused block after block: zeroing a fresh one (20 kB)
-    /// for every block cost about 1 % of a step. Every slot the kernel reads is written
-    /// first in the same block (groups are filled whole, constants set per block).
-    static CHUNK_BUF: std::cell::RefCell<Box<ChunkBuf>> = std::cell::RefCell::new(Box::default());
+    }
+    pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, false)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -2334,13 +2325,11 @@ unsafe fn pair_block_avx2<const ROLLING: bool>(
     base: usize,
     blk: PairBlock,
     diss: &mut [f64; 2],
-    buf: &mut ChunkBuf,
 ) -> u32 {
-    pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, buf, true)
+    pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, true)
 }
 
 /// [`pair_block`]'s body; `simd` says the caller runs with AVX2.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn pair_block_impl<const ROLLING: bool>(
     ctx: &PairCtx,
@@ -2348,7 +2337,6 @@ fn pair_block_impl<const ROLLING: bool>(
     base: usize,
     blk: PairBlock,
     diss: &mut [f64; 2],
-    buf: &mut ChunkBuf,
     simd: bool,
 ) -> u32 {
     let PairBlock {
@@ -2380,69 +2368,21 @@ fn pair_block_impl<const ROLLING: bool>(
             t: [0.0; 4],
         };
     }
-    // Touching pairs are collected into a chunk and evaluated CHUNK at a time by the lane
-    // kernel (contact/lanes.rs), which gives the scalar law's results bit for bit.
-    let mut rows: GroupRows = [[[0.0; 4]; LANES]; 5];
-    let mut slot = [(0u32, 0u32, 0u32); CHUNK];
-    let mut m = 0;
     // One material: the constants are the same for every contact, set once.
     let uniform = n_mat == 1;
+    let mut kc = GroupConsts::default();
     if uniform {
-        for s in 0..CHUNK {
-            buf.set_constants(s, &consts[0]);
-        }
-    }
-    // A macro rather than a closure: it writes the same slices the collecting loop does.
-    macro_rules! flush {
-        ($m:expr) => {{
-            let m = $m;
-            evaluate_chunk::<ROLLING>(buf, m, dt, &opts, energy);
-            for (g, sl) in slot[..m].chunks(LANES).enumerate() {
-                buf.group_rows::<ROLLING>(g * LANES, simd, &mut rows);
-                for (l, &(q, i, j)) in sl.iter().enumerate() {
-                    let s = g * LANES + l;
-                    let (q, i, j) = (q as usize, i as usize, j as usize);
-                    let force = &rows[0][l];
-                    let acc = &mut total[i - r0];
-                    add4(&mut acc.f, force);
-                    sub4(&mut acc.t, &rows[1][l]);
-                    if ROLLING {
-                        add4(&mut acc.t, &rows[4][l]);
-                        hr[q] = unpad(&rows[4][l]);
-                    }
-                    if j < r1 {
-                        let acc = &mut total[j - r0];
-                        sub4(&mut acc.f, force);
-                        add4(&mut acc.t, &rows[2][l]);
-                        if record {
-                            out[q].force = unpad(force);
-                        }
-                    } else {
-                        out[q] = SlotOut {
-                            force: unpad(force),
-                            torque: unpad(&rows[2][l]),
-                        };
-                    }
-                    ht[q] = unpad(&rows[3][l]);
-                    state[q] = 1 + buf.sliding[s] as u8;
-                    if energy {
-                        diss[0] += buf.d_damp[s];
-                        diss[1] += buf.d_fric[s];
-                    }
-                    if buf.breach[s] {
-                        breach = breach.min(i.min(j) as u32);
-                    }
-                }
-            }
-        }};
+        kc = GroupConsts::uniform(&consts[0]);
     }
     // Two phases per window of candidates. First the touch test alone, with no branch on
     // its outcome: the touching candidates' indices are compacted (each index is written,
     // the count advances by 0 or 1), so the loads of partners overlap instead of waiting
-    // behind a mispredicted branch. Then the touching ones are collected, LANES at a time,
-    // from the packed records (`Packed`: a partner is one or two cache lines, and four of
-    // them become lane columns by shuffles). A partial last group repeats its last contact;
-    // the repeats are computed and dropped.
+    // behind a mispredicted branch. Then the touching ones are evaluated LANES at a time by
+    // the lane kernel (contact/lanes.rs), which gives the scalar law's results bit for bit,
+    // straight from the packed records (`Packed`: a partner is one or two cache lines, and
+    // four of them become lane columns by shuffles) to rows, which are added here in
+    // contact order. A partial last group repeats its last contact; the repeats are
+    // computed and dropped.
     let mut touch = [0u32; WINDOW + LANES];
     let mut opened = [0u32; WINDOW];
     let mut n = 0;
@@ -2481,27 +2421,52 @@ fn pair_block_impl<const ROLLING: bool>(
             let ks: [usize; LANES] = std::array::from_fn(|l| touch[g + l] as usize);
             let ij = ks.map(|k| (first[k] as usize, partner[k] as usize));
             let qs = ks.map(|k| k - base);
-            buf.fill_group::<ROLLING>(
-                m,
-                simd,
-                ij.map(|(i, _)| &pk[i]),
-                ij.map(|(_, j)| &pk[j]),
-                qs.map(|q| &ht[q]),
-                qs.map(|q| if ROLLING { &hr[q] } else { &ht[q] }),
-            );
-            let count = LANES.min(real - g.min(real));
-            for l in 0..LANES {
-                let (i, j) = ij[l];
-                if !uniform {
+            if !uniform {
+                for (l, &(i, j)) in ij.iter().enumerate() {
                     let ci = material[i].0 as usize * n_mat;
-                    buf.set_constants(m + l, &consts[ci + material[j].0 as usize]);
+                    kc.set(l, &consts[ci + material[j].0 as usize]);
                 }
-                slot[m + l] = (qs[l] as u32, i as u32, j as u32);
             }
-            m += count;
-            if m == CHUNK {
-                flush!(m);
-                m = 0;
+            let refs = GroupRefs {
+                pi: ij.map(|(i, _)| &pk[i]),
+                pj: ij.map(|(_, j)| &pk[j]),
+                ht: qs.map(|q| &ht[q]),
+                hr: qs.map(|q| if ROLLING { &hr[q] } else { &ht[q] }),
+            };
+            let res = contact_group::<ROLLING>(simd, &refs, &kc, dt, &opts, energy);
+            let rows = &res.rows;
+            for l in 0..LANES.min(real - g.min(real)) {
+                let ((i, j), q) = (ij[l], qs[l]);
+                let force = &rows[0][l];
+                let acc = &mut total[i - r0];
+                add4(&mut acc.f, force);
+                sub4(&mut acc.t, &rows[1][l]);
+                if ROLLING {
+                    add4(&mut acc.t, &rows[4][l]);
+                    hr[q] = unpad(&rows[4][l]);
+                }
+                if j < r1 {
+                    let acc = &mut total[j - r0];
+                    sub4(&mut acc.f, force);
+                    add4(&mut acc.t, &rows[2][l]);
+                    if record {
+                        out[q].force = unpad(force);
+                    }
+                } else {
+                    out[q] = SlotOut {
+                        force: unpad(force),
+                        torque: unpad(&rows[2][l]),
+                    };
+                }
+                ht[q] = unpad(&rows[3][l]);
+                state[q] = 1 + ((res.sliding >> l) & 1) as u8;
+                if energy {
+                    diss[0] += res.d_damp[l];
+                    diss[1] += res.d_fric[l];
+                }
+                if (res.breach >> l) & 1 != 0 {
+                    breach = breach.min(i.min(j) as u32);
+                }
             }
         }
         touch.copy_within(full..n, 0);
@@ -2510,9 +2475,6 @@ fn pair_block_impl<const ROLLING: bool>(
             break;
         }
         k0 = k1;
-    }
-    if m > 0 {
-        flush!(m);
     }
     breach
 }

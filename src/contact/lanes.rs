@@ -4,17 +4,19 @@
 //! Why it exists: the scalar law costs about 280 instructions per contact, with four
 //! square roots, three divisions and a few data-dependent branches, and it was the whole
 //! of the pair loop's time on the settled 8,000-sphere bed (benches/README.md). Here every
-//! quantity is an array of [`LANES`] numbers and every operation a loop over the lanes, so
-//! the compiler emits packed SIMD instructions (AVX2 when the CPU has it, chosen once at
-//! run time; SSE2 otherwise); branches become selects.
+//! quantity holds [`LANES`] numbers, one per contact, and branches become selects. A group
+//! goes from the particles' records to the rows the pair loop adds up in one function,
+//! [`contact_group`]: the lane columns are made by shuffles, evaluated and turned back into
+//! rows without a round trip through memory.
 //!
 //! The operations are the scalar parts' operations in the same order (no fused
 //! multiply–add, no reassociation), so each lane's result is bitwise equal to
-//! [`super::hertz_mindlin::evaluate`] on the same contact; the test at the bottom checks it on
-//! random contacts in every option combination. The scalar parts stay the documented
-//! reference and serve the walls.
+//! [`super::hertz_mindlin::evaluate`] on the same contact, on either build (AVX2 where the
+//! CPU has it, chosen once at run time; portable arrays otherwise); the test at the bottom
+//! checks it on random contacts in every option combination. The scalar parts stay the
+//! documented reference and serve the walls.
 
-// Lane loops are written as plain index loops over `0..LANES`, the form LLVM vectorizes.
+// Lane loops are written as plain index loops over `0..LANES`.
 #![allow(clippy::needless_range_loop)]
 
 use super::hertz_mindlin::PairConstants;
@@ -23,16 +25,54 @@ use crate::Vec3;
 
 /// Contacts evaluated together.
 pub const LANES: usize = 4;
-/// Contacts a [`ChunkBuf`] holds (a multiple of [`LANES`]).
-pub const CHUNK: usize = 64;
 
-/// `LANES` numbers.
+/// The arithmetic the kernel does on [`LANES`] numbers at once. Two builds: [`Lx`], plain
+/// arrays whose loops the compiler vectorizes as it can (portable), and, on x86_64, `Ly`,
+/// one AVX register per quantity, written with the intrinsics themselves: the
+/// auto-vectorized arrays left the AVX2 kernel at about 130 instructions a contact, a
+/// third of them register moves and spills. Every operation is the IEEE operation of the
+/// scalar law on each lane (no fused multiply–add), so both give the same bits.
+trait Lane:
+    Copy
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+{
+    /// `LANES` booleans.
+    type M: Copy;
+    fn splat(x: f64) -> Self;
+    fn load(a: &[f64; LANES]) -> Self;
+    fn to_array(self) -> [f64; LANES];
+    /// Four 4-number rows (records) as four lane columns.
+    fn columns4(r: [&[f64; 4]; LANES]) -> [Self; 4];
+    /// Four 3-vectors as three lane columns.
+    fn columns3(v: [&Vec3; LANES]) -> [Self; 3];
+    /// Three lane columns as four rows `[x, y, z, 0]`.
+    fn rows3(x: Self, y: Self, z: Self) -> [[f64; 4]; LANES];
+    fn sqrt(self) -> Self;
+    fn abs(self) -> Self;
+    /// Lane-wise `f64::min` for numbers that are not NaN (radii).
+    fn min(self, o: Self) -> Self;
+    fn gt(self, o: Self) -> Self::M;
+    #[inline(always)]
+    fn lt(self, o: Self) -> Self::M {
+        o.gt(self)
+    }
+    fn eq(self, o: Self) -> Self::M;
+    /// Lane-wise `if m { a } else { b }`.
+    fn select(m: Self::M, a: Self, b: Self) -> Self;
+    /// Whether any lane of `m` is set.
+    fn any(m: Self::M) -> bool;
+    /// Bit `l` set where lane `l` of `m` is.
+    fn bits(m: Self::M) -> u32;
+}
+
+/// `LANES` numbers as a plain array (the portable build of [`Lane`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(align(32))]
 struct Lx([f64; LANES]);
-
-/// `LANES` booleans.
-type Mx = [bool; LANES];
 
 macro_rules! lane_op {
     ($trait:ident, $f:ident, $op:tt) => {
@@ -62,20 +102,31 @@ impl std::ops::Neg for Lx {
     }
 }
 
-impl Lx {
+impl Lane for Lx {
+    type M = [bool; LANES];
     #[inline(always)]
     fn splat(x: f64) -> Lx {
         Lx([x; LANES])
     }
     #[inline(always)]
-    fn load(a: &[f64; CHUNK], g: usize) -> Lx {
-        let mut r = [0.0; LANES];
-        r.copy_from_slice(&a[g..g + LANES]);
-        Lx(r)
+    fn load(a: &[f64; LANES]) -> Lx {
+        Lx(*a)
     }
     #[inline(always)]
-    fn store(self, a: &mut [f64; CHUNK], g: usize) {
-        a[g..g + LANES].copy_from_slice(&self.0);
+    fn to_array(self) -> [f64; LANES] {
+        self.0
+    }
+    #[inline(always)]
+    fn columns4(r: [&[f64; 4]; LANES]) -> [Lx; 4] {
+        std::array::from_fn(|c| Lx(std::array::from_fn(|l| r[l][c])))
+    }
+    #[inline(always)]
+    fn columns3(v: [&Vec3; LANES]) -> [Lx; 3] {
+        std::array::from_fn(|c| Lx(std::array::from_fn(|l| v[l][c])))
+    }
+    #[inline(always)]
+    fn rows3(x: Lx, y: Lx, z: Lx) -> [[f64; 4]; LANES] {
+        std::array::from_fn(|l| [x.0[l], y.0[l], z.0[l], 0.0])
     }
     #[inline(always)]
     fn sqrt(self) -> Lx {
@@ -94,7 +145,7 @@ impl Lx {
         Lx(r)
     }
     #[inline(always)]
-    fn gt(self, o: Lx) -> Mx {
+    fn gt(self, o: Lx) -> Self::M {
         let mut r = [false; LANES];
         for l in 0..LANES {
             r[l] = self.0[l] > o.0[l];
@@ -102,59 +153,179 @@ impl Lx {
         r
     }
     #[inline(always)]
-    fn lt(self, o: Lx) -> Mx {
-        o.gt(self)
-    }
-    #[inline(always)]
-    fn eq(self, o: Lx) -> Mx {
+    fn eq(self, o: Lx) -> Self::M {
         let mut r = [false; LANES];
         for l in 0..LANES {
             r[l] = self.0[l] == o.0[l];
         }
         r
     }
+    #[inline(always)]
+    fn select(m: Self::M, a: Lx, b: Lx) -> Lx {
+        let mut r = [0.0; LANES];
+        for l in 0..LANES {
+            r[l] = if m[l] { a.0[l] } else { b.0[l] };
+        }
+        Lx(r)
+    }
+    #[inline(always)]
+    fn any(m: Self::M) -> bool {
+        m.iter().any(|&s| s)
+    }
+    #[inline(always)]
+    fn bits(m: Self::M) -> u32 {
+        let mut b = 0;
+        for l in 0..LANES {
+            b |= (m[l] as u32) << l;
+        }
+        b
+    }
+}
+
+/// `LANES` numbers in one AVX register (the x86_64 build of [`Lane`]). Values of this
+/// type exist only inside [`contact_group`]'s AVX2 build, which runs only on a CPU that
+/// has AVX2 (checked by the caller): that is what makes the intrinsics below sound. The operations map one to one onto the scalar ones: add, sub,
+/// mul, div and sqrt are IEEE-exact; `-x` and `|x|` flip or clear the sign bit as the
+/// scalar ones do; the compares are ordered (false on NaN), as Rust's `>` and `==`.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Ly(std::arch::x86_64::__m256d);
+
+#[cfg(target_arch = "x86_64")]
+macro_rules! ly_op {
+    ($trait:ident, $f:ident, $intr:ident) => {
+        impl std::ops::$trait for Ly {
+            type Output = Ly;
+            #[inline(always)]
+            fn $f(self, o: Ly) -> Ly {
+                // SAFETY: see `Ly`: only built where the CPU has AVX2.
+                Ly(unsafe { std::arch::x86_64::$intr(self.0, o.0) })
+            }
+        }
+    };
+}
+#[cfg(target_arch = "x86_64")]
+ly_op!(Add, add, _mm256_add_pd);
+#[cfg(target_arch = "x86_64")]
+ly_op!(Sub, sub, _mm256_sub_pd);
+#[cfg(target_arch = "x86_64")]
+ly_op!(Mul, mul, _mm256_mul_pd);
+#[cfg(target_arch = "x86_64")]
+ly_op!(Div, div, _mm256_div_pd);
+
+// SAFETY (every `unsafe` block of the two impls below): see `Ly`: values of the type are
+// only made and used where the CPU has AVX2; the loads and stores are of whole arrays of
+// `LANES` numbers, and the shuffles read whole records and vectors.
+#[cfg(target_arch = "x86_64")]
+impl std::ops::Neg for Ly {
+    type Output = Ly;
+    #[inline(always)]
+    fn neg(self) -> Ly {
+        use std::arch::x86_64::*;
+        Ly(unsafe { _mm256_xor_pd(self.0, _mm256_set1_pd(-0.0)) })
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Lane for Ly {
+    type M = std::arch::x86_64::__m256d;
+    #[inline(always)]
+    fn splat(x: f64) -> Ly {
+        Ly(unsafe { std::arch::x86_64::_mm256_set1_pd(x) })
+    }
+    #[inline(always)]
+    fn load(a: &[f64; LANES]) -> Ly {
+        Ly(unsafe { std::arch::x86_64::_mm256_loadu_pd(a.as_ptr()) })
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f64; LANES] {
+        let mut a = [0.0; LANES];
+        unsafe { std::arch::x86_64::_mm256_storeu_pd(a.as_mut_ptr(), self.0) };
+        a
+    }
+    #[inline(always)]
+    fn columns4(r: [&[f64; 4]; LANES]) -> [Ly; 4] {
+        unsafe { columns(r) }.map(Ly)
+    }
+    #[inline(always)]
+    fn columns3(v: [&Vec3; LANES]) -> [Ly; 3] {
+        unsafe { columns3(v) }.map(Ly)
+    }
+    #[inline(always)]
+    fn rows3(x: Ly, y: Ly, z: Ly) -> [[f64; 4]; LANES] {
+        unsafe { rows3(x.0, y.0, z.0) }
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Ly {
+        Ly(unsafe { std::arch::x86_64::_mm256_sqrt_pd(self.0) })
+    }
+    #[inline(always)]
+    fn abs(self) -> Ly {
+        use std::arch::x86_64::*;
+        Ly(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
+    }
+    #[inline(always)]
+    fn min(self, o: Ly) -> Ly {
+        // `a < b ? a : b`: `f64::min` wherever neither is NaN.
+        Ly(unsafe { std::arch::x86_64::_mm256_min_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn gt(self, o: Ly) -> Self::M {
+        use std::arch::x86_64::*;
+        unsafe { _mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0) }
+    }
+    #[inline(always)]
+    fn eq(self, o: Ly) -> Self::M {
+        use std::arch::x86_64::*;
+        unsafe { _mm256_cmp_pd::<_CMP_EQ_OQ>(self.0, o.0) }
+    }
+    #[inline(always)]
+    fn select(m: Self::M, a: Ly, b: Ly) -> Ly {
+        Ly(unsafe { std::arch::x86_64::_mm256_blendv_pd(b.0, a.0, m) })
+    }
+    #[inline(always)]
+    fn any(m: Self::M) -> bool {
+        unsafe { std::arch::x86_64::_mm256_movemask_pd(m) != 0 }
+    }
+    #[inline(always)]
+    fn bits(m: Self::M) -> u32 {
+        unsafe { std::arch::x86_64::_mm256_movemask_pd(m) as u32 }
+    }
 }
 
 /// Lane-wise `if m { a } else { b }`.
 #[inline(always)]
-fn select(m: Mx, a: Lx, b: Lx) -> Lx {
-    let mut r = [0.0; LANES];
-    for l in 0..LANES {
-        r[l] = if m[l] { a.0[l] } else { b.0[l] };
-    }
-    Lx(r)
+fn select<L: Lane>(m: L::M, a: L, b: L) -> L {
+    L::select(m, a, b)
 }
 
-/// A vector of `LANES` 3-vectors, one array per component.
-#[derive(Clone, Copy, Debug)]
-struct V3 {
-    x: Lx,
-    y: Lx,
-    z: Lx,
+/// A vector of `LANES` 3-vectors, one lane value per component.
+#[derive(Clone, Copy)]
+struct V3<L> {
+    x: L,
+    y: L,
+    z: L,
 }
 
-impl V3 {
+impl<L: Lane> V3<L> {
+    /// The lane columns of four 3-vectors.
     #[inline(always)]
-    fn load(a: &[[f64; CHUNK]; 3], g: usize) -> V3 {
-        V3 {
-            x: Lx::load(&a[0], g),
-            y: Lx::load(&a[1], g),
-            z: Lx::load(&a[2], g),
-        }
+    fn columns(v: [&Vec3; LANES]) -> Self {
+        let [x, y, z] = L::columns3(v);
+        V3 { x, y, z }
+    }
+    /// The four rows `[x, y, z, 0]`.
+    #[inline(always)]
+    fn rows(self) -> [[f64; 4]; LANES] {
+        L::rows3(self.x, self.y, self.z)
     }
     #[inline(always)]
-    fn store(self, a: &mut [[f64; CHUNK]; 3], g: usize) {
-        self.x.store(&mut a[0], g);
-        self.y.store(&mut a[1], g);
-        self.z.store(&mut a[2], g);
-    }
-    #[inline(always)]
-    fn zero() -> V3 {
-        let z = Lx::splat(0.0);
+    fn zero() -> Self {
+        let z = L::splat(0.0);
         V3 { x: z, y: z, z }
     }
     #[inline(always)]
-    fn add(self, o: V3) -> V3 {
+    fn add(self, o: Self) -> Self {
         V3 {
             x: self.x + o.x,
             y: self.y + o.y,
@@ -162,7 +333,7 @@ impl V3 {
         }
     }
     #[inline(always)]
-    fn sub(self, o: V3) -> V3 {
+    fn sub(self, o: Self) -> Self {
         V3 {
             x: self.x - o.x,
             y: self.y - o.y,
@@ -170,7 +341,7 @@ impl V3 {
         }
     }
     #[inline(always)]
-    fn neg(self) -> V3 {
+    fn neg(self) -> Self {
         V3 {
             x: -self.x,
             y: -self.y,
@@ -178,7 +349,7 @@ impl V3 {
         }
     }
     #[inline(always)]
-    fn scale(self, s: Lx) -> V3 {
+    fn scale(self, s: L) -> Self {
         V3 {
             x: self.x * s,
             y: self.y * s,
@@ -187,15 +358,15 @@ impl V3 {
     }
     /// `(x·x + y·y) + z·z`, nalgebra's order.
     #[inline(always)]
-    fn dot(self, o: V3) -> Lx {
+    fn dot(self, o: Self) -> L {
         self.x * o.x + self.y * o.y + self.z * o.z
     }
     #[inline(always)]
-    fn norm2(self) -> Lx {
+    fn norm2(self) -> L {
         self.dot(self)
     }
     #[inline(always)]
-    fn cross(self, o: V3) -> V3 {
+    fn cross(self, o: Self) -> Self {
         V3 {
             x: self.y * o.z - self.z * o.y,
             y: self.z * o.x - self.x * o.z,
@@ -203,7 +374,7 @@ impl V3 {
         }
     }
     #[inline(always)]
-    fn select(m: Mx, a: V3, b: V3) -> V3 {
+    fn select(m: L::M, a: Self, b: Self) -> Self {
         V3 {
             x: select(m, a.x, b.x),
             y: select(m, a.y, b.y),
@@ -212,99 +383,40 @@ impl V3 {
     }
 }
 
-/// Inputs and outputs of up to [`CHUNK`] sphere–sphere contacts in touch, one array per
-/// quantity (structure of arrays). The pair loop fills the inputs, calls
-/// [`evaluate_chunk`], and reads the outputs; the history arrays are read and rewritten.
-#[derive(Clone, Debug)]
-pub struct ChunkBuf {
-    /// `x_i − x_j` \[m\].
-    pub d: [[f64; CHUNK]; 3],
-    /// `|x_i − x_j|²` \[m²\].
-    pub dist2: [f64; CHUNK],
-    /// Radii \[m\].
-    pub ri: [f64; CHUNK],
-    /// Radii \[m\].
-    pub rj: [f64; CHUNK],
-    /// Masses \[kg\].
-    pub mi: [f64; CHUNK],
-    /// Masses \[kg\].
-    pub mj: [f64; CHUNK],
-    /// `v_i − v_j` [m/s].
-    pub dv: [[f64; CHUNK]; 3],
-    /// Angular velocity of `i` [rad/s].
-    pub wi: [[f64; CHUNK]; 3],
-    /// Angular velocity of `j` [rad/s].
-    pub wj: [[f64; CHUNK]; 3],
-    /// Tangential history (in: last step's, out: this step's).
-    pub ht: [[f64; CHUNK]; 3],
-    /// Rolling history (in: last step's, out: the rolling torque on `i`, which is the new
-    /// history); used only when rolling is on.
-    pub hr: [[f64; CHUNK]; 3],
-    /// Pair constants `E*`, `G*`, `μ`, damping factor, `√(S_t/S_n)`, `μ_r`, overlap
-    /// bound ratio.
-    pub k: [[f64; CHUNK]; 7],
-    /// Out: total contact force on `i` \[N\].
-    pub force: [[f64; CHUNK]; 3],
-    /// Out: `(n × F_t) l_i`, subtracted from the torque on `i` [N·m].
-    pub lever_i: [[f64; CHUNK]; 3],
-    /// Out: torque on `j` [N·m] (tangential, minus the rolling torque when on).
-    pub torque_j: [[f64; CHUNK]; 3],
-    /// Out: energy dissipated this step by the dashpots \[J\] (the scalar law's
-    /// `dissipated[0]`).
-    pub d_damp: [f64; CHUNK],
-    /// Out: energy dissipated this step by friction \[J\] (`dissipated[1]`).
-    pub d_fric: [f64; CHUNK],
-    /// Out: the contact slides.
-    pub sliding: [bool; CHUNK],
-    /// Out: the overlap exceeds the bound `overlap_ratio · min(r_i, r_j)`.
-    pub breach: [bool; CHUNK],
+/// The pair constants of a group's contacts, one lane per contact: `E*`, `G*`, `μ`,
+/// damping factor, `√(S_t/S_n)`, `μ_r`, overlap bound ratio.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct GroupConsts {
+    k: [[f64; LANES]; 7],
 }
 
-impl Default for ChunkBuf {
-    fn default() -> Self {
-        let a = [0.0; CHUNK];
-        let v = [a; 3];
-        ChunkBuf {
-            d: v,
-            dist2: a,
-            ri: a,
-            rj: a,
-            mi: a,
-            mj: a,
-            dv: v,
-            wi: v,
-            wj: v,
-            ht: v,
-            hr: v,
-            k: [a; 7],
-            force: v,
-            lever_i: v,
-            torque_j: v,
-            d_damp: a,
-            d_fric: a,
-            sliding: [false; CHUNK],
-            breach: [false; CHUNK],
-        }
-    }
-}
-
-impl ChunkBuf {
-    /// Store the pair constants of contact slot `s`.
+impl GroupConsts {
+    /// Store the constants of contact `l`.
     #[inline(always)]
-    pub fn set_constants(&mut self, s: usize, c: &PairConstants) {
-        self.k[0][s] = c.e_star;
-        self.k[1][s] = c.g_star;
-        self.k[2][s] = c.friction;
-        self.k[3][s] = c.damp;
-        self.k[4][s] = c.st_over_sn_sqrt;
-        self.k[5][s] = c.rolling_friction;
-        self.k[6][s] = c.overlap_ratio;
+    pub fn set(&mut self, l: usize, c: &PairConstants) {
+        let k = &mut self.k;
+        k[0][l] = c.e_star;
+        k[1][l] = c.g_star;
+        k[2][l] = c.friction;
+        k[3][l] = c.damp;
+        k[4][l] = c.st_over_sn_sqrt;
+        k[5][l] = c.rolling_friction;
+        k[6][l] = c.overlap_ratio;
+    }
+
+    /// The same constants in every lane.
+    pub fn uniform(c: &PairConstants) -> GroupConsts {
+        let mut g = GroupConsts::default();
+        for l in 0..LANES {
+            g.set(l, c);
+        }
+        g
     }
 }
 
 /// One particle's numbers as the pair loop reads them: three 32-byte records, so a
 /// partner costs one or two cache lines and four partners are turned into lane columns by
-/// a few shuffles ([`ChunkBuf::fill_group`]). Written by the fused drift (where, in scenes
+/// a few shuffles ([`contact_group`]). Written by the fused drift (where, in scenes
 /// without membranes, they are the only copy of the motion until the batch of steps ends),
 /// else copied from the particle arrays at the start of a pair pass.
 #[derive(Clone, Copy, Debug, Default)]
@@ -363,55 +475,6 @@ pub fn has_avx2() -> bool {
     #[cfg(not(target_arch = "x86_64"))]
     {
         false
-    }
-}
-
-impl ChunkBuf {
-    /// Fill the [`LANES`] slots from `g` with the inputs of contacts `(i, j)` given by their
-    /// records and their stored histories (`hr` read only when `ROLLING`): `d = x_i − x_j`,
-    /// `|d|²` in nalgebra's order, `v_i − v_j`, radii, masses, spins. The numbers are those
-    /// of the scalar loop bit for bit; `simd` (from [`has_avx2`]) only chooses AVX2
-    /// shuffles over element copies.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    pub fn fill_group<const ROLLING: bool>(
-        &mut self,
-        g: usize,
-        simd: bool,
-        pi: [&Packed; LANES],
-        pj: [&Packed; LANES],
-        ht: [&Vec3; LANES],
-        hr: [&Vec3; LANES],
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if simd {
-                // SAFETY: `simd` is true only when the CPU has AVX2 (`has_avx2`).
-                unsafe { fill_group_avx2::<ROLLING>(self, g, pi, pj, ht, hr) };
-                return;
-            }
-        }
-        let _ = simd;
-        for l in 0..LANES {
-            let s = g + l;
-            let (a, b) = (pi[l], pj[l]);
-            let mut dist2 = 0.0;
-            for c in 0..3 {
-                let d = a.xr[c] - b.xr[c];
-                self.d[c][s] = d;
-                dist2 = if c == 0 { d * d } else { dist2 + d * d };
-                self.dv[c][s] = a.vm[c] - b.vm[c];
-                self.wi[c][s] = a.w[c];
-                self.wj[c][s] = b.w[c];
-                self.ht[c][s] = ht[l][c];
-                if ROLLING {
-                    self.hr[c][s] = hr[l][c];
-                }
-            }
-            self.dist2[s] = dist2;
-            (self.ri[s], self.rj[s]) = (a.xr[3], b.xr[3]);
-            (self.mi[s], self.mj[s]) = (a.vm[3], b.vm[3]);
-        }
     }
 }
 
@@ -476,59 +539,39 @@ unsafe fn columns3(v: [&Vec3; LANES]) -> [std::arch::x86_64::__m256d; 3] {
     ]
 }
 
+/// Three lane columns as four rows `[x, y, z, 0]`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn fill_group_avx2<const ROLLING: bool>(
-    buf: &mut ChunkBuf,
-    g: usize,
-    pi: [&Packed; LANES],
-    pj: [&Packed; LANES],
-    ht: [&Vec3; LANES],
-    hr: [&Vec3; LANES],
-) {
+#[inline]
+unsafe fn rows3(
+    x: std::arch::x86_64::__m256d,
+    y: std::arch::x86_64::__m256d,
+    z: std::arch::x86_64::__m256d,
+) -> [[f64; 4]; LANES] {
     use std::arch::x86_64::*;
-    let st = |a: &mut [f64; CHUNK], v: __m256d| {
-        assert!(g + LANES <= CHUNK);
-        _mm256_storeu_pd(a[g..].as_mut_ptr(), v)
-    };
-    let xi = columns(pi.map(|p| &p.xr));
-    let xj = columns(pj.map(|p| &p.xr));
-    let d = [
-        _mm256_sub_pd(xi[0], xj[0]),
-        _mm256_sub_pd(xi[1], xj[1]),
-        _mm256_sub_pd(xi[2], xj[2]),
-    ];
-    let dist2 = _mm256_add_pd(
-        _mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
-        _mm256_mul_pd(d[2], d[2]),
+    let mut out = [[0.0; 4]; LANES];
+    let zero = _mm256_setzero_pd();
+    let xy_lo = _mm256_unpacklo_pd(x, y); // x0 y0 x2 y2
+    let xy_hi = _mm256_unpackhi_pd(x, y); // x1 y1 x3 y3
+    let z0_lo = _mm256_unpacklo_pd(z, zero); // z0 0 z2 0
+    let z0_hi = _mm256_unpackhi_pd(z, zero); // z1 0 z3 0
+    _mm256_storeu_pd(
+        out[0].as_mut_ptr(),
+        _mm256_permute2f128_pd(xy_lo, z0_lo, 0x20),
     );
-    for c in 0..3 {
-        st(&mut buf.d[c], d[c]);
-    }
-    st(&mut buf.dist2, dist2);
-    st(&mut buf.ri, xi[3]);
-    st(&mut buf.rj, xj[3]);
-    let vi = columns(pi.map(|p| &p.vm));
-    let vj = columns(pj.map(|p| &p.vm));
-    for c in 0..3 {
-        st(&mut buf.dv[c], _mm256_sub_pd(vi[c], vj[c]));
-    }
-    st(&mut buf.mi, vi[3]);
-    st(&mut buf.mj, vj[3]);
-    let wi = columns(pi.map(|p| &p.w));
-    let wj = columns(pj.map(|p| &p.w));
-    let h = columns3(ht);
-    for c in 0..3 {
-        st(&mut buf.wi[c], wi[c]);
-        st(&mut buf.wj[c], wj[c]);
-        st(&mut buf.ht[c], h[c]);
-    }
-    if ROLLING {
-        let h = columns3(hr);
-        for c in 0..3 {
-            st(&mut buf.hr[c], h[c]);
-        }
-    }
+    _mm256_storeu_pd(
+        out[1].as_mut_ptr(),
+        _mm256_permute2f128_pd(xy_hi, z0_hi, 0x20),
+    );
+    _mm256_storeu_pd(
+        out[2].as_mut_ptr(),
+        _mm256_permute2f128_pd(xy_lo, z0_lo, 0x31),
+    );
+    _mm256_storeu_pd(
+        out[3].as_mut_ptr(),
+        _mm256_permute2f128_pd(xy_hi, z0_hi, 0x31),
+    );
+    out
 }
 
 /// Force and torque sums of one particle, each padded to four numbers (the fourth stays 0),
@@ -572,84 +615,77 @@ pub fn unpad(a: &[f64; 4]) -> Vec3 {
 
 /// The results of one group of [`LANES`] contacts, one padded row per contact (the
 /// transpose of the lane columns): `rows[q][l]` is quantity `q` of contact `l`, with `q`
-/// = force on `i`, lever term of `i`, torque on `j`, tangential history, rolling history.
+/// = force on `i` \[N\], `(n × F_t) l_i` (subtracted from the torque on `i`) [N·m],
+/// torque on `j` (tangential, minus the rolling torque when on) [N·m], the new tangential
+/// history, the new rolling history (the rolling torque on `i`; zero without rolling).
 pub type GroupRows = [[[f64; 4]; LANES]; 5];
 
-impl ChunkBuf {
-    /// Write the outputs of the group at slot `g` as rows into `r` ([`GroupRows`]; the
-    /// rolling row only when `ROLLING`); `simd` as in [`ChunkBuf::fill_group`].
-    #[inline(always)]
-    pub fn group_rows<const ROLLING: bool>(&self, g: usize, simd: bool, r: &mut GroupRows) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if simd {
-                // SAFETY: `simd` is true only when the CPU has AVX2 (`has_avx2`).
-                unsafe { group_rows_avx2::<ROLLING>(self, g, r) };
-                return;
-            }
-        }
-        let _ = simd;
-        let cols: [&[[f64; CHUNK]; 3]; 5] = [
-            &self.force,
-            &self.lever_i,
-            &self.torque_j,
-            &self.ht,
-            &self.hr,
-        ];
-        for (q, c) in cols.iter().enumerate() {
-            if q == 4 && !ROLLING {
-                break;
-            }
-            for l in 0..LANES {
-                r[q][l] = [c[0][g + l], c[1][g + l], c[2][g + l], 0.0];
-            }
-        }
-    }
+/// What [`contact_group`] gives for its [`LANES`] contacts.
+#[derive(Clone, Copy, Debug)]
+pub struct GroupResult {
+    /// Forces, torques and new histories, one row per contact ([`GroupRows`]).
+    pub rows: GroupRows,
+    /// Energy dissipated this step by the dashpots \[J\] (with `energy`; else 0).
+    pub d_damp: [f64; LANES],
+    /// Energy dissipated this step by friction \[J\] (with `energy`; else 0).
+    pub d_fric: [f64; LANES],
+    /// Bit `l`: contact `l` slides.
+    pub sliding: u32,
+    /// Bit `l`: contact `l`'s overlap exceeds its bound `overlap_ratio · min(r_i, r_j)`.
+    pub breach: u32,
 }
 
-/// Three lane columns from slot `g` as four rows `[x, y, z, 0]`.
+/// The inputs of one group of contacts `(i, j)`: the two particles' records and the
+/// contacts' stored histories (`hr` read only with rolling resistance).
+pub struct GroupRefs<'a> {
+    /// Records of the first members.
+    pub pi: [&'a Packed; LANES],
+    /// Records of the second members.
+    pub pj: [&'a Packed; LANES],
+    /// Tangential histories.
+    pub ht: [&'a Vec3; LANES],
+    /// Rolling histories.
+    pub hr: [&'a Vec3; LANES],
+}
+
+/// Evaluate the law for [`LANES`] sphere–sphere contacts in touch: `d = x_i − x_j` and
+/// `|d|²` (nalgebra's order) from the records, the relative velocity at the contact point,
+/// then [`super::hertz_mindlin::evaluate`]'s operations; with `energy`, also the energies
+/// dissipated. `simd` (from [`has_avx2`]) runs the AVX2 build; the results are the same
+/// bits on either build.
+#[inline(always)]
+pub fn contact_group<const ROLLING: bool>(
+    simd: bool,
+    g: &GroupRefs,
+    k: &GroupConsts,
+    dt: f64,
+    opts: &ContactOptions,
+    energy: bool,
+) -> GroupResult {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if simd {
+            // SAFETY: `simd` is true only when the CPU has AVX2 (`has_avx2`).
+            return unsafe { contact_group_avx2::<ROLLING>(g, k, dt, opts, energy) };
+        }
+    }
+    let _ = simd;
+    let inp = GroupIn::<Lx>::fill::<ROLLING>(g);
+    evaluate_group::<ROLLING, Lx>(&inp, k, dt, opts, energy)
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn rows3(c: &[[f64; CHUNK]; 3], g: usize, out: &mut [[f64; 4]; LANES]) {
-    use std::arch::x86_64::*;
-    assert!(g + LANES <= CHUNK);
-    let x = _mm256_loadu_pd(c[0][g..].as_ptr());
-    let y = _mm256_loadu_pd(c[1][g..].as_ptr());
-    let z = _mm256_loadu_pd(c[2][g..].as_ptr());
-    let zero = _mm256_setzero_pd();
-    let xy_lo = _mm256_unpacklo_pd(x, y); // x0 y0 x2 y2
-    let xy_hi = _mm256_unpackhi_pd(x, y); // x1 y1 x3 y3
-    let z0_lo = _mm256_unpacklo_pd(z, zero); // z0 0 z2 0
-    let z0_hi = _mm256_unpackhi_pd(z, zero); // z1 0 z3 0
-    _mm256_storeu_pd(
-        out[0].as_mut_ptr(),
-        _mm256_permute2f128_pd(xy_lo, z0_lo, 0x20),
-    );
-    _mm256_storeu_pd(
-        out[1].as_mut_ptr(),
-        _mm256_permute2f128_pd(xy_hi, z0_hi, 0x20),
-    );
-    _mm256_storeu_pd(
-        out[2].as_mut_ptr(),
-        _mm256_permute2f128_pd(xy_lo, z0_lo, 0x31),
-    );
-    _mm256_storeu_pd(
-        out[3].as_mut_ptr(),
-        _mm256_permute2f128_pd(xy_hi, z0_hi, 0x31),
-    );
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn group_rows_avx2<const ROLLING: bool>(buf: &ChunkBuf, g: usize, r: &mut GroupRows) {
-    rows3(&buf.force, g, &mut r[0]);
-    rows3(&buf.lever_i, g, &mut r[1]);
-    rows3(&buf.torque_j, g, &mut r[2]);
-    rows3(&buf.ht, g, &mut r[3]);
-    if ROLLING {
-        rows3(&buf.hr, g, &mut r[4]);
-    }
+unsafe fn contact_group_avx2<const ROLLING: bool>(
+    g: &GroupRefs,
+    k: &GroupConsts,
+    dt: f64,
+    opts: &ContactOptions,
+    energy: bool,
+) -> GroupResult {
+    let inp = GroupIn::<Ly>::fill::<ROLLING>(g);
+    evaluate_group::<ROLLING, Ly>(&inp, k, dt, opts, energy)
 }
 
 /// Candidates ahead whose partner's record the touch test asks the cache for.
@@ -770,8 +806,8 @@ impl TouchWindow<'_> {
 /// Rotate stored tangential vectors into the tangent planes, keeping their magnitudes
 /// ([`super::hertz_mindlin::rotate_into_plane`], branches as selects).
 #[inline(always)]
-fn rotate_into_plane(h: V3, n: V3) -> V3 {
-    let zero = Lx::splat(0.0);
+fn rotate_into_plane<L: Lane>(h: V3<L>, n: V3<L>) -> V3<L> {
+    let zero = L::splat(0.0);
     let h2 = h.norm2();
     let p = h.sub(n.scale(h.dot(n)));
     let p2 = p.norm2();
@@ -779,88 +815,107 @@ fn rotate_into_plane(h: V3, n: V3) -> V3 {
     V3::select(h2.eq(zero), h, V3::select(p2.eq(zero), V3::zero(), rotated))
 }
 
-/// Evaluate the law for the first `m` contacts of `buf`, in whole groups of [`LANES`]
-/// (the caller fills the slots up to the next multiple with valid contacts, whose
-/// results it ignores); with `energy`, also the energies dissipated
-/// (`d_damp`, `d_fric`). Uses AVX2 when the CPU has it: the results are the same either
-/// way.
-pub fn evaluate_chunk<const ROLLING: bool>(
-    buf: &mut ChunkBuf,
-    m: usize,
-    dt: f64,
-    opts: &ContactOptions,
-    energy: bool,
-) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { evaluate_chunk_avx2::<ROLLING>(buf, m, dt, opts, energy) };
-            return;
+/// One group's inputs as lane columns.
+struct GroupIn<L> {
+    /// `x_i − x_j` \[m\].
+    d: V3<L>,
+    /// `|x_i − x_j|²` \[m²\].
+    dist2: L,
+    /// Radii \[m\].
+    ri: L,
+    rj: L,
+    /// Masses \[kg\].
+    mi: L,
+    mj: L,
+    /// `v_i − v_j` [m/s].
+    dv: V3<L>,
+    /// Angular velocities [rad/s].
+    wi: V3<L>,
+    wj: V3<L>,
+    /// Tangential history (last step's).
+    ht: V3<L>,
+    /// Rolling history (last step's; zero without rolling).
+    hr: V3<L>,
+}
+
+impl<L: Lane> GroupIn<L> {
+    /// The columns of a group: the numbers of the scalar loop bit for bit.
+    #[inline(always)]
+    fn fill<const ROLLING: bool>(g: &GroupRefs) -> Self {
+        let xi = L::columns4(g.pi.map(|p| &p.xr));
+        let xj = L::columns4(g.pj.map(|p| &p.xr));
+        let d = V3 {
+            x: xi[0] - xj[0],
+            y: xi[1] - xj[1],
+            z: xi[2] - xj[2],
+        };
+        let vi = L::columns4(g.pi.map(|p| &p.vm));
+        let vj = L::columns4(g.pj.map(|p| &p.vm));
+        let wi = L::columns4(g.pi.map(|p| &p.w));
+        let wj = L::columns4(g.pj.map(|p| &p.w));
+        GroupIn {
+            d,
+            dist2: d.norm2(),
+            ri: xi[3],
+            rj: xj[3],
+            mi: vi[3],
+            mj: vj[3],
+            dv: V3 {
+                x: vi[0] - vj[0],
+                y: vi[1] - vj[1],
+                z: vi[2] - vj[2],
+            },
+            wi: V3 {
+                x: wi[0],
+                y: wi[1],
+                z: wi[2],
+            },
+            wj: V3 {
+                x: wj[0],
+                y: wj[1],
+                z: wj[2],
+            },
+            ht: V3::columns(g.ht),
+            hr: if ROLLING {
+                V3::columns(g.hr)
+            } else {
+                V3::zero()
+            },
         }
     }
-    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, energy);
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn evaluate_chunk_avx2<const ROLLING: bool>(
-    buf: &mut ChunkBuf,
-    m: usize,
-    dt: f64,
-    opts: &ContactOptions,
-    energy: bool,
-) {
-    evaluate_chunk_generic::<ROLLING>(buf, m, dt, opts, energy);
-}
-
+/// One group of [`LANES`] contacts: the operations of the scalar pair loop +
+/// [`super::hertz_mindlin::evaluate`], in their order.
 #[inline(always)]
-fn evaluate_chunk_generic<const ROLLING: bool>(
-    buf: &mut ChunkBuf,
-    m: usize,
+fn evaluate_group<const ROLLING: bool, L: Lane>(
+    inp: &GroupIn<L>,
+    k: &GroupConsts,
     dt: f64,
     opts: &ContactOptions,
     energy: bool,
-) {
-    let mut g = 0;
-    while g < m {
-        evaluate_group::<ROLLING>(buf, g, dt, opts, energy);
-        g += LANES;
-    }
-}
-
-/// One group of [`LANES`] contacts starting at slot `g`: the operations of
-/// `pair_block` + [`super::hertz_mindlin::evaluate`], in their order.
-#[inline(always)]
-fn evaluate_group<const ROLLING: bool>(
-    buf: &mut ChunkBuf,
-    g: usize,
-    dt: f64,
-    opts: &ContactOptions,
-    energy: bool,
-) {
-    let zero = Lx::splat(0.0);
-    let half = Lx::splat(0.5);
-    let dt_l = Lx::splat(dt);
-    let d = V3::load(&buf.d, g);
-    let dist2 = Lx::load(&buf.dist2, g);
-    let (ri, rj) = (Lx::load(&buf.ri, g), Lx::load(&buf.rj, g));
-    let (mi, mj) = (Lx::load(&buf.mi, g), Lx::load(&buf.mj, g));
-    let e_star = Lx::load(&buf.k[0], g);
-    let g_star = Lx::load(&buf.k[1], g);
-    let friction = Lx::load(&buf.k[2], g);
-    let damp = Lx::load(&buf.k[3], g);
-    let st_sn = Lx::load(&buf.k[4], g);
+) -> GroupResult {
+    let zero = L::splat(0.0);
+    let half = L::splat(0.5);
+    let dt_l = L::splat(dt);
+    let (d, dist2) = (inp.d, inp.dist2);
+    let (ri, rj) = (inp.ri, inp.rj);
+    let (mi, mj) = (inp.mi, inp.mj);
+    let e_star = L::load(&k.k[0]);
+    let g_star = L::load(&k.k[1]);
+    let friction = L::load(&k.k[2]);
+    let damp = L::load(&k.k[3]);
+    let st_sn = L::load(&k.k[4]);
 
     // Geometry and kinematics (pair_block).
     let sum = ri + rj;
     let dist = dist2.sqrt();
-    let n = d.scale(Lx::splat(1.0) / dist);
+    let n = d.scale(L::splat(1.0) / dist);
     let overlap = sum - dist;
     let li = ri - half * overlap;
     let lj = rj - half * overlap;
-    let (wi, wj) = (V3::load(&buf.wi, g), V3::load(&buf.wj, g));
-    let v_rel = V3::load(&buf.dv, g).sub(wi.scale(li).add(wj.scale(lj)).cross(n));
+    let (wi, wj) = (inp.wi, inp.wj);
+    let v_rel = inp.dv.sub(wi.scale(li).add(wj.scale(lj)).cross(n));
     let vn = v_rel.dot(n);
     let r_star = ri * rj / sum;
     let m_star = mi * mj / (mi + mj);
@@ -868,16 +923,16 @@ fn evaluate_group<const ROLLING: bool>(
 
     // contact_size + normal_force.
     let a = (r_star * overlap).sqrt();
-    let damp_root = (Lx::splat(2.0) * e_star * a * m_star).sqrt();
-    let kn = Lx::splat(4.0 / 3.0) * e_star * a;
+    let damp_root = (L::splat(2.0) * e_star * a * m_star).sqrt();
+    let kn = L::splat(4.0 / 3.0) * e_star * a;
     let mut fn_ = kn * overlap - damp * damp_root * vn;
     if !opts.tension {
         fn_ = select(fn_.lt(zero), zero, fn_);
     }
 
     // rotate_into_plane + tangential_force.
-    let rotated = rotate_into_plane(V3::load(&buf.ht, g), n);
-    let kt = Lx::splat(8.0) * g_star * a;
+    let rotated = rotate_into_plane(inp.ht, n);
+    let kt = L::splat(8.0) * g_star * a;
     let (elastic, mut hist) = match opts.tangential_history {
         TangentialHistory::Incremental => {
             let f = rotated.sub(vt.scale(kt * dt_l));
@@ -893,7 +948,7 @@ fn evaluate_group<const ROLLING: bool>(
     let sliding = e2.gt(cap * cap);
     // Most groups have no sliding lane: the square root and division of the cap are then
     // skipped (every select below would keep the stuck values anyway).
-    let any_sliding = sliding.iter().any(|&s| s);
+    let any_sliding = L::any(sliding);
     let scale = if any_sliding { cap / e2.sqrt() } else { zero };
     if any_sliding {
         hist = V3::select(sliding, hist.scale(scale), hist);
@@ -904,6 +959,7 @@ fn evaluate_group<const ROLLING: bool>(
     } else {
         elastic
     };
+    let (mut d_damp, mut d_fric) = (zero, zero);
     if energy {
         // The normal force's non-elastic part against the normal speed; the tangential
         // dashpot while stuck; the Coulomb force over the slip while sliding.
@@ -914,34 +970,32 @@ fn evaluate_group<const ROLLING: bool>(
         } else {
             zero
         };
-        (damp_n + damp_t).store(&mut buf.d_damp, g);
+        d_damp = damp_n + damp_t;
         let slip = if any_sliding {
             select(sliding, cap * (e2.sqrt() - cap) / kt, zero)
         } else {
             zero
         };
-        slip.store(&mut buf.d_fric, g);
+        d_fric = slip;
     }
     let ft = if any_sliding {
         V3::select(sliding, elastic.scale(scale), stuck)
     } else {
         stuck
     };
-    hist.store(&mut buf.ht, g);
 
     let force = n.scale(fn_).add(ft);
     let nxf = n.cross(ft);
-    force.store(&mut buf.force, g);
-    nxf.scale(li).store(&mut buf.lever_i, g);
     let mut tj = nxf.neg().scale(lj);
+    let mut roll_rows = [[0.0; 4]; LANES];
 
     if ROLLING {
         // rolling_torque.
-        let mu_r = Lx::load(&buf.k[5], g);
+        let mu_r = L::load(&k.k[5]);
         let w_rel = wi.sub(wj);
         let w_roll = w_rel.sub(n.scale(w_rel.dot(n)));
-        let kr = Lx::splat(2.25) * kn * (mu_r * mu_r) * r_star * r_star;
-        let mut mr = rotate_into_plane(V3::load(&buf.hr, g), n).sub(w_roll.scale(kr * dt_l));
+        let kr = L::splat(2.25) * kn * (mu_r * mu_r) * r_star * r_star;
+        let mut mr = rotate_into_plane(inp.hr, n).sub(w_roll.scale(kr * dt_l));
         let cap_r = mu_r * r_star * fn_.abs();
         let m2 = mr.norm2();
         let rolls = m2.gt(cap_r * cap_r);
@@ -949,18 +1003,28 @@ fn evaluate_group<const ROLLING: bool>(
             // The rolling cap's loss, added after the Coulomb slip's (as the scalar law).
             let lost = cap_r * (m2.sqrt() - cap_r) / kr;
             let work = select(rolls, select(kr.gt(zero), lost, zero), zero);
-            (Lx::load(&buf.d_fric, g) + work).store(&mut buf.d_fric, g);
+            d_fric = d_fric + work;
         }
         mr = V3::select(rolls, mr.scale(cap_r / m2.sqrt()), mr);
-        mr.store(&mut buf.hr, g);
         tj = tj.sub(mr);
+        roll_rows = mr.rows();
     }
-    tj.store(&mut buf.torque_j, g);
 
-    let bound = Lx::load(&buf.k[6], g) * ri.min(rj);
+    let bound = L::load(&k.k[6]) * ri.min(rj);
     let breach = overlap.gt(bound);
-    buf.sliding[g..g + LANES].copy_from_slice(&sliding);
-    buf.breach[g..g + LANES].copy_from_slice(&breach);
+    GroupResult {
+        rows: [
+            force.rows(),
+            nxf.scale(li).rows(),
+            tj.rows(),
+            hist.rows(),
+            roll_rows,
+        ],
+        d_damp: d_damp.to_array(),
+        d_fric: d_fric.to_array(),
+        sliding: L::bits(sliding),
+        breach: L::bits(breach),
+    }
 }
 
 #[cfg(test)]
@@ -1004,12 +1068,11 @@ mod tests {
         }
     }
 
-    /// The AVX2 fill, the read-back of results and the four-pair touch test give exactly
-    /// what their element-by-element versions give, and the fill's `d` and `|d|²` are the
-    /// scalar `x_i − x_j` and nalgebra's `norm_squared` of it, bit for bit. (On a CPU
-    /// without AVX2 both calls take the element path and only the second check bites.)
+    /// The four-pair AVX2 touch test gives exactly what the element-by-element one gives,
+    /// and both agree with a direct test of the distances. (On a CPU without AVX2 both
+    /// calls take the element path and only the second check bites.)
     #[test]
-    fn has_avx2_rows_and_touch_match_the_element_paths() {
+    fn touch_test_matches_the_element_path_and_the_distances() {
         let mut rng = Rng::new(11);
         let n = 48;
         let pos: Vec<Vec3> = (0..n).map(|_| v3(&mut rng, 4e-3)).collect();
@@ -1021,78 +1084,7 @@ mod tests {
                 Packed::new(x, r, &v3(&mut rng, 0.1), m, &v3(&mut rng, 5.0))
             })
             .collect();
-        let hist: Vec<Vec3> = (0..2 * CHUNK).map(|_| v3(&mut rng, 1.0)).collect();
         let simd = has_avx2();
-        let pair = |s: usize| (s % n, (7 * s + 3) % n);
-        let (mut a, mut b) = (ChunkBuf::default(), ChunkBuf::default());
-        for g in (0..CHUNK).step_by(LANES) {
-            let pi = std::array::from_fn(|l| &pk[pair(g + l).0]);
-            let pj = std::array::from_fn(|l| &pk[pair(g + l).1]);
-            let ht = std::array::from_fn(|l| &hist[g + l]);
-            let hr = std::array::from_fn(|l| &hist[CHUNK + g + l]);
-            a.fill_group::<true>(g, simd, pi, pj, ht, hr);
-            b.fill_group::<true>(g, false, pi, pj, ht, hr);
-        }
-        let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-        for c in 0..3 {
-            for (x, y, what) in [
-                (&a.d[c], &b.d[c], "d"),
-                (&a.dv[c], &b.dv[c], "dv"),
-                (&a.wi[c], &b.wi[c], "wi"),
-                (&a.wj[c], &b.wj[c], "wj"),
-                (&a.ht[c], &b.ht[c], "ht"),
-                (&a.hr[c], &b.hr[c], "hr"),
-            ] {
-                assert_eq!(bits(x), bits(y), "{what}[{c}]");
-            }
-        }
-        for (x, y, what) in [
-            (&a.dist2, &b.dist2, "dist2"),
-            (&a.ri, &b.ri, "ri"),
-            (&a.rj, &b.rj, "rj"),
-            (&a.mi, &b.mi, "mi"),
-            (&a.mj, &b.mj, "mj"),
-        ] {
-            assert_eq!(bits(x), bits(y), "{what}");
-        }
-        for s in 0..CHUNK {
-            let (i, j) = pair(s);
-            let d = pos[i] - pos[j];
-            for c in 0..3 {
-                assert_eq!(a.d[c][s].to_bits(), d[c].to_bits(), "d of slot {s}");
-            }
-            assert_eq!(
-                a.dist2[s].to_bits(),
-                d.norm_squared().to_bits(),
-                "|d|² of {s}"
-            );
-        }
-
-        // Results back as rows.
-        for c in 0..3 {
-            for s in 0..CHUNK {
-                a.force[c][s] = rng.uniform() - 0.5;
-                a.lever_i[c][s] = rng.uniform() - 0.5;
-                a.torque_j[c][s] = rng.uniform() - 0.5;
-                a.ht[c][s] = rng.uniform() - 0.5;
-                a.hr[c][s] = rng.uniform() - 0.5;
-            }
-        }
-        let mut r1: GroupRows = [[[1.0; 4]; LANES]; 5];
-        let mut r2: GroupRows = [[[2.0; 4]; LANES]; 5];
-        for g in (0..CHUNK).step_by(LANES) {
-            a.group_rows::<true>(g, simd, &mut r1);
-            a.group_rows::<true>(g, false, &mut r2);
-            assert_eq!(r1, r2, "rows of group {g}");
-            for l in 0..LANES {
-                assert_eq!(
-                    r1[0][l],
-                    [a.force[0][g + l], a.force[1][g + l], a.force[2][g + l], 0.0]
-                );
-                assert_eq!(r1[4][l][1], a.hr[1][g + l]);
-            }
-        }
-
         // The touch test: pairs at random distances around touching, some marked touching.
         let np = 203; // not a multiple of LANES: the element tail runs too
         let first: Vec<u32> = (0..np).map(|k| (k % n) as u32).collect();
@@ -1142,18 +1134,17 @@ mod tests {
     fn check(rng: &mut Rng, opts: &ContactOptions) {
         let dt = 1.1e-6;
         let ratio = 0.001;
-        let mut buf = ChunkBuf::default();
+        let count = 64;
+        let (mut pi, mut pj, mut hts, mut hrs, mut cs) = (vec![], vec![], vec![], vec![], vec![]);
         let mut scalar = Vec::new();
-        // A partial last group: the kernel runs whole groups, so the slots after `m` hold
-        // contacts too (as the pair loop's repeats do); only the first `m` are checked.
-        let m = CHUNK - 3;
-        for s in 0..CHUNK {
+        for _ in 0..count {
             let ri = 1.5e-3 * (0.8 + 0.4 * rng.uniform());
             let rj = 1.5e-3 * (0.8 + 0.4 * rng.uniform());
             let dir = v3(rng, 1.0).normalize();
-            let d = dir * ((ri + rj) * (1.0 - 2e-3 * rng.uniform()));
+            let xj = v3(rng, 0.05);
+            let xi = xj + dir * ((ri + rj) * (1.0 - 2e-3 * rng.uniform()));
             let (mi, mj) = (1e-5 * (1.0 + rng.uniform()), 1e-5 * (1.0 + rng.uniform()));
-            let dv = v3(rng, 0.01);
+            let (vi, vj) = (v3(rng, 0.01), v3(rng, 0.01));
             let (wi, wj) = (v3(rng, 5.0), v3(rng, 5.0));
             let fresh = rng.uniform() < 0.2;
             let ht = if fresh {
@@ -1178,19 +1169,15 @@ mod tests {
                 0.1 * rng.uniform(),
             );
             c.overlap_ratio = ratio;
-            for k in 0..3 {
-                buf.d[k][s] = d[k];
-                buf.dv[k][s] = dv[k];
-                buf.wi[k][s] = wi[k];
-                buf.wj[k][s] = wj[k];
-                buf.ht[k][s] = ht[k];
-                buf.hr[k][s] = hr[k];
-            }
-            buf.dist2[s] = d.norm_squared();
-            (buf.ri[s], buf.rj[s], buf.mi[s], buf.mj[s]) = (ri, rj, mi, mj);
-            buf.set_constants(s, &c);
+            pi.push(Packed::new(&xi, ri, &vi, mi, &wi));
+            pj.push(Packed::new(&xj, rj, &vj, mj, &wj));
+            hts.push(ht);
+            hrs.push(hr);
+            cs.push(c);
 
             // The scalar path, as pair_block did it before the lanes.
+            let d = xi - xj;
+            let dv = vi - vj;
             let sum = ri + rj;
             let dist = d.norm_squared().sqrt();
             let n = d * (1.0 / dist);
@@ -1219,41 +1206,65 @@ mod tests {
             let breach = overlap > ratio * ri.min(rj);
             scalar.push((res, h, r, nxf * li, tj, breach));
         }
-        if opts.rolling {
-            evaluate_chunk::<true>(&mut buf, m, dt, opts, true);
-        } else {
-            evaluate_chunk::<false>(&mut buf, m, dt, opts, true);
-        }
         let mut slid = 0;
-        for (s, (res, h, r, lever, tj, breach)) in scalar.iter().enumerate().take(m) {
-            let col = |a: &[[f64; CHUNK]; 3]| Vec3::new(a[0][s], a[1][s], a[2][s]);
-            let same = |a: Vec3, b: Vec3| (0..3).all(|k| a[k].to_bits() == b[k].to_bits());
-            assert!(same(col(&buf.force), res.force), "force {s} {opts:?}");
-            assert!(same(col(&buf.ht), *h), "tangential history {s} {opts:?}");
-            assert!(same(col(&buf.lever_i), *lever), "lever {s} {opts:?}");
-            assert!(same(col(&buf.torque_j), *tj), "torque j {s} {opts:?}");
-            if opts.rolling {
-                assert!(same(col(&buf.hr), *r), "rolling history {s} {opts:?}");
+        let mut builds = vec![false];
+        if has_avx2() {
+            builds.push(true);
+        }
+        for simd in builds {
+            slid = 0;
+            for g in (0..count).step_by(LANES) {
+                let mut k = GroupConsts::default();
+                for l in 0..LANES {
+                    k.set(l, &cs[g + l]);
+                }
+                let refs = GroupRefs {
+                    pi: std::array::from_fn(|l| &pi[g + l]),
+                    pj: std::array::from_fn(|l| &pj[g + l]),
+                    ht: std::array::from_fn(|l| &hts[g + l]),
+                    hr: std::array::from_fn(|l| &hrs[g + l]),
+                };
+                let got = if opts.rolling {
+                    contact_group::<true>(simd, &refs, &k, dt, opts, true)
+                } else {
+                    contact_group::<false>(simd, &refs, &k, dt, opts, true)
+                };
+                for l in 0..LANES {
+                    let s = g + l;
+                    let (res, h, r, lever, tj, breach) = &scalar[s];
+                    let row = |q: usize| got.rows[q][l];
+                    let same = |a: [f64; 4], b: Vec3| {
+                        a[3] == 0.0 && (0..3).all(|k| a[k].to_bits() == b[k].to_bits())
+                    };
+                    let what = format!("contact {s}, {opts:?}, AVX2 {simd}");
+                    assert!(same(row(0), res.force), "force, {what}");
+                    assert!(same(row(1), *lever), "lever, {what}");
+                    assert!(same(row(2), *tj), "torque on j, {what}");
+                    assert!(same(row(3), *h), "tangential history, {what}");
+                    if opts.rolling {
+                        assert!(same(row(4), *r), "rolling history, {what}");
+                    }
+                    assert_eq!((got.sliding >> l) & 1 != 0, res.sliding, "sliding, {what}");
+                    assert_eq!((got.breach >> l) & 1 != 0, *breach, "breach, {what}");
+                    // The dissipated energies: the same operations in the same order, bitwise.
+                    assert_eq!(
+                        got.d_damp[l].to_bits(),
+                        res.dissipated[0].to_bits(),
+                        "damping energy, {what}: {} vs {}",
+                        got.d_damp[l],
+                        res.dissipated[0]
+                    );
+                    assert_eq!(
+                        got.d_fric[l].to_bits(),
+                        res.dissipated[1].to_bits(),
+                        "friction energy, {what}"
+                    );
+                    assert!(res.dissipated[1] >= 0.0, "friction gives energy back {s}");
+                    slid += res.sliding as usize;
+                }
             }
-            assert_eq!(buf.sliding[s], res.sliding, "sliding {s} {opts:?}");
-            assert_eq!(buf.breach[s], *breach, "breach {s} {opts:?}");
-            // The dissipated energies: the same operations in the same order, bitwise.
-            assert_eq!(
-                buf.d_damp[s].to_bits(),
-                res.dissipated[0].to_bits(),
-                "damping energy {s} {opts:?}: {} vs {}",
-                buf.d_damp[s],
-                res.dissipated[0]
-            );
-            assert_eq!(
-                buf.d_fric[s].to_bits(),
-                res.dissipated[1].to_bits(),
-                "friction energy {s} {opts:?}"
-            );
-            assert!(res.dissipated[1] >= 0.0, "friction gives energy back {s}");
-            slid += res.sliding as usize;
         }
         // The sample exercises both branches of the Coulomb cap.
-        assert!(slid > 0 && slid < m, "{slid} of {m} slide");
+        assert!(slid > 0 && slid < count, "{slid} of {count} slide");
     }
 }
