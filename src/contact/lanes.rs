@@ -707,6 +707,35 @@ pub fn prefetch<T>(r: &T) {
     let _ = r;
 }
 
+/// For each 4-bit mask, the lanes whose bit is set, in ascending order (padded with 0).
+const COMPACT: [[u32; LANES]; 16] = {
+    let mut t = [[0u32; LANES]; 16];
+    let mut m = 0;
+    while m < 16 {
+        let (mut l, mut c) = (0, 0);
+        while l < LANES {
+            if m >> l & 1 == 1 {
+                t[m][c] = l as u32;
+                c += 1;
+            }
+            l += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// For each 4-bit mask, the number of bits set.
+const COMPACT_COUNT: [u8; 16] = {
+    let mut t = [0u8; 16];
+    let mut m = 0;
+    while m < 16 {
+        t[m] = (m as u32).count_ones() as u8;
+        m += 1;
+    }
+    t
+};
+
 /// The touch test of a run of candidate pairs: pair `k` joins `first[k]` and `partner[k]`,
 /// and its slot (state) is `k − base`.
 pub struct TouchWindow<'a> {
@@ -745,16 +774,20 @@ impl TouchWindow<'_> {
             if simd {
                 while k + LANES <= ks.end {
                     // SAFETY: `simd` is true only when the CPU has AVX2 (`has_avx2`).
-                    let apart = unsafe { self.apart4_avx2(k) };
+                    let (apart, live) = unsafe { self.apart4_avx2(k) };
                     let q = k - self.base;
-                    let st = &self.state[q..q + LANES];
-                    for l in 0..LANES {
-                        let a = ((apart >> l) & 1) as usize;
-                        touch[n] = (k + l) as u32;
-                        n += a ^ 1;
-                        opened[n_open] = (q + l) as u32;
-                        n_open += a & (st[l] != 0) as usize;
-                    }
+                    // Four indices are written whatever the outcome, the kept ones first (a
+                    // table per mask), and the count moves by the number kept. The highest
+                    // entry written is at most the one the element loop writes for the
+                    // group's last pair, so the buffers need no more room.
+                    let keep = |buf: &mut [u32], at: usize, from: usize, mask: u32| {
+                        let lanes = &COMPACT[mask as usize];
+                        let from = from as u32;
+                        buf[at..at + LANES].copy_from_slice(&lanes.map(|l| from + l));
+                        at + COMPACT_COUNT[mask as usize] as usize
+                    };
+                    n = keep(touch, n, k, !apart & 0xf);
+                    n_open = keep(opened, n_open, q, apart & live);
                     k += LANES;
                 }
             }
@@ -777,11 +810,12 @@ impl TouchWindow<'_> {
         (n, n_open)
     }
 
-    /// Bit `l` set: pair `k + l` is apart (AVX2).
+    /// Bit `l` set in the first: pair `k + l` is apart; in the second: its slot's state says
+    /// touching (AVX2).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn apart4_avx2(&self, k: usize) -> u32 {
+    unsafe fn apart4_avx2(&self, k: usize) -> (u32, u32) {
         use std::arch::x86_64::*;
         if let Some(&j) = self.partner.get(k + PREFETCH) {
             prefetch(&self.pk[j as usize]);
@@ -799,7 +833,12 @@ impl TouchWindow<'_> {
         let sum = _mm256_add_pd(xi[3], xj[3]);
         // `>=`, ordered: a NaN distance counts as touching, as in the scalar test.
         let apart = _mm256_cmp_pd::<_CMP_GE_OQ>(dist2, _mm256_mul_pd(sum, sum));
-        _mm256_movemask_pd(apart) as u32
+        // The four slot states as bytes: bit `l` of `live` is set where state `l` ≠ 0.
+        let q = k - self.base;
+        let st = &self.state[q..q + LANES];
+        let st = _mm_cvtsi32_si128(i32::from_le_bytes([st[0], st[1], st[2], st[3]]));
+        let zero = _mm_movemask_epi8(_mm_cmpeq_epi8(st, _mm_setzero_si128())) as u32;
+        (_mm256_movemask_pd(apart) as u32, !zero & 0xf)
     }
 }
 
