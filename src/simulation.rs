@@ -2435,7 +2435,8 @@ fn pair_block_impl<const ROLLING: bool>(
             };
             let res = contact_group::<ROLLING>(simd, &refs, &kc, dt, &opts, energy);
             let rows = &res.rows;
-            for l in 0..LANES.min(real - g.min(real)) {
+            let count = LANES.min(real - g.min(real));
+            for l in 0..count {
                 let ((i, j), q) = (ij[l], qs[l]);
                 let force = &rows[0][l];
                 let acc = &mut total[i - r0];
@@ -2460,12 +2461,22 @@ fn pair_block_impl<const ROLLING: bool>(
                 }
                 ht[q] = unpad(&rows[3][l]);
                 state[q] = 1 + ((res.sliding >> l) & 1) as u8;
-                if energy {
+            }
+            // The losses and the overlap bound per group (each loss still summed in
+            // contact order).
+            if energy {
+                for l in 0..count {
                     diss[0] += res.d_damp[l];
+                }
+                for l in 0..count {
                     diss[1] += res.d_fric[l];
                 }
-                if (res.breach >> l) & 1 != 0 {
-                    breach = breach.min(i.min(j) as u32);
+            }
+            if res.breach & ((1 << count) - 1) != 0 {
+                for (l, &(i, j)) in ij.iter().enumerate().take(count) {
+                    if (res.breach >> l) & 1 != 0 {
+                        breach = breach.min(i.min(j) as u32);
+                    }
                 }
             }
         }
