@@ -179,14 +179,24 @@ impl Wall {
 
     /// Distance from `x` to the wall surface and the unit normal towards `x`, or `None`
     /// when `x` is outside the wall's extent (beyond a cylinder's ends).
-    #[inline]
+    #[inline(always)]
     pub fn touch(&self, x: &Vec3) -> Option<WallTouch> {
-        let x = x - self.offset;
+        // Planes, the common case, inline into the wall pass; the rest is a call.
         match &self.shape {
             Shape::Plane { point, normal } => Some(WallTouch {
                 n: *normal,
-                dist: (x - point).dot(normal),
+                dist: ((x - self.offset) - point).dot(normal),
             }),
+            _ => self.touch_curved(x),
+        }
+    }
+
+    /// [`Wall::touch`] for cylinders and meshes.
+    #[inline(never)]
+    fn touch_curved(&self, x: &Vec3) -> Option<WallTouch> {
+        let x = x - self.offset;
+        match &self.shape {
+            Shape::Plane { .. } => unreachable!("planes are handled by Wall::touch"),
             Shape::Cylinder {
                 base,
                 axis,
