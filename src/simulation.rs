@@ -2370,10 +2370,11 @@ fn pair_block_impl<const ROLLING: bool>(
     }
     // One material: the constants are the same for every contact, set once.
     let uniform = n_mat == 1;
-    let mut kc = GroupConsts::default();
-    if uniform {
-        kc = GroupConsts::uniform(&consts[0]);
-    }
+    let mut kc = if uniform {
+        GroupConsts::uniform(&consts[0])
+    } else {
+        GroupConsts::default()
+    };
     // Two phases per window of candidates. First the touch test alone, with no branch on
     // its outcome: the touching candidates' indices are compacted (each index is written,
     // the count advances by 0 or 1), so the loads of partners overlap instead of waiting

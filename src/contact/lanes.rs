@@ -874,13 +874,15 @@ impl<L: Lane> GroupIn<L> {
     /// The columns of a group: the numbers of the scalar loop bit for bit.
     #[inline(always)]
     fn fill<const ROLLING: bool>(g: &GroupRefs) -> Self {
+        // The first three columns of a record as a vector.
+        let v3 = |c: [L; 4]| V3 {
+            x: c[0],
+            y: c[1],
+            z: c[2],
+        };
         let xi = L::columns4(g.pi.map(|p| &p.xr));
         let xj = L::columns4(g.pj.map(|p| &p.xr));
-        let d = V3 {
-            x: xi[0] - xj[0],
-            y: xi[1] - xj[1],
-            z: xi[2] - xj[2],
-        };
+        let d = v3(xi).sub(v3(xj));
         let vi = L::columns4(g.pi.map(|p| &p.vm));
         let vj = L::columns4(g.pj.map(|p| &p.vm));
         let wi = L::columns4(g.pi.map(|p| &p.w));
@@ -892,21 +894,9 @@ impl<L: Lane> GroupIn<L> {
             rj: xj[3],
             mi: vi[3],
             mj: vj[3],
-            dv: V3 {
-                x: vi[0] - vj[0],
-                y: vi[1] - vj[1],
-                z: vi[2] - vj[2],
-            },
-            wi: V3 {
-                x: wi[0],
-                y: wi[1],
-                z: wi[2],
-            },
-            wj: V3 {
-                x: wj[0],
-                y: wj[1],
-                z: wj[2],
-            },
+            dv: v3(vi).sub(v3(vj)),
+            wi: v3(wi),
+            wj: v3(wj),
             ht: V3::columns(g.ht),
             hr: if ROLLING {
                 V3::columns(g.hr)
