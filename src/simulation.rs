@@ -2468,8 +2468,6 @@ fn pair_block_impl<const ROLLING: bool>(
             if energy {
                 for l in 0..count {
                     diss[0] += res.d_damp[l];
-                }
-                for l in 0..count {
                     diss[1] += res.d_fric[l];
                 }
             }

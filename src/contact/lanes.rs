@@ -718,7 +718,8 @@ const COMPACT: [[u32; LANES]; 16] = {
     t
 };
 
-/// For each 4-bit mask, the number of bits set.
+/// For each 4-bit mask, the number of bits set: one load, where `count_ones` in the AVX2
+/// build (which does not enable `popcnt`) becomes a dozen bit operations.
 const COMPACT_COUNT: [u8; 16] = {
     let mut t = [0u8; 16];
     let mut m = 0;
