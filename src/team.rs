@@ -60,6 +60,9 @@ pub struct Team {
     threads: AtomicUsize,
     /// Highest helper index ever spawned: every pass waits for all of them that joined it.
     most: AtomicUsize,
+    /// Blocks run in the current pass: each thread adds its own count once, when it has
+    /// no block left (one shared write a thread a pass, not one a block).
+    ran: Padded<AtomicUsize>,
 }
 
 // SAFETY: `job` is written by the calling thread only between passes (after every
@@ -88,6 +91,7 @@ impl Default for Team {
             ranges: (0..MAX_THREADS).map(|_| Padded::default()).collect(),
             threads: AtomicUsize::new(1),
             most: AtomicUsize::new(0),
+            ran: Padded::default(),
         }
     }
 }
@@ -132,14 +136,20 @@ impl Team {
 
     /// Run `f(b)` for every block `b < n` exactly once, spread over the pool's threads;
     /// `weight`, when given, holds `n + 1` ascending offsets whose differences estimate
-    /// the blocks' costs, used to cut the threads' own ranges.
-    pub fn run(self: &Arc<Self>, n: usize, weight: Option<&[usize]>, f: &(dyn Fn(usize) + Sync)) {
+    /// the blocks' costs, used to cut the threads' own ranges. Returns the number of
+    /// blocks run (`n`, unless a block's call panicked).
+    pub fn run(
+        self: &Arc<Self>,
+        n: usize,
+        weight: Option<&[usize]>,
+        f: &(dyn Fn(usize) + Sync),
+    ) -> usize {
         let threads = rayon::current_num_threads()
             .clamp(1, MAX_THREADS)
             .min(n.max(1));
         if threads == 1 {
             (0..n).for_each(f);
-            return;
+            return n;
         }
         self.dismissed.store(false, SeqCst);
         self.most.fetch_max(threads - 1, SeqCst);
@@ -172,6 +182,7 @@ impl Team {
             lo = hi;
         }
         self.threads.store(threads, SeqCst);
+        self.ran.0.store(0, SeqCst);
         let job: &(dyn Fn(usize) + Sync) = &|k: usize| self.work(k, threads, f);
         // SAFETY: no helper reads `job` now: every helper that joined the previous pass
         // has left it (the previous `CloseGuard`), and a helper joins a pass only after
@@ -184,27 +195,34 @@ impl Team {
             >(job) as Job);
         }
         let epoch = self.epoch.load(Relaxed) + 1;
-        let _close = CloseGuard {
+        let close = CloseGuard {
             team: self,
             epoch,
             helpers: self.most.load(SeqCst),
         };
         self.epoch.store(epoch, SeqCst);
         self.work(0, threads, f);
+        // Every helper inside the pass has added its count before it leaves the pass.
+        drop(close);
+        self.ran.0.load(SeqCst)
     }
 
     /// Run blocks: first from the front of thread `k`'s own range, then from the backs
     /// of the others'.
     fn work(&self, k: usize, threads: usize, f: &(dyn Fn(usize) + Sync)) {
+        let mut ran = 0;
         while let Some(b) = self.take(k, true) {
             f(b);
+            ran += 1;
         }
         for d in 1..threads {
             let other = (k + d) % threads;
             while let Some(b) = self.take(other, false) {
                 f(b);
+                ran += 1;
             }
         }
+        self.ran.0.fetch_add(ran, SeqCst);
     }
 
     /// Take one block from range `k`, from its front or its back.
@@ -282,17 +300,15 @@ impl Team {
         out.reserve(n);
         let src = Slots(items.as_mut_ptr());
         let dst = Slots(out.as_mut_ptr());
-        let done = AtomicUsize::new(0);
-        self.run(n, weight, &|b| {
+        let ran = self.run(n, weight, &|b| {
             // SAFETY: block `b` runs once; item `b` is read once and slot `b` (within
             // `out`'s capacity) written once.
             unsafe {
                 let item = (*src.ptr(b)).assume_init_read();
                 dst.ptr(b).write(f(b, item));
             }
-            done.fetch_add(1, Relaxed);
         });
-        assert_eq!(done.load(SeqCst), n, "every block of a pass runs");
+        assert_eq!(ran, n, "every block of a pass runs");
         // The items were all moved out (MaybeUninit drops nothing); every result is written.
         drop(items);
         // SAFETY: slots 0..n were all written above.
@@ -311,12 +327,14 @@ impl Team {
         out.clear();
         out.reserve(n);
         let dst = Slots(out.as_mut_ptr());
-        self.run(n.div_ceil(chunk), None, &|b| {
+        let blocks = n.div_ceil(chunk);
+        let ran = self.run(blocks, None, &|b| {
             for i in b * chunk..((b + 1) * chunk).min(n) {
                 // SAFETY: within capacity; each index belongs to one block.
                 unsafe { dst.ptr(i).write(f(i)) };
             }
         });
+        assert_eq!(ran, blocks, "every block of a pass runs");
         // SAFETY: every index below `n` was written by its block (run ran them all).
         unsafe { out.set_len(n) };
     }
