@@ -93,9 +93,12 @@ if [ "$LG2" = 1 ] && ! command -v mpirun >/dev/null 2>&1; then
     echo "mpirun not found (Debian's liggghts brings openmpi-bin): LIGGGHTS on two ranks left out" >&2
     LG2=0
 fi
-# The two-rank deck: cut the box along x, so each rank holds half the bed.
-sed 's/^read_data /processors      2 1 1\nread_data /' "$WORK/in.settle" >"$WORK/in.settle.np2"
-grep -q '^processors      2 1 1$' "$WORK/in.settle.np2" || { echo "error: no read_data line in in.settle" >&2; exit 1; }
+if [ "$LG2" = 1 ]; then
+    # The two-rank deck: cut the box along x, so each rank holds half the bed.
+    sed 's/^read_data /processors      2 1 1\nread_data /' "$WORK/in.settle" >"$WORK/in.settle.np2"
+    grep -q '^processors      2 1 1$' "$WORK/in.settle.np2" \
+        || { echo "error: no read_data line in $PEERS/liggghts/in.settle" >&2; exit 1; }
+fi
 
 # One YADE run; prints particle-steps/s (its own RESULT line).
 run_yade() {
@@ -114,7 +117,6 @@ run_yade() {
     awk -v x="$v" 'BEGIN { printf "%.6e\n", x }'
 }
 
-# One LIGGGHTS run; prints particle-steps/s.
 # One LIGGGHTS run (round, MPI ranks: 1 runs it directly); prints particle-steps/s.
 run_liggghts() {
     local k="$1" np="${2:-1}" dir="$WORK/lg$1_np${2:-1}"

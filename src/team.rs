@@ -137,7 +137,8 @@ impl Team {
     /// Run `f(b)` for every block `b < n` exactly once, spread over the pool's threads;
     /// `weight`, when given, holds `n + 1` ascending offsets whose differences estimate
     /// the blocks' costs, used to cut the threads' own ranges. Returns the number of
-    /// blocks run (`n`, unless a block's call panicked).
+    /// blocks run, as the threads that ran them counted: `n`, which the callers assert
+    /// before they read what the blocks wrote.
     pub fn run(
         self: &Arc<Self>,
         n: usize,
