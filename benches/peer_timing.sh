@@ -175,6 +175,11 @@ stats() {
         printf "%.6e %.6e %.6e\n", m, v[1], v[NR] }'
 }
 
+# "median min max" of the round-by-round ratios of two result lists (one value a line).
+ratio_stats() {
+    paste <(printf '%s' "$1") <(printf '%s' "$2") | awk '{ printf "%.6e\n", $1 / $2 }' | stats
+}
+
 # CPU used by other processes in the 2 s before the first round, in % of all CPUs (the
 # load average lags by a minute, so it still counts a job that has just ended).
 cpu_jiffies() { awk '/^cpu / { print $2 + $3 + $4 + $7 + $8, $5 + $6 }' /proc/stat; }
@@ -218,6 +223,7 @@ LOAD_END="$(cut -d' ' -f1-3 /proc/loadavg)"
 
 # --- (d) table --------------------------------------------------------------------------
 fmt() { awk -v x="$1" 'BEGIN { printf "%.3e", x }'; }
+ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
 fmt_range() { awk -v a="$1" -v b="$2" 'BEGIN { e = int(log(b) / log(10)); printf "%.2f–%.2fe%d", a / 10^e, b / 10^e, e }'; }
 read -r LG_MED LG_MIN LG_MAX <<<"$(printf '%s' "${RES[lg]}" | stats)"
 
@@ -233,17 +239,17 @@ LGVER="$(dpkg-query -W -f='${Version}' liggghts 2>/dev/null || echo '?')"
     echo "| LIGGGHTS $LGVER | 1 | $(fmt "$LG_MED") | $(fmt_range "$LG_MIN" "$LG_MAX") | 1 |"
     if [ "$LG2" = 1 ]; then
         read -r MED MIN MAX <<<"$(printf '%s' "${RES[lg2]}" | stats)"
-        RATIO="$(awk -v a="$MED" -v b="$LG_MED" 'BEGIN { printf "%.2f", a / b }')"
+        RATIO="$(ratio "$MED" "$LG_MED")"
         echo "| LIGGGHTS $LGVER, 2 MPI ranks (2 × 1 × 1) | 2 | $(fmt "$MED") | $(fmt_range "$MIN" "$MAX") | $RATIO |"
     fi
     if [ "$YADE" = 1 ]; then
         read -r MED MIN MAX <<<"$(printf '%s' "${RES[y]}" | stats)"
-        RATIO="$(awk -v a="$MED" -v b="$LG_MED" 'BEGIN { printf "%.2f", a / b }')"
+        RATIO="$(ratio "$MED" "$LG_MED")"
         echo "| YADE $(dpkg-query -W -f='${Version}' yade 2>/dev/null || echo '?') | 1 | $(fmt "$MED") | $(fmt_range "$MIN" "$MAX") | $RATIO |"
     fi
     for t in $THREADS; do
         read -r MED MIN MAX <<<"$(printf '%s' "${RES[t$t]}" | stats)"
-        RATIO="$(awk -v a="$MED" -v b="$LG_MED" 'BEGIN { printf "%.2f", a / b }')"
+        RATIO="$(ratio "$MED" "$LG_MED")"
         echo "| jamdem $COMMIT | $t | $(fmt "$MED") | $(fmt_range "$MIN" "$MAX") | $RATIO |"
     done
     echo
@@ -252,32 +258,26 @@ LGVER="$(dpkg-query -W -f='${Version}' liggghts 2>/dev/null || echo '?')"
     FIRST_T="${THREADS%% *}"
     echo "Ratios within a round, median (min–max) over the $RUNS rounds:"
     if [ "$LG2" = 1 ]; then
-        read -r MED MIN MAX <<<"$(paste <(printf '%s' "${RES[lg2]}") <(printf '%s' "${RES[lg]}") \
-            | awk '{ printf "%.6e\n", $1 / $2 }' | stats)"
+        read -r MED MIN MAX <<<"$(ratio_stats "${RES[lg2]}" "${RES[lg]}")"
         printf -- '- LIGGGHTS 2 ranks / LIGGGHTS 1 rank: %.2f (%.2f–%.2f)\n' "$MED" "$MIN" "$MAX"
     fi
     for t in $THREADS; do
-        read -r MED MIN MAX <<<"$(paste <(printf '%s' "${RES[t$t]}") <(printf '%s' "${RES[lg]}") \
-            | awk '{ printf "%.6e\n", $1 / $2 }' | stats)"
+        read -r MED MIN MAX <<<"$(ratio_stats "${RES[t$t]}" "${RES[lg]}")"
         printf -- '- jamdem %s thread(s) / LIGGGHTS: %.2f (%.2f–%.2f)\n' "$t" "$MED" "$MIN" "$MAX"
         if [ "$t" != "$FIRST_T" ]; then
-            read -r MED MIN MAX <<<"$(paste <(printf '%s' "${RES[t$t]}") <(printf '%s' "${RES[t$FIRST_T]}") \
-                | awk '{ printf "%.6e\n", $1 / $2 }' | stats)"
+            read -r MED MIN MAX <<<"$(ratio_stats "${RES[t$t]}" "${RES[t$FIRST_T]}")"
             printf -- '- jamdem %s threads / jamdem %s thread: %.2f (%.2f–%.2f)\n' "$t" "$FIRST_T" "$MED" "$MIN" "$MAX"
         fi
     done
     if [ "$PAIR" = 1 ]; then
         read -r MED MIN MAX <<<"$(printf '%s' "${RES[pair]}" | stats)"
         printf -- '- side by side (two one-thread runs at once, one on each CPU), sum: %s (%s)\n' "$(fmt "$MED")" "$(fmt_range "$MIN" "$MAX")"
-        read -r MED MIN MAX <<<"$(paste <(printf '%s' "${RES[pair]}") <(printf '%s' "${RES[t$FIRST_T]}") \
-            | awk '{ printf "%.6e\n", $1 / $2 }' | stats)"
+        read -r MED MIN MAX <<<"$(ratio_stats "${RES[pair]}" "${RES[t$FIRST_T]}")"
         printf -- '- side by side sum / jamdem %s thread (what the host gives two jobs): %.2f (%.2f–%.2f)\n' "$FIRST_T" "$MED" "$MIN" "$MAX"
-        for t in $THREADS; do
-            [ "$t" = 2 ] || continue
-            read -r MED MIN MAX <<<"$(paste <(printf '%s' "${RES[t2]}") <(printf '%s' "${RES[pair]}") \
-                | awk '{ printf "%.6e\n", $1 / $2 }' | stats)"
+        if [ -n "${RES[t2]+set}" ]; then
+            read -r MED MIN MAX <<<"$(ratio_stats "${RES[t2]}" "${RES[pair]}")"
             printf -- '- jamdem 2 threads / side by side sum (the team'"'"'s own efficiency): %.2f (%.2f–%.2f)\n' "$MED" "$MIN" "$MAX"
-        done
+        fi
     fi
     echo
     if [ "$BUSY_START" -gt 10 ]; then
