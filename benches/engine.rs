@@ -48,8 +48,8 @@ fn neighbor(c: &mut Criterion) {
     // Both searches must agree before their timings mean anything.
     let (cells, kd) = pool.install(|| {
         (
-            jamdem::neighbor::pairs_cells(&pos, &radius, SKIN),
-            jamdem::neighbor::pairs_kdtree(&pos, &radius, SKIN),
+            jamdem::engine::neighbor::pairs_cells(&pos, &radius, SKIN),
+            jamdem::engine::neighbor::pairs_kdtree(&pos, &radius, SKIN),
         )
     });
     assert_eq!(cells, kd, "pairs_cells and pairs_kdtree disagree");
@@ -61,12 +61,16 @@ fn neighbor(c: &mut Criterion) {
     g.throughput(Throughput::Elements(N));
     g.bench_function("cells", |b| {
         pool.install(|| {
-            b.iter(|| jamdem::neighbor::pairs_cells(black_box(&pos), black_box(&radius), SKIN))
+            b.iter(|| {
+                jamdem::engine::neighbor::pairs_cells(black_box(&pos), black_box(&radius), SKIN)
+            })
         })
     });
     g.bench_function("kdtree", |b| {
         pool.install(|| {
-            b.iter(|| jamdem::neighbor::pairs_kdtree(black_box(&pos), black_box(&radius), SKIN))
+            b.iter(|| {
+                jamdem::engine::neighbor::pairs_kdtree(black_box(&pos), black_box(&radius), SKIN)
+            })
         })
     });
     g.finish();

@@ -1,27 +1,26 @@
 //! jamdem: a discrete-element simulator of granular jamming.
 //!
-//! The library holds the physics (particles, contact law, neighbour search, walls,
-//! integrator in [`simulation`]), the scene format ([`scene`]), the run driver with its
-//! outputs ([`run`], [`output`]) and checkpoints. `src/main.rs` is only the CLI.
+//! The crate is built in layers (ARCHITECTURE.md states the rules, `scripts/layers.sh`
+//! checks them):
+//! - [`engine`]: the physics (particles, contact law, neighbour search, walls, sleeve,
+//!   the simulation and its one step order); it imports nothing outside itself;
+//! - [`output`] and [`experiments`]: writers and the measurements of a specimen, which
+//!   read the engine;
+//! - [`scene`]: the TOML scene format, its validation and the build of a simulation;
+//! - [`run`]: the run driver (stages, outputs, checkpoints, summary);
+//! - [`peers`]: LIGGGHTS and YADE decks and the cross-checks; [`calibration`]: the
+//!   continuum calibration pipeline; [`check`]: what `jamdem check` prints.
+//!
+//! `src/main.rs` is only the CLI.
 #![warn(missing_docs)]
 
-pub mod contact;
-pub mod crosscheck;
-pub mod export;
-pub mod material;
-pub mod membrane;
-pub mod neighbor;
+pub mod calibration;
+pub mod check;
+pub mod engine;
+pub mod experiments;
 pub mod output;
-pub mod particles;
-pub mod probe;
-pub mod report;
-pub mod rng;
+pub mod peers;
 pub mod run;
-pub mod sample;
 pub mod scene;
-pub mod simulation;
-pub mod team;
-pub mod walls;
 
-/// 3-vector of `f64` used for every position, velocity and force (nalgebra).
-pub type Vec3 = nalgebra::Vector3<f64>;
+pub use engine::Vec3;

@@ -149,12 +149,12 @@ fn main() -> ExitCode {
             out,
             set,
         } => {
-            let peer = jamdem::export::Peer::parse(&to).expect("clap checked the value");
+            let peer = jamdem::peers::Peer::parse(&to).expect("clap checked the value");
             let dir = out.unwrap_or_else(|| {
                 let stem = scene.file_stem().unwrap_or_default().to_string_lossy();
                 PathBuf::from("peers").join(format!("{stem}_{to}"))
             });
-            match jamdem::export::export_scene(&scene, &set, peer, &dir) {
+            match jamdem::peers::export_scene(&scene, &set, peer, &dir) {
                 Ok(e) => {
                     for n in &e.notes {
                         eprintln!("note: {n}");
@@ -180,11 +180,11 @@ fn main() -> ExitCode {
             set,
             threads,
         } => {
-            let peers: Vec<jamdem::export::Peer> = match with.as_str() {
-                "both" => vec![jamdem::export::Peer::Liggghts, jamdem::export::Peer::Yade],
-                p => vec![jamdem::export::Peer::parse(p).expect("clap checked the value")],
+            let peers: Vec<jamdem::peers::Peer> = match with.as_str() {
+                "both" => vec![jamdem::peers::Peer::Liggghts, jamdem::peers::Peer::Yade],
+                p => vec![jamdem::peers::Peer::parse(p).expect("clap checked the value")],
             };
-            match jamdem::crosscheck::crosscheck(&scene, &set, &peers, out, threads) {
+            match jamdem::peers::crosscheck::crosscheck(&scene, &set, &peers, out, threads) {
                 Ok(r) => {
                     print!("{}", r.summary);
                     eprintln!("report: {}", r.report.display());
@@ -220,5 +220,5 @@ fn check(path: &std::path::Path, set: &[String]) -> Result<String, jamdem::scene
     // The start as the first stage sees it (a held sleeve, a mould already removed).
     sim.set_active_walls(&scene.stage_active_walls(0), false);
     sim.set_membrane_holds(&scene.stage_membrane_holds(0), false);
-    Ok(jamdem::report::derived(&scene, &sim, &choice))
+    Ok(jamdem::check::derived(&scene, &sim, &choice))
 }

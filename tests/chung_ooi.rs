@@ -3,7 +3,7 @@
 
 mod common;
 use common::*;
-use jamdem::simulation::Simulation;
+use jamdem::engine::simulation::Simulation;
 
 /// What an impact produced.
 struct Impact {

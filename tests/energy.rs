@@ -4,7 +4,7 @@
 
 mod common;
 use common::*;
-use jamdem::simulation::Simulation;
+use jamdem::engine::simulation::Simulation;
 use jamdem::Vec3;
 
 const YOUNG: f64 = 2.9e9;

@@ -49,7 +49,7 @@ fn incline(theta_deg: f64, mu: f64) -> Run {
     let t1 = 0.01;
     let (mut v1, mut w1, mut tt1) = (f64::NAN, f64::NAN, f64::NAN);
     let mut max_slip: f64 = 0.0;
-    let slip_of = |sim: &jamdem::simulation::Simulation| {
+    let slip_of = |sim: &jamdem::engine::simulation::Simulation| {
         let p = &sim.particles;
         // contact point velocity v + ω × (contact − centre); the contact point lies on
         // the plane, at the centre's distance `dist` along −n

@@ -15,7 +15,7 @@ fn inflated_cylinder_follows_thin_wall_theory() {
     let v0 = sim.membranes[0].volume(&sim.particles.pos);
     // The sudden pressure rings the sleeve's breathing mode (period ≈ 1.6 ms), which the
     // edge dashpots damp slowly: average the hoop strain over the last 10 ms (≈ 6 periods).
-    let mid_ring = |sim: &jamdem::simulation::Simulation| {
+    let mid_ring = |sim: &jamdem::engine::simulation::Simulation| {
         let ps = &sim.particles;
         let mid: Vec<f64> = (0..ps.len())
             .filter(|&i| (ps.pos[i].z - l / 2.0).abs() < 2e-3)
@@ -159,7 +159,7 @@ fn bending_sleeve_conserves_its_energy() {
         ],
     );
     let mut sim = build(&scene);
-    let hinge_energy = |sim: &jamdem::simulation::Simulation| {
+    let hinge_energy = |sim: &jamdem::engine::simulation::Simulation| {
         let m = &sim.membranes[0];
         (0..m.hinges.len())
             .map(|h| {
@@ -182,12 +182,12 @@ fn bending_sleeve_conserves_its_energy() {
                 jamdem::Vec3::new((17.0 * a).sin(), (23.0 * a).cos(), (5.0 * a).sin()) * 0.05;
         }
     }
-    let total = |sim: &jamdem::simulation::Simulation| {
+    let total = |sim: &jamdem::engine::simulation::Simulation| {
         sim.particles.kinetic_energy() + sim.elastic_energy().1
     };
     // The mean over a window of 2,000 steps, sampled every 10.
     let (mut bend_max, mut e_max) = (0.0f64, 0.0f64);
-    let mut window = |sim: &mut jamdem::simulation::Simulation| {
+    let mut window = |sim: &mut jamdem::engine::simulation::Simulation| {
         let mut mean = 0.0;
         for _ in 0..200 {
             sim.step_many(10).unwrap();

@@ -24,7 +24,7 @@ fn impact(overrides: &[&str]) -> Outcome {
     let mut sim = build(&scene);
     let (a, b) = (slot(&sim, 0), slot(&sim, 1));
     let mut log = ImpactLog::default();
-    let overlap = |sim: &jamdem::simulation::Simulation| {
+    let overlap = |sim: &jamdem::engine::simulation::Simulation| {
         let p = &sim.particles;
         p.radius[a] + p.radius[b] - (p.pos[a] - p.pos[b]).norm()
     };

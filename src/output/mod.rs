@@ -1,9 +1,10 @@
-//! Writers for run outputs: CSV series, final state, HDF5 snapshots, VTK series.
+//! Writers for run outputs: probes, HDF5 snapshots, VTK series.
 //!
 //! Every writer takes a [`Frame`]: a borrowed, read-only view of the state at one
 //! output step, so writers never reach into the simulation's internals.
 
 pub mod hdf5;
+pub mod probes;
 pub mod vtk;
 
 /// A read-only view of the simulation at one output step (SI units throughout).

@@ -2,8 +2,8 @@
 //! PHYSICS.md (never computed with the code under test), and small run loops.
 #![allow(dead_code)]
 
+use jamdem::engine::simulation::Simulation;
 use jamdem::scene::Scene;
-use jamdem::simulation::Simulation;
 use jamdem::Vec3;
 use std::path::{Path, PathBuf};
 

@@ -12,11 +12,13 @@
 //! Each peer has one formulation ([`Peer::matched`]); the export switches jamdem's options
 //! to it and lists every switch, so `jamdem crosscheck` runs jamdem with the same ones.
 
-use crate::contact::{ContactOptions, DampingModel, TangentialHistory, WallGeometry};
-use crate::particles::ParticleKind;
+pub mod crosscheck;
+
+use crate::engine::contact::{ContactOptions, DampingModel, TangentialHistory, WallGeometry};
+use crate::engine::particles::ParticleKind;
+use crate::engine::simulation::Simulation;
+use crate::engine::walls::{CylinderSide, Motion, Shape, WallMaterial};
 use crate::scene::Scene;
-use crate::simulation::Simulation;
-use crate::walls::{CylinderSide, Motion, Shape, WallMaterial};
 use crate::Vec3;
 use std::fmt::Write as _;
 use std::fs;
@@ -583,7 +585,7 @@ fn liggghts_deck(
     sim: &Simulation,
     steps: &[u64],
     (lo, hi): (Vec3, Vec3),
-    probes: &[crate::probe::Probe],
+    probes: &[crate::output::probes::Probe],
     notes: &mut Vec<String>,
 ) -> Result<Deck, ExportError> {
     let peer = Peer::Liggghts;
@@ -831,7 +833,7 @@ fn liggghts_deck(
     let mut computes = std::collections::BTreeSet::new();
     for pr in probes {
         let v = match &pr.target {
-            crate::probe::Target::Particle(id) => {
+            crate::output::probes::Target::Particle(id) => {
                 let a = id + 1;
                 let q = pr.quantity.as_str();
                 match q {
@@ -853,7 +855,7 @@ fn liggghts_deck(
                     }
                 }
             }
-            crate::probe::Target::Wall(w) => {
+            crate::output::probes::Target::Wall(w) => {
                 let k = (pr.quantity.as_bytes()[1] - b'x') as usize;
                 match (&lwalls[*w], pr.quantity.as_bytes()[0]) {
                     (LWall::Mesh { .. }, b'f') => format!("f_m{w}[{}]", k + 1),
@@ -935,7 +937,7 @@ fn yade_script(
     scene: &Scene,
     sim: &Simulation,
     steps: &[u64],
-    probes: &[crate::probe::Probe],
+    probes: &[crate::output::probes::Probe],
     notes: &mut Vec<String>,
 ) -> Result<String, ExportError> {
     let peer = Peer::Yade;
@@ -1057,13 +1059,13 @@ fn yade_script(
         let q = pr.quantity.as_str();
         let k = (q.as_bytes()[q.len() - 1] - b'x') as usize;
         let v = match &pr.target {
-            crate::probe::Target::Particle(id) => match q.as_bytes()[0] {
+            crate::output::probes::Target::Particle(id) => match q.as_bytes()[0] {
                 b'v' => format!("O.bodies[{id}].state.vel[{k}]"),
                 b'w' => format!("O.bodies[{id}].state.angVel[{k}]"),
                 b'f' => format!("O.forces.f({id})[{k}]"),
                 _ => format!("O.bodies[{id}].state.pos[{k}]"),
             },
-            crate::probe::Target::Wall(w) => match q.as_bytes()[0] {
+            crate::output::probes::Target::Wall(w) => match q.as_bytes()[0] {
                 b'f' => format!("O.forces.f(WALLS[{w}])[{k}]"),
                 _ => format!("(O.bodies[WALLS[{w}]].state.pos[{k}] - W0[{w}][{k}])"),
             },

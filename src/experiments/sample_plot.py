@@ -3,7 +3,7 @@
 jamdem runs this itself at the end of a run with a sample (python3 - RUN_DIR, the script
 on stdin) and writes RUN_DIR/stress_strain.png. By hand, several runs on one figure:
 
-    python3 src/sample_plot.py runs/p10 runs/p50 runs/p90 --out vpp.png
+    python3 src/experiments/sample_plot.py runs/p10 runs/p50 runs/p90 --out vpp.png
 
 Only rows of stages whose name starts with "load" are drawn (the loading and unloading
 of the test); the legend gives each run's vacuum.

@@ -19,18 +19,18 @@
 //! Every sum in 4–6 runs in an order fixed by the particle ids, so the result is bitwise
 //! the same on any number of threads.
 
-use crate::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
-use crate::contact::lanes::{
+use crate::engine::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
+use crate::engine::contact::lanes::{
     add4, contact_group, has_avx2, pad3, sub4, unpad, GroupConsts, GroupRefs, Packed, Sums,
     TouchWindow, LANES,
 };
-use crate::contact::{ContactOptions, WallGeometry};
-use crate::material::{effective_modulus, Material};
-use crate::neighbor::VerletList;
-use crate::particles::{ParticleKind, Particles};
-use crate::team::Team;
-use crate::walls::{Motion, Wall, WallMaterial};
-use crate::Vec3;
+use crate::engine::contact::{ContactOptions, WallGeometry};
+use crate::engine::material::{effective_modulus, Material};
+use crate::engine::neighbor::VerletList;
+use crate::engine::particles::{ParticleKind, Particles};
+use crate::engine::team::Team;
+use crate::engine::walls::{Motion, Wall, WallMaterial};
+use crate::engine::Vec3;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -304,7 +304,7 @@ pub struct Simulation {
     step_energy: Ledger,
     /// Per-block breach, dissipation and wall work of the pair pass (work array).
     block_energy: Vec<BlockOut>,
-    /// The threads that run the step's passes ([`crate::team`]).
+    /// The threads that run the step's passes ([`crate::engine::team`]).
     team: Arc<Team>,
     /// Per-block largest speed and travel offender of the gather pass (work array).
     gather_parts: Vec<(f64, u32)>,
@@ -365,10 +365,10 @@ pub struct MembraneState {
     /// Signed distance of each clamped node to its platen's plane as built \[m\] (filled
     /// by `Simulation::add_membrane` when `radial_free`).
     pub ring_offset: Vec<f64>,
-    /// Bending hinges (lattice nodes `[w₁, u, v, w₂]`, [`crate::membrane::hinges`]) and
+    /// Bending hinges (lattice nodes `[w₁, u, v, w₂]`, [`crate::engine::membrane::hinges`]) and
     /// their rest dihedral angles \[rad\]; empty without bending.
     pub hinges: Vec<([u32; 4], f64)>,
-    /// Hinge constant `k_b` [N·m/rad²] ([`crate::membrane::hinge_stiffness`]).
+    /// Hinge constant `k_b` [N·m/rad²] ([`crate::engine::membrane::hinge_stiffness`]).
     pub kb: f64,
     /// Hinges of each lattice node (CSR: offsets, then `4 × hinge + position`), in order.
     pub node_hinges: (Vec<u32>, Vec<u32>),
@@ -419,15 +419,15 @@ impl MembraneState {
     /// nodes, positions by lattice node.
     pub fn hinge(&self, h: usize, pos: impl Fn(u32) -> Vec3) -> (f64, [Vec3; 4]) {
         let (nodes, rest) = self.hinges[h];
-        let (theta, g) = crate::membrane::dihedral(nodes.map(pos));
-        let d = crate::membrane::wrap_angle(theta - rest);
+        let (theta, g) = crate::engine::membrane::dihedral(nodes.map(pos));
+        let d = crate::engine::membrane::wrap_angle(theta - rest);
         (0.5 * self.kb * d * d, g.map(|q| q * (-self.kb * d)))
     }
 
     /// From the scene entry, its lattice and the particle slots of the lattice nodes.
     pub fn new(
         spec: &crate::scene::MembraneSpec,
-        lat: &crate::membrane::Lattice,
+        lat: &crate::engine::membrane::Lattice,
         slots: Vec<u32>,
     ) -> MembraneState {
         let k = 3f64.sqrt() / 2.0 * spec.young * spec.thickness;
@@ -463,12 +463,12 @@ impl MembraneState {
             }
         }
         let hinges: Vec<([u32; 4], f64)> = if spec.bending {
-            crate::membrane::hinges(&lat.triangles)
+            crate::engine::membrane::hinges(&lat.triangles)
                 .into_iter()
                 .map(|h| {
                     (
                         h,
-                        crate::membrane::dihedral(h.map(|i| lat.nodes[i as usize])).0,
+                        crate::engine::membrane::dihedral(h.map(|i| lat.nodes[i as usize])).0,
                     )
                 })
                 .collect()
@@ -484,7 +484,7 @@ impl MembraneState {
         MembraneState {
             node_hinges: csr(nh),
             hinges,
-            kb: crate::membrane::hinge_stiffness(spec.young, spec.thickness),
+            kb: crate::engine::membrane::hinge_stiffness(spec.young, spec.thickness),
             node_edges: csr(ne),
             node_tris: csr(nt),
             name: spec.name.clone(),
@@ -517,7 +517,9 @@ impl MembraneState {
         let slot = |i: u32| pos[self.slots[i as usize] as usize];
         self.triangles
             .iter()
-            .map(|t| 0.5 * crate::membrane::area2(slot(t[0]), slot(t[1]), slot(t[2])).norm())
+            .map(|t| {
+                0.5 * crate::engine::membrane::area2(slot(t[0]), slot(t[1]), slot(t[2])).norm()
+            })
             .sum()
     }
 
@@ -547,7 +549,7 @@ impl MembraneState {
 
     /// Volume enclosed by the membrane and its two end caps \[m³\].
     pub fn volume(&self, pos: &[Vec3]) -> f64 {
-        crate::membrane::enclosed_volume(
+        crate::engine::membrane::enclosed_volume(
             |i| pos[self.slots[i as usize] as usize],
             &self.triangles,
             &self.caps,
@@ -872,12 +874,16 @@ impl Simulation {
                 return 0.0;
             }
             match self.opts.tangential_history {
-                crate::contact::TangentialHistory::Incremental => h.norm_squared() / (2.0 * kt),
-                crate::contact::TangentialHistory::Displacement => 0.5 * kt * h.norm_squared(),
+                crate::engine::contact::TangentialHistory::Incremental => {
+                    h.norm_squared() / (2.0 * kt)
+                }
+                crate::engine::contact::TangentialHistory::Displacement => {
+                    0.5 * kt * h.norm_squared()
+                }
             }
         };
         let rolling = |c: &PairConstants, a: f64, r_star: f64, h: Option<&Vec3>| {
-            let kr = crate::contact::hertz_mindlin::rolling_stiffness(
+            let kr = crate::engine::contact::hertz_mindlin::rolling_stiffness(
                 c.rolling_friction,
                 (4.0 / 3.0) * c.e_star * a,
                 r_star,
@@ -999,7 +1005,9 @@ impl Simulation {
     /// normal towards the particles); 0 for other shapes.
     pub fn machine_force(&self, w: usize) -> f64 {
         match &self.walls[w].shape {
-            crate::walls::Shape::Plane { normal, .. } => self.machine_force_vector(w).dot(normal),
+            crate::engine::walls::Shape::Plane { normal, .. } => {
+                self.machine_force_vector(w).dot(normal)
+            }
             _ => 0.0,
         }
     }
@@ -1051,7 +1059,7 @@ impl Simulation {
                 max_speed,
             } = self.motions[w]
             {
-                let crate::walls::Shape::Plane { normal, .. } = self.walls[w].shape else {
+                let crate::engine::walls::Shape::Plane { normal, .. } = self.walls[w].shape else {
                     continue;
                 };
                 let err = self.machine_force(w) - force;
@@ -1623,8 +1631,8 @@ impl Simulation {
                 |t| {
                     let [a, b, c] = m.triangles[t].map(slot);
                     // −p A n / 3 on each node, A n = area2 / 2.
-                    let f =
-                        crate::membrane::area2(p.pos[a], p.pos[b], p.pos[c]) * (-pressure / 6.0);
+                    let f = crate::engine::membrane::area2(p.pos[a], p.pos[b], p.pos[c])
+                        * (-pressure / 6.0);
                     (f, f.dot(&(p.vel[a] + p.vel[b] + p.vel[c])) * dt)
                 },
                 tri_f,
@@ -2379,7 +2387,7 @@ fn pair_block_impl<const ROLLING: bool>(
     // its outcome: the touching candidates' indices are compacted (each index is written,
     // the count advances by 0 or 1), so the loads of partners overlap instead of waiting
     // behind a mispredicted branch. Then the touching ones are evaluated LANES at a time by
-    // the lane kernel (contact/lanes.rs), which gives the scalar law's results bit for bit,
+    // the lane kernel (contact/lanes/), which gives the scalar law's results bit for bit,
     // straight from the packed records (`Packed`: a partner is one or two cache lines, and
     // four of them become lane columns by shuffles) to rows, which are added here in
     // contact order. A partial last group repeats its last contact; the repeats are

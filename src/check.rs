@@ -1,7 +1,7 @@
 //! Derived quantities of a scene, printed by `jamdem check`.
 
+use crate::engine::simulation::Simulation;
 use crate::scene::{Scene, StepChoice};
-use crate::simulation::Simulation;
 use std::fmt::Write;
 
 /// Hertz elastic head-on impact at relative speed `v`: `(δ_max, F_max, t_c)` from
@@ -11,7 +11,7 @@ use std::fmt::Write;
 /// // two POM spheres of 3 mm at 1 m/s (PHYSICS.md §3)
 /// let e_star = 2.9e9 / (2.0 * (1.0 - 0.35f64 * 0.35));
 /// let m = 1410.0 * 4.0 / 3.0 * std::f64::consts::PI * 1.5e-3f64.powi(3);
-/// let (d, f, t) = jamdem::report::hertz_impact(e_star, 0.75e-3, 0.5 * m, 1.0);
+/// let (d, f, t) = jamdem::check::hertz_impact(e_star, 0.75e-3, 0.5 * m, 1.0);
 /// assert!((d - 8.4323e-6).abs() < 1e-9 && (f - 1.4775).abs() < 1e-3 && (t - 24.82e-6).abs() < 1e-8);
 /// ```
 pub fn hertz_impact(e_star: f64, r_star: f64, m_star: f64, v: f64) -> (f64, f64, f64) {
@@ -118,7 +118,7 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
             m.pressure,
             m.clamped.len(),
             if m.clamp_walls.is_some() { " (riding on their walls)" } else { "" },
-            crate::membrane::enclosed_volume(|i| sim.particles.pos[node(i)], &m.triangles, &m.caps)
+            crate::engine::membrane::enclosed_volume(|i| sim.particles.pos[node(i)], &m.triangles, &m.caps)
         );
     }
     s
@@ -129,12 +129,12 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
 /// blow up).
 pub fn initial_overlaps(sim: &Simulation) -> String {
     let p = &sim.particles;
-    let (rows, partner) = crate::neighbor::pairs_cells(&p.pos, &p.radius, 0.0);
+    let (rows, partner) = crate::engine::neighbor::pairs_cells(&p.pos, &p.radius, 0.0);
     let mut worst_pair = (0.0f64, 0u32, 0u32);
     // Any overlap above the bound of its contact kind (the run stops at its first step).
     let mut breaks = false;
     let mat = |i: usize| p.material[i].0 as usize;
-    use crate::particles::ParticleKind::MembraneNode;
+    use crate::engine::particles::ParticleKind::MembraneNode;
     for i in 0..p.len() {
         for k in rows[i]..rows[i + 1] {
             let j = partner[k as usize] as usize;

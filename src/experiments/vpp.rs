@@ -23,9 +23,9 @@
 //!   `d` the mean grain diameter, `ρ` the grain density, `p` the vacuum (or the mean
 //!   stress when there is no vacuum).
 
-use crate::particles::ParticleKind;
-use crate::simulation::Simulation;
-use crate::walls::Shape;
+use crate::engine::particles::ParticleKind;
+use crate::engine::simulation::Simulation;
+use crate::engine::walls::Shape;
 use crate::Vec3;
 
 /// Column names of `stress_strain.csv`, in order: `step`, then the 21 names downstream

@@ -20,11 +20,11 @@
 //!   continuum bending rigidity `κ = (√3/2) k_b` (Seung & Nelson, Phys. Rev. A 38, 1005,
 //!   1988), so `k_b = 2κ/√3` with the plate's `κ = E t³ / (12 (1 − ν²))`, `ν = 1/3`.
 //!
-//! Nodes are particles of kind [`crate::particles::ParticleKind::MembraneNode`]: grains
+//! Nodes are particles of kind [`crate::engine::particles::ParticleKind::MembraneNode`]: grains
 //! touch them through the contact law with the sleeve's material; node–node pairs are left
 //! out of the contact list (the springs hold them).
 
-use crate::Vec3;
+use crate::engine::Vec3;
 
 /// A cylindrical sleeve lattice in its reference state.
 #[derive(Clone, Debug)]
@@ -233,7 +233,7 @@ mod tests {
 
     #[test]
     fn dihedral_gradient_is_the_derivative_and_exerts_no_net_force_or_torque() {
-        let mut rng = crate::rng::Rng::new(3);
+        let mut rng = crate::engine::rng::Rng::new(3);
         let mut v = || Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) - Vec3::repeat(0.5);
         for _ in 0..50 {
             let x = [v(), v(), v(), v()];

@@ -8,7 +8,7 @@
 //! The CSV column is `p{id}_{q}` for a particle and `{wall}_{q}` for a wall. The
 //! cross-check (`jamdem crosscheck`) has the peers write the same columns.
 
-use crate::simulation::Simulation;
+use crate::engine::simulation::Simulation;
 
 /// Particle quantities a probe may read.
 pub const PARTICLE_QUANTITIES: [&str; 12] = [

@@ -1,8 +1,8 @@
 //! Walls: infinite planes, finite cylinders and triangle meshes (parry3d), each moved by
 //! a prescribed translation, either rigid or made of a material.
 
-use crate::particles::MaterialId;
-use crate::Vec3;
+use crate::engine::particles::MaterialId;
+use crate::engine::Vec3;
 use parry3d_f64::math::{Isometry, Point};
 use parry3d_f64::query::PointQuery;
 use parry3d_f64::shape::TriMesh;

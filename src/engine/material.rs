@@ -40,7 +40,7 @@ impl Material {
     /// Rayleigh time step `t_R = π R √(ρ/G) / (0.1631 ν + 0.8766)` for radius `r` \[s\].
     ///
     /// ```
-    /// # use jamdem::material::Material;
+    /// # use jamdem::engine::material::Material;
     /// let pom = Material { name: "pom".into(), young: 2.9e9, poisson: 0.35, density: 1410.0,
     ///     friction: 0.3, restitution: 0.5, rolling_friction: 0.0 };
     /// let t = pom.rayleigh_time(1.5e-3);

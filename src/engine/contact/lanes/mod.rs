@@ -21,7 +21,7 @@
 
 use super::hertz_mindlin::PairConstants;
 use super::{ContactOptions, TangentialHistory};
-use crate::Vec3;
+use crate::engine::Vec3;
 
 /// Contacts evaluated together.
 pub const LANES: usize = 4;
@@ -1054,8 +1054,8 @@ fn evaluate_group<const ROLLING: bool, L: Lane>(
 mod tests {
     use super::super::hertz_mindlin::{evaluate, Kinematics};
     use super::*;
-    use crate::rng::Rng;
-    use crate::Vec3;
+    use crate::engine::rng::Rng;
+    use crate::engine::Vec3;
 
     fn v3(rng: &mut Rng, s: f64) -> Vec3 {
         Vec3::new(

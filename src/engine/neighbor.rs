@@ -10,7 +10,7 @@
 //! `benches/README.md`): the grid wins for near-monodisperse beds, so it is the hot path;
 //! [`pairs_kdtree`] stays for the benchmark and for generators.
 
-use crate::Vec3;
+use crate::engine::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -310,7 +310,7 @@ impl VerletList {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::Rng;
+    use crate::engine::rng::Rng;
 
     fn cloud(n: usize, seed: u64) -> (Vec<Vec3>, Vec<f64>) {
         let mut r = Rng::new(seed);

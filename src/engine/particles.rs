@@ -1,6 +1,6 @@
 //! Struct-of-arrays storage for every particle of a simulation, with typed ids.
 
-use crate::Vec3;
+use crate::engine::Vec3;
 use serde::{Deserialize, Serialize};
 
 /// Stable identifier of a particle: its index in creation order [-].

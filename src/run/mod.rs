@@ -1,10 +1,10 @@
 //! The run driver: stages and their end conditions, output schedules, checkpoints,
-//! progress, timing and `summary.json`. The physics lives in [`crate::simulation`].
+//! progress, timing and `summary.json`. The physics lives in [`crate::engine::simulation`].
 
+use crate::engine::simulation::{DynamicState, Simulation, Unstable};
+use crate::experiments::vpp::{Reference, Sample};
 use crate::output::{hdf5, vtk::VtkSeries, Frame};
-use crate::sample::{Reference, Sample};
 use crate::scene::{Scene, SceneError, StepChoice};
-use crate::simulation::{DynamicState, Simulation, Unstable};
 use crate::Vec3;
 use serde::{Deserialize, Serialize};
 use std::fs::{self, File};
@@ -158,7 +158,7 @@ struct Outputs {
     series: BufWriter<File>,
     vtk: Option<VtkSeries>,
     /// `probes.csv` and its sampler, when the scene lists probes.
-    probes: Option<(BufWriter<File>, crate::probe::Sampler)>,
+    probes: Option<(BufWriter<File>, crate::output::probes::Sampler)>,
     /// `stress_strain.csv`, when the scene has a sample (a membrane clamped to platens).
     sample: Option<SampleOut>,
 }
@@ -172,7 +172,7 @@ struct SampleOut {
     /// Inertial number above 1e-3 already reported in this stage.
     warned: bool,
     /// Last row written.
-    last: Option<crate::sample::Row>,
+    last: Option<crate::experiments::vpp::Row>,
 }
 
 fn series_header(sim: &Simulation, with_stress: bool) -> String {
@@ -262,7 +262,7 @@ fn with_frame<R>(sim: &Simulation, f: impl FnOnce(&Frame) -> R) -> R {
     let kind: Vec<u32> = p
         .kind
         .iter()
-        .map(|k| (*k == crate::particles::ParticleKind::MembraneNode) as u32)
+        .map(|k| (*k == crate::engine::particles::ParticleKind::MembraneNode) as u32)
         .collect();
     let contacts = sim.contacts();
     let pairs: Vec<[u32; 2]> = contacts
@@ -316,7 +316,7 @@ fn write_run_header(
 }
 
 /// The plotting script of `stress_strain.png` (matplotlib).
-const SAMPLE_PLOT_PY: &str = include_str!("sample_plot.py");
+const SAMPLE_PLOT_PY: &str = include_str!("../experiments/sample_plot.py");
 
 /// Draw `dir/stress_strain.png` with python3 and matplotlib.
 fn plot_stress_strain(dir: &Path) -> Result<(), String> {
@@ -542,7 +542,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
     let probes_path = dir.join("probes.csv");
     let sampler = {
         let list = scene.probes(sim.particles.len())?;
-        (!list.is_empty()).then(|| crate::probe::Sampler::new(list, &sim))
+        (!list.is_empty()).then(|| crate::output::probes::Sampler::new(list, &sim))
     };
     if let Some(smp) = &sampler {
         if resume {
@@ -572,10 +572,10 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
             if resume {
                 truncate_series(&ss_path, sim.step)?;
             } else {
-                fs::write(&ss_path, crate::sample::COLUMNS.join(",") + "\n")
+                fs::write(&ss_path, crate::experiments::vpp::COLUMNS.join(",") + "\n")
                     .map_err(io_err("cannot write", &ss_path))?;
                 let meta = dir.join("stress_strain.json");
-                fs::write(&meta, crate::sample::describe(&s) + "\n")
+                fs::write(&meta, crate::experiments::vpp::describe(&s) + "\n")
                     .map_err(io_err("cannot write", &meta))?;
             }
             let f = fs::OpenOptions::new()
@@ -611,7 +611,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         fs::create_dir_all(dir.join("snapshots")).map_err(io_err("cannot create", &dir))?;
     }
     for w in &sim.walls {
-        if let crate::walls::Shape::Mesh {
+        if let crate::engine::walls::Shape::Mesh {
             vertices,
             triangles,
             ..

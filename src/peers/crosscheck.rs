@@ -7,10 +7,10 @@
 //! computed from those files by the same functions here, for jamdem and for the peer, so
 //! a difference comes from the simulations and not from the post-processing.
 
-use crate::export::{self, Peer};
+use crate::engine::simulation::Simulation;
+use crate::peers::{self, Peer};
 use crate::run::{run, RunConfig};
 use crate::scene::{CompareSpec, Scene};
-use crate::simulation::Simulation;
 use crate::Vec3;
 use std::fmt::Write as _;
 use std::fs;
@@ -136,7 +136,7 @@ pub fn bed_metrics(t: &Table, lo: Vec3, hi: Vec3) -> Result<(f64, f64), String> 
         }
     }
     let vol: f64 = (0..3).map(|k| hi[k] - lo[k]).product();
-    let (start, partner) = crate::neighbor::pairs_cells(&pos, &r, 0.0);
+    let (start, partner) = crate::engine::neighbor::pairs_cells(&pos, &r, 0.0);
     let mut contacts = 0usize;
     for i in 0..pos.len() {
         for &j in &partner[start[i] as usize..start[i + 1] as usize] {
@@ -330,8 +330,8 @@ fn interp(x: &[f64], y: &[f64], x0: f64) -> Option<f64> {
 /// Rows of a probes table whose stage starts with `prefix`, as a sorted `(x, y)` curve.
 fn curve(t: &Table, x: &str, y: &str, prefix: &str) -> Result<(Vec<f64>, Vec<f64>), String> {
     let (xs, ys, st) = (
-        t.col(&crate::probe::column(x))?,
-        t.col(&crate::probe::column(y))?,
+        t.col(&crate::output::probes::column(x))?,
+        t.col(&crate::output::probes::column(y))?,
         t.text("stage")?,
     );
     let mut pts: Vec<(f64, f64)> = (0..xs.len())
@@ -445,7 +445,7 @@ pub fn crosscheck(
     let mut per_peer: Vec<(Peer, Outputs, Outputs, Simulation)> = Vec::new();
     for &peer in peers {
         let (scene, switched) =
-            export::load_matched(path, &extra, peer).map_err(|e| e.to_string())?;
+            peers::load_matched(path, &extra, peer).map_err(|e| e.to_string())?;
         // jamdem with the peer's formulation.
         let jd_dir = dir.join(format!("jamdem_{}", peer.name()));
         let mut ov = extra.clone();
@@ -465,7 +465,7 @@ pub fn crosscheck(
         .map_err(|e| format!("jamdem run failed: {e}"))?;
         // The peer.
         let pe_dir = dir.join(peer.name());
-        let ex = export::export(&scene, peer, &pe_dir).map_err(|e| e.to_string())?;
+        let ex = peers::export(&scene, peer, &pe_dir).map_err(|e| e.to_string())?;
         eprintln!(
             "crosscheck: {} ({} in {})",
             peer.name(),

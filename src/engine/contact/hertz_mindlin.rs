@@ -10,8 +10,8 @@
 //! while approaching; forces and torques returned act on sphere `i`.
 
 use super::{ContactOptions, DampingModel, TangentialHistory};
-use crate::material::{damping_beta, damping_beta_thornton};
-use crate::Vec3;
+use crate::engine::material::{damping_beta, damping_beta_thornton};
+use crate::engine::Vec3;
 
 /// `2√(5/6)`, the prefactor of the restitution damping.
 const DAMP_PREFACTOR: f64 = 1.825_741_858_350_553_8;

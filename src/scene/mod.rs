@@ -2,12 +2,12 @@
 //! validation with errors that name the file, key, value and what is allowed, and the
 //! construction of a ready [`Simulation`].
 
-use crate::contact::ContactOptions;
-use crate::material::Material;
-use crate::particles::{MaterialId, Particles};
-use crate::rng::Rng;
-use crate::simulation::{Limits, Simulation};
-use crate::walls::{make_mesh, read_stl, CylinderSide, Motion, Shape, Wall, WallMaterial};
+use crate::engine::contact::ContactOptions;
+use crate::engine::material::Material;
+use crate::engine::particles::{MaterialId, Particles};
+use crate::engine::rng::Rng;
+use crate::engine::simulation::{Limits, Simulation};
+use crate::engine::walls::{make_mesh, read_stl, CylinderSide, Motion, Shape, Wall, WallMaterial};
 use crate::Vec3;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -490,7 +490,7 @@ pub struct OutputSpec {
     pub stress_box: Option<BoxSpec>,
     /// Steps between `probes.csv` rows. Default 1 (probes follow fast events).
     pub probe_every: u64,
-    /// Probes `ID.QUANTITY` or `WALL.QUANTITY` ([`crate::probe`]); default none, and no
+    /// Probes `ID.QUANTITY` or `WALL.QUANTITY` ([`crate::output::probes`]); default none, and no
     /// `probes.csv`.
     pub probes: Vec<String>,
 }
@@ -558,7 +558,7 @@ pub struct SceneFile {
 }
 
 /// A `[[membranes]]` entry: a sleeve on the lateral surface of a cylinder along +z
-/// ([`crate::membrane`]).
+/// ([`crate::engine::membrane`]).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MembraneSpec {
@@ -1461,7 +1461,7 @@ impl Scene {
         }
         for (k, p) in f.output.probes.iter().enumerate() {
             // Particle ids are checked against the count when the scene is built.
-            crate::probe::parse(p, &walls, usize::MAX).map_err(|allowed| {
+            crate::output::probes::parse(p, &walls, usize::MAX).map_err(|allowed| {
                 self.e(format!("output.probes.{k}"), format!("\"{p}\""), allowed)
             })?;
         }
@@ -1537,9 +1537,9 @@ impl Scene {
                     } => {
                         tol("tolerance", *tolerance)?;
                         for (name, p) in [("x", px), ("y", py)] {
-                            crate::probe::parse(p, &walls, usize::MAX).map_err(|allowed| {
-                                self.e(key(name), format!("\"{p}\""), allowed)
-                            })?;
+                            crate::output::probes::parse(p, &walls, usize::MAX).map_err(
+                                |allowed| self.e(key(name), format!("\"{p}\""), allowed),
+                            )?;
                         }
                     }
                     CompareSpec::Bed {
@@ -1726,11 +1726,11 @@ impl Scene {
     }
 
     /// The lattice of membrane `m` (spacing: its own, else the smallest grain radius `r_grain`).
-    pub fn lattice(&self, m: &MembraneSpec, r_grain: f64) -> crate::membrane::Lattice {
+    pub fn lattice(&self, m: &MembraneSpec, r_grain: f64) -> crate::engine::membrane::Lattice {
         let spacing = m
             .spacing
             .unwrap_or(if r_grain.is_finite() { r_grain } else { 1.5e-3 });
-        crate::membrane::Lattice::cylinder(Vec3::from(m.base), m.radius, m.length, spacing)
+        crate::engine::membrane::Lattice::cylinder(Vec3::from(m.base), m.radius, m.length, spacing)
     }
 
     /// Random fill of `region` as resting spheres `(pos, vel, omega, full radius)`,
@@ -1982,7 +1982,7 @@ impl Scene {
         let mut rayleigh = f64::INFINITY;
         let mut which = (0usize, 0.0f64);
         for i in 0..particles.len() {
-            if particles.kind[i] != crate::particles::ParticleKind::Grain {
+            if particles.kind[i] != crate::engine::particles::ParticleKind::Grain {
                 continue;
             }
             let m = particles.material[i].0 as usize;
@@ -2011,7 +2011,7 @@ impl Scene {
                 // Springs: an interior membrane node sits on 6 edges; Δt ≤ s · 2√(m / 6k).
                 let mut spring = (f64::INFINITY, String::new());
                 let r_grain = (0..particles.len())
-                    .filter(|&i| particles.kind[i] == crate::particles::ParticleKind::Grain)
+                    .filter(|&i| particles.kind[i] == crate::engine::particles::ParticleKind::Grain)
                     .map(|i| particles.radius[i])
                     .fold(f64::INFINITY, f64::min);
                 for m in &self.file.membranes {
@@ -2060,7 +2060,10 @@ impl Scene {
 
     /// Build the simulation: particles, walls, pair table, time step.
     /// The `output.probes` of a scene of `particles` particles.
-    pub fn probes(&self, particles: usize) -> Result<Vec<crate::probe::Probe>, SceneError> {
+    pub fn probes(
+        &self,
+        particles: usize,
+    ) -> Result<Vec<crate::output::probes::Probe>, SceneError> {
         let walls = self.wall_names();
         self.file
             .output
@@ -2068,7 +2071,7 @@ impl Scene {
             .iter()
             .enumerate()
             .map(|(k, p)| {
-                crate::probe::parse(p, &walls, particles).map_err(|allowed| {
+                crate::output::probes::parse(p, &walls, particles).map_err(|allowed| {
                     self.e(format!("output.probes.{k}"), format!("\"{p}\""), allowed)
                 })
             })
@@ -2114,10 +2117,10 @@ impl Scene {
             .particles
             .kind
             .iter()
-            .filter(|k| **k == crate::particles::ParticleKind::Grain)
+            .filter(|k| **k == crate::engine::particles::ParticleKind::Grain)
             .count();
         let r_grain = (0..sim.particles.len())
-            .filter(|&i| sim.particles.kind[i] == crate::particles::ParticleKind::Grain)
+            .filter(|&i| sim.particles.kind[i] == crate::engine::particles::ParticleKind::Grain)
             .map(|i| sim.particles.radius[i])
             .fold(f64::INFINITY, f64::min);
         let slot = sim.particles.index_of_ids();
@@ -2126,7 +2129,7 @@ impl Scene {
             let lat = self.lattice(m, r_grain);
             let n = lat.nodes.len();
             let slots: Vec<u32> = (first..first + n).map(|id| slot[id] as u32).collect();
-            let mut ms = crate::simulation::MembraneState::new(m, &lat, slots);
+            let mut ms = crate::engine::simulation::MembraneState::new(m, &lat, slots);
             if let Some([a, b]) = &m.clamp_to {
                 let wall = |n: &String| {
                     self.wall_names()

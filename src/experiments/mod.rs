@@ -1,0 +1,5 @@
+//! What a specimen measures and the tests run on it: the VPP uniaxial test ([`vpp`]),
+//! with room for the paper's absorber device. An experiment reads the engine's state; it
+//! imports nothing but [`crate::engine`].
+
+pub mod vpp;
