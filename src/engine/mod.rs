@@ -13,6 +13,7 @@ pub mod neighbor;
 pub mod particles;
 pub mod rng;
 pub mod simulation;
+pub mod sleeve;
 pub mod team;
 pub mod walls;
 

@@ -7,6 +7,7 @@ use crate::engine::material::Material;
 use crate::engine::particles::{MaterialId, Particles};
 use crate::engine::rng::Rng;
 use crate::engine::simulation::{Limits, Simulation};
+use crate::engine::sleeve::{ClampRadial, SleeveParams, SpringLaw};
 use crate::engine::walls::{make_mesh, read_stl, CylinderSide, Motion, Shape, Wall, WallMaterial};
 use crate::Vec3;
 use serde::{Deserialize, Serialize};
@@ -615,26 +616,23 @@ pub struct MembraneSpec {
     pub bending: bool,
 }
 
-/// How clamped rings are held in the plane of their platen.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ClampRadial {
-    /// Held at their radius.
-    #[default]
-    Fixed,
-    /// Free to slide radially (and around).
-    Free,
-}
-
-/// Edge spring law of a membrane.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SpringLaw {
-    /// Force only when stretched beyond the rest length.
-    #[default]
-    TensionOnly,
-    /// Force in tension and compression.
-    Linear,
+impl MembraneSpec {
+    /// The engine's parameters of this sleeve.
+    pub fn params(&self) -> SleeveParams {
+        SleeveParams {
+            name: self.name.clone(),
+            radius: self.radius,
+            thickness: self.thickness,
+            young: self.young,
+            density: self.density,
+            pressure: self.pressure,
+            damping: self.damping,
+            clamp_ends: self.clamp_ends,
+            springs: self.springs,
+            clamp_radial: self.clamp_radial,
+            bending: self.bending,
+        }
+    }
 }
 
 fn default_membrane_damping() -> f64 {
@@ -2129,7 +2127,7 @@ impl Scene {
             let lat = self.lattice(m, r_grain);
             let n = lat.nodes.len();
             let slots: Vec<u32> = (first..first + n).map(|id| slot[id] as u32).collect();
-            let mut ms = crate::engine::simulation::MembraneState::new(m, &lat, slots);
+            let mut ms = crate::engine::sleeve::Sleeve::new(&m.params(), &lat, slots);
             if let Some([a, b]) = &m.clamp_to {
                 let wall = |n: &String| {
                     self.wall_names()

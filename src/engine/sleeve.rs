@@ -1,0 +1,283 @@
+//! The sleeve: a membrane lattice ([`crate::engine::membrane`]) held by particle slot in
+//! the simulation, with its edge springs and dashpots, bending hinges, follower pressure
+//! and clamped end rings. [`SleeveParams`] is what it is built from; the scene converts
+//! its `[[membranes]]` entries into them, so the engine never reads a scene type.
+
+use crate::engine::membrane::{self, Lattice};
+use crate::engine::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// What a sleeve is built from (SI units), besides its lattice and node slots.
+#[derive(Clone, Debug)]
+pub struct SleeveParams {
+    /// Name (output columns).
+    pub name: String,
+    /// Radius of the node centres' cylinder as built \[m\].
+    pub radius: f64,
+    /// Sleeve thickness `t` \[m\].
+    pub thickness: f64,
+    /// Sleeve Young's modulus `E` \[Pa\] (edge springs `k = (√3/2) E t`).
+    pub young: f64,
+    /// Sleeve density [kg/m³] (node mass = density × t × the node's area).
+    pub density: f64,
+    /// Follower pressure \[Pa\]: > 0 presses inwards.
+    pub pressure: f64,
+    /// Damping ratio `ζ` of the edge dashpots `c = 2 ζ √(k m)`.
+    pub damping: f64,
+    /// Hold the two end rings in place.
+    pub clamp_ends: bool,
+    /// Edge spring law.
+    pub springs: SpringLaw,
+    /// How the clamped rings are held in the plane of their platen.
+    pub clamp_radial: ClampRadial,
+    /// Bending hinges on every inner edge.
+    pub bending: bool,
+}
+
+/// How clamped rings are held in the plane of their platen.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClampRadial {
+    /// Held at their radius.
+    #[default]
+    Fixed,
+    /// Free to slide radially (and around).
+    Free,
+}
+
+/// Edge spring law of a membrane.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpringLaw {
+    /// Force only when stretched beyond the rest length.
+    #[default]
+    TensionOnly,
+    /// Force in tension and compression.
+    Linear,
+}
+
+/// A membrane in the simulation: its lattice by particle slot, springs and pressure.
+#[derive(Clone, Debug)]
+pub struct Sleeve {
+    /// Name (output columns).
+    pub name: String,
+    /// Particle slot of each lattice node.
+    pub slots: Vec<u32>,
+    /// Triangles (lattice node indices, outward).
+    pub triangles: Vec<[u32; 3]>,
+    /// Edges (lattice node indices) and their rest lengths \[m\].
+    pub edges: Vec<([u32; 2], f64)>,
+    /// End-ring polygons (lattice node indices), bottom then top.
+    pub caps: [Vec<u32>; 2],
+    /// Edge spring stiffness `k = (√3/2) E t` [N/m].
+    pub k: f64,
+    /// Edge dashpot [N·s/m].
+    pub c: f64,
+    /// Follower pressure \[Pa\] (> 0 presses inwards).
+    pub pressure: f64,
+    /// Lattice nodes held in place (the bottom ring, then the top ring).
+    pub clamped: Vec<u32>,
+    /// Walls the bottom and top rings move with (their velocity), if any.
+    pub clamp_walls: Option<[usize; 2]>,
+    /// Pressure at the start of the stage, target, and ramp duration [Pa, Pa, s].
+    pub ramp: (f64, f64, f64),
+    /// Every node held in place (the sleeve lining the mould during preparation).
+    pub held: bool,
+    /// Edge springs carry tension only (a thin sleeve wrinkles instead of carrying
+    /// in-plane compression).
+    pub tension_only: bool,
+    /// Contact radius of the nodes \[m\].
+    pub node_radius: f64,
+    /// Radius of the node centres' cylinder as built \[m\].
+    pub radius: f64,
+    /// The clamped rings slide radially on their platens (only the axial position is
+    /// tied to the platen), instead of being held at their radius.
+    pub radial_free: bool,
+    /// Edges of each lattice node (CSR: offsets, then `2 × edge + side`, side 1 where the
+    /// node is the edge's second end), in edge order.
+    pub node_edges: (Vec<u32>, Vec<u32>),
+    /// Triangles of each lattice node (CSR: offsets, triangle indices), in order.
+    pub node_tris: (Vec<u32>, Vec<u32>),
+    /// Signed distance of each clamped node to its platen's plane as built \[m\] (filled
+    /// by `Simulation::add_membrane` when `radial_free`).
+    pub ring_offset: Vec<f64>,
+    /// Bending hinges (lattice nodes `[w₁, u, v, w₂]`, [`membrane::hinges`]) and
+    /// their rest dihedral angles \[rad\]; empty without bending.
+    pub hinges: Vec<([u32; 4], f64)>,
+    /// Hinge constant `k_b` [N·m/rad²] ([`membrane::hinge_stiffness`]).
+    pub kb: f64,
+    /// Hinges of each lattice node (CSR: offsets, then `4 × hinge + position`), in order.
+    pub node_hinges: (Vec<u32>, Vec<u32>),
+}
+
+/// One edge spring as it is now ([`Sleeve::edge`]).
+#[derive(Clone, Copy, Debug)]
+pub struct EdgeNow {
+    /// Vector from the first node to the second \[m\].
+    pub d: Vec3,
+    /// Unit vector along `d`.
+    pub u: Vec3,
+    /// Stretch `l − l₀` \[m\].
+    pub stretch: f64,
+    /// Stretch rate `(v₂ − v₁) · u` [m/s].
+    pub rate: f64,
+    /// Spring plus dashpot force on the first node along `u` \[N\].
+    pub force: f64,
+}
+
+impl Sleeve {
+    /// Edge `e` at particle positions `pos` and velocities `vel`; `None` while it is
+    /// slack (tension-only springs at or below their rest length).
+    #[inline]
+    pub fn edge(&self, e: usize, pos: &[Vec3], vel: &[Vec3]) -> Option<EdgeNow> {
+        let ([a, b], rest) = self.edges[e];
+        let (ia, ib) = (
+            self.slots[a as usize] as usize,
+            self.slots[b as usize] as usize,
+        );
+        let d = pos[ib] - pos[ia];
+        let len = d.norm();
+        if self.tension_only && len <= rest {
+            return None;
+        }
+        let u = d / len;
+        let rate = (vel[ib] - vel[ia]).dot(&u);
+        Some(EdgeNow {
+            d,
+            u,
+            stretch: len - rest,
+            rate,
+            force: self.k * (len - rest) + self.c * rate,
+        })
+    }
+
+    /// The bending energy `½ k_b (θ − θ₀)²` of hinge `h` and its forces on the four
+    /// nodes, positions by lattice node.
+    pub fn hinge(&self, h: usize, pos: impl Fn(u32) -> Vec3) -> (f64, [Vec3; 4]) {
+        let (nodes, rest) = self.hinges[h];
+        let (theta, g) = membrane::dihedral(nodes.map(pos));
+        let d = membrane::wrap_angle(theta - rest);
+        (0.5 * self.kb * d * d, g.map(|q| q * (-self.kb * d)))
+    }
+
+    /// From its parameters, its lattice and the particle slots of the lattice nodes.
+    pub fn new(spec: &SleeveParams, lat: &Lattice, slots: Vec<u32>) -> Sleeve {
+        let k = 3f64.sqrt() / 2.0 * spec.young * spec.thickness;
+        let areas = lat.node_areas();
+        let m_mean = spec.density * spec.thickness * areas.iter().sum::<f64>() / areas.len() as f64;
+        let edges = lat
+            .edges
+            .iter()
+            .map(|e| {
+                let l = (lat.nodes[e[0] as usize] - lat.nodes[e[1] as usize]).norm();
+                (*e, l)
+            })
+            .collect();
+        let n = lat.nodes.len();
+        let csr = |lists: Vec<Vec<u32>>| {
+            let mut start = vec![0u32];
+            let mut items = Vec::new();
+            for l in lists {
+                items.extend(l);
+                start.push(items.len() as u32);
+            }
+            (start, items)
+        };
+        let mut ne = vec![Vec::new(); n];
+        for (e, [a, b]) in lat.edges.iter().enumerate() {
+            ne[*a as usize].push(2 * e as u32);
+            ne[*b as usize].push(2 * e as u32 + 1);
+        }
+        let mut nt = vec![Vec::new(); n];
+        for (t, tri) in lat.triangles.iter().enumerate() {
+            for &v in tri {
+                nt[v as usize].push(t as u32);
+            }
+        }
+        let hinges: Vec<([u32; 4], f64)> = if spec.bending {
+            membrane::hinges(&lat.triangles)
+                .into_iter()
+                .map(|h| (h, membrane::dihedral(h.map(|i| lat.nodes[i as usize])).0))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let mut nh = vec![Vec::new(); n];
+        for (h, (nodes, _)) in hinges.iter().enumerate() {
+            for (q, &v) in nodes.iter().enumerate() {
+                nh[v as usize].push(4 * h as u32 + q as u32);
+            }
+        }
+        Sleeve {
+            node_hinges: csr(nh),
+            hinges,
+            kb: membrane::hinge_stiffness(spec.young, spec.thickness),
+            node_edges: csr(ne),
+            node_tris: csr(nt),
+            name: spec.name.clone(),
+            slots,
+            triangles: lat.triangles.clone(),
+            edges,
+            caps: lat.caps(),
+            k,
+            // Two nodes of mass m on a spring: reduced mass m/2.
+            c: 2.0 * spec.damping * (k * 0.5 * m_mean).sqrt(),
+            pressure: spec.pressure,
+            clamped: if spec.clamp_ends {
+                lat.end_rings()
+            } else {
+                Vec::new()
+            },
+            clamp_walls: None,
+            ramp: (spec.pressure, spec.pressure, 0.0),
+            held: false,
+            radial_free: spec.clamp_radial == ClampRadial::Free,
+            ring_offset: Vec::new(),
+            tension_only: spec.springs == SpringLaw::TensionOnly,
+            node_radius: 0.5 * lat.side,
+            radius: spec.radius,
+        }
+    }
+
+    /// Lateral area of the membrane (the sum of its triangles) \[m²\].
+    pub fn area(&self, pos: &[Vec3]) -> f64 {
+        let slot = |i: u32| pos[self.slots[i as usize] as usize];
+        self.triangles
+            .iter()
+            .map(|t| 0.5 * membrane::area2(slot(t[0]), slot(t[1]), slot(t[2])).norm())
+            .sum()
+    }
+
+    /// Area vector of end cap `end` (0 bottom, 1 top), pointing out of the enclosed
+    /// volume \[m²\].
+    pub fn cap_area(&self, pos: &[Vec3], end: usize) -> Vec3 {
+        let ring = &self.caps[end];
+        let x = |k: usize| pos[self.slots[ring[k] as usize] as usize];
+        let c = (0..ring.len()).map(x).sum::<Vec3>() / ring.len() as f64;
+        let mut a = Vec3::zeros();
+        for k in 0..ring.len() {
+            a += (x(k) - c).cross(&(x((k + 1) % ring.len()) - c));
+        }
+        let a = 0.5 * a;
+        // Orient outwards: the bottom cap faces away from the top ring and vice versa.
+        let other = &self.caps[1 - end];
+        let co = (0..other.len())
+            .map(|k| pos[self.slots[other[k] as usize] as usize])
+            .sum::<Vec3>()
+            / other.len() as f64;
+        if a.dot(&(c - co)) < 0.0 {
+            -a
+        } else {
+            a
+        }
+    }
+
+    /// Volume enclosed by the membrane and its two end caps \[m³\].
+    pub fn volume(&self, pos: &[Vec3]) -> f64 {
+        membrane::enclosed_volume(
+            |i| pos[self.slots[i as usize] as usize],
+            &self.triangles,
+            &self.caps,
+        )
+    }
+}
