@@ -1,0 +1,691 @@
+//! Validation of a parsed scene: every check whose error names the file, the key, the
+//! value and what is allowed. The checks run in a fixed order, so the first error a bad
+//! scene reports is always the same one.
+
+use super::{CompareSpec, ParticleSpec, RadiusSpec, Scene, SceneError, StepSpec, WallSpec};
+use super::{BOX_FACES, SCENE_VERSION};
+use crate::Vec3;
+
+impl Scene {
+    fn positive(&self, key: String, v: f64) -> Result<(), SceneError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.e(key, v, "must be a finite number > 0"))
+        }
+    }
+
+    fn in_range(
+        &self,
+        key: String,
+        v: f64,
+        lo: f64,
+        hi: f64,
+        what: &str,
+    ) -> Result<(), SceneError> {
+        if v.is_finite() && v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(self.e(key, v, format!("must lie in [{lo}, {hi}] ({what})")))
+        }
+    }
+
+    pub(super) fn validate(&self) -> Result<(), SceneError> {
+        let f = &self.file;
+        if f.version != SCENE_VERSION {
+            return Err(self.e(
+                "version",
+                f.version,
+                format!("this jamdem reads scene version {SCENE_VERSION}"),
+            ));
+        }
+        match &f.time.step {
+            StepSpec::Fixed(dt) => self.positive("time.step".into(), *dt)?,
+            StepSpec::Auto(s) if s == "auto" => {}
+            StepSpec::Auto(s) => {
+                return Err(self.e(
+                    "time.step",
+                    format!("\"{s}\""),
+                    "a number of seconds > 0 or \"auto\"",
+                ))
+            }
+        }
+        self.in_range(
+            "time.safety".into(),
+            f.time.safety,
+            1e-3,
+            1.0,
+            "fraction of the Rayleigh time",
+        )?;
+        self.in_range(
+            "time.mass_scale".into(),
+            f.time.mass_scale,
+            1.0,
+            1e8,
+            "mass scaling factor (1 = real inertia)",
+        )?;
+        if let Some(s) = f.neighbor.skin {
+            self.positive("neighbor.skin".into(), s)?;
+        }
+        self.positive(
+            "limits.max_overlap_ratio".into(),
+            f.limits.max_overlap_ratio,
+        )?;
+        self.in_range(
+            "limits.max_overlap_ratio_membrane".into(),
+            f.limits.max_overlap_ratio_membrane,
+            1e-6,
+            1.0,
+            "overlap bound of membrane contacts, a fraction of the node radius",
+        )?;
+        self.positive(
+            "limits.max_step_travel_ratio".into(),
+            f.limits.max_step_travel_ratio,
+        )?;
+        if f.materials.is_empty() {
+            return Err(self.e(
+                "materials",
+                "[]",
+                "at least one [[materials]] entry is needed",
+            ));
+        }
+        for (k, m) in f.materials.iter().enumerate() {
+            let key = |s: &str| format!("materials.{k}.{s}");
+            self.positive(key("young"), m.young)?;
+            self.in_range(
+                key("poisson"),
+                m.poisson,
+                -0.99,
+                0.5,
+                "Poisson ratio of a stable isotropic solid",
+            )?;
+            self.positive(key("density"), m.density)?;
+            self.in_range(
+                key("friction"),
+                m.friction,
+                0.0,
+                10.0,
+                "Coulomb coefficient",
+            )?;
+            self.in_range(key("restitution"), m.restitution, 1e-6, 1.0, "0 < e ≤ 1")?;
+            self.in_range(
+                key("rolling_friction"),
+                m.rolling_friction,
+                0.0,
+                1.0,
+                "rolling coefficient",
+            )?;
+            if m.name == "rigid" {
+                return Err(self.e(
+                    key("name"),
+                    "\"rigid\"",
+                    "`rigid` is reserved for walls of infinite stiffness",
+                ));
+            }
+            if f.materials[..k].iter().any(|o| o.name == m.name) {
+                return Err(self.e(
+                    key("name"),
+                    format!("\"{}\"", m.name),
+                    "material names must be unique",
+                ));
+            }
+        }
+        for (k, it) in f.interactions.iter().enumerate() {
+            for (q, name) in it.materials.iter().enumerate() {
+                self.material_index(format!("interactions.{k}.materials.{q}"), name)?;
+            }
+            self.in_range(
+                format!("interactions.{k}.friction"),
+                it.friction,
+                0.0,
+                10.0,
+                "Coulomb coefficient",
+            )?;
+            self.in_range(
+                format!("interactions.{k}.restitution"),
+                it.restitution,
+                1e-6,
+                1.0,
+                "0 < e ≤ 1",
+            )?;
+        }
+        if f.particles.is_empty() {
+            return Err(self.e(
+                "particles",
+                "[]",
+                "at least one [[particles]] entry is needed",
+            ));
+        }
+        for (k, p) in f.particles.iter().enumerate() {
+            let key = |s: &str| format!("particles.{k}.{s}");
+            let check_radius = |r: &RadiusSpec| -> Result<(), SceneError> {
+                match r {
+                    RadiusSpec::Fixed(v) => self.positive(key("radius"), *v),
+                    RadiusSpec::Uniform { min, max } => {
+                        self.positive(key("radius.min"), *min)?;
+                        if max < min {
+                            return Err(self.e(
+                                key("radius.max"),
+                                max,
+                                format!("must be ≥ radius.min = {min}"),
+                            ));
+                        }
+                        Ok(())
+                    }
+                }
+            };
+            let check_fill = |count: &Option<u32>,
+                              packing: &Option<f64>,
+                              scale: f64|
+             -> Result<(), SceneError> {
+                match (count, packing) {
+                    (Some(_), None) => {}
+                    (None, Some(phi)) => self.in_range(
+                        key("packing"),
+                        *phi,
+                        1e-6,
+                        0.74,
+                        "packing fraction of the full-size spheres (below close packing, 0.74)",
+                    )?,
+                    _ => return Err(self.e(
+                        key("count"),
+                        "",
+                        "give either `count` (spheres) or `packing` (target fraction), not both",
+                    )),
+                }
+                self.in_range(
+                    key("insert_scale"),
+                    scale,
+                    0.05,
+                    1.0,
+                    "fraction of the radius at insertion",
+                )
+            };
+            match p {
+                ParticleSpec::List { material, spheres } => {
+                    self.material_index(key("material"), material)?;
+                    for (q, s) in spheres.iter().enumerate() {
+                        self.positive(key(&format!("spheres.{q}.radius")), s.radius)?;
+                    }
+                }
+                ParticleSpec::Lattice {
+                    material,
+                    spacing,
+                    radius,
+                    ..
+                } => {
+                    self.material_index(key("material"), material)?;
+                    self.positive(key("radius"), *radius)?;
+                    for (q, s) in spacing.iter().enumerate() {
+                        if *s < 2.0 * radius {
+                            return Err(self.e(
+                                key(&format!("spacing.{q}")),
+                                s,
+                                format!(
+                                    "must be ≥ 2 × radius = {} so spheres do not overlap",
+                                    2.0 * radius
+                                ),
+                            ));
+                        }
+                    }
+                }
+                ParticleSpec::RandomBox {
+                    material,
+                    min,
+                    max,
+                    radius,
+                    count,
+                    packing,
+                    insert_scale,
+                    ..
+                } => {
+                    self.material_index(key("material"), material)?;
+                    check_radius(radius)?;
+                    check_fill(count, packing, *insert_scale)?;
+                    for q in 0..3 {
+                        if max[q] <= min[q] {
+                            return Err(self.e(
+                                key(&format!("max.{q}")),
+                                max[q],
+                                format!("must exceed min.{q} = {}", min[q]),
+                            ));
+                        }
+                    }
+                }
+                ParticleSpec::RandomCylinder {
+                    material,
+                    cylinder_radius,
+                    length,
+                    radius,
+                    count,
+                    packing,
+                    insert_scale,
+                    ..
+                } => {
+                    self.material_index(key("material"), material)?;
+                    check_radius(radius)?;
+                    check_fill(count, packing, *insert_scale)?;
+                    self.positive(key("cylinder_radius"), *cylinder_radius)?;
+                    self.positive(key("length"), *length)?;
+                }
+                ParticleSpec::File { material, .. } => {
+                    self.material_index(key("material"), material)?;
+                }
+            }
+        }
+        for (k, w) in f.walls.iter().enumerate() {
+            let key = |s: &str| format!("walls.{k}.{s}");
+            let material = match w {
+                WallSpec::Plane {
+                    normal, material, ..
+                } => {
+                    if Vec3::from(*normal).norm() == 0.0 {
+                        return Err(self.e(
+                            key("normal"),
+                            format!("{normal:?}"),
+                            "must be a non-zero vector",
+                        ));
+                    }
+                    material
+                }
+                WallSpec::Cylinder {
+                    axis,
+                    radius,
+                    length,
+                    material,
+                    ..
+                } => {
+                    if Vec3::from(*axis).norm() == 0.0 {
+                        return Err(self.e(
+                            key("axis"),
+                            format!("{axis:?}"),
+                            "must be a non-zero vector",
+                        ));
+                    }
+                    self.positive(key("radius"), *radius)?;
+                    self.positive(key("length"), *length)?;
+                    material
+                }
+                WallSpec::Mesh {
+                    scale, material, ..
+                } => {
+                    self.positive(key("scale"), *scale)?;
+                    material
+                }
+                WallSpec::Box {
+                    min,
+                    max,
+                    open,
+                    material,
+                    ..
+                } => {
+                    for q in 0..3 {
+                        if max[q] <= min[q] {
+                            return Err(self.e(
+                                key(&format!("max.{q}")),
+                                max[q],
+                                format!("must exceed min.{q} = {}", min[q]),
+                            ));
+                        }
+                    }
+                    for (q, o) in open.iter().enumerate() {
+                        if !BOX_FACES.contains(&o.as_str()) {
+                            return Err(self.e(
+                                key(&format!("open.{q}")),
+                                format!("\"{o}\""),
+                                format!("a box face: one of {BOX_FACES:?}"),
+                            ));
+                        }
+                    }
+                    material
+                }
+            };
+            if material != "rigid" {
+                self.material_index(key("material"), material)?;
+            }
+            let earlier: Vec<String> = f.walls[..k].iter().flat_map(|o| o.names()).collect();
+            if let Some(dup) = w.names().into_iter().find(|n| earlier.contains(n)) {
+                return Err(self.e(
+                    key("name"),
+                    format!("\"{dup}\""),
+                    "wall names must be unique (a box's faces are NAME_xlo … NAME_zhi)",
+                ));
+            }
+        }
+        if f.stages.is_empty() {
+            return Err(self.e("stages", "[]", "at least one [[stages]] entry is needed"));
+        }
+        for (k, s) in f.stages.iter().enumerate() {
+            let key = |x: &str| format!("stages.{k}.{x}");
+            let ends =
+                s.duration.is_some() as u8 + s.steps.is_some() as u8 + s.until.is_some() as u8;
+            if ends != 1 {
+                return Err(self.e(
+                    format!("stages.{k}"),
+                    format!("\"{}\"", s.name),
+                    "needs exactly one end condition: `duration` [s], `steps`, or an `until` table",
+                ));
+            }
+            if let Some(d) = s.duration {
+                self.positive(key("duration"), d)?;
+            }
+            if let Some(mu) = s.friction {
+                self.in_range(
+                    key("friction"),
+                    mu,
+                    0.0,
+                    10.0,
+                    "friction coefficient of the stage",
+                )?;
+            }
+            if let Some(mu_r) = s.rolling_friction {
+                self.in_range(
+                    key("rolling_friction"),
+                    mu_r,
+                    0.0,
+                    1.0,
+                    "rolling coefficient of the stage",
+                )?;
+            }
+            if let Some(r) = s.radius_scale {
+                self.in_range(
+                    key("radius_scale"),
+                    r,
+                    1e-3,
+                    1.0,
+                    "grain radius scale at the stage end",
+                )?;
+                if s.duration.is_none() {
+                    return Err(self.e(
+                        key("radius_scale"),
+                        r,
+                        "grains grow over the stage's `duration`: give `duration` [s] as its end condition",
+                    ));
+                }
+            }
+            if s.steps == Some(0) {
+                return Err(self.e(key("steps"), 0, "must be ≥ 1"));
+            }
+            if let Some(u) = &s.until {
+                if u.kinetic_energy_below.is_none()
+                    && u.unbalanced_force_below.is_none()
+                    && u.servo_error_below.is_none()
+                {
+                    return Err(self.e(
+                        key("until"),
+                        "",
+                        "needs `kinetic_energy_below` [J], `unbalanced_force_below` [-] and/or `servo_error_below` [-]",
+                    ));
+                }
+                self.positive(key("until.max_duration"), u.max_duration)?;
+                if u.check_every == 0 {
+                    return Err(self.e(key("until.check_every"), 0, "must be ≥ 1 step"));
+                }
+            }
+            for (wname, m) in &s.walls {
+                let wkey = format!("stages.{k}.walls.{wname}");
+                let names = self.wall_names();
+                if !names.contains(wname) {
+                    return Err(self.e(
+                        wkey,
+                        "",
+                        format!("no wall of that name; walls: {names:?}"),
+                    ));
+                }
+                if let Some(sv) = &m.servo {
+                    let plane = self.file.walls.iter().any(|w| {
+                        matches!(w, WallSpec::Plane { name, .. } if name == wname)
+                            || matches!(w, WallSpec::Box { name, .. } if wname.starts_with(&format!("{name}_")))
+                    });
+                    if !plane || m.velocity.is_some() || m.times.is_some() {
+                        return Err(self.e(
+                            format!("{wkey}.servo"),
+                            "",
+                            "a servo drives a plane alone: no `velocity` or program beside it",
+                        ));
+                    }
+                    self.positive(format!("{wkey}.servo.gain"), sv.gain)?;
+                    self.positive(format!("{wkey}.servo.max_speed"), sv.max_speed)?;
+                    if !sv.force.is_finite() {
+                        return Err(self.e(
+                            format!("{wkey}.servo.force"),
+                            sv.force,
+                            "a finite force in N",
+                        ));
+                    }
+                    continue;
+                }
+                match (&m.velocity, &m.times, &m.displacements) {
+                    (Some(_), None, None) => {}
+                    (None, Some(t), Some(d)) => {
+                        if t.len() < 2 || t.len() != d.len() {
+                            return Err(self.e(
+                                format!("{wkey}.times"),
+                                format!("{t:?}"),
+                                format!(
+                                    "needs ≥ 2 times and as many displacements (got {})",
+                                    d.len()
+                                ),
+                            ));
+                        }
+                        if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
+                            return Err(self.e(
+                                format!("{wkey}.times"),
+                                format!("{t:?}"),
+                                "must start at 0 and increase strictly",
+                            ));
+                        }
+                    }
+                    _ => return Err(self.e(
+                        wkey,
+                        "",
+                        "give either `velocity = [vx, vy, vz]` or both `times` and `displacements`",
+                    )),
+                }
+            }
+        }
+        let scales: Vec<f64> = f
+            .particles
+            .iter()
+            .map(|p| match p {
+                ParticleSpec::RandomBox { insert_scale, .. }
+                | ParticleSpec::RandomCylinder { insert_scale, .. } => *insert_scale,
+                _ => 1.0,
+            })
+            .collect();
+        if let Some(k) = scales.iter().position(|s| *s != scales[0]) {
+            return Err(self.e(
+                format!("particles.{k}.insert_scale"),
+                scales[k],
+                format!(
+                    "the same for every [[particles]] entry (grains grow together; particles.0 has {})",
+                    scales[0]
+                ),
+            ));
+        }
+        let walls = self.wall_names();
+        for (k, m) in f.membranes.iter().enumerate() {
+            let key = |s: &str| format!("membranes.{k}.{s}");
+            for (name, v) in [
+                ("radius", m.radius),
+                ("length", m.length),
+                ("thickness", m.thickness),
+                ("young", m.young),
+                ("density", m.density),
+            ] {
+                self.positive(key(name), v)?;
+            }
+            if let Some(sp) = m.spacing {
+                self.positive(key("spacing"), sp)?;
+            }
+            self.in_range(
+                key("damping"),
+                m.damping,
+                0.0,
+                1.0,
+                "damping ratio of the edge dashpots",
+            )?;
+            if let Some(cl) = &m.clamp_to {
+                for (i, w) in cl.iter().enumerate() {
+                    if !walls.contains(w) {
+                        return Err(self.e(
+                            key(&format!("clamp_to.{i}")),
+                            format!("\"{w}\""),
+                            format!("a wall name ({})", walls.join(", ")),
+                        ));
+                    }
+                }
+            }
+        }
+        for (k, st) in f.stages.iter().enumerate() {
+            for (i, w) in st.remove_walls.iter().enumerate() {
+                if !walls.contains(w) {
+                    return Err(self.e(
+                        format!("stages.{k}.remove_walls.{i}"),
+                        format!("\"{w}\""),
+                        format!("a wall name ({})", walls.join(", ")),
+                    ));
+                }
+            }
+            for (name, t) in &st.membranes {
+                let key = format!("stages.{k}.membranes.{name}");
+                if !f.membranes.iter().any(|m| &m.name == name) {
+                    let names: Vec<&str> = f.membranes.iter().map(|m| m.name.as_str()).collect();
+                    return Err(self.e(
+                        key,
+                        format!("\"{name}\""),
+                        format!(
+                            "a membrane name ({})",
+                            if names.is_empty() {
+                                "the scene has none".to_string()
+                            } else {
+                                names.join(", ")
+                            }
+                        ),
+                    ));
+                }
+                if !(t.ramp.is_finite() && t.ramp >= 0.0) {
+                    return Err(self.e(format!("{key}.ramp"), t.ramp, "a duration ≥ 0 s"));
+                }
+                if let Some(p) = t.pressure.filter(|p| !p.is_finite()) {
+                    return Err(self.e(format!("{key}.pressure"), p, "a finite pressure in Pa"));
+                }
+            }
+        }
+        for (k, p) in f.output.probes.iter().enumerate() {
+            // Particle ids are checked against the count when the scene is built.
+            crate::output::probes::parse(p, &walls, usize::MAX).map_err(|allowed| {
+                self.e(format!("output.probes.{k}"), format!("\"{p}\""), allowed)
+            })?;
+        }
+        if let Some(x) = &f.crosscheck {
+            for (k, p) in x.peers.iter().enumerate() {
+                if p != "liggghts" && p != "yade" {
+                    return Err(self.e(
+                        format!("crosscheck.peers.{k}"),
+                        format!("\"{p}\""),
+                        "\"liggghts\" or \"yade\"",
+                    ));
+                }
+            }
+            if x.compare.is_empty() {
+                return Err(self.e(
+                    "crosscheck.compare",
+                    "[]",
+                    "at least one [[crosscheck.compare]] entry",
+                ));
+            }
+            for (k, c) in x.compare.iter().enumerate() {
+                let key = |s: &str| format!("crosscheck.compare.{k}.{s}");
+                let tol = |name: &str, v: f64| -> Result<(), SceneError> {
+                    if v.is_finite() && v > 0.0 && v < 1.0 {
+                        Ok(())
+                    } else {
+                        Err(self.e(key(name), v, "a fraction in (0, 1)"))
+                    }
+                };
+                match c {
+                    CompareSpec::Impact {
+                        b, wall, tolerance, ..
+                    } => {
+                        tol("tolerance", *tolerance)?;
+                        match (b, wall) {
+                            (Some(_), None) => {}
+                            (None, Some(w)) if walls.contains(w) => {}
+                            (None, Some(w)) => {
+                                return Err(self.e(
+                                    key("wall"),
+                                    format!("\"{w}\""),
+                                    format!("a wall name ({})", walls.join(", ")),
+                                ))
+                            }
+                            _ => return Err(self.e(
+                                key("b"),
+                                "",
+                                "give exactly one of `b` (a particle id) and `wall` (a wall name)",
+                            )),
+                        }
+                    }
+                    CompareSpec::Rebound {
+                        quantities,
+                        tolerance,
+                        ..
+                    } => {
+                        tol("tolerance", *tolerance)?;
+                        for (i, q) in quantities.iter().enumerate() {
+                            if !["vx", "vy", "vz", "wx", "wy", "wz"].contains(&q.as_str()) {
+                                return Err(self.e(
+                                    key(&format!("quantities.{i}")),
+                                    format!("\"{q}\""),
+                                    "one of vx vy vz wx wy wz",
+                                ));
+                            }
+                        }
+                    }
+                    CompareSpec::Curve {
+                        x: px,
+                        y: py,
+                        tolerance,
+                        ..
+                    } => {
+                        tol("tolerance", *tolerance)?;
+                        for (name, p) in [("x", px), ("y", py)] {
+                            crate::output::probes::parse(p, &walls, usize::MAX).map_err(
+                                |allowed| self.e(key(name), format!("\"{p}\""), allowed),
+                            )?;
+                        }
+                    }
+                    CompareSpec::Bed {
+                        packing_tolerance,
+                        coordination_tolerance,
+                        region,
+                    } => {
+                        tol("packing_tolerance", *packing_tolerance)?;
+                        tol("coordination_tolerance", *coordination_tolerance)?;
+                        for q in 0..3 {
+                            if region.max[q] <= region.min[q] {
+                                return Err(self.e(
+                                    key(&format!("box.max.{q}")),
+                                    region.max[q],
+                                    format!("must exceed min.{q} = {}", region.min[q]),
+                                ));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(b) = &f.output.stress_box {
+            for q in 0..3 {
+                if b.max[q] <= b.min[q] {
+                    return Err(self.e(
+                        format!("output.stress_box.max.{q}"),
+                        b.max[q],
+                        format!("must exceed min.{q} = {}", b.min[q]),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
