@@ -15,6 +15,7 @@ pub mod rng;
 pub mod simulation;
 pub mod sleeve;
 pub mod team;
+pub mod timestep;
 pub mod walls;
 
 /// 3-vector of `f64` used for every position, velocity and force (nalgebra).

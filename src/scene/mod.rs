@@ -13,6 +13,7 @@ mod spec;
 mod stages;
 mod validate;
 
+pub use crate::engine::timestep::StepChoice;
 pub use generate::{random_fill, read_xyzr, Region};
 pub use overrides::apply_override;
 pub use spec::{
@@ -24,8 +25,8 @@ pub use spec::{
 use crate::engine::material::Material;
 use crate::engine::particles::Particles;
 use crate::engine::simulation::Simulation;
+use crate::engine::timestep::{self, StepRule};
 use crate::Vec3;
-use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 /// The scene format version this build reads.
@@ -68,17 +69,6 @@ pub struct Scene {
     pub path: PathBuf,
     /// The TOML after overrides (stored in the run folder for `--resume`).
     pub resolved: String,
-}
-
-/// How the time step was chosen, for the run log and `summary.json`.
-#[derive(Clone, Debug, Serialize)]
-pub struct StepChoice {
-    /// The step \[s\].
-    pub dt: f64,
-    /// Smallest Rayleigh time over the particles \[s\].
-    pub rayleigh: f64,
-    /// A sentence saying why.
-    pub reason: String,
 }
 
 fn err(
@@ -200,76 +190,37 @@ impl Scene {
         }
     }
 
-    /// Choose the time step from the scene and the generated particles.
+    /// Choose the time step from the scene and the generated particles (masses already
+    /// scaled by `time.mass_scale`).
     pub fn time_step(&self, particles: &Particles, materials: &[Material]) -> StepChoice {
-        let mut rayleigh = f64::INFINITY;
-        let mut which = (0usize, 0.0f64);
-        for i in 0..particles.len() {
-            if particles.kind[i] != crate::engine::particles::ParticleKind::Grain {
-                continue;
-            }
-            let m = particles.material[i].0 as usize;
-            let t = materials[m].rayleigh_time(particles.radius[i]);
-            if t < rayleigh {
-                rayleigh = t;
-                which = (m, particles.radius[i]);
-            }
-        }
-        // Mass scaling: every time scale of the contacts and springs grows by √f.
-        let f = self.file.time.mass_scale;
-        rayleigh *= f.sqrt();
-        let scaled = if f != 1.0 {
-            format!(" (masses scaled by time.mass_scale = {f})")
-        } else {
-            String::new()
-        };
-        let choice = match &self.file.time.step {
-            StepSpec::Fixed(dt) => StepChoice {
-                dt: *dt,
-                rayleigh,
-                reason: format!("time.step = {dt:e} s given in the scene ({:.4} × the Rayleigh time {rayleigh:.4e} s)", dt / rayleigh),
+        let r_grain = (0..particles.len())
+            .filter(|&i| particles.kind[i] == crate::engine::particles::ParticleKind::Grain)
+            .map(|i| particles.radius[i])
+            .fold(f64::INFINITY, f64::min);
+        let params: Vec<_> = self.file.membranes.iter().map(|m| m.params()).collect();
+        let lattices: Vec<_> = self
+            .file
+            .membranes
+            .iter()
+            .map(|m| self.lattice(m, r_grain))
+            .collect();
+        let sleeves: Vec<_> = params.iter().zip(&lattices).collect();
+        timestep::choose(
+            particles,
+            materials,
+            self.file.time.mass_scale,
+            self.step_rule(),
+            &sleeves,
+        )
+    }
+
+    /// The step rule of `[time]`.
+    fn step_rule(&self) -> StepRule {
+        match &self.file.time.step {
+            StepSpec::Fixed(dt) => StepRule::Fixed(*dt),
+            StepSpec::Auto(_) => StepRule::Auto {
+                safety: self.file.time.safety,
             },
-            StepSpec::Auto(_) => {
-                let s = self.file.time.safety;
-                // Springs: an interior membrane node sits on 6 edges; Δt ≤ s · 2√(m / 6k).
-                let mut spring = (f64::INFINITY, String::new());
-                let r_grain = (0..particles.len())
-                    .filter(|&i| particles.kind[i] == crate::engine::particles::ParticleKind::Grain)
-                    .map(|i| particles.radius[i])
-                    .fold(f64::INFINITY, f64::min);
-                for m in &self.file.membranes {
-                    let lat = self.lattice(m, r_grain);
-                    let k = 3f64.sqrt() / 2.0 * m.young * m.thickness;
-                    let a = lat.node_areas().iter().cloned().fold(f64::INFINITY, f64::min);
-                    let t = s * 2.0 * (f * m.density * m.thickness * a / (6.0 * k)).sqrt();
-                    if t < spring.0 {
-                        spring = (t, m.name.clone());
-                    }
-                }
-                if spring.0 < s * rayleigh {
-                    StepChoice {
-                        dt: spring.0,
-                        rayleigh,
-                        reason: format!(
-                            "auto: {s} × 2√(m/Σk) of the edge springs of membrane \"{}\" ({:.6e} s), stiffer than {s} × the Rayleigh time {rayleigh:.6e} s",
-                            spring.1, spring.0
-                        ),
-                    }
-                } else {
-                    StepChoice {
-                        dt: s * rayleigh,
-                        rayleigh,
-                        reason: format!(
-                            "auto: {s} × Rayleigh time {rayleigh:.6e} s of material \"{}\" at radius {:.4e} m (no spring constraint is stiffer)",
-                            materials[which.0].name, which.1
-                        ),
-                    }
-                }
-            }
-        };
-        StepChoice {
-            reason: choice.reason + &scaled,
-            ..choice
         }
     }
 
