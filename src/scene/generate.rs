@@ -184,109 +184,65 @@ impl Scene {
                     )))
                 }
             };
-            if let WallSpec::Box {
-                name,
-                min,
-                max,
-                open,
-                material,
-                friction,
-                restitution,
-            } = spec
-            {
-                let (lo, hi) = (Vec3::from(*min), Vec3::from(*max));
-                for (q, face) in BOX_FACES.iter().enumerate() {
-                    if open.iter().any(|o| o == face) {
-                        continue;
-                    }
-                    let axis = q / 2;
-                    let upper = q % 2 == 1;
-                    let mut normal = Vec3::zeros();
-                    normal[axis] = if upper { -1.0 } else { 1.0 };
-                    out.push(Wall {
-                        name: format!("{name}_{face}"),
-                        shape: Shape::Plane {
+            let surface = spec.surface();
+            let wall = |name: String, shape: Shape| -> Result<Wall, SceneError> {
+                Ok(Wall {
+                    name,
+                    shape,
+                    material: wall_material(surface.material)?,
+                    friction: surface.friction,
+                    restitution: surface.restitution,
+                    offset: Vec3::zeros(),
+                    velocity: Vec3::zeros(),
+                    active: true,
+                })
+            };
+            let shape = match spec {
+                WallSpec::Box { min, max, open, .. } => {
+                    let (lo, hi) = (Vec3::from(*min), Vec3::from(*max));
+                    for (q, face) in BOX_FACES.iter().enumerate() {
+                        if open.iter().any(|o| o == face) {
+                            continue;
+                        }
+                        let axis = q / 2;
+                        let upper = q % 2 == 1;
+                        let mut normal = Vec3::zeros();
+                        normal[axis] = if upper { -1.0 } else { 1.0 };
+                        let shape = Shape::Plane {
                             point: if upper { hi } else { lo },
                             normal,
-                        },
-                        material: wall_material(material)?,
-                        friction: *friction,
-                        restitution: *restitution,
-                        offset: Vec3::zeros(),
-                        velocity: Vec3::zeros(),
-                        active: true,
-                    });
+                        };
+                        out.push(wall(format!("{}_{face}", surface.name), shape)?);
+                    }
+                    continue;
                 }
-                continue;
-            }
-            let (name, shape, material, friction, restitution) = match spec {
-                WallSpec::Plane {
-                    name,
-                    point,
-                    normal,
-                    material,
-                    friction,
-                    restitution,
-                } => (
-                    name,
-                    Shape::Plane {
-                        point: (*point).into(),
-                        normal: Vec3::from(*normal).normalize(),
-                    },
-                    material,
-                    friction,
-                    restitution,
-                ),
+                WallSpec::Plane { point, normal, .. } => Shape::Plane {
+                    point: (*point).into(),
+                    normal: Vec3::from(*normal).normalize(),
+                },
                 WallSpec::Cylinder {
-                    name,
                     base,
                     axis,
                     radius,
                     length,
                     contact,
-                    material,
-                    friction,
-                    restitution,
-                } => (
-                    name,
-                    Shape::Cylinder {
-                        base: (*base).into(),
-                        axis: Vec3::from(*axis).normalize(),
-                        radius: *radius,
-                        length: *length,
-                        side: *contact,
-                    },
-                    material,
-                    friction,
-                    restitution,
-                ),
-                WallSpec::Mesh {
-                    name,
-                    path,
-                    scale,
-                    material,
-                    friction,
-                    restitution,
-                } => {
+                    ..
+                } => Shape::Cylinder {
+                    base: (*base).into(),
+                    axis: Vec3::from(*axis).normalize(),
+                    radius: *radius,
+                    length: *length,
+                    side: *contact,
+                },
+                WallSpec::Mesh { path, scale, .. } => {
                     let full = self.relative(path);
                     let (v, t) = read_stl(&full)
                         .map_err(|m| self.e(format!("walls.{k}.path"), format!("\"{path}\""), m))?;
-                    let shape = make_mesh(v, t, *scale)
-                        .map_err(|m| self.e(format!("walls.{k}.path"), format!("\"{path}\""), m))?;
-                    (name, shape, material, friction, restitution)
+                    make_mesh(v, t, *scale)
+                        .map_err(|m| self.e(format!("walls.{k}.path"), format!("\"{path}\""), m))?
                 }
-                WallSpec::Box { .. } => unreachable!("boxes are expanded above"),
             };
-            out.push(Wall {
-                name: name.clone(),
-                shape,
-                material: wall_material(material)?,
-                friction: *friction,
-                restitution: *restitution,
-                offset: Vec3::zeros(),
-                velocity: Vec3::zeros(),
-                active: true,
-            });
+            out.push(wall(surface.name.to_string(), shape)?);
         }
         Ok(out)
     }

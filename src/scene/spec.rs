@@ -306,13 +306,65 @@ fn default_inside() -> CylinderSide {
     CylinderSide::Inside
 }
 
+/// What every `[[walls]]` entry has whatever its shape: name and surface values.
+#[derive(Clone, Copy, Debug)]
+pub struct WallSurface<'a> {
+    /// Name (a box's name prefix).
+    pub name: &'a str,
+    /// `"rigid"` or a material name.
+    pub material: &'a str,
+    /// Friction override [-].
+    pub friction: Option<f64>,
+    /// Restitution override [-].
+    pub restitution: Option<f64>,
+}
+
 impl WallSpec {
+    /// The name and surface values of this entry, of any variant (serde's `flatten` does
+    /// not work with `deny_unknown_fields`, so each variant repeats these fields).
+    pub fn surface(&self) -> WallSurface<'_> {
+        let (WallSpec::Plane {
+            name,
+            material,
+            friction,
+            restitution,
+            ..
+        }
+        | WallSpec::Cylinder {
+            name,
+            material,
+            friction,
+            restitution,
+            ..
+        }
+        | WallSpec::Box {
+            name,
+            material,
+            friction,
+            restitution,
+            ..
+        }
+        | WallSpec::Mesh {
+            name,
+            material,
+            friction,
+            restitution,
+            ..
+        }) = self;
+        WallSurface {
+            name,
+            material,
+            friction: *friction,
+            restitution: *restitution,
+        }
+    }
+
     /// Names of the walls this entry builds (one, or a box's faces).
     pub(super) fn names(&self) -> Vec<String> {
         match self {
-            WallSpec::Plane { name, .. }
-            | WallSpec::Cylinder { name, .. }
-            | WallSpec::Mesh { name, .. } => vec![name.clone()],
+            WallSpec::Plane { .. } | WallSpec::Cylinder { .. } | WallSpec::Mesh { .. } => {
+                vec![self.surface().name.to_string()]
+            }
             WallSpec::Box { name, open, .. } => BOX_FACES
                 .iter()
                 .filter(|f| !open.iter().any(|o| o == *f))
