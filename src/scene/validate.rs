@@ -1,8 +1,11 @@
 //! Validation of a parsed scene: every check whose error names the file, the key, the
-//! value and what is allowed. The checks run in a fixed order, so the first error a bad
-//! scene reports is always the same one.
+//! value and what is allowed. One function per table, called in a fixed order, so the
+//! first error a bad scene reports is always the same one.
 
-use super::{CompareSpec, ParticleSpec, RadiusSpec, Scene, SceneError, StepSpec, WallSpec};
+use super::{
+    CompareSpec, MotionSpec, ParticleSpec, RadiusSpec, Scene, SceneError, StageSpec, StepSpec,
+    WallSpec,
+};
 use super::{BOX_FACES, SCENE_VERSION};
 use crate::Vec3;
 
@@ -30,7 +33,54 @@ impl Scene {
         }
     }
 
+    /// `name` under `key` must be one of the walls the scene builds.
+    fn wall_ref(&self, key: String, name: &str) -> Result<(), SceneError> {
+        let walls = self.wall_names();
+        if walls.iter().any(|w| w == name) {
+            Ok(())
+        } else {
+            Err(self.e(
+                key,
+                format!("\"{name}\""),
+                format!("a wall name ({})", walls.join(", ")),
+            ))
+        }
+    }
+
+    /// An axis-aligned box `min`–`max` under `key` (`KEY.max.q` names a bad corner)
+    /// must have `max > min` along each axis.
+    fn check_box(&self, key: &str, min: &[f64; 3], max: &[f64; 3]) -> Result<(), SceneError> {
+        for q in 0..3 {
+            if max[q] <= min[q] {
+                return Err(self.e(
+                    format!("{key}.max.{q}"),
+                    max[q],
+                    format!("must exceed min.{q} = {}", min[q]),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Every check, table by table, in the order their errors are reported.
     pub(super) fn validate(&self) -> Result<(), SceneError> {
+        self.check_version_time()?;
+        self.check_neighbor_limits()?;
+        self.check_materials()?;
+        self.check_interactions()?;
+        self.check_particles()?;
+        self.check_walls()?;
+        self.check_stages()?;
+        self.check_insert_scales()?;
+        self.check_membranes()?;
+        self.check_stage_refs()?;
+        self.check_probes()?;
+        self.check_crosscheck()?;
+        self.check_stress_box()
+    }
+
+    /// `version` and `[time]`.
+    fn check_version_time(&self) -> Result<(), SceneError> {
         let f = &self.file;
         if f.version != SCENE_VERSION {
             return Err(self.e(
@@ -63,7 +113,12 @@ impl Scene {
             1.0,
             1e8,
             "mass scaling factor (1 = real inertia)",
-        )?;
+        )
+    }
+
+    /// `[neighbor]` and `[limits]`.
+    fn check_neighbor_limits(&self) -> Result<(), SceneError> {
+        let f = &self.file;
         if let Some(s) = f.neighbor.skin {
             self.positive("neighbor.skin".into(), s)?;
         }
@@ -81,7 +136,12 @@ impl Scene {
         self.positive(
             "limits.max_step_travel_ratio".into(),
             f.limits.max_step_travel_ratio,
-        )?;
+        )
+    }
+
+    /// `[[materials]]`.
+    fn check_materials(&self) -> Result<(), SceneError> {
+        let f = &self.file;
         if f.materials.is_empty() {
             return Err(self.e(
                 "materials",
@@ -130,7 +190,12 @@ impl Scene {
                 ));
             }
         }
-        for (k, it) in f.interactions.iter().enumerate() {
+        Ok(())
+    }
+
+    /// `[[interactions]]`.
+    fn check_interactions(&self) -> Result<(), SceneError> {
+        for (k, it) in self.file.interactions.iter().enumerate() {
             for (q, name) in it.materials.iter().enumerate() {
                 self.material_index(format!("interactions.{k}.materials.{q}"), name)?;
             }
@@ -149,6 +214,64 @@ impl Scene {
                 "0 < e ≤ 1",
             )?;
         }
+        Ok(())
+    }
+
+    /// The radii of a generated `[[particles]]` entry (`key` makes its keys).
+    fn check_radius(&self, key: impl Fn(&str) -> String, r: &RadiusSpec) -> Result<(), SceneError> {
+        match r {
+            RadiusSpec::Fixed(v) => self.positive(key("radius"), *v),
+            RadiusSpec::Uniform { min, max } => {
+                self.positive(key("radius.min"), *min)?;
+                if max < min {
+                    return Err(self.e(
+                        key("radius.max"),
+                        max,
+                        format!("must be ≥ radius.min = {min}"),
+                    ));
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// How many spheres a random fill asks for, and its insertion scale.
+    fn check_fill(
+        &self,
+        key: impl Fn(&str) -> String,
+        count: &Option<u32>,
+        packing: &Option<f64>,
+        scale: f64,
+    ) -> Result<(), SceneError> {
+        match (count, packing) {
+            (Some(_), None) => {}
+            (None, Some(phi)) => self.in_range(
+                key("packing"),
+                *phi,
+                1e-6,
+                0.74,
+                "packing fraction of the full-size spheres (below close packing, 0.74)",
+            )?,
+            _ => {
+                return Err(self.e(
+                    key("count"),
+                    "",
+                    "give either `count` (spheres) or `packing` (target fraction), not both",
+                ))
+            }
+        }
+        self.in_range(
+            key("insert_scale"),
+            scale,
+            0.05,
+            1.0,
+            "fraction of the radius at insertion",
+        )
+    }
+
+    /// `[[particles]]`.
+    fn check_particles(&self) -> Result<(), SceneError> {
+        let f = &self.file;
         if f.particles.is_empty() {
             return Err(self.e(
                 "particles",
@@ -158,49 +281,6 @@ impl Scene {
         }
         for (k, p) in f.particles.iter().enumerate() {
             let key = |s: &str| format!("particles.{k}.{s}");
-            let check_radius = |r: &RadiusSpec| -> Result<(), SceneError> {
-                match r {
-                    RadiusSpec::Fixed(v) => self.positive(key("radius"), *v),
-                    RadiusSpec::Uniform { min, max } => {
-                        self.positive(key("radius.min"), *min)?;
-                        if max < min {
-                            return Err(self.e(
-                                key("radius.max"),
-                                max,
-                                format!("must be ≥ radius.min = {min}"),
-                            ));
-                        }
-                        Ok(())
-                    }
-                }
-            };
-            let check_fill = |count: &Option<u32>,
-                              packing: &Option<f64>,
-                              scale: f64|
-             -> Result<(), SceneError> {
-                match (count, packing) {
-                    (Some(_), None) => {}
-                    (None, Some(phi)) => self.in_range(
-                        key("packing"),
-                        *phi,
-                        1e-6,
-                        0.74,
-                        "packing fraction of the full-size spheres (below close packing, 0.74)",
-                    )?,
-                    _ => return Err(self.e(
-                        key("count"),
-                        "",
-                        "give either `count` (spheres) or `packing` (target fraction), not both",
-                    )),
-                }
-                self.in_range(
-                    key("insert_scale"),
-                    scale,
-                    0.05,
-                    1.0,
-                    "fraction of the radius at insertion",
-                )
-            };
             match p {
                 ParticleSpec::List { material, spheres } => {
                     self.material_index(key("material"), material)?;
@@ -240,17 +320,9 @@ impl Scene {
                     ..
                 } => {
                     self.material_index(key("material"), material)?;
-                    check_radius(radius)?;
-                    check_fill(count, packing, *insert_scale)?;
-                    for q in 0..3 {
-                        if max[q] <= min[q] {
-                            return Err(self.e(
-                                key(&format!("max.{q}")),
-                                max[q],
-                                format!("must exceed min.{q} = {}", min[q]),
-                            ));
-                        }
-                    }
+                    self.check_radius(key, radius)?;
+                    self.check_fill(key, count, packing, *insert_scale)?;
+                    self.check_box(&format!("particles.{k}"), min, max)?;
                 }
                 ParticleSpec::RandomCylinder {
                     material,
@@ -263,8 +335,8 @@ impl Scene {
                     ..
                 } => {
                     self.material_index(key("material"), material)?;
-                    check_radius(radius)?;
-                    check_fill(count, packing, *insert_scale)?;
+                    self.check_radius(key, radius)?;
+                    self.check_fill(key, count, packing, *insert_scale)?;
                     self.positive(key("cylinder_radius"), *cylinder_radius)?;
                     self.positive(key("length"), *length)?;
                 }
@@ -273,12 +345,16 @@ impl Scene {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// `[[walls]]`.
+    fn check_walls(&self) -> Result<(), SceneError> {
+        let f = &self.file;
         for (k, w) in f.walls.iter().enumerate() {
             let key = |s: &str| format!("walls.{k}.{s}");
-            let material = match w {
-                WallSpec::Plane {
-                    normal, material, ..
-                } => {
+            match w {
+                WallSpec::Plane { normal, .. } => {
                     if Vec3::from(*normal).norm() == 0.0 {
                         return Err(self.e(
                             key("normal"),
@@ -286,13 +362,11 @@ impl Scene {
                             "must be a non-zero vector",
                         ));
                     }
-                    material
                 }
                 WallSpec::Cylinder {
                     axis,
                     radius,
                     length,
-                    material,
                     ..
                 } => {
                     if Vec3::from(*axis).norm() == 0.0 {
@@ -304,30 +378,12 @@ impl Scene {
                     }
                     self.positive(key("radius"), *radius)?;
                     self.positive(key("length"), *length)?;
-                    material
                 }
-                WallSpec::Mesh {
-                    scale, material, ..
-                } => {
+                WallSpec::Mesh { scale, .. } => {
                     self.positive(key("scale"), *scale)?;
-                    material
                 }
-                WallSpec::Box {
-                    min,
-                    max,
-                    open,
-                    material,
-                    ..
-                } => {
-                    for q in 0..3 {
-                        if max[q] <= min[q] {
-                            return Err(self.e(
-                                key(&format!("max.{q}")),
-                                max[q],
-                                format!("must exceed min.{q} = {}", min[q]),
-                            ));
-                        }
-                    }
+                WallSpec::Box { min, max, open, .. } => {
+                    self.check_box(&format!("walls.{k}"), min, max)?;
                     for (q, o) in open.iter().enumerate() {
                         if !BOX_FACES.contains(&o.as_str()) {
                             return Err(self.e(
@@ -337,9 +393,9 @@ impl Scene {
                             ));
                         }
                     }
-                    material
                 }
-            };
+            }
+            let material = w.surface().material;
             if material != "rigid" {
                 self.material_index(key("material"), material)?;
             }
@@ -352,6 +408,12 @@ impl Scene {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// `[[stages]]`: end conditions, stage settings and wall motions.
+    fn check_stages(&self) -> Result<(), SceneError> {
+        let f = &self.file;
         if f.stages.is_empty() {
             return Err(self.e("stages", "[]", "at least one [[stages]] entry is needed"));
         }
@@ -369,40 +431,7 @@ impl Scene {
             if let Some(d) = s.duration {
                 self.positive(key("duration"), d)?;
             }
-            if let Some(mu) = s.friction {
-                self.in_range(
-                    key("friction"),
-                    mu,
-                    0.0,
-                    10.0,
-                    "friction coefficient of the stage",
-                )?;
-            }
-            if let Some(mu_r) = s.rolling_friction {
-                self.in_range(
-                    key("rolling_friction"),
-                    mu_r,
-                    0.0,
-                    1.0,
-                    "rolling coefficient of the stage",
-                )?;
-            }
-            if let Some(r) = s.radius_scale {
-                self.in_range(
-                    key("radius_scale"),
-                    r,
-                    1e-3,
-                    1.0,
-                    "grain radius scale at the stage end",
-                )?;
-                if s.duration.is_none() {
-                    return Err(self.e(
-                        key("radius_scale"),
-                        r,
-                        "grains grow over the stage's `duration`: give `duration` [s] as its end condition",
-                    ));
-                }
-            }
+            self.check_stage_settings(k, s)?;
             if s.steps == Some(0) {
                 return Err(self.e(key("steps"), 0, "must be ≥ 1"));
             }
@@ -423,68 +452,118 @@ impl Scene {
                 }
             }
             for (wname, m) in &s.walls {
-                let wkey = format!("stages.{k}.walls.{wname}");
-                let names = self.wall_names();
-                if !names.contains(wname) {
-                    return Err(self.e(
-                        wkey,
-                        "",
-                        format!("no wall of that name; walls: {names:?}"),
-                    ));
-                }
-                if let Some(sv) = &m.servo {
-                    let plane = self.file.walls.iter().any(|w| {
-                        matches!(w, WallSpec::Plane { name, .. } if name == wname)
-                            || matches!(w, WallSpec::Box { name, .. } if wname.starts_with(&format!("{name}_")))
-                    });
-                    if !plane || m.velocity.is_some() || m.times.is_some() {
-                        return Err(self.e(
-                            format!("{wkey}.servo"),
-                            "",
-                            "a servo drives a plane alone: no `velocity` or program beside it",
-                        ));
-                    }
-                    self.positive(format!("{wkey}.servo.gain"), sv.gain)?;
-                    self.positive(format!("{wkey}.servo.max_speed"), sv.max_speed)?;
-                    if !sv.force.is_finite() {
-                        return Err(self.e(
-                            format!("{wkey}.servo.force"),
-                            sv.force,
-                            "a finite force in N",
-                        ));
-                    }
-                    continue;
-                }
-                match (&m.velocity, &m.times, &m.displacements) {
-                    (Some(_), None, None) => {}
-                    (None, Some(t), Some(d)) => {
-                        if t.len() < 2 || t.len() != d.len() {
-                            return Err(self.e(
-                                format!("{wkey}.times"),
-                                format!("{t:?}"),
-                                format!(
-                                    "needs ≥ 2 times and as many displacements (got {})",
-                                    d.len()
-                                ),
-                            ));
-                        }
-                        if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
-                            return Err(self.e(
-                                format!("{wkey}.times"),
-                                format!("{t:?}"),
-                                "must start at 0 and increase strictly",
-                            ));
-                        }
-                    }
-                    _ => return Err(self.e(
-                        wkey,
-                        "",
-                        "give either `velocity = [vx, vy, vz]` or both `times` and `displacements`",
-                    )),
-                }
+                self.check_stage_wall(k, wname, m)?;
             }
         }
-        let scales: Vec<f64> = f
+        Ok(())
+    }
+
+    /// Stage `k`'s friction, rolling friction and grain growth.
+    fn check_stage_settings(&self, k: usize, s: &StageSpec) -> Result<(), SceneError> {
+        let key = |x: &str| format!("stages.{k}.{x}");
+        if let Some(mu) = s.friction {
+            self.in_range(
+                key("friction"),
+                mu,
+                0.0,
+                10.0,
+                "friction coefficient of the stage",
+            )?;
+        }
+        if let Some(mu_r) = s.rolling_friction {
+            self.in_range(
+                key("rolling_friction"),
+                mu_r,
+                0.0,
+                1.0,
+                "rolling coefficient of the stage",
+            )?;
+        }
+        if let Some(r) = s.radius_scale {
+            self.in_range(
+                key("radius_scale"),
+                r,
+                1e-3,
+                1.0,
+                "grain radius scale at the stage end",
+            )?;
+            if s.duration.is_none() {
+                return Err(self.e(
+                    key("radius_scale"),
+                    r,
+                    "grains grow over the stage's `duration`: give `duration` [s] as its end condition",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The motion of wall `wname` in stage `k`: a servo, a velocity or a program.
+    fn check_stage_wall(&self, k: usize, wname: &str, m: &MotionSpec) -> Result<(), SceneError> {
+        let wkey = format!("stages.{k}.walls.{wname}");
+        let names = self.wall_names();
+        if !names.iter().any(|n| n == wname) {
+            return Err(self.e(wkey, "", format!("no wall of that name; walls: {names:?}")));
+        }
+        if let Some(sv) = &m.servo {
+            let plane = self.file.walls.iter().any(|w| {
+                matches!(w, WallSpec::Plane { name, .. } if name == wname)
+                    || matches!(w, WallSpec::Box { name, .. } if wname.starts_with(&format!("{name}_")))
+            });
+            if !plane || m.velocity.is_some() || m.times.is_some() {
+                return Err(self.e(
+                    format!("{wkey}.servo"),
+                    "",
+                    "a servo drives a plane alone: no `velocity` or program beside it",
+                ));
+            }
+            self.positive(format!("{wkey}.servo.gain"), sv.gain)?;
+            self.positive(format!("{wkey}.servo.max_speed"), sv.max_speed)?;
+            if !sv.force.is_finite() {
+                return Err(self.e(
+                    format!("{wkey}.servo.force"),
+                    sv.force,
+                    "a finite force in N",
+                ));
+            }
+            return Ok(());
+        }
+        match (&m.velocity, &m.times, &m.displacements) {
+            (Some(_), None, None) => {}
+            (None, Some(t), Some(d)) => {
+                if t.len() < 2 || t.len() != d.len() {
+                    return Err(self.e(
+                        format!("{wkey}.times"),
+                        format!("{t:?}"),
+                        format!(
+                            "needs ≥ 2 times and as many displacements (got {})",
+                            d.len()
+                        ),
+                    ));
+                }
+                if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
+                    return Err(self.e(
+                        format!("{wkey}.times"),
+                        format!("{t:?}"),
+                        "must start at 0 and increase strictly",
+                    ));
+                }
+            }
+            _ => {
+                return Err(self.e(
+                    wkey,
+                    "",
+                    "give either `velocity = [vx, vy, vz]` or both `times` and `displacements`",
+                ))
+            }
+        }
+        Ok(())
+    }
+
+    /// Every generator inserts at the same `insert_scale` (grains grow together).
+    fn check_insert_scales(&self) -> Result<(), SceneError> {
+        let scales: Vec<f64> = self
+            .file
             .particles
             .iter()
             .map(|p| match p {
@@ -503,8 +582,12 @@ impl Scene {
                 ),
             ));
         }
-        let walls = self.wall_names();
-        for (k, m) in f.membranes.iter().enumerate() {
+        Ok(())
+    }
+
+    /// `[[membranes]]`.
+    fn check_membranes(&self) -> Result<(), SceneError> {
+        for (k, m) in self.file.membranes.iter().enumerate() {
             let key = |s: &str| format!("membranes.{k}.{s}");
             for (name, v) in [
                 ("radius", m.radius),
@@ -527,25 +610,19 @@ impl Scene {
             )?;
             if let Some(cl) = &m.clamp_to {
                 for (i, w) in cl.iter().enumerate() {
-                    if !walls.contains(w) {
-                        return Err(self.e(
-                            key(&format!("clamp_to.{i}")),
-                            format!("\"{w}\""),
-                            format!("a wall name ({})", walls.join(", ")),
-                        ));
-                    }
+                    self.wall_ref(key(&format!("clamp_to.{i}")), w)?;
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The walls a stage removes and the membranes it sets, by name.
+    fn check_stage_refs(&self) -> Result<(), SceneError> {
+        let f = &self.file;
         for (k, st) in f.stages.iter().enumerate() {
             for (i, w) in st.remove_walls.iter().enumerate() {
-                if !walls.contains(w) {
-                    return Err(self.e(
-                        format!("stages.{k}.remove_walls.{i}"),
-                        format!("\"{w}\""),
-                        format!("a wall name ({})", walls.join(", ")),
-                    ));
-                }
+                self.wall_ref(format!("stages.{k}.remove_walls.{i}"), w)?;
             }
             for (name, t) in &st.membranes {
                 let key = format!("stages.{k}.membranes.{name}");
@@ -572,120 +649,126 @@ impl Scene {
                 }
             }
         }
-        for (k, p) in f.output.probes.iter().enumerate() {
-            // Particle ids are checked against the count when the scene is built.
+        Ok(())
+    }
+
+    /// `output.probes` (particle ids are checked against the count when the scene is
+    /// built).
+    fn check_probes(&self) -> Result<(), SceneError> {
+        let walls = self.wall_names();
+        for (k, p) in self.file.output.probes.iter().enumerate() {
             crate::output::probes::parse(p, &walls, usize::MAX).map_err(|allowed| {
                 self.e(format!("output.probes.{k}"), format!("\"{p}\""), allowed)
             })?;
         }
-        if let Some(x) = &f.crosscheck {
-            for (k, p) in x.peers.iter().enumerate() {
-                if p != "liggghts" && p != "yade" {
-                    return Err(self.e(
-                        format!("crosscheck.peers.{k}"),
-                        format!("\"{p}\""),
-                        "\"liggghts\" or \"yade\"",
-                    ));
-                }
-            }
-            if x.compare.is_empty() {
+        Ok(())
+    }
+
+    /// `[crosscheck]`.
+    fn check_crosscheck(&self) -> Result<(), SceneError> {
+        let Some(x) = &self.file.crosscheck else {
+            return Ok(());
+        };
+        for (k, p) in x.peers.iter().enumerate() {
+            if p != "liggghts" && p != "yade" {
                 return Err(self.e(
-                    "crosscheck.compare",
-                    "[]",
-                    "at least one [[crosscheck.compare]] entry",
+                    format!("crosscheck.peers.{k}"),
+                    format!("\"{p}\""),
+                    "\"liggghts\" or \"yade\"",
                 ));
             }
-            for (k, c) in x.compare.iter().enumerate() {
-                let key = |s: &str| format!("crosscheck.compare.{k}.{s}");
-                let tol = |name: &str, v: f64| -> Result<(), SceneError> {
-                    if v.is_finite() && v > 0.0 && v < 1.0 {
-                        Ok(())
-                    } else {
-                        Err(self.e(key(name), v, "a fraction in (0, 1)"))
-                    }
-                };
-                match c {
-                    CompareSpec::Impact {
-                        b, wall, tolerance, ..
-                    } => {
-                        tol("tolerance", *tolerance)?;
-                        match (b, wall) {
-                            (Some(_), None) => {}
-                            (None, Some(w)) if walls.contains(w) => {}
-                            (None, Some(w)) => {
-                                return Err(self.e(
-                                    key("wall"),
-                                    format!("\"{w}\""),
-                                    format!("a wall name ({})", walls.join(", ")),
-                                ))
-                            }
-                            _ => return Err(self.e(
-                                key("b"),
-                                "",
-                                "give exactly one of `b` (a particle id) and `wall` (a wall name)",
-                            )),
-                        }
-                    }
-                    CompareSpec::Rebound {
-                        quantities,
-                        tolerance,
-                        ..
-                    } => {
-                        tol("tolerance", *tolerance)?;
-                        for (i, q) in quantities.iter().enumerate() {
-                            if !["vx", "vy", "vz", "wx", "wy", "wz"].contains(&q.as_str()) {
-                                return Err(self.e(
-                                    key(&format!("quantities.{i}")),
-                                    format!("\"{q}\""),
-                                    "one of vx vy vz wx wy wz",
-                                ));
-                            }
-                        }
-                    }
-                    CompareSpec::Curve {
-                        x: px,
-                        y: py,
-                        tolerance,
-                        ..
-                    } => {
-                        tol("tolerance", *tolerance)?;
-                        for (name, p) in [("x", px), ("y", py)] {
-                            crate::output::probes::parse(p, &walls, usize::MAX).map_err(
-                                |allowed| self.e(key(name), format!("\"{p}\""), allowed),
-                            )?;
-                        }
-                    }
-                    CompareSpec::Bed {
-                        packing_tolerance,
-                        coordination_tolerance,
-                        region,
-                    } => {
-                        tol("packing_tolerance", *packing_tolerance)?;
-                        tol("coordination_tolerance", *coordination_tolerance)?;
-                        for q in 0..3 {
-                            if region.max[q] <= region.min[q] {
-                                return Err(self.e(
-                                    key(&format!("box.max.{q}")),
-                                    region.max[q],
-                                    format!("must exceed min.{q} = {}", region.min[q]),
-                                ));
-                            }
-                        }
+        }
+        if x.compare.is_empty() {
+            return Err(self.e(
+                "crosscheck.compare",
+                "[]",
+                "at least one [[crosscheck.compare]] entry",
+            ));
+        }
+        for (k, c) in x.compare.iter().enumerate() {
+            self.check_compare(k, c)?;
+        }
+        Ok(())
+    }
+
+    /// `crosscheck.compare.k`.
+    fn check_compare(&self, k: usize, c: &CompareSpec) -> Result<(), SceneError> {
+        let key = |s: &str| format!("crosscheck.compare.{k}.{s}");
+        let tol = |name: &str, v: f64| -> Result<(), SceneError> {
+            if v.is_finite() && v > 0.0 && v < 1.0 {
+                Ok(())
+            } else {
+                Err(self.e(key(name), v, "a fraction in (0, 1)"))
+            }
+        };
+        match c {
+            CompareSpec::Impact {
+                b, wall, tolerance, ..
+            } => {
+                tol("tolerance", *tolerance)?;
+                match (b, wall) {
+                    (Some(_), None) => {}
+                    (None, Some(w)) => self.wall_ref(key("wall"), w)?,
+                    _ => {
+                        return Err(self.e(
+                            key("b"),
+                            "",
+                            "give exactly one of `b` (a particle id) and `wall` (a wall name)",
+                        ))
                     }
                 }
             }
-        }
-        if let Some(b) = &f.output.stress_box {
-            for q in 0..3 {
-                if b.max[q] <= b.min[q] {
-                    return Err(self.e(
-                        format!("output.stress_box.max.{q}"),
-                        b.max[q],
-                        format!("must exceed min.{q} = {}", b.min[q]),
-                    ));
+            CompareSpec::Rebound {
+                quantities,
+                tolerance,
+                ..
+            } => {
+                tol("tolerance", *tolerance)?;
+                for (i, q) in quantities.iter().enumerate() {
+                    if !["vx", "vy", "vz", "wx", "wy", "wz"].contains(&q.as_str()) {
+                        return Err(self.e(
+                            key(&format!("quantities.{i}")),
+                            format!("\"{q}\""),
+                            "one of vx vy vz wx wy wz",
+                        ));
+                    }
                 }
+            }
+            CompareSpec::Curve {
+                x: px,
+                y: py,
+                tolerance,
+                ..
+            } => {
+                tol("tolerance", *tolerance)?;
+                let walls = self.wall_names();
+                for (name, p) in [("x", px), ("y", py)] {
+                    crate::output::probes::parse(p, &walls, usize::MAX)
+                        .map_err(|allowed| self.e(key(name), format!("\"{p}\""), allowed))?;
+                }
+            }
+            CompareSpec::Bed {
+                packing_tolerance,
+                coordination_tolerance,
+                region,
+            } => {
+                tol("packing_tolerance", *packing_tolerance)?;
+                tol("coordination_tolerance", *coordination_tolerance)?;
+                self.check_box(
+                    &format!("crosscheck.compare.{k}.box"),
+                    &region.min,
+                    &region.max,
+                )?;
             }
         }
         Ok(())
+    }
+
+    /// `output.stress_box`.
+    fn check_stress_box(&self) -> Result<(), SceneError> {
+        match &self.file.output.stress_box {
+            Some(b) => self.check_box("output.stress_box", &b.min, &b.max),
+            None => Ok(()),
+        }
     }
 }
