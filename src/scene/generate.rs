@@ -2,6 +2,7 @@
 //! membranes' node lattices, and the walls.
 
 use super::{MembraneSpec, ParticleSpec, RadiusSpec, Scene, SceneError, WallSpec, BOX_FACES};
+use crate::engine::membrane::Lattice;
 use crate::engine::particles::{MaterialId, Particles};
 use crate::engine::rng::Rng;
 use crate::engine::walls::{make_mesh, read_stl, Shape, Wall, WallMaterial};
@@ -11,6 +12,13 @@ use std::path::Path;
 impl Scene {
     /// Generate the particles of every `[[particles]]` entry, in order.
     pub fn particles(&self) -> Result<Particles, SceneError> {
+        self.generate().map(|(particles, _)| particles)
+    }
+
+    /// The particles of every `[[particles]]` entry, then the nodes of every membrane,
+    /// with the membranes' lattices (built once: their spacing defaults to the smallest
+    /// grain radius, which is known only here).
+    pub(super) fn generate(&self) -> Result<(Particles, Vec<Lattice>), SceneError> {
         let mats = self.materials();
         let mut out = Particles::default();
         for (k, spec) in self.file.particles.iter().enumerate() {
@@ -106,7 +114,9 @@ impl Scene {
                 out.push_sphere(p, v, w, r, mats[mi].density, MaterialId(mi as u32));
             }
         }
+        // Only grains are in `out` so far: this is the smallest grain radius.
         let r_grain = out.radius.iter().cloned().fold(f64::INFINITY, f64::min);
+        let mut lattices = Vec::with_capacity(self.file.membranes.len());
         for (k, m) in self.file.membranes.iter().enumerate() {
             let lat = self.lattice(m, r_grain);
             let mi = self.material_index(format!("membranes.{k}.material"), &m.material)?;
@@ -128,12 +138,13 @@ impl Scene {
                     MaterialId(mi as u32),
                 );
             }
+            lattices.push(lat);
         }
-        Ok(out)
+        Ok((out, lattices))
     }
 
     /// The lattice of membrane `m` (spacing: its own, else the smallest grain radius `r_grain`).
-    pub fn lattice(&self, m: &MembraneSpec, r_grain: f64) -> crate::engine::membrane::Lattice {
+    pub fn lattice(&self, m: &MembraneSpec, r_grain: f64) -> Lattice {
         let spacing = m
             .spacing
             .unwrap_or(if r_grain.is_finite() { r_grain } else { 1.5e-3 });

@@ -190,30 +190,6 @@ impl Scene {
         }
     }
 
-    /// Choose the time step from the scene and the generated particles (masses already
-    /// scaled by `time.mass_scale`).
-    pub fn time_step(&self, particles: &Particles, materials: &[Material]) -> StepChoice {
-        let r_grain = (0..particles.len())
-            .filter(|&i| particles.kind[i] == crate::engine::particles::ParticleKind::Grain)
-            .map(|i| particles.radius[i])
-            .fold(f64::INFINITY, f64::min);
-        let params: Vec<_> = self.file.membranes.iter().map(|m| m.params()).collect();
-        let lattices: Vec<_> = self
-            .file
-            .membranes
-            .iter()
-            .map(|m| self.lattice(m, r_grain))
-            .collect();
-        let sleeves: Vec<_> = params.iter().zip(&lattices).collect();
-        timestep::choose(
-            particles,
-            materials,
-            self.file.time.mass_scale,
-            self.step_rule(),
-            &sleeves,
-        )
-    }
-
     /// The step rule of `[time]`.
     fn step_rule(&self) -> StepRule {
         match &self.file.time.step {
@@ -253,7 +229,7 @@ impl Scene {
 
     /// Build the simulation and report the step chosen.
     pub fn build(&self) -> Result<(Simulation, StepChoice), SceneError> {
-        let mut particles = self.particles()?;
+        let (mut particles, lattices) = self.generate()?;
         particles.sort_spatially();
         let materials = self.materials();
         let walls = self.walls()?;
@@ -264,7 +240,9 @@ impl Scene {
                 particles.inertia[i] *= f;
             }
         }
-        let choice = self.time_step(&particles, &materials);
+        let params: Vec<_> = self.file.membranes.iter().map(|m| m.params()).collect();
+        let sleeves: Vec<_> = params.iter().zip(&lattices).collect();
+        let choice = timestep::choose(&particles, &materials, f, self.step_rule(), &sleeves);
         let mut overrides = Vec::new();
         for (k, it) in self.file.interactions.iter().enumerate() {
             let a =
@@ -292,17 +270,12 @@ impl Scene {
             .iter()
             .filter(|k| **k == crate::engine::particles::ParticleKind::Grain)
             .count();
-        let r_grain = (0..sim.particles.len())
-            .filter(|&i| sim.particles.kind[i] == crate::engine::particles::ParticleKind::Grain)
-            .map(|i| sim.particles.radius[i])
-            .fold(f64::INFINITY, f64::min);
         let slot = sim.particles.index_of_ids();
         let mut first = grains;
-        for m in &self.file.membranes {
-            let lat = self.lattice(m, r_grain);
+        for ((m, p), lat) in self.file.membranes.iter().zip(&params).zip(&lattices) {
             let n = lat.nodes.len();
             let slots: Vec<u32> = (first..first + n).map(|id| slot[id] as u32).collect();
-            let mut ms = crate::engine::sleeve::Sleeve::new(&m.params(), &lat, slots);
+            let mut ms = crate::engine::sleeve::Sleeve::new(p, lat, slots);
             if let Some([a, b]) = &m.clamp_to {
                 let wall = |n: &String| {
                     self.wall_names()
