@@ -136,24 +136,16 @@ fn check_reports_an_overlapping_start() {
     let path = dir.path().join("overlap.toml");
     std::fs::write(
         &path,
-        r#"
-version = 1
-[[materials]]
-name = "pom"
-young = 2.9e9
-poisson = 0.35
-density = 1410.0
-[[particles]]
+        common::minimal_scene_with(
+            r#"[[particles]]
 kind = "list"
 material = "pom"
 spheres = [
   { pos = [0.0, 0.0, 0.0], radius = 0.0015 },
   { pos = [0.0027, 0.0, 0.0], radius = 0.0015 },
 ]
-[[stages]]
-name = "s"
-steps = 1
 "#,
+        ),
     )
     .unwrap();
     let out = jamdem().arg("check").arg(&path).output().unwrap();

@@ -1,25 +1,14 @@
 //! Particle generators: random fills are non-overlapping, inside their region, within
 //! their radius range and reproducible from the seed; lattices have the stated spacing.
 
+mod common;
+
 use jamdem::scene::Scene;
 use jamdem::Vec3;
 use std::path::Path;
 
 fn scene(particles: &str) -> Scene {
-    let text = format!(
-        r#"
-version = 1
-[[materials]]
-name = "pom"
-young = 2.9e9
-poisson = 0.35
-density = 1410.0
-{particles}
-[[stages]]
-name = "s"
-steps = 1
-"#
-    );
+    let text = common::minimal_scene_with(particles);
     Scene::from_str(&text, Path::new("gen.toml"), &[]).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -132,9 +121,7 @@ radius = 0.0015
 fn a_fill_too_dense_for_random_insertion_is_refused_with_the_key() {
     let text = CYL.replace("count = 600", "count = 20000");
     let err = Scene::from_str(
-        &format!(
-            "version = 1\n[[materials]]\nname = \"pom\"\nyoung = 2.9e9\npoisson = 0.35\ndensity = 1410.0\n{text}\n[[stages]]\nname = \"s\"\nsteps = 1\n"
-        ),
+        &common::minimal_scene_with(&text),
         Path::new("dense.toml"),
         &[],
     )

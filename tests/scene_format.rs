@@ -1,27 +1,14 @@
 //! Scene-format conveniences: partial tables take the documented defaults for the keys
 //! they omit, as `[time]`, `[output]` and `[contact]` do.
 
+mod common;
+
 use jamdem::scene::Scene;
 use std::path::Path;
 
-const BASE: &str = r#"
-version = 1
-[[materials]]
-name = "pom"
-young = 2.9e9
-poisson = 0.35
-density = 1410.0
-[[particles]]
-kind = "list"
-material = "pom"
-spheres = [{ pos = [0.0, 0.0, 0.01], radius = 0.0015 }]
-[[stages]]
-name = "s"
-steps = 10
-"#;
-
 fn load(extra: &str) -> Result<Scene, String> {
-    Scene::from_str(&format!("{BASE}\n{extra}"), Path::new("partial.toml"), &[])
+    let base = common::minimal_scene();
+    Scene::from_str(&format!("{base}\n{extra}"), Path::new("partial.toml"), &[])
         .map_err(|e| e.to_string())
 }
 

@@ -302,7 +302,11 @@ mod tests {
     use super::*;
     use crate::engine::walls::Motion;
 
-    const BOX: &str = r#"
+    /// The smallest valid scene of these tests: POM, a list of `spheres`, the `walls`
+    /// entries, and one stage `s` of one step followed by `stage` (its sub-tables).
+    fn minimal(spheres: &str, walls: &str, stage: &str) -> String {
+        format!(
+            r#"
 version = 1
 [[materials]]
 name = "pom"
@@ -312,23 +316,32 @@ density = 1410.0
 [[particles]]
 kind = "list"
 material = "pom"
-spheres = [{ pos = [0.01, 0.02, 0.03], radius = 0.001 }]
-[[walls]]
+spheres = {spheres}
+{walls}
+[[stages]]
+name = "s"
+steps = 1
+{stage}"#
+        )
+    }
+
+    /// One sphere in a 20 × 40 × 60 mm box `b` open at the top, whose floor rises.
+    fn box_scene() -> String {
+        minimal(
+            "[{ pos = [0.01, 0.02, 0.03], radius = 0.001 }]",
+            r#"[[walls]]
 kind = "box"
 name = "b"
 min = [0.0, 0.0, 0.0]
 max = [0.02, 0.04, 0.06]
-open = ["zhi"]
-[[stages]]
-name = "s"
-steps = 1
-[stages.walls.b_zlo]
-velocity = [0.0, 0.0, 0.1]
-"#;
+open = ["zhi"]"#,
+            "[stages.walls.b_zlo]\nvelocity = [0.0, 0.0, 0.1]\n",
+        )
+    }
 
     #[test]
     fn box_builds_inward_planes_named_by_face() {
-        let scene = Scene::from_str(BOX, Path::new("box.toml"), &[]).unwrap();
+        let scene = Scene::from_str(&box_scene(), Path::new("box.toml"), &[]).unwrap();
         let walls = scene.walls().unwrap();
         let names: Vec<&str> = walls.iter().map(|w| w.name.as_str()).collect();
         assert_eq!(names, ["b_xlo", "b_xhi", "b_ylo", "b_yhi", "b_zlo"]);
@@ -346,7 +359,7 @@ velocity = [0.0, 0.0, 0.1]
 
     #[test]
     fn box_with_an_unknown_face_names_the_key() {
-        let bad = BOX.replace("open = [\"zhi\"]", "open = [\"top\"]");
+        let bad = box_scene().replace("open = [\"zhi\"]", "open = [\"top\"]");
         let e = Scene::from_str(&bad, Path::new("box.toml"), &[]).unwrap_err();
         let msg = e.to_string();
         assert!(

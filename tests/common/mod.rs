@@ -23,6 +23,35 @@ pub fn load(rel: &str, overrides: &[&str]) -> Scene {
     Scene::load(&scene_path(rel), &o).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// The `[[materials]]` entry of the minimal scene: POM (PHYSICS.md §1) with the default
+/// friction and restitution.
+pub const POM: &str = r#"[[materials]]
+name = "pom"
+young = 2.9e9
+poisson = 0.35
+density = 1410.0
+"#;
+
+/// The `[[particles]]` entry of [`minimal_scene`]: one POM sphere of radius 1.5 mm,
+/// at rest 10 mm above the origin.
+pub const ONE_SPHERE: &str = r#"[[particles]]
+kind = "list"
+material = "pom"
+spheres = [{ pos = [0.0, 0.0, 0.01], radius = 0.0015 }]
+"#;
+
+/// The smallest valid scene: version 1, the [`POM`] material, [`ONE_SPHERE`], no walls,
+/// and one stage `s` of one step. Tables may be appended (`[time]`, `[output]`, …).
+pub fn minimal_scene() -> String {
+    minimal_scene_with(ONE_SPHERE)
+}
+
+/// [`minimal_scene`] with `particles` (one or more `[[particles]]` entries of material
+/// `pom`) in place of its one sphere.
+pub fn minimal_scene_with(particles: &str) -> String {
+    format!("version = 1\n{POM}{particles}\n[[stages]]\nname = \"s\"\nsteps = 1\n")
+}
+
 /// Build and prepare a simulation.
 pub fn build(scene: &Scene) -> Simulation {
     let (mut sim, _) = scene.build().unwrap_or_else(|e| panic!("{e}"));
