@@ -21,6 +21,7 @@ pub use spec::{
     MembraneStageSpec, MotionSpec, NeighborSpec, OutputSpec, ParticleSpec, RadiusSpec, SceneFile,
     ServoSpec, SphereSpec, StageSpec, StepSpec, TimeSpec, UntilSpec, WallSpec, BOX_FACES,
 };
+pub use stages::{End, PlannedStage, Role, StagePlan};
 
 use crate::engine::material::Material;
 use crate::engine::particles::Particles;

@@ -1,7 +1,8 @@
 //! What each `[[stages]]` entry asks of the engine: wall motions, active walls, membrane
-//! pressures and holds, grain growth.
+//! pressures and holds, grain growth; and the [`StagePlan`]: every stage resolved once,
+//! with its [`End`] and [`Role`].
 
-use super::Scene;
+use super::{Scene, UntilSpec};
 use crate::engine::walls::Motion;
 use crate::Vec3;
 
@@ -76,5 +77,169 @@ impl Scene {
     pub fn stage_growth(&self, k: usize) -> Option<(f64, f64)> {
         let st = &self.file.stages[k];
         st.radius_scale.map(|s| (s, st.duration.unwrap_or(0.0)))
+    }
+}
+
+/// How a resolved stage ends.
+#[derive(Clone, Debug)]
+pub enum End {
+    /// After this many steps.
+    Steps(u64),
+    /// After this much simulated time \[s\].
+    Duration(f64),
+    /// On a threshold, or at its `max_duration` at the latest.
+    Until(UntilSpec),
+}
+
+/// Steps that `seconds` of simulated time take at step `dt` \[s\]: rounded to the
+/// nearest, at least one (the run driver and the peer exporters count the same way).
+fn steps_in(seconds: f64, dt: f64) -> u64 {
+    (seconds / dt).round().max(1.0) as u64
+}
+
+impl End {
+    /// The fixed number of steps of this end at step `dt` \[s\]: `Steps` as given,
+    /// `Duration` rounded to the nearest step and at least one; `None` for a threshold end.
+    pub fn step_budget(&self, dt: f64) -> Option<u64> {
+        match self {
+            End::Until(_) => None,
+            _ => Some(self.max_steps(dt)),
+        }
+    }
+
+    /// The most steps the stage can take at step `dt` \[s\]: its [`End::step_budget`], or
+    /// for a threshold end its `max_duration` counted the same way.
+    pub fn max_steps(&self, dt: f64) -> u64 {
+        match self {
+            End::Steps(n) => *n,
+            End::Duration(d) => steps_in(*d, dt),
+            End::Until(u) => steps_in(u.max_duration, dt),
+        }
+    }
+}
+
+/// What a stage is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// Preparing the sample (filling, settling, applying the vacuum).
+    Prepare,
+    /// Loading it: the measured part of the test.
+    Load,
+}
+
+impl Role {
+    /// The role of a stage named `name`: `Load` when the name starts with `load`, as the
+    /// run has always told a loading stage.
+    pub fn of(name: &str) -> Role {
+        if name.starts_with("load") {
+            Role::Load
+        } else {
+            Role::Prepare
+        }
+    }
+}
+
+/// One stage of a [`StagePlan`], resolved from its `[[stages]]` entry.
+#[derive(Clone, Debug)]
+pub struct PlannedStage {
+    /// Name (summary, progress, `state_NAME.bin`).
+    pub name: String,
+    /// How it ends.
+    pub end: End,
+    /// Save the state at its end for `--start-from`.
+    pub save_state: bool,
+    /// Preparation or loading.
+    pub role: Role,
+}
+
+/// Every stage of a scene, in order, resolved once.
+#[derive(Clone, Debug)]
+pub struct StagePlan {
+    /// The stages.
+    pub stages: Vec<PlannedStage>,
+}
+
+impl Scene {
+    /// The end condition of stage `k` (validation leaves exactly one).
+    pub fn stage_end(&self, k: usize) -> End {
+        let st = &self.file.stages[k];
+        if let Some(n) = st.steps {
+            End::Steps(n)
+        } else if let Some(d) = st.duration {
+            End::Duration(d)
+        } else {
+            End::Until(
+                st.until
+                    .clone()
+                    .expect("validated: one end condition per stage"),
+            )
+        }
+    }
+
+    /// The stage plan: every stage's name, end, `save_state` and role.
+    pub fn stage_plan(&self) -> StagePlan {
+        StagePlan {
+            stages: (0..self.file.stages.len())
+                .map(|k| {
+                    let st = &self.file.stages[k];
+                    PlannedStage {
+                        name: st.name.clone(),
+                        end: self.stage_end(k),
+                        save_state: st.save_state,
+                        role: Role::of(&st.name),
+                    }
+                })
+                .collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Today's count in run/ and peers/, written out.
+    fn formula(d: f64, dt: f64) -> u64 {
+        (d / dt).round().max(1.0) as u64
+    }
+
+    #[test]
+    fn step_budget_counts_as_the_run_driver_does() {
+        for (d, dt) in [
+            (1e-3, 1e-6),
+            (0.092, 9.2e-7),
+            (2.5e-6, 1e-6),
+            (1e-9, 1e-6),
+            (0.3, 3.7e-7),
+            (1.0, 1.0 / 3.0),
+        ] {
+            assert_eq!(End::Duration(d).step_budget(dt), Some(formula(d, dt)));
+        }
+        assert_eq!(End::Duration(1e-3).step_budget(1e-6), Some(1000));
+        assert_eq!(End::Duration(1e-9).step_budget(1e-6), Some(1));
+        assert_eq!(End::Steps(7).step_budget(1e-6), Some(7));
+    }
+
+    #[test]
+    fn a_threshold_end_has_no_budget_but_a_cap() {
+        let u = UntilSpec {
+            kinetic_energy_below: Some(1e-9),
+            unbalanced_force_below: None,
+            servo_error_below: None,
+            check_every: 1000,
+            max_duration: 0.05,
+        };
+        let end = End::Until(u);
+        assert_eq!(end.step_budget(1e-6), None);
+        assert_eq!(end.max_steps(1e-6), formula(0.05, 1e-6));
+        assert_eq!(End::Steps(7).max_steps(1e-6), 7);
+    }
+
+    #[test]
+    fn a_stage_named_load_is_the_loading_stage() {
+        assert_eq!(Role::of("load"), Role::Load);
+        assert_eq!(Role::of("load_axial"), Role::Load);
+        assert_eq!(Role::of("settle"), Role::Prepare);
+        assert_eq!(Role::of("preload"), Role::Prepare);
     }
 }
