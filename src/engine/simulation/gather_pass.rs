@@ -1,0 +1,339 @@
+//! Steps 1 and 6: the first half-kick and drift, the gather of every particle's sums
+//! with the second half-kick (fused with the next drift), and the packed records with
+//! their staleness protocol.
+
+use super::state::{SlotOut, Unstable};
+use super::{Simulation, ROW_BLOCK};
+use crate::engine::contact::lanes::{has_avx2, unpad, Packed, Sums};
+use crate::engine::particles::Particles;
+use crate::engine::Vec3;
+
+/// Particles in one block of the first half-kick pass (run on the team).
+const PARTICLE_CHUNK: usize = 1024;
+
+impl Simulation {
+    /// Phase 1 alone: first half-kick and drift.
+    pub(super) fn kick_drift(&mut self) -> Result<(), Unstable> {
+        self.stale_packed();
+        let dt = self.dt;
+        let travel_lim2 = (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2);
+        let p = &mut self.particles;
+        let half_inv = &self.half_inv;
+        let (force, torque) = (&p.force, &p.torque);
+        let items: Vec<_> = p
+            .pos
+            .chunks_mut(PARTICLE_CHUNK)
+            .zip(p.vel.chunks_mut(PARTICLE_CHUNK))
+            .zip(p.omega.chunks_mut(PARTICLE_CHUNK))
+            .collect();
+        let mut parts = Vec::new();
+        self.team.map(
+            items,
+            None,
+            |b, ((xs, vs), ws)| {
+                let mut acc = (0.0, u32::MAX);
+                for (q, ((x, v), w)) in xs.iter_mut().zip(vs).zip(ws).enumerate() {
+                    let i = b * PARTICLE_CHUNK + q;
+                    let (hm, hi) = half_inv[i];
+                    *v += force[i] * hm;
+                    *w += torque[i] * hi;
+                    *x += *v * dt;
+                    acc = max_speed_first_bad(acc, travel_check(i, v.norm_squared(), travel_lim2));
+                }
+                acc
+            },
+            &mut parts,
+        );
+        let (max_v2, bad) = parts.into_iter().fold((0.0, u32::MAX), max_speed_first_bad);
+        self.finish_drift(max_v2, bad)
+    }
+
+    /// After a drift: stop on the travel guard, else extend the travel bound.
+    pub(super) fn finish_drift(&mut self, max_v2: f64, bad: u32) -> Result<(), Unstable> {
+        if bad != u32::MAX {
+            self.sync_soa();
+            return Err(self.travel_error(bad as usize));
+        }
+        self.travel += max_v2.sqrt() * self.dt;
+        Ok(())
+    }
+
+    /// Mark the records stale (something moves particles through the particle arrays),
+    /// first bringing the arrays up to date if only the records were.
+    pub(super) fn stale_packed(&mut self) {
+        self.sync_soa();
+        self.packed_fresh = false;
+    }
+
+    /// Copy the records' positions, velocities and spins back into the particle arrays
+    /// when they are behind.
+    pub(super) fn sync_soa(&mut self) {
+        if !self.soa_stale {
+            return;
+        }
+        let p = &mut self.particles;
+        let pk = &self.packed;
+        let items: Vec<_> = p
+            .pos
+            .chunks_mut(ROW_BLOCK)
+            .zip(p.vel.chunks_mut(ROW_BLOCK))
+            .zip(p.omega.chunks_mut(ROW_BLOCK))
+            .collect();
+        self.team.map(
+            items,
+            None,
+            |b, ((xs, vs), ws)| {
+                for (q, ((x, v), w)) in xs.iter_mut().zip(vs).zip(ws).enumerate() {
+                    (*x, *v, *w) = pk[b * ROW_BLOCK + q].motion();
+                }
+            },
+            &mut Vec::new(),
+        );
+        self.soa_stale = false;
+    }
+
+    /// Copy the particle arrays into the records the pair loop reads.
+    pub(super) fn refresh_packed(&mut self) {
+        debug_assert!(
+            !self.soa_stale,
+            "the particle arrays are current before a refresh"
+        );
+        let p = &self.particles;
+        self.packed.resize(p.len(), Packed::default());
+        let items: Vec<_> = self.packed.chunks_mut(ROW_BLOCK).collect();
+        self.team.map(
+            items,
+            None,
+            |b, chunk| {
+                for (q, r) in chunk.iter_mut().enumerate() {
+                    let i = b * ROW_BLOCK + q;
+                    *r = Packed::new(&p.pos[i], p.radius[i], &p.vel[i], p.mass[i], &p.omega[i]);
+                }
+            },
+            &mut Vec::new(),
+        );
+        self.packed_fresh = true;
+    }
+
+    /// Step 6 with the second half-kick; with `drift_next`, also the first half-kick and
+    /// drift of the next step, returning its largest squared speed and travel offender.
+    pub(super) fn gather_kick(&mut self, drift_next: bool) -> Option<(f64, u32)> {
+        let r = self.gather_pass(true, drift_next);
+        drift_next.then_some(r)
+    }
+
+    /// Complete every particle's sums in a fixed order: row total, then the reactions of
+    /// the pairs where it is second (ascending pair index), then its wall slots.
+    pub(super) fn gather_pass(&mut self, kick: bool, drift: bool) -> (f64, u32) {
+        let dt = self.dt;
+        let n = self.particles.len();
+        let Particles {
+            pos,
+            vel,
+            omega,
+            force,
+            torque,
+            ..
+        } = &mut self.particles;
+        let ctx = GatherCtx {
+            xs: &self.xcol_start,
+            xp: &self.xcol_pair,
+            po: &self.pair_out,
+            wo: &self.wall_out,
+            ws: &self.wall_list.start,
+            rt: &self.row_total,
+            ext: &self.ext_force,
+            half_inv: &self.half_inv,
+            clamped: &self.clamped,
+            dt,
+            travel_lim2: (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2),
+            kick,
+            drift,
+            soa: !self.membranes.is_empty(),
+        };
+        // A drift also writes the records the next pair pass reads.
+        self.packed.resize(n, Packed::default());
+        // Chunks of ROW_BLOCK particles, as the pair pass uses.
+        let items: Vec<_> = force
+            .chunks_mut(ROW_BLOCK)
+            .zip(torque.chunks_mut(ROW_BLOCK))
+            .zip(vel.chunks_mut(ROW_BLOCK))
+            .zip(omega.chunks_mut(ROW_BLOCK))
+            .zip(pos.chunks_mut(ROW_BLOCK))
+            .zip(self.packed.chunks_mut(ROW_BLOCK))
+            .map(|(((((f, t), v), w), x), pk)| GatherBlock { f, t, v, w, x, pk })
+            .collect();
+        // The pair pass's cut, so each thread gathers the particles whose pairs it just
+        // computed.
+        let pb = &self.pair_block_bounds;
+        let weight = (pb.len() == items.len() + 1).then_some(&pb[..]);
+        let mut parts = std::mem::take(&mut self.gather_parts);
+        let ctx_soa = ctx.soa;
+        self.team.map(
+            items,
+            weight,
+            |b, blk| gather_block(&ctx, b * ROW_BLOCK, blk),
+            &mut parts,
+        );
+        let r = parts
+            .iter()
+            .copied()
+            .fold((0.0, u32::MAX), max_speed_first_bad);
+        self.gather_parts = parts;
+        if kick {
+            // A drift leaves the records current (and the arrays too where membranes
+            // read them); a kick alone writes the arrays.
+            self.packed_fresh = drift;
+            self.soa_stale = drift && !ctx_soa;
+        }
+        r
+    }
+}
+
+/// What every block of the gather pass reads.
+pub(super) struct GatherCtx<'a> {
+    xs: &'a [u32],
+    xp: &'a [u32],
+    po: &'a [SlotOut],
+    wo: &'a [SlotOut],
+    ws: &'a [u32],
+    rt: &'a [Sums],
+    ext: &'a [Vec3],
+    half_inv: &'a [(f64, f64)],
+    clamped: &'a [bool],
+    dt: f64,
+    travel_lim2: f64,
+    kick: bool,
+    drift: bool,
+    /// Write the drifted motion to the particle arrays too (membrane scenes read them).
+    soa: bool,
+}
+
+/// One block's particle arrays for the gather pass: forces, torques, velocities, spins,
+/// positions and packed records.
+pub(super) struct GatherBlock<'a> {
+    f: &'a mut [Vec3],
+    t: &'a mut [Vec3],
+    v: &'a mut [Vec3],
+    w: &'a mut [Vec3],
+    x: &'a mut [Vec3],
+    pk: &'a mut [Packed],
+}
+
+/// One block of the gather pass, from particle `i0`: the AVX2 build where the CPU has it
+/// (the same numbers, as for [`pair_block`]).
+pub(super) fn gather_block(ctx: &GatherCtx, i0: usize, blk: GatherBlock) -> (f64, u32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx2() {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { gather_block_avx2(ctx, i0, blk) };
+        }
+    }
+    gather_block_impl(ctx, i0, blk)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn gather_block_avx2(ctx: &GatherCtx, i0: usize, blk: GatherBlock) -> (f64, u32) {
+    gather_block_impl(ctx, i0, blk)
+}
+
+/// Complete every particle's sums in a fixed order: row total (its own pairs and the
+/// reactions of pairs in its block, in pair order), then the reactions of the pairs of
+/// other blocks where it is second (ascending pair index), then its wall slots; then the
+/// kick, and the drift with the packed records when asked.
+#[inline(always)]
+pub(super) fn gather_block_impl(ctx: &GatherCtx, i0: usize, blk: GatherBlock) -> (f64, u32) {
+    let GatherBlock {
+        f: fb,
+        t: tb,
+        v: vb,
+        w: wb,
+        x: xb,
+        pk,
+    } = blk;
+    let GatherCtx {
+        xs,
+        xp,
+        po,
+        wo,
+        ws,
+        rt,
+        ext,
+        half_inv,
+        clamped,
+        dt,
+        travel_lim2,
+        kick,
+        drift,
+        soa,
+    } = *ctx;
+    let has_ext = !ext.is_empty();
+    let mut acc = (0.0, u32::MAX);
+    let chunk = fb.iter_mut().zip(tb).zip(vb).zip(wb).zip(xb);
+    for (q, ((((f, t), vel), w), x)) in chunk.enumerate() {
+        let i = i0 + q;
+        let (mut fs, mut ts) = (unpad(&rt[i].f), unpad(&rt[i].t));
+        for c in xs[i]..xs[i + 1] {
+            let o = &po[xp[c as usize] as usize];
+            fs -= o.force;
+            ts += o.torque;
+        }
+        for k in ws[i]..ws[i + 1] {
+            let o = &wo[k as usize];
+            fs += o.force;
+            ts += o.torque;
+        }
+        if has_ext {
+            fs += ext[i];
+        }
+        if !drift || (has_ext && clamped[i]) {
+            // The stored totals are read only between batches (outputs, the next batch's
+            // first half-kick) and, for clamped nodes, by the energy ledger; a fused step
+            // skips the write.
+            *f = fs;
+            *t = ts;
+        }
+        if !kick {
+            continue;
+        }
+        // The records are current here (the pair pass refreshed them, or the last drift
+        // wrote them); the arrays may be behind.
+        let (mut xi, mut vi, mut wi) = pk[q].motion();
+        let (hm, hi) = half_inv[i];
+        vi += fs * hm;
+        wi += ts * hi;
+        if !drift {
+            (*x, *vel, *w) = (xi, vi, wi);
+            continue;
+        }
+        vi += fs * hm;
+        wi += ts * hi;
+        xi += vi * dt;
+        // Radius and mass stay as the last refresh wrote them (both are fixed within a
+        // batch; growing radii mark the records stale).
+        pk[q].set_motion(&xi, &vi, &wi);
+        if soa {
+            (*x, *vel, *w) = (xi, vi, wi);
+        }
+        acc = max_speed_first_bad(acc, travel_check(i, vi.norm_squared(), travel_lim2));
+    }
+    acc
+}
+
+/// Travel guard of one particle: its squared speed, and its index if it is NaN or beyond the limit.
+#[inline(always)]
+pub(super) fn travel_check(i: usize, v2: f64, lim2: f64) -> (f64, u32) {
+    let bad = if v2.is_nan() || v2 > lim2 {
+        i as u32
+    } else {
+        u32::MAX
+    };
+    (v2, bad)
+}
+
+/// Reduction of travel checks: the largest speed and the lowest offender (deterministic).
+pub(super) fn max_speed_first_bad(a: (f64, u32), b: (f64, u32)) -> (f64, u32) {
+    (a.0.max(b.0), a.1.min(b.1))
+}

@@ -1,0 +1,406 @@
+//! What outputs read from the state: energies, wall loads and the machine force, contact
+//! statistics, the contact list and the Love–Weber and membrane stresses.
+
+use super::Simulation;
+use crate::engine::contact::hertz_mindlin::PairConstants;
+use crate::engine::contact::WallGeometry;
+use crate::engine::particles::ParticleKind;
+use crate::engine::walls::Motion;
+use crate::engine::Vec3;
+
+impl Simulation {
+    /// Elastic energy stored now \[J\]: in the contacts (Hertz `(2/5) k_n δ²`, the
+    /// tangential spring `|F_t|² / (2 k_t)` and, with rolling resistance, the rolling
+    /// spring `|M_r|² / (2 k_r)`; pairs and walls) and in the membranes' hinges and edge
+    /// springs `½ k (l − l₀)²` (stretched ones only where springs carry tension only).
+    /// Read after a step whose forces were stored.
+    pub fn elastic_energy(&self) -> (f64, f64) {
+        let p = &self.particles;
+        let tangential = |c: &PairConstants, a: f64, h: Vec3| {
+            let kt = 8.0 * c.g_star * a;
+            if kt <= 0.0 {
+                return 0.0;
+            }
+            match self.opts.tangential_history {
+                crate::engine::contact::TangentialHistory::Incremental => {
+                    h.norm_squared() / (2.0 * kt)
+                }
+                crate::engine::contact::TangentialHistory::Displacement => {
+                    0.5 * kt * h.norm_squared()
+                }
+            }
+        };
+        let rolling = |c: &PairConstants, a: f64, r_star: f64, h: Option<&Vec3>| {
+            let kr = crate::engine::contact::hertz_mindlin::rolling_stiffness(
+                c.rolling_friction,
+                (4.0 / 3.0) * c.e_star * a,
+                r_star,
+            );
+            match h {
+                Some(h) if self.opts.rolling && kr > 0.0 => h.norm_squared() / (2.0 * kr),
+                _ => 0.0,
+            }
+        };
+        let mut contacts = 0.0;
+        for (k, &st) in self.pair_state.iter().enumerate() {
+            if st == 0 {
+                continue;
+            }
+            let (i, j) = (self.pair_first[k] as usize, self.verlet.partner[k] as usize);
+            let overlap = p.radius[i] + p.radius[j] - (p.pos[i] - p.pos[j]).norm();
+            if overlap <= 0.0 {
+                continue;
+            }
+            let r_star = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j]);
+            let c = self.pair(p.material[i].0 as usize, p.material[j].0 as usize);
+            let a = (r_star * overlap).sqrt();
+            contacts += 0.4 * (4.0 / 3.0) * c.e_star * a * overlap * overlap;
+            contacts += tangential(c, a, self.verlet.hist_t[k]);
+            contacts += rolling(c, a, r_star, self.verlet.hist_r.get(k));
+        }
+        let wl = &self.wall_list;
+        for k in 0..wl.particle.len() {
+            if self.wall_state[k] == 0 {
+                continue;
+            }
+            let (i, w) = (wl.particle[k] as usize, wl.wall[k] as usize);
+            let Some(t) = self.walls[w].touch(&p.pos[i]) else {
+                continue;
+            };
+            let overlap = p.radius[i] - t.dist;
+            if overlap <= 0.0 {
+                continue;
+            }
+            let r_star = match self.opts.wall_geometry {
+                WallGeometry::Yade => 0.5 * p.radius[i],
+                _ => p.radius[i],
+            };
+            let c = self.wall_pair(w, p.material[i].0 as usize);
+            let a = (r_star * overlap).sqrt();
+            contacts += 0.4 * (4.0 / 3.0) * c.e_star * a * overlap * overlap;
+            contacts += tangential(c, a, wl.hist_t[k]);
+            contacts += rolling(c, a, r_star, wl.hist_r.get(k));
+        }
+        let mut springs = 0.0;
+        for m in &self.membranes {
+            for e in 0..m.edges.len() {
+                if let Some(s) = m.edge(e, &p.pos, &p.vel) {
+                    springs += 0.5 * m.k * s.stretch * s.stretch;
+                }
+            }
+            for h in 0..m.hinges.len() {
+                springs += m.hinge(h, |i| p.pos[m.slots[i as usize] as usize]).0;
+            }
+        }
+        (contacts, springs)
+    }
+
+    /// Potential energy of gravity, `−Σ m g · x` \[J\] (free particles).
+    pub fn gravity_energy(&self) -> f64 {
+        let p = &self.particles;
+        (0..p.len())
+            .filter(|&i| !self.is_clamped(i))
+            .map(|i| -p.mass[i] * self.gravity.dot(&p.pos[i]))
+            .sum()
+    }
+
+    /// Machine force on wall `w` \[N\]: the force the machine must add to keep the wall on
+    /// its path, `−(F_particles + F_ring + p A_cap n)`, where `F_ring` is what the
+    /// clamped membrane rings riding on the wall push on it and the last term is the
+    /// vacuum on the sealed platen (cap area `A_cap`, normal `n` towards the sample).
+    /// Read after a step whose forces were stored (outputs, servo steps).
+    pub fn machine_force_vector(&self, w: usize) -> Vec3 {
+        let wall = &self.walls[w];
+        let mut f = -self.wall_load(w);
+        let pos = &self.particles.pos;
+        for m in &self.membranes {
+            let Some(cw) = m.clamp_walls else { continue };
+            let half = m.clamped.len() / 2;
+            for (end, &wall_end) in cw.iter().enumerate() {
+                if wall_end != w {
+                    continue;
+                }
+                let ring = if end == 0 {
+                    &m.clamped[..half]
+                } else {
+                    &m.clamped[half..]
+                };
+                let n = wall.plane().map(|(_, n)| n);
+                for &c in ring {
+                    let fc = self.particles.force[m.slots[c as usize] as usize];
+                    // A radially free ring pushes on its platen only along the normal.
+                    f -= match n.filter(|_| m.radial_free) {
+                        Some(n) => n * fc.dot(&n),
+                        None => fc,
+                    };
+                }
+                // The cap's outward area vector points away from the sample: the outside
+                // pressure pushes the platen along −A.
+                f += m.pressure * m.cap_area(pos, end);
+            }
+        }
+        f
+    }
+
+    /// Axial machine force on plane `w` \[N\], compression positive (along the plane's
+    /// normal towards the particles); 0 for other shapes.
+    pub fn machine_force(&self, w: usize) -> f64 {
+        match &self.walls[w].shape {
+            crate::engine::walls::Shape::Plane { normal, .. } => {
+                self.machine_force_vector(w).dot(normal)
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// Force exerted by the particles on wall `w` \[N\], from the last force evaluation.
+    pub fn wall_load(&self, w: usize) -> Vec3 {
+        let wl = &self.wall_list;
+        let mut f = Vec3::zeros();
+        for k in 0..wl.particle.len() {
+            if self.wall_state[k] != 0 && wl.wall[k] as usize == w {
+                f -= self.wall_out[k].force;
+            }
+        }
+        f
+    }
+
+    /// Largest relative force error of the force-controlled walls: `|F − target|` over
+    /// the vacuum load `p A_cap` on the sealed end riding on that wall (over 1 N where
+    /// none); 0 without servos.
+    pub fn servo_error(&self) -> f64 {
+        let mut worst = 0.0f64;
+        for w in 0..self.walls.len() {
+            let Motion::Servo { force, .. } = self.motions[w] else {
+                continue;
+            };
+            let mut load = 0.0;
+            for m in &self.membranes {
+                if let Some(cw) = m.clamp_walls {
+                    for (end, &we) in cw.iter().enumerate() {
+                        if we == w {
+                            load +=
+                                (m.pressure * m.cap_area(&self.particles.pos, end).norm()).abs();
+                        }
+                    }
+                }
+            }
+            let scale = if load > 0.0 { load } else { 1.0 };
+            worst = worst.max((self.machine_force(w) - force).abs() / scale);
+        }
+        worst
+    }
+
+    /// Force exerted by the particles on each wall \[N\] and its torque about the wall's
+    /// anchor [N·m], from the last force evaluation.
+    pub fn wall_loads(&self) -> Vec<(Vec3, Vec3)> {
+        let mut loads = vec![(Vec3::zeros(), Vec3::zeros()); self.walls.len()];
+        let wl = &self.wall_list;
+        for k in 0..wl.particle.len() {
+            if self.wall_state[k] == 0 {
+                continue;
+            }
+            let f = self.wall_out[k].force;
+            let w = wl.wall[k] as usize;
+            let i = wl.particle[k] as usize;
+            let wall = &self.walls[w];
+            let x = self.particles.pos[i];
+            let contact = wall.touch(&x).map_or(x, |t| x - t.n * t.dist);
+            loads[w].0 -= f;
+            loads[w].1 -= (contact - wall.anchor()).cross(&f);
+        }
+        loads
+    }
+
+    /// Number of particle–particle contacts in touch, and of sliding ones.
+    pub fn contact_counts(&self) -> (usize, usize) {
+        let touching = self.pair_state.iter().filter(|&&s| s > 0).count();
+        let sliding = self.pair_state.iter().filter(|&&s| s == 2).count();
+        (touching, sliding)
+    }
+
+    /// Coordination number `2 N_c / N` of particle–particle contacts [-].
+    pub fn coordination(&self) -> f64 {
+        let n = self.particles.len().max(1);
+        2.0 * self.contact_counts().0 as f64 / n as f64
+    }
+
+    /// Unbalanced-force ratio: mean net force on particles over mean contact force [-]
+    /// (YADE's `unbalancedForce`); 0 when nothing touches.
+    pub fn unbalanced_force(&self) -> f64 {
+        let p = &self.particles;
+        // Particles held by a clamp are not free: their net force is the clamp's reaction.
+        let free = (0..p.len()).filter(|&i| !self.is_clamped(i));
+        let n_free = free.clone().count().max(1);
+        let net: f64 = free.map(|i| p.force[i].norm()).sum();
+        let mut contact = 0.0;
+        let mut count = 0usize;
+        let slots = self
+            .pair_out
+            .iter()
+            .zip(&self.pair_state)
+            .chain(self.wall_out.iter().zip(&self.wall_state));
+        for (o, s) in slots {
+            if *s > 0 {
+                contact += o.force.norm();
+                count += 1;
+            }
+        }
+        if count == 0 || contact == 0.0 {
+            return 0.0;
+        }
+        (net / n_free as f64) / (contact / count as f64)
+    }
+
+    /// Contacts of the grains: coordination (contacts per grain, with grains, membrane
+    /// nodes and walls), the same without rattlers (grains with fewer than 2 contacts),
+    /// and the fraction of sliding contacts among all touching ones.
+    pub fn grain_contact_stats(&self) -> (f64, f64, f64) {
+        let p = &self.particles;
+        let mut count = vec![0u32; p.len()];
+        let (mut touching, mut sliding) = (0usize, 0usize);
+        for (k, &st) in self.pair_state.iter().enumerate() {
+            if st == 0 {
+                continue;
+            }
+            touching += 1;
+            sliding += (st == 2) as usize;
+            count[self.pair_first[k] as usize] += 1;
+            count[self.verlet.partner[k] as usize] += 1;
+        }
+        for (k, &st) in self.wall_state.iter().enumerate() {
+            if st == 0 {
+                continue;
+            }
+            touching += 1;
+            sliding += (st == 2) as usize;
+            count[self.wall_list.particle[k] as usize] += 1;
+        }
+        let (mut n, mut c, mut n2, mut c2) = (0usize, 0u64, 0usize, 0u64);
+        for (i, &ci) in count.iter().enumerate() {
+            if p.kind[i] != ParticleKind::Grain {
+                continue;
+            }
+            n += 1;
+            c += ci as u64;
+            if ci >= 2 {
+                n2 += 1;
+                c2 += count[i] as u64;
+            }
+        }
+        let z = if n > 0 { c as f64 / n as f64 } else { 0.0 };
+        let zm = if n2 > 0 { c2 as f64 / n2 as f64 } else { 0.0 };
+        let sf = if touching > 0 {
+            sliding as f64 / touching as f64
+        } else {
+            0.0
+        };
+        (z, zm, sf)
+    }
+
+    /// Touching particle pairs as `(index i, index j, force on i, contact point)`
+    /// (storage indices; map them to ids with `particles.id`).
+    pub fn contacts(&self) -> Vec<(u32, u32, Vec3, Vec3)> {
+        let p = &self.particles;
+        let mut out = Vec::new();
+        for (k, o) in self.pair_out.iter().enumerate() {
+            if self.pair_state[k] == 0 {
+                continue;
+            }
+            let i = self.pair_first[k] as usize;
+            let j = self.verlet.partner[k] as usize;
+            let d = p.pos[i] - p.pos[j];
+            let dist = d.norm();
+            let overlap = p.radius[i] + p.radius[j] - dist;
+            let point = p.pos[i] - d / dist * (p.radius[i] - 0.5 * overlap);
+            out.push((i as u32, j as u32, o.force, point));
+        }
+        out
+    }
+
+    /// Love–Weber stress over the axis-aligned box `[lo, hi]`, compression positive \[Pa\]:
+    /// `σ = −(1/V)(Σ_c f ⊗ l − Σ_p m v ⊗ v)`, summed over particles whose centre lies in
+    /// the box, `l` from the centre to the contact point, walls included.
+    pub fn love_weber(&self, lo: Vec3, hi: Vec3) -> [[f64; 3]; 3] {
+        let inside = |x: &Vec3| (0..3).all(|k| x[k] >= lo[k] && x[k] <= hi[k]);
+        let vol: f64 = (0..3).map(|k| hi[k] - lo[k]).product();
+        self.love_weber_of(inside, vol)
+    }
+
+    /// Love–Weber stress of every particle (grains and membrane nodes) over the volume
+    /// `vol`, compression positive \[Pa\]: the grain skeleton with its boundary. Pairs
+    /// enter with their whole branch vector, wall contacts from the centre to the contact
+    /// point, kinetic term subtracted.
+    pub fn love_weber_body(&self, vol: f64) -> [[f64; 3]; 3] {
+        self.love_weber_of(|_| true, vol)
+    }
+
+    /// The part of the membranes' edge springs and dashpots in the stress of a sample
+    /// over `vol` (tension negative) \[Pa\]: `−(1/V) Σ_e f_e l_e u_e ⊗ u_e`. Added to
+    /// [`Simulation::love_weber_body`] it gives the stress of grains and sleeve as one
+    /// body, which at rest equals the load on its boundary (the vacuum, the platens).
+    pub fn membrane_stress(&self, vol: f64) -> [[f64; 3]; 3] {
+        let p = &self.particles;
+        let mut s = nalgebra::Matrix3::<f64>::zeros();
+        for m in &self.membranes {
+            let slot = |i: u32| m.slots[i as usize] as usize;
+            for e in 0..m.edges.len() {
+                if let Some(x) = m.edge(e, &p.pos, &p.vel) {
+                    // Force on a is u f, branch from a to b is d.
+                    s += (x.u * x.force) * x.d.transpose();
+                }
+            }
+            // A hinge's four forces sum to zero: their moment −Σ f_q x_qᵀ, about the
+            // hinge's centre for round-off.
+            for h in 0..m.hinges.len() {
+                let x = m.hinges[h].0.map(|i| p.pos[slot(i)]);
+                let c = (x[0] + x[1] + x[2] + x[3]) / 4.0;
+                let (_, f) = m.hinge(h, |i| p.pos[slot(i)]);
+                for q in 0..4 {
+                    s -= f[q] * (x[q] - c).transpose();
+                }
+            }
+        }
+        let s = -s / vol;
+        [0, 1, 2].map(|a| [0, 1, 2].map(|b| s[(a, b)]))
+    }
+
+    pub(super) fn love_weber_of(&self, inside: impl Fn(&Vec3) -> bool, vol: f64) -> [[f64; 3]; 3] {
+        let p = &self.particles;
+        let mut s = nalgebra::Matrix3::<f64>::zeros();
+        for (k, o) in self.pair_out.iter().enumerate() {
+            if self.pair_state[k] == 0 {
+                continue;
+            }
+            let i = self.pair_first[k] as usize;
+            let j = self.verlet.partner[k] as usize;
+            let d = p.pos[i] - p.pos[j];
+            let dist = d.norm();
+            let n = d / dist;
+            let overlap = p.radius[i] + p.radius[j] - dist;
+            if inside(&p.pos[i]) {
+                s += o.force * (-n * (p.radius[i] - 0.5 * overlap)).transpose();
+            }
+            if inside(&p.pos[j]) {
+                s += (-o.force) * (n * (p.radius[j] - 0.5 * overlap)).transpose();
+            }
+        }
+        let wl = &self.wall_list;
+        for k in 0..wl.particle.len() {
+            let i = wl.particle[k] as usize;
+            if self.wall_state[k] == 0 || !inside(&p.pos[i]) {
+                continue;
+            }
+            if let Some(t) = self.walls[wl.wall[k] as usize].touch(&p.pos[i]) {
+                s += self.wall_out[k].force * (-t.n * t.dist).transpose();
+            }
+        }
+        for i in 0..p.len() {
+            if inside(&p.pos[i]) {
+                s -= p.vel[i] * p.vel[i].transpose() * p.mass[i];
+            }
+        }
+        let s = -s / vol;
+        [0, 1, 2].map(|a| [0, 1, 2].map(|b| s[(a, b)]))
+    }
+}

@@ -1,0 +1,169 @@
+//! The value types of the simulation: contact slots, the wall list, phase times, the
+//! guards and their error, the energy ledger and the checkpointed dynamic state.
+
+use crate::engine::neighbor::VerletList;
+use crate::engine::particles::Particles;
+use crate::engine::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// What one contact slot hands to the gather step.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct SlotOut {
+    /// Pairs: force on the first particle `i` (the second gets `−force`); walls: force on
+    /// the particle \[N\].
+    pub force: Vec3,
+    /// Pairs: torque on the second particle `j`; walls: torque on the particle [N·m].
+    pub torque: Vec3,
+}
+
+/// Contact state of a slot: 0 apart, 1 touching, 2 touching and sliding.
+pub type SlotState = u8;
+
+/// Sphere–wall candidate list with history, rebuilt with the pair list.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct WallList {
+    /// Particle of each entry, ascending.
+    pub particle: Vec<u32>,
+    /// Wall of each entry.
+    pub wall: Vec<u16>,
+    /// Per-particle offsets into the entries (`n + 1` values).
+    pub start: Vec<u32>,
+    /// Tangential history of each entry.
+    pub hist_t: Vec<Vec3>,
+    /// Rolling history of each entry.
+    pub hist_r: Vec<Vec3>,
+    /// Wall offsets at the last rebuild \[m\].
+    pub ref_offset: Vec<Vec3>,
+}
+
+/// Wall-clock seconds spent in each phase of the step (the CLI's timing report).
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct PhaseTimes {
+    /// Half-kick and drift.
+    pub integrate: f64,
+    /// Neighbour-list rebuilds.
+    pub neighbors: f64,
+    /// Pair and sphere–wall forces (one pass).
+    pub pairs: f64,
+    /// Membrane forces (sleeve edges, pressure, hinges).
+    pub membranes: f64,
+    /// Force gather and second half-kick.
+    pub gather: f64,
+}
+
+/// Guards that stop a run that has gone unstable.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Limits {
+    /// Largest allowed overlap as a fraction of the smaller radius [-]. Default 0.05: a
+    /// Hertz contact of POM at 5 % of R carries ~50 N, orders above any jamming load.
+    pub max_overlap_ratio: f64,
+    /// The same bound for contacts of a membrane's material (its nodes against grains
+    /// and walls) [-]. Default 0.5: a soft sleeve (PE, 10 MPa) on stiff grains indents
+    /// by a quarter to a third of the node radius at 0.05–0.09 MPa; half the radius stops
+    /// a run whose sleeve gives way, before a grain can slip between nodes.
+    pub max_overlap_ratio_membrane: f64,
+    /// Largest allowed travel in one step as a fraction of the radius [-]. Default 0.1:
+    /// beyond it a contact is crossed in a few steps and the integration is meaningless.
+    pub max_step_travel_ratio: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_overlap_ratio: 0.05,
+            max_overlap_ratio_membrane: 0.5,
+            max_step_travel_ratio: 0.1,
+        }
+    }
+}
+
+/// Why a run stopped before its end.
+#[derive(Debug, Clone)]
+pub struct Unstable {
+    /// Step at which it was detected.
+    pub step: u64,
+    /// Particle concerned.
+    pub particle: u32,
+    /// A sentence for the user: what happened and what to change.
+    pub message: String,
+}
+
+impl std::fmt::Display for Unstable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "run unstable at step {} (particle {}): {}",
+            self.step, self.particle, self.message
+        )
+    }
+}
+
+/// The time-varying state of walls, saved in checkpoints.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct WallState {
+    /// Offset of each wall \[m\].
+    pub offset: Vec<Vec3>,
+    /// Velocity of each wall [m/s].
+    pub velocity: Vec<Vec3>,
+    /// Offset of each wall when the current stage began \[m\].
+    pub stage_origin: Vec<Vec3>,
+}
+
+/// Energy flows summed over every step since the run began \[J\] (PHYSICS.md §5's
+/// ledger): each step adds the power of the forces of its evaluation (at the new
+/// positions, with the half-step velocities) times the step. The pair contacts' losses
+/// are summed only in scenes with a membrane (the sample's `stress_strain.csv` reads
+/// them), so other runs do not pay for them.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct Ledger {
+    /// Work of the walls on the particles: contact forces times the wall's velocity, and
+    /// the clamps' reactions on the rings riding on them.
+    pub platen: f64,
+    /// Work of the membranes' follower pressure on their nodes.
+    pub vacuum: f64,
+    /// Dissipated by the contact dashpots (normal and tangential) and the sleeve's edge
+    /// dashpots.
+    pub damping: f64,
+    /// Dissipated by Coulomb sliding and by the rolling-resistance cap.
+    pub friction: f64,
+    /// Of `platen`, the part done through the clamped rings.
+    pub clamp: f64,
+}
+
+/// The whole state that a checkpoint stores; with the scene it restores a run exactly.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DynamicState {
+    /// Particle arrays.
+    pub particles: Particles,
+    /// Pair list with histories.
+    pub verlet: VerletList,
+    /// Pair outputs of the last force evaluation.
+    pub pair_out: Vec<SlotOut>,
+    /// Pair states of the last force evaluation.
+    pub pair_state: Vec<SlotState>,
+    /// Wall list with histories.
+    pub wall_list: WallList,
+    /// Wall forces on particles of the last evaluation.
+    pub wall_out: Vec<SlotOut>,
+    /// Wall contact states of the last evaluation.
+    pub wall_state: Vec<SlotState>,
+    /// Conservative bound on the travel of any particle since the last rebuild \[m\].
+    pub travel: f64,
+    /// Wall positions and velocities.
+    pub walls: WallState,
+    /// Steps since the run started.
+    pub step: u64,
+    /// Simulated time \[s\].
+    pub time: f64,
+    /// Time at which the current stage started \[s\].
+    pub stage_start_time: f64,
+    /// Whether the forces of the current state have been computed.
+    pub forces_ready: bool,
+    /// Each membrane's pressure and its stage ramp (start, target, duration).
+    pub membranes: Vec<(f64, (f64, f64, f64))>,
+    /// Grain radius scale and its stage ramp (start, target, duration).
+    pub growth: (f64, (f64, f64, f64)),
+    /// Energy flows since the run began.
+    pub ledger: Ledger,
+}
