@@ -3,9 +3,13 @@
 //! and clamped end rings. [`SleeveParams`] is what it is built from; the scene converts
 //! its `[[membranes]]` entries into them, so the engine never reads a scene type.
 
+use crate::engine::contact::lanes::Packed;
 use crate::engine::membrane::{self, Lattice};
+use crate::engine::particles::Particles;
+use crate::engine::team::Team;
 use crate::engine::Vec3;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// What a sleeve is built from (SI units), besides its lattice and node slots.
 #[derive(Clone, Debug)]
@@ -160,6 +164,94 @@ impl Sleeve {
         (0.5 * self.kb * d * d, g.map(|q| q * (-self.kb * d)))
     }
 
+    /// The sleeve's forces on its nodes this step, written to `ext` by particle slot:
+    /// each edge's spring and dashpot force on its first node, each triangle's follower
+    /// pressure load `−p A n / 3` on each of its nodes and each hinge's forces are found in
+    /// parallel on `team`; then each node sums its own in the fixed order of its incidence
+    /// lists, so the result does not depend on the thread count. Returns the edge dashpots'
+    /// loss and (with a pressure) the pressure's work this step \[J\], each summed in list
+    /// order.
+    pub(crate) fn forces(
+        &self,
+        p: &Particles,
+        dt: f64,
+        team: &Arc<Team>,
+        scratch: &mut MembraneScratch,
+        ext: &mut [Vec3],
+    ) -> (f64, Option<f64>) {
+        let m = self;
+        let (edge_f, tri_f, hinge_f, node_f) = scratch;
+        let slot = |i: u32| m.slots[i as usize] as usize;
+        // Each edge's force on its first node, each triangle's load on each of its
+        // nodes, in parallel; then each node sums its own in the fixed order of its
+        // incidence lists, so the result does not depend on the thread count.
+        team.collect(
+            m.edges.len(),
+            1024,
+            |e| match m.edge(e, &p.pos, &p.vel) {
+                Some(s) => (s.u * s.force, m.c * s.rate * s.rate * dt),
+                None => (Vec3::zeros(), 0.0),
+            },
+            edge_f,
+        );
+        let pressure = m.pressure;
+        team.collect(
+            m.triangles.len(),
+            1024,
+            |t| {
+                let [a, b, c] = m.triangles[t].map(slot);
+                // −p A n / 3 on each node, A n = area2 / 2.
+                let f = membrane::area2(p.pos[a], p.pos[b], p.pos[c]) * (-pressure / 6.0);
+                (f, f.dot(&(p.vel[a] + p.vel[b] + p.vel[c])) * dt)
+            },
+            tri_f,
+        );
+        team.collect(
+            m.hinges.len(),
+            1024,
+            |h| m.hinge(h, |i| p.pos[slot(i)]).1,
+            hinge_f,
+        );
+        let (edge_f, tri_f, hinge_f) = (&*edge_f, &*tri_f, &*hinge_f);
+        team.collect(
+            m.slots.len(),
+            512,
+            |q| {
+                let mut f = Vec3::zeros();
+                for &e in
+                    &m.node_edges.1[m.node_edges.0[q] as usize..m.node_edges.0[q + 1] as usize]
+                {
+                    let fe = edge_f[(e >> 1) as usize].0;
+                    if e & 1 == 0 {
+                        f += fe;
+                    } else {
+                        f -= fe;
+                    }
+                }
+                if pressure != 0.0 {
+                    for &t in
+                        &m.node_tris.1[m.node_tris.0[q] as usize..m.node_tris.0[q + 1] as usize]
+                    {
+                        f += tri_f[t as usize].0;
+                    }
+                }
+                let nh = &m.node_hinges;
+                for &e in &nh.1[nh.0[q] as usize..nh.0[q + 1] as usize] {
+                    f += hinge_f[(e >> 2) as usize][(e & 3) as usize];
+                }
+                f
+            },
+            node_f,
+        );
+        for (q, &s) in m.slots.iter().enumerate() {
+            ext[s as usize] = node_f[q];
+        }
+        // Energy flows, summed in list order.
+        let damping = edge_f.iter().map(|e| e.1).sum::<f64>();
+        let vacuum = (pressure != 0.0).then(|| tri_f.iter().map(|t| t.1).sum::<f64>());
+        (damping, vacuum)
+    }
+
     /// From its parameters, its lattice and the particle slots of the lattice nodes.
     pub fn new(spec: &SleeveParams, lat: &Lattice, slots: Vec<u32>) -> Sleeve {
         let k = 3f64.sqrt() / 2.0 * spec.young * spec.thickness;
@@ -280,4 +372,56 @@ impl Sleeve {
             &self.caps,
         )
     }
+}
+
+/// Work arrays of the membrane forces: each edge's force on its first node and its
+/// dashpot loss this step, each triangle's load on each node and its work, each hinge's
+/// forces on its four nodes, node totals.
+pub(crate) type MembraneScratch = (
+    Vec<(Vec3, f64)>,
+    Vec<(Vec3, f64)>,
+    Vec<[Vec3; 4]>,
+    Vec<Vec3>,
+);
+
+/// Carry every clamped ring with the wall it rides on. Held rings (no inverse mass) get
+/// the wall's velocity, so the drift moves them with it; radially free rings on a plane
+/// keep their in-plane motion and are put back at their distance from the plane, with
+/// the plane's normal velocity; with `pk`, the nodes' packed records follow. Returns the
+/// largest such correction \[m\] (it adds to the travel bound of the neighbour lists).
+pub(crate) fn carry_clamped_rings(
+    membranes: &[Sleeve],
+    p: &mut Particles,
+    mut pk: Option<&mut [Packed]>,
+    wall: impl Fn(usize) -> (Option<(Vec3, Vec3)>, Vec3),
+) -> f64 {
+    let mut moved = 0.0f64;
+    for m in membranes {
+        let Some([wa, wb]) = m.clamp_walls else {
+            continue;
+        };
+        if m.held {
+            continue;
+        }
+        let half = m.clamped.len() / 2;
+        let radial = m.radial_free && m.ring_offset.len() == m.clamped.len();
+        for (q, &c) in m.clamped.iter().enumerate() {
+            let i = m.slots[c as usize] as usize;
+            let (plane, v) = wall(if q < half { wa } else { wb });
+            match plane.filter(|_| radial) {
+                Some((x0, n)) => {
+                    let err = (p.pos[i] - x0).dot(&n) - m.ring_offset[q];
+                    p.pos[i] -= n * err;
+                    moved = moved.max(err.abs());
+                    let vi = p.vel[i];
+                    p.vel[i] = vi - n * vi.dot(&n) + n * v.dot(&n);
+                }
+                None => p.vel[i] = v,
+            }
+            if let Some(pk) = pk.as_deref_mut() {
+                pk[i].set_motion(&p.pos[i], &p.vel[i], &p.omega[i]);
+            }
+        }
+    }
+    moved
 }

@@ -35,7 +35,7 @@ use crate::engine::contact::ContactOptions;
 use crate::engine::material::{effective_modulus, Material};
 use crate::engine::neighbor::VerletList;
 use crate::engine::particles::{ParticleKind, Particles};
-use crate::engine::sleeve::Sleeve;
+use crate::engine::sleeve::{carry_clamped_rings, MembraneScratch, Sleeve};
 use crate::engine::team::Team;
 use crate::engine::walls::{Motion, Wall, WallMaterial};
 use crate::engine::Vec3;
@@ -150,16 +150,6 @@ pub struct Simulation {
     /// Per-block largest speed and travel offender of the gather pass (work array).
     gather_parts: Vec<(f64, u32)>,
 }
-
-/// Work arrays of the membrane forces: each edge's force on its first node and its
-/// dashpot loss this step, each triangle's load on each node and its work, each hinge's
-/// forces on its four nodes, node totals.
-type MembraneScratch = (
-    Vec<(Vec3, f64)>,
-    Vec<(Vec3, f64)>,
-    Vec<[Vec3; 4]>,
-    Vec<Vec3>,
-);
 
 /// Pair table entry for materials `a`, `b`, with optional overrides of `μ, e, μ_r`;
 /// otherwise each is the mean of the two materials' values.
@@ -849,88 +839,22 @@ impl Simulation {
         self.phase_times.membranes += t1.elapsed().as_secs_f64();
     }
 
-    /// Membrane forces: edge springs and dashpots, then the follower pressure, summed in
-    /// the fixed order of the edge and triangle lists (each list cut into blocks on the team).
+    /// Membrane forces ([`Sleeve::forces`]) into `ext_force`, and their energy flows.
     fn compute_membranes(&mut self) {
         if self.membranes.is_empty() {
             return;
         }
-        let p = &self.particles;
-        let dt = self.dt;
-        let ext = &mut self.ext_force;
-        let (edge_f, tri_f, hinge_f, node_f) = &mut self.membrane_scratch;
         for m in &self.membranes {
-            let slot = |i: u32| m.slots[i as usize] as usize;
-            // Each edge's force on its first node, each triangle's load on each of its
-            // nodes, in parallel; then each node sums its own in the fixed order of its
-            // incidence lists, so the result does not depend on the thread count.
-            let team = &self.team;
-            team.collect(
-                m.edges.len(),
-                1024,
-                |e| match m.edge(e, &p.pos, &p.vel) {
-                    Some(s) => (s.u * s.force, m.c * s.rate * s.rate * dt),
-                    None => (Vec3::zeros(), 0.0),
-                },
-                edge_f,
+            let (damping, vacuum) = m.forces(
+                &self.particles,
+                self.dt,
+                &self.team,
+                &mut self.membrane_scratch,
+                &mut self.ext_force,
             );
-            let pressure = m.pressure;
-            team.collect(
-                m.triangles.len(),
-                1024,
-                |t| {
-                    let [a, b, c] = m.triangles[t].map(slot);
-                    // −p A n / 3 on each node, A n = area2 / 2.
-                    let f = crate::engine::membrane::area2(p.pos[a], p.pos[b], p.pos[c])
-                        * (-pressure / 6.0);
-                    (f, f.dot(&(p.vel[a] + p.vel[b] + p.vel[c])) * dt)
-                },
-                tri_f,
-            );
-            team.collect(
-                m.hinges.len(),
-                1024,
-                |h| m.hinge(h, |i| p.pos[slot(i)]).1,
-                hinge_f,
-            );
-            let (edge_f, tri_f, hinge_f) = (&*edge_f, &*tri_f, &*hinge_f);
-            team.collect(
-                m.slots.len(),
-                512,
-                |q| {
-                    let mut f = Vec3::zeros();
-                    for &e in
-                        &m.node_edges.1[m.node_edges.0[q] as usize..m.node_edges.0[q + 1] as usize]
-                    {
-                        let fe = edge_f[(e >> 1) as usize].0;
-                        if e & 1 == 0 {
-                            f += fe;
-                        } else {
-                            f -= fe;
-                        }
-                    }
-                    if pressure != 0.0 {
-                        for &t in
-                            &m.node_tris.1[m.node_tris.0[q] as usize..m.node_tris.0[q + 1] as usize]
-                        {
-                            f += tri_f[t as usize].0;
-                        }
-                    }
-                    let nh = &m.node_hinges;
-                    for &e in &nh.1[nh.0[q] as usize..nh.0[q + 1] as usize] {
-                        f += hinge_f[(e >> 2) as usize][(e & 3) as usize];
-                    }
-                    f
-                },
-                node_f,
-            );
-            for (q, &s) in m.slots.iter().enumerate() {
-                ext[s as usize] = node_f[q];
-            }
-            // Energy flows, summed in list order.
-            self.step_energy.damping += edge_f.iter().map(|e| e.1).sum::<f64>();
-            if pressure != 0.0 {
-                self.step_energy.vacuum += tri_f.iter().map(|t| t.1).sum::<f64>();
+            self.step_energy.damping += damping;
+            if let Some(vacuum) = vacuum {
+                self.step_energy.vacuum += vacuum;
             }
         }
     }
@@ -996,46 +920,4 @@ impl Simulation {
         self.derive_particle_constants();
         self.derive_block_bounds();
     }
-}
-
-/// Carry every clamped ring with the wall it rides on. Held rings (no inverse mass) get
-/// the wall's velocity, so the drift moves them with it; radially free rings on a plane
-/// keep their in-plane motion and are put back at their distance from the plane, with
-/// the plane's normal velocity; with `pk`, the nodes' packed records follow. Returns the
-/// largest such correction \[m\] (it adds to the travel bound of the neighbour lists).
-fn carry_clamped_rings(
-    membranes: &[Sleeve],
-    p: &mut Particles,
-    mut pk: Option<&mut [Packed]>,
-    wall: impl Fn(usize) -> (Option<(Vec3, Vec3)>, Vec3),
-) -> f64 {
-    let mut moved = 0.0f64;
-    for m in membranes {
-        let Some([wa, wb]) = m.clamp_walls else {
-            continue;
-        };
-        if m.held {
-            continue;
-        }
-        let half = m.clamped.len() / 2;
-        let radial = m.radial_free && m.ring_offset.len() == m.clamped.len();
-        for (q, &c) in m.clamped.iter().enumerate() {
-            let i = m.slots[c as usize] as usize;
-            let (plane, v) = wall(if q < half { wa } else { wb });
-            match plane.filter(|_| radial) {
-                Some((x0, n)) => {
-                    let err = (p.pos[i] - x0).dot(&n) - m.ring_offset[q];
-                    p.pos[i] -= n * err;
-                    moved = moved.max(err.abs());
-                    let vi = p.vel[i];
-                    p.vel[i] = vi - n * vi.dot(&n) + n * v.dot(&n);
-                }
-                None => p.vel[i] = v,
-            }
-            if let Some(pk) = pk.as_deref_mut() {
-                pk[i].set_motion(&p.pos[i], &p.vel[i], &p.omega[i]);
-            }
-        }
-    }
-    moved
 }
