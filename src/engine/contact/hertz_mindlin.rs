@@ -10,7 +10,7 @@
 //! while approaching; forces and torques returned act on sphere `i`.
 
 use super::{ContactOptions, DampingModel, TangentialHistory};
-use crate::engine::material::{damping_beta, damping_beta_thornton};
+use crate::engine::material::{damping_beta, damping_beta_thornton, effective_modulus, Material};
 use crate::engine::Vec3;
 
 /// `2√(5/6)`, the prefactor of the restitution damping.
@@ -55,6 +55,42 @@ impl PairConstants {
         }
     }
 
+    /// Pair table entry for materials `a`, `b`, with optional overrides of `μ, e, μ_r`;
+    /// otherwise each is the mean of the two materials' values ([`mixed_coefficients`]).
+    pub fn mixed(a: &Material, b: &Material, over: Option<(f64, f64, f64)>) -> PairConstants {
+        let e = effective_modulus(a.normal_compliance(), b.normal_compliance());
+        let g = effective_modulus(a.shear_compliance(), b.shear_compliance());
+        let (mu, rest, mur) = over.unwrap_or(mixed_coefficients(a, b));
+        PairConstants::new(e, g, mu, rest, mur)
+    }
+
+    /// Entry for a sphere of material `m` against a wall: a rigid wall (`wall = None`)
+    /// adds no compliance and takes the sphere's `μ, e, μ_r`; a wall of a material mixes
+    /// them with its own ([`mixed_coefficients`]). The wall's own `friction` and
+    /// `restitution`, when given, replace the mixed `μ` and `e`.
+    pub fn against_wall(
+        m: &Material,
+        wall: Option<&Material>,
+        friction: Option<f64>,
+        restitution: Option<f64>,
+    ) -> PairConstants {
+        let (ce, cg, (mu, e, mur)) = match wall {
+            None => (0.0, 0.0, (m.friction, m.restitution, m.rolling_friction)),
+            Some(wm) => (
+                wm.normal_compliance(),
+                wm.shear_compliance(),
+                mixed_coefficients(m, wm),
+            ),
+        };
+        PairConstants::new(
+            effective_modulus(m.normal_compliance(), ce),
+            effective_modulus(m.shear_compliance(), cg),
+            friction.unwrap_or(mu),
+            restitution.unwrap_or(e),
+            mur,
+        )
+    }
+
     /// The same constants with the damping factor of `model` ([`DampingModel`]).
     pub fn with_damping(mut self, model: DampingModel) -> Self {
         self.damp = match model {
@@ -63,6 +99,36 @@ impl PairConstants {
         };
         self
     }
+}
+
+/// The mixing rule of a contact between materials `a` and `b`: friction, restitution and
+/// rolling friction `(μ, e, μ_r)`, each the mean `½ (a + b)` of the two values [-].
+pub fn mixed_coefficients(a: &Material, b: &Material) -> (f64, f64, f64) {
+    (
+        0.5 * (a.friction + b.friction),
+        0.5 * (a.restitution + b.restitution),
+        0.5 * (a.rolling_friction + b.rolling_friction),
+    )
+}
+
+/// Friction, restitution and rolling friction `(μ, e, μ_r)` given for the material pair `(a, b)`.
+pub type PairOverride = ((usize, usize), (f64, f64, f64));
+
+/// The pair table of `materials`, row `a`, column `b` ([`PairConstants::mixed`]), with the
+/// `μ, e, μ_r` of the pairs listed in `overrides` (either order) replacing the mixed ones.
+pub fn pair_table(materials: &[Material], overrides: &[PairOverride]) -> Vec<PairConstants> {
+    let n_mat = materials.len();
+    let mut pair_consts = Vec::with_capacity(n_mat * n_mat);
+    for a in 0..n_mat {
+        for b in 0..n_mat {
+            let over = overrides
+                .iter()
+                .find(|((x, y), _)| (*x == a && *y == b) || (*x == b && *y == a))
+                .map(|(_, v)| *v);
+            pair_consts.push(PairConstants::mixed(&materials[a], &materials[b], over));
+        }
+    }
+    pair_consts
 }
 
 /// Geometry and relative motion of one contact, the input of every part of the law.

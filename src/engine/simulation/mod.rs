@@ -29,10 +29,11 @@ pub use state::{
     DynamicState, Ledger, Limits, PhaseTimes, SlotOut, SlotState, Unstable, WallList, WallState,
 };
 
-use crate::engine::contact::hertz_mindlin::PairConstants;
+pub use crate::engine::contact::hertz_mindlin::PairOverride;
+use crate::engine::contact::hertz_mindlin::{pair_table, PairConstants};
 use crate::engine::contact::lanes::{Packed, Sums};
 use crate::engine::contact::ContactOptions;
-use crate::engine::material::{effective_modulus, Material};
+use crate::engine::material::Material;
 use crate::engine::neighbor::VerletList;
 use crate::engine::particles::{ParticleKind, Particles};
 use crate::engine::sleeve::{carry_clamped_rings, MembraneScratch, Sleeve};
@@ -151,22 +152,6 @@ pub struct Simulation {
     gather_parts: Vec<(f64, u32)>,
 }
 
-/// Pair table entry for materials `a`, `b`, with optional overrides of `μ, e, μ_r`;
-/// otherwise each is the mean of the two materials' values.
-pub fn pair_constants(a: &Material, b: &Material, over: Option<(f64, f64, f64)>) -> PairConstants {
-    let e = effective_modulus(a.normal_compliance(), b.normal_compliance());
-    let g = effective_modulus(a.shear_compliance(), b.shear_compliance());
-    let (mu, rest, mur) = over.unwrap_or((
-        0.5 * (a.friction + b.friction),
-        0.5 * (a.restitution + b.restitution),
-        0.5 * (a.rolling_friction + b.rolling_friction),
-    ));
-    PairConstants::new(e, g, mu, rest, mur)
-}
-
-/// Friction, restitution and rolling friction `(μ, e, μ_r)` given for the material pair `(a, b)`.
-pub type PairOverride = ((usize, usize), (f64, f64, f64));
-
 impl Simulation {
     /// A simulation of `particles` and `walls`; `pair_override` replaces the mixed
     /// `μ, e, μ_r` of material pairs `(a, b)`.
@@ -182,40 +167,19 @@ impl Simulation {
         skin: f64,
     ) -> Simulation {
         let n_mat = materials.len();
-        let mut pair_consts = Vec::with_capacity(n_mat * n_mat);
-        for a in 0..n_mat {
-            for b in 0..n_mat {
-                let over = pair_override
-                    .iter()
-                    .find(|((x, y), _)| (*x == a && *y == b) || (*x == b && *y == a))
-                    .map(|(_, v)| *v);
-                pair_consts.push(pair_constants(&materials[a], &materials[b], over));
-            }
-        }
+        let mut pair_consts = pair_table(&materials, pair_override);
         let mut wall_consts = Vec::with_capacity(walls.len() * n_mat);
         for w in &walls {
+            let wm = match w.material {
+                WallMaterial::Rigid => None,
+                WallMaterial::Material(id) => Some(&materials[id.0 as usize]),
+            };
             for m in &materials {
-                let (ce, cg, mu, e, mur) = match w.material {
-                    WallMaterial::Rigid => {
-                        (0.0, 0.0, m.friction, m.restitution, m.rolling_friction)
-                    }
-                    WallMaterial::Material(id) => {
-                        let wm = &materials[id.0 as usize];
-                        (
-                            wm.normal_compliance(),
-                            wm.shear_compliance(),
-                            0.5 * (m.friction + wm.friction),
-                            0.5 * (m.restitution + wm.restitution),
-                            0.5 * (m.rolling_friction + wm.rolling_friction),
-                        )
-                    }
-                };
-                wall_consts.push(PairConstants::new(
-                    effective_modulus(m.normal_compliance(), ce),
-                    effective_modulus(m.shear_compliance(), cg),
-                    w.friction.unwrap_or(mu),
-                    w.restitution.unwrap_or(e),
-                    mur,
+                wall_consts.push(PairConstants::against_wall(
+                    m,
+                    wm,
+                    w.friction,
+                    w.restitution,
                 ));
             }
         }
