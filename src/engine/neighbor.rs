@@ -10,6 +10,7 @@
 //! `benches/README.md`): the grid wins for near-monodisperse beds, so it is the hot path;
 //! [`pairs_kdtree`] stays for the benchmark and for generators.
 
+use crate::engine::walls::Wall;
 use crate::engine::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -36,6 +37,43 @@ pub struct VerletList {
     pub col_pair: Vec<u32>,
     /// Number of rebuilds so far.
     pub builds: u64,
+}
+
+/// Sphere–wall candidate list with history, rebuilt with the pair list.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct WallList {
+    /// Particle of each entry, ascending.
+    pub particle: Vec<u32>,
+    /// Wall of each entry.
+    pub wall: Vec<u16>,
+    /// Per-particle offsets into the entries (`n + 1` values).
+    pub start: Vec<u32>,
+    /// Tangential history of each entry.
+    pub hist_t: Vec<Vec3>,
+    /// Rolling history of each entry.
+    pub hist_r: Vec<Vec3>,
+    /// Wall offsets at the last rebuild \[m\].
+    pub ref_offset: Vec<Vec3>,
+}
+
+/// A counting sort as compressed rows: the indices `0..keys.len()` grouped by key
+/// (every key below `n`), ascending within each key. Returns `(start, items)`, the items
+/// of key `c` being `items[start[c]..start[c + 1]]` (`n + 1` offsets).
+pub fn csr_by_key(keys: &[u32], n: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut start = vec![0u32; n + 1];
+    for &c in keys {
+        start[c as usize + 1] += 1;
+    }
+    for k in 0..n {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start.clone();
+    let mut items = vec![0u32; keys.len()];
+    for (i, &c) in keys.iter().enumerate() {
+        items[fill[c as usize] as usize] = i as u32;
+        fill[c as usize] += 1;
+    }
+    (start, items)
 }
 
 /// A uniform grid of cells, each at least `cell` wide, over the particles' bounding box.
@@ -72,7 +110,6 @@ impl CellGrid {
         let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / cell).floor() as usize) + 1);
         let inv = 1.0 / cell;
         let ncell = dims[0] * dims[1] * dims[2];
-        let mut count = vec![0u32; ncell + 1];
         let cell_of: Vec<u32> = pos
             .iter()
             .map(|p| {
@@ -80,23 +117,12 @@ impl CellGrid {
                 (c[0] + dims[0] * (c[1] + dims[1] * c[2])) as u32
             })
             .collect();
-        for &c in &cell_of {
-            count[c as usize + 1] += 1;
-        }
-        for k in 0..ncell {
-            count[k + 1] += count[k];
-        }
-        let mut fill = count.clone();
-        let mut sorted = vec![0u32; pos.len()];
-        for (i, &c) in cell_of.iter().enumerate() {
-            sorted[fill[c as usize] as usize] = i as u32;
-            fill[c as usize] += 1;
-        }
+        let (start, sorted) = csr_by_key(&cell_of, ncell);
         CellGrid {
             lo,
             inv,
             dims,
-            start: count,
+            start,
             sorted,
         }
     }
@@ -284,19 +310,7 @@ impl VerletList {
             }
         }
         // Transposed index: pairs grouped by partner, in ascending pair order.
-        let mut col_start = vec![0u32; n + 1];
-        for &j in &partner {
-            col_start[j as usize + 1] += 1;
-        }
-        for k in 0..n {
-            col_start[k + 1] += col_start[k];
-        }
-        let mut fill = col_start.clone();
-        let mut col_pair = vec![0u32; partner.len()];
-        for (k, &j) in partner.iter().enumerate() {
-            col_pair[fill[j as usize] as usize] = k as u32;
-            fill[j as usize] += 1;
-        }
+        let (col_start, col_pair) = csr_by_key(&partner, n);
         self.row_start = row_start;
         self.partner = partner;
         self.hist_t = hist_t;
@@ -304,6 +318,69 @@ impl VerletList {
         self.col_start = col_start;
         self.col_pair = col_pair;
         self.builds += 1;
+    }
+}
+
+impl WallList {
+    /// Rebuild the sphere–wall candidates from the current positions: for each particle
+    /// in order (none where `skip` is set), each active wall in order whose surface is
+    /// nearer than `radius + skin` \[m\]. Entries that stay listed keep their tangential
+    /// and (with `keep_rolling`) rolling history; new ones start at zero. The wall offsets
+    /// are stored as the reference of the travel bound.
+    pub fn rebuild(
+        &mut self,
+        pos: &[Vec3],
+        radius: &[f64],
+        walls: &[Wall],
+        skip: &[bool],
+        skin: f64,
+        keep_rolling: bool,
+    ) {
+        let n = pos.len();
+        let old = std::mem::take(self);
+        let mut wl = WallList {
+            start: vec![0; n + 1],
+            ref_offset: walls.iter().map(|w| w.offset).collect(),
+            ..Default::default()
+        };
+        let mut o = 0usize;
+        for i in 0..n {
+            if skip[i] {
+                wl.start[i + 1] = wl.particle.len() as u32;
+                continue;
+            }
+            for (w, wall) in walls.iter().enumerate() {
+                let near = wall.active
+                    && wall
+                        .touch(&pos[i])
+                        .is_some_and(|t| t.dist < radius[i] + skin);
+                if !near {
+                    continue;
+                }
+                wl.particle.push(i as u32);
+                wl.wall.push(w as u16);
+                while o < old.particle.len()
+                    && (old.particle[o] as usize, old.wall[o] as usize) < (i, w)
+                {
+                    o += 1;
+                }
+                let keep = o < old.particle.len()
+                    && old.particle[o] as usize == i
+                    && old.wall[o] as usize == w;
+                wl.hist_t
+                    .push(if keep { old.hist_t[o] } else { Vec3::zeros() });
+                if keep_rolling {
+                    let h = if keep && !old.hist_r.is_empty() {
+                        old.hist_r[o]
+                    } else {
+                        Vec3::zeros()
+                    };
+                    wl.hist_r.push(h);
+                }
+            }
+            wl.start[i + 1] = wl.particle.len() as u32;
+        }
+        *self = wl;
     }
 }
 
@@ -345,6 +422,25 @@ mod tests {
         assert_eq!(got, brute);
         let (rs2, pj2) = pairs_kdtree(&pos, &rad, skin);
         assert_eq!((rs2, pj2), (rs, pj));
+    }
+
+    #[test]
+    fn csr_by_key_groups_indices_by_key_in_order() {
+        let mut r = Rng::new(11);
+        let n = 37;
+        let keys: Vec<u32> = (0..500).map(|_| (r.uniform() * n as f64) as u32).collect();
+        let mut lists = vec![Vec::new(); n];
+        for (k, &c) in keys.iter().enumerate() {
+            lists[c as usize].push(k as u32);
+        }
+        let mut start = vec![0u32];
+        let mut items = Vec::new();
+        for l in lists {
+            items.extend(l);
+            start.push(items.len() as u32);
+        }
+        assert_eq!(csr_by_key(&keys, n), (start, items));
+        assert_eq!(csr_by_key(&[], 3), (vec![0; 4], Vec::new()));
     }
 
     #[test]

@@ -5,6 +5,7 @@
 
 use crate::engine::contact::lanes::Packed;
 use crate::engine::membrane::{self, Lattice};
+use crate::engine::neighbor::csr_by_key;
 use crate::engine::particles::Particles;
 use crate::engine::team::Team;
 use crate::engine::Vec3;
@@ -266,26 +267,14 @@ impl Sleeve {
             })
             .collect();
         let n = lat.nodes.len();
-        let csr = |lists: Vec<Vec<u32>>| {
-            let mut start = vec![0u32];
-            let mut items = Vec::new();
-            for l in lists {
-                items.extend(l);
-                start.push(items.len() as u32);
-            }
-            (start, items)
-        };
-        let mut ne = vec![Vec::new(); n];
-        for (e, [a, b]) in lat.edges.iter().enumerate() {
-            ne[*a as usize].push(2 * e as u32);
-            ne[*b as usize].push(2 * e as u32 + 1);
-        }
-        let mut nt = vec![Vec::new(); n];
-        for (t, tri) in lat.triangles.iter().enumerate() {
-            for &v in tri {
-                nt[v as usize].push(t as u32);
-            }
-        }
+        // Incidence lists as compressed rows by node: the sort key of each edge end, triangle
+        // corner or hinge node is its node, and its index in the flat list is `2 × edge +
+        // side`, `3 × triangle + corner` or `4 × hinge + position`.
+        let ends: Vec<u32> = lat.edges.iter().flatten().copied().collect();
+        let corners: Vec<u32> = lat.triangles.iter().flatten().copied().collect();
+        let ne = csr_by_key(&ends, n);
+        let (tri_start, tri_corner) = csr_by_key(&corners, n);
+        let nt = (tri_start, tri_corner.into_iter().map(|k| k / 3).collect());
         let hinges: Vec<([u32; 4], f64)> = if spec.bending {
             membrane::hinges(&lat.triangles)
                 .into_iter()
@@ -294,18 +283,13 @@ impl Sleeve {
         } else {
             Vec::new()
         };
-        let mut nh = vec![Vec::new(); n];
-        for (h, (nodes, _)) in hinges.iter().enumerate() {
-            for (q, &v) in nodes.iter().enumerate() {
-                nh[v as usize].push(4 * h as u32 + q as u32);
-            }
-        }
+        let nh = csr_by_key(&hinges.iter().flat_map(|(h, _)| *h).collect::<Vec<_>>(), n);
         Sleeve {
-            node_hinges: csr(nh),
+            node_hinges: nh,
             hinges,
             kb: membrane::hinge_stiffness(spec.young, spec.thickness),
-            node_edges: csr(ne),
-            node_tris: csr(nt),
+            node_edges: ne,
+            node_tris: nt,
             name: spec.name.clone(),
             slots,
             triangles: lat.triangles.clone(),

@@ -25,8 +25,9 @@ mod observe;
 mod pair_pass;
 mod state;
 
+pub use crate::engine::neighbor::WallList;
 pub use state::{
-    DynamicState, Ledger, Limits, PhaseTimes, SlotOut, SlotState, Unstable, WallList, WallState,
+    DynamicState, Ledger, Limits, PhaseTimes, SlotOut, SlotState, Unstable, WallState,
 };
 
 pub use crate::engine::contact::hertz_mindlin::PairOverride;
@@ -580,60 +581,22 @@ impl Simulation {
             self.verlet
                 .rebuild_excluding(&p.pos, &p.radius, self.opts.rolling, &bonded);
         }
-        let n = p.len();
         self.derive_pair_owners();
         self.pair_out = vec![SlotOut::default(); self.verlet.len()];
         self.pair_state = vec![0; self.verlet.len()];
-        // Sphere–wall candidates, carrying the history of entries that stay listed.
+        // Clamped membrane nodes ride on their platens: no wall contacts.
         let p = &self.particles;
-        let skin = self.verlet.skin;
-        let old = std::mem::take(&mut self.wall_list);
-        let mut wl = WallList {
-            start: vec![0; n + 1],
-            ref_offset: self.walls.iter().map(|w| w.offset).collect(),
-            ..Default::default()
-        };
-        let mut o = 0usize;
-        for i in 0..n {
-            // Clamped membrane nodes ride on their platens: no wall contacts.
-            if self.clamped[i] {
-                wl.start[i + 1] = wl.particle.len() as u32;
-                continue;
-            }
-            for (w, wall) in self.walls.iter().enumerate() {
-                let near = wall.active
-                    && wall
-                        .touch(&p.pos[i])
-                        .is_some_and(|t| t.dist < p.radius[i] + skin);
-                if !near {
-                    continue;
-                }
-                wl.particle.push(i as u32);
-                wl.wall.push(w as u16);
-                while o < old.particle.len()
-                    && (old.particle[o] as usize, old.wall[o] as usize) < (i, w)
-                {
-                    o += 1;
-                }
-                let keep = o < old.particle.len()
-                    && old.particle[o] as usize == i
-                    && old.wall[o] as usize == w;
-                wl.hist_t
-                    .push(if keep { old.hist_t[o] } else { Vec3::zeros() });
-                if self.opts.rolling {
-                    let h = if keep && !old.hist_r.is_empty() {
-                        old.hist_r[o]
-                    } else {
-                        Vec3::zeros()
-                    };
-                    wl.hist_r.push(h);
-                }
-            }
-            wl.start[i + 1] = wl.particle.len() as u32;
-        }
+        let wl = &mut self.wall_list;
+        wl.rebuild(
+            &p.pos,
+            &p.radius,
+            &self.walls,
+            &self.clamped,
+            self.verlet.skin,
+            self.opts.rolling,
+        );
         self.wall_out = vec![SlotOut::default(); wl.particle.len()];
         self.wall_state = vec![0; wl.particle.len()];
-        self.wall_list = wl;
         self.travel = 0.0;
         self.derive_block_bounds();
     }

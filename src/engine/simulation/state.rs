@@ -1,7 +1,7 @@
-//! The value types of the simulation: contact slots, the wall list, phase times, the
+//! The value types of the simulation: contact slots, phase times, the
 //! guards and their error, the energy ledger and the checkpointed dynamic state.
 
-use crate::engine::neighbor::VerletList;
+use crate::engine::neighbor::{VerletList, WallList};
 use crate::engine::particles::Particles;
 use crate::engine::Vec3;
 use serde::{Deserialize, Serialize};
@@ -18,23 +18,6 @@ pub struct SlotOut {
 
 /// Contact state of a slot: 0 apart, 1 touching, 2 touching and sliding.
 pub type SlotState = u8;
-
-/// Sphere–wall candidate list with history, rebuilt with the pair list.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
-pub struct WallList {
-    /// Particle of each entry, ascending.
-    pub particle: Vec<u32>,
-    /// Wall of each entry.
-    pub wall: Vec<u16>,
-    /// Per-particle offsets into the entries (`n + 1` values).
-    pub start: Vec<u32>,
-    /// Tangential history of each entry.
-    pub hist_t: Vec<Vec3>,
-    /// Rolling history of each entry.
-    pub hist_r: Vec<Vec3>,
-    /// Wall offsets at the last rebuild \[m\].
-    pub ref_offset: Vec<Vec3>,
-}
 
 /// Wall-clock seconds spent in each phase of the step (the CLI's timing report).
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
