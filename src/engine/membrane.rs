@@ -199,6 +199,13 @@ pub fn hinge_stiffness(young: f64, thickness: f64) -> f64 {
     2.0 * kappa / 3f64.sqrt()
 }
 
+/// Edge spring stiffness `k = (√3/2) E t` [N/m] of the triangular lattice that stands for a
+/// sheet of Young's modulus `young` \[Pa\] and thickness `thickness` \[m\] (its in-plane
+/// stiffness, independent of the edge length).
+pub fn edge_stiffness(young: f64, thickness: f64) -> f64 {
+    3f64.sqrt() / 2.0 * young * thickness
+}
+
 /// Volume enclosed by triangles plus end-cap polygons, positions by node index:
 /// `Σ (x_c · A_f) / 3` with `x_c` the centroid and `A_f` the outward area vector. The
 /// bottom cap's outward normal is −z: its polygon is taken in reverse order.

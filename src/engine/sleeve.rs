@@ -74,7 +74,7 @@ pub struct Sleeve {
     pub edges: Vec<([u32; 2], f64)>,
     /// End-ring polygons (lattice node indices), bottom then top.
     pub caps: [Vec<u32>; 2],
-    /// Edge spring stiffness `k = (√3/2) E t` [N/m].
+    /// Edge spring stiffness `k = (√3/2) E t` [N/m] ([`membrane::edge_stiffness`]).
     pub k: f64,
     /// Edge dashpot [N·s/m].
     pub c: f64,
@@ -255,7 +255,7 @@ impl Sleeve {
 
     /// From its parameters, its lattice and the particle slots of the lattice nodes.
     pub fn new(spec: &SleeveParams, lat: &Lattice, slots: Vec<u32>) -> Sleeve {
-        let k = 3f64.sqrt() / 2.0 * spec.young * spec.thickness;
+        let k = membrane::edge_stiffness(spec.young, spec.thickness);
         let areas = lat.node_areas();
         let m_mean = spec.density * spec.thickness * areas.iter().sum::<f64>() / areas.len() as f64;
         let edges = lat

@@ -291,6 +291,54 @@ pub fn rolling_torque(
     (m, work)
 }
 
+/// The elastic energy stored in one contact \[J\], term by term (a caller sums them in
+/// this order).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StoredEnergy {
+    /// Hertz spring `(2/5) k_n δ²`, `k_n = (4/3) E* a` \[J\].
+    pub normal: f64,
+    /// Tangential spring: `|F_t|² / (2 k_t)` of the stored force (incremental history) or
+    /// `½ k_t |ξ|²` of the stored displacement, `k_t = 8 G* a`; 0 where `k_t ≤ 0` \[J\].
+    pub tangential: f64,
+    /// Rolling spring `|M_r|² / (2 k_r)` ([`rolling_stiffness`]) with rolling resistance on
+    /// and a rolling history; else 0 \[J\].
+    pub rolling: f64,
+}
+
+/// The elastic energy stored in a contact of overlap `δ = overlap` \[m\] and effective
+/// radius `r_star` \[m\], with its tangential history `hist_t` and rolling history
+/// `hist_r` (`None` when none is kept), contact radius `a = √(R* δ)`.
+pub fn stored_energy(
+    c: &PairConstants,
+    r_star: f64,
+    overlap: f64,
+    opts: &ContactOptions,
+    hist_t: Vec3,
+    hist_r: Option<&Vec3>,
+) -> StoredEnergy {
+    let a = (r_star * overlap).sqrt();
+    let normal = 0.4 * (4.0 / 3.0) * c.e_star * a * overlap * overlap;
+    let kt = 8.0 * c.g_star * a;
+    let tangential = if kt <= 0.0 {
+        0.0
+    } else {
+        match opts.tangential_history {
+            TangentialHistory::Incremental => hist_t.norm_squared() / (2.0 * kt),
+            TangentialHistory::Displacement => 0.5 * kt * hist_t.norm_squared(),
+        }
+    };
+    let kr = rolling_stiffness(c.rolling_friction, (4.0 / 3.0) * c.e_star * a, r_star);
+    let rolling = match hist_r {
+        Some(h) if opts.rolling && kr > 0.0 => h.norm_squared() / (2.0 * kr),
+        _ => 0.0,
+    };
+    StoredEnergy {
+        normal,
+        tangential,
+        rolling,
+    }
+}
+
 /// What one contact does to sphere `i` this step.
 #[derive(Clone, Copy, Debug)]
 pub struct ContactResult {

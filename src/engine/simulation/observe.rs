@@ -2,7 +2,7 @@
 //! statistics, the contact list and the Love–Weber and membrane stresses.
 
 use super::Simulation;
-use crate::engine::contact::hertz_mindlin::PairConstants;
+use crate::engine::contact::hertz_mindlin::stored_energy;
 use crate::engine::contact::WallGeometry;
 use crate::engine::particles::ParticleKind;
 use crate::engine::walls::Motion;
@@ -16,31 +16,7 @@ impl Simulation {
     /// Read after a step whose forces were stored.
     pub fn elastic_energy(&self) -> (f64, f64) {
         let p = &self.particles;
-        let tangential = |c: &PairConstants, a: f64, h: Vec3| {
-            let kt = 8.0 * c.g_star * a;
-            if kt <= 0.0 {
-                return 0.0;
-            }
-            match self.opts.tangential_history {
-                crate::engine::contact::TangentialHistory::Incremental => {
-                    h.norm_squared() / (2.0 * kt)
-                }
-                crate::engine::contact::TangentialHistory::Displacement => {
-                    0.5 * kt * h.norm_squared()
-                }
-            }
-        };
-        let rolling = |c: &PairConstants, a: f64, r_star: f64, h: Option<&Vec3>| {
-            let kr = crate::engine::contact::hertz_mindlin::rolling_stiffness(
-                c.rolling_friction,
-                (4.0 / 3.0) * c.e_star * a,
-                r_star,
-            );
-            match h {
-                Some(h) if self.opts.rolling && kr > 0.0 => h.norm_squared() / (2.0 * kr),
-                _ => 0.0,
-            }
-        };
+        let opts = &self.opts;
         let mut contacts = 0.0;
         for (k, &st) in self.pair_state.iter().enumerate() {
             if st == 0 {
@@ -53,10 +29,11 @@ impl Simulation {
             }
             let r_star = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j]);
             let c = self.pair(p.material[i].0 as usize, p.material[j].0 as usize);
-            let a = (r_star * overlap).sqrt();
-            contacts += 0.4 * (4.0 / 3.0) * c.e_star * a * overlap * overlap;
-            contacts += tangential(c, a, self.verlet.hist_t[k]);
-            contacts += rolling(c, a, r_star, self.verlet.hist_r.get(k));
+            let (ht, hr) = (self.verlet.hist_t[k], self.verlet.hist_r.get(k));
+            let e = stored_energy(c, r_star, overlap, opts, ht, hr);
+            contacts += e.normal;
+            contacts += e.tangential;
+            contacts += e.rolling;
         }
         let wl = &self.wall_list;
         for k in 0..wl.particle.len() {
@@ -76,10 +53,10 @@ impl Simulation {
                 _ => p.radius[i],
             };
             let c = self.wall_pair(w, p.material[i].0 as usize);
-            let a = (r_star * overlap).sqrt();
-            contacts += 0.4 * (4.0 / 3.0) * c.e_star * a * overlap * overlap;
-            contacts += tangential(c, a, wl.hist_t[k]);
-            contacts += rolling(c, a, r_star, wl.hist_r.get(k));
+            let e = stored_energy(c, r_star, overlap, opts, wl.hist_t[k], wl.hist_r.get(k));
+            contacts += e.normal;
+            contacts += e.tangential;
+            contacts += e.rolling;
         }
         let mut springs = 0.0;
         for m in &self.membranes {
