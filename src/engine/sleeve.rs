@@ -7,6 +7,7 @@ use crate::engine::contact::lanes::Packed;
 use crate::engine::membrane::{self, Lattice};
 use crate::engine::neighbor::csr_by_key;
 use crate::engine::particles::Particles;
+use crate::engine::simulation::Ramp;
 use crate::engine::team::Team;
 use crate::engine::Vec3;
 use serde::{Deserialize, Serialize};
@@ -84,8 +85,8 @@ pub struct Sleeve {
     pub clamped: Vec<u32>,
     /// Walls the bottom and top rings move with (their velocity), if any.
     pub clamp_walls: Option<[usize; 2]>,
-    /// Pressure at the start of the stage, target, and ramp duration [Pa, Pa, s].
-    pub ramp: (f64, f64, f64),
+    /// Pressure ramp of the stage \[Pa\].
+    pub ramp: Ramp,
     /// Every node held in place (the sleeve lining the mould during preparation).
     pub held: bool,
     /// Edge springs carry tension only (a thin sleeve wrinkles instead of carrying
@@ -305,7 +306,7 @@ impl Sleeve {
                 Vec::new()
             },
             clamp_walls: None,
-            ramp: (spec.pressure, spec.pressure, 0.0),
+            ramp: Ramp::hold(spec.pressure),
             held: false,
             radial_free: spec.clamp_radial == ClampRadial::Free,
             ring_offset: Vec::new(),

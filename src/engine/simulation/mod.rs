@@ -27,7 +27,7 @@ mod state;
 
 pub use crate::engine::neighbor::WallList;
 pub use state::{
-    DynamicState, Ledger, Limits, PhaseTimes, SlotOut, SlotState, Unstable, WallState,
+    DynamicState, Ledger, Limits, PhaseTimes, Ramp, SlotOut, SlotState, Unstable, WallState,
 };
 
 pub use crate::engine::contact::hertz_mindlin::PairOverride;
@@ -134,8 +134,8 @@ pub struct Simulation {
     full_radius: Vec<f64>,
     /// Current grain radius scale [-] (1 outside a growth stage).
     radius_scale: f64,
-    /// Radius scale at the stage start, target and duration [-, -, s].
-    growth: (f64, f64, f64),
+    /// Radius scale ramp of the stage (from the scale at its start) [-].
+    growth: Ramp,
     /// The scene's sliding and rolling friction of each pair then each wall table entry
     /// (a stage may override them).
     base_friction: Vec<(f64, f64)>,
@@ -235,7 +235,7 @@ impl Simulation {
             overlap_breach: u32::MAX,
             full_radius: Vec::new(),
             radius_scale: 1.0,
-            growth: (1.0, 1.0, 0.0),
+            growth: Ramp::hold(1.0),
             base_friction: Vec::new(),
             membrane_scratch: (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
             ledger: Ledger::default(),
@@ -267,7 +267,7 @@ impl Simulation {
         }
         self.full_radius = full;
         self.radius_scale = scale;
-        self.growth = (scale, scale, 0.0);
+        self.growth = Ramp::hold(scale);
         self.derive_particle_constants();
         self.travel = f64::INFINITY;
         self.forces_ready = false;
@@ -309,7 +309,11 @@ impl Simulation {
     /// the current scale to `target` over `duration`; `None` keeps the current scale.
     pub fn begin_stage_growth(&mut self, target: Option<(f64, f64)>) {
         let (t, d) = target.unwrap_or((self.radius_scale, 0.0));
-        self.growth = (self.radius_scale, t, d);
+        self.growth = Ramp {
+            from: self.radius_scale,
+            to: t,
+            duration: d,
+        };
     }
 
     /// Hold (or release) every node of each membrane: `holds[m]`. Held nodes stop where
@@ -546,7 +550,11 @@ impl Simulation {
     pub fn begin_stage_membranes(&mut self, targets: &[Option<(f64, f64)>]) {
         for (m, t) in self.membranes.iter_mut().zip(targets) {
             let (target, ramp) = t.unwrap_or((m.pressure, 0.0));
-            m.ramp = (m.pressure, target, ramp);
+            m.ramp = Ramp {
+                from: m.pressure,
+                to: target,
+                duration: ramp,
+            };
         }
         // Clamped rings take their platen's velocity before the stage's first drift.
         let motions = &self.motions;
@@ -615,9 +623,19 @@ impl Simulation {
             .any(|(w, r)| self.travel + (w.offset - r).norm() > skin)
     }
 
-    /// Place the walls at the current time.
-    fn move_walls(&mut self) {
+    /// Step 2's drives at the current time, in this order: the walls on their paths, the
+    /// grain growth ramp, the membranes' pressure ramps, and the clamped rings carried by
+    /// their platens.
+    fn advance_drives(&mut self) {
         let tau = self.time - self.stage_start_time;
+        self.move_walls(tau);
+        self.grow_grains(tau);
+        self.ramp_pressures(tau);
+        self.carry_rings();
+    }
+
+    /// Place the walls at `tau` into the stage \[s\].
+    fn move_walls(&mut self, tau: f64) {
         for (k, w) in self.walls.iter_mut().enumerate() {
             if let Motion::Servo { .. } = self.motions[k] {
                 // Speed set by `servo_update` before the step.
@@ -628,14 +646,12 @@ impl Simulation {
             w.offset = self.stage_origin[k] + d;
             w.velocity = v;
         }
-        // Grain growth (preparation): radii follow the stage's scale ramp; the travel
-        // bound grows by the largest radius change, so the lists stay valid.
-        let (s0, s1, dur) = self.growth;
-        let s = if dur > 0.0 && tau < dur {
-            s0 + (s1 - s0) * (tau / dur)
-        } else {
-            s1
-        };
+    }
+
+    /// Grain growth (preparation): radii follow the stage's scale ramp at `tau` \[s\]; the
+    /// travel bound grows by the largest radius change, so the lists stay valid.
+    fn grow_grains(&mut self, tau: f64) {
+        let s = self.growth.at(tau);
         if s != self.radius_scale {
             self.stale_packed();
             let p = &mut self.particles;
@@ -650,15 +666,18 @@ impl Simulation {
             self.radius_scale = s;
             self.travel += grow;
         }
-        // Membranes: the pressure ramp, and the clamped rings carried by their platens.
+    }
+
+    /// Each membrane's pressure from its stage ramp at `tau` \[s\].
+    fn ramp_pressures(&mut self, tau: f64) {
         for m in &mut self.membranes {
-            let (p0, p1, ramp) = m.ramp;
-            m.pressure = if ramp > 0.0 && tau < ramp {
-                p0 + (p1 - p0) * (tau / ramp)
-            } else {
-                p1
-            };
+            m.pressure = m.ramp.at(tau);
         }
+    }
+
+    /// The clamped rings carried by their platens ([`carry_clamped_rings`]); the travel
+    /// bound grows by the largest correction.
+    fn carry_rings(&mut self) {
         let walls = &self.walls;
         // Fresh records follow the carried nodes (so a sleeve's rings do not cost a
         // refresh of every record each step).
@@ -672,7 +691,7 @@ impl Simulation {
     /// Compute the forces of the current state if they are not yet known (first step).
     pub fn prepare(&mut self) -> Result<(), Unstable> {
         if !self.forces_ready {
-            self.move_walls();
+            self.advance_drives();
             if self.needs_rebuild() {
                 self.rebuild();
             }
@@ -730,7 +749,7 @@ impl Simulation {
             // 2. time and walls
             self.step += 1;
             self.time += self.dt;
-            self.move_walls();
+            self.advance_drives();
             // 3. neighbours
             if self.needs_rebuild() {
                 self.rebuild();

@@ -114,6 +114,41 @@ pub struct Ledger {
     pub clamp: f64,
 }
 
+/// A value ramped linearly over a stage: `from` at its start to `to` at `duration` \[s\],
+/// then held (units those of the value). Stored in checkpoints as the three numbers in
+/// this order (bincode writes it as it wrote the `(start, target, duration)` tuple).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Ramp {
+    /// Value at the stage start.
+    pub from: f64,
+    /// Value at the end of the ramp and after.
+    pub to: f64,
+    /// Ramp duration \[s\]; 0 jumps to `to` at once.
+    pub duration: f64,
+}
+
+impl Ramp {
+    /// The constant ramp at `x`.
+    pub fn hold(x: f64) -> Ramp {
+        Ramp {
+            from: x,
+            to: x,
+            duration: 0.0,
+        }
+    }
+
+    /// The value at `tau` \[s\] into the stage: `from + (to − from) (τ / duration)` while
+    /// `τ < duration`, else `to`.
+    #[inline]
+    pub fn at(&self, tau: f64) -> f64 {
+        if self.duration > 0.0 && tau < self.duration {
+            self.from + (self.to - self.from) * (tau / self.duration)
+        } else {
+            self.to
+        }
+    }
+}
+
 /// The whole state that a checkpoint stores; with the scene it restores a run exactly.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct DynamicState {
@@ -143,10 +178,10 @@ pub struct DynamicState {
     pub stage_start_time: f64,
     /// Whether the forces of the current state have been computed.
     pub forces_ready: bool,
-    /// Each membrane's pressure and its stage ramp (start, target, duration).
-    pub membranes: Vec<(f64, (f64, f64, f64))>,
-    /// Grain radius scale and its stage ramp (start, target, duration).
-    pub growth: (f64, (f64, f64, f64)),
+    /// Each membrane's pressure \[Pa\] and its stage ramp.
+    pub membranes: Vec<(f64, Ramp)>,
+    /// Grain radius scale [-] and its stage ramp.
+    pub growth: (f64, Ramp),
     /// Energy flows since the run began.
     pub ledger: Ledger,
 }
