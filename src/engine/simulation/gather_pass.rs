@@ -11,6 +11,72 @@ use crate::engine::Vec3;
 /// Particles in one block of the first half-kick pass (run on the team).
 const PARTICLE_CHUNK: usize = 1024;
 
+/// The particles' numbers packed for the pair loop, and which copy of the motion is
+/// current: the records, the particle arrays, or both. Each method below is one rule of
+/// the protocol; nothing else writes the two flags.
+#[derive(Default)]
+pub(super) struct Records {
+    /// One record per particle: written by a fused drift, else refreshed from the
+    /// particle arrays by the pair pass.
+    pub(super) packed: Vec<Packed>,
+    /// The records hold the current positions, velocities and spins.
+    fresh: bool,
+    /// The particle arrays' positions, velocities and spins are behind the records.
+    arrays_behind: bool,
+}
+
+impl Records {
+    /// Whether the records hold the current motion: true after a fused drift or a
+    /// refresh, until something moves particles through the particle arrays.
+    pub(super) fn is_fresh(&self) -> bool {
+        self.fresh
+    }
+
+    /// Whether the particle arrays are behind the records: only a fused drift in a scene
+    /// without membranes writes the records alone; a sync of the arrays ends it.
+    pub(super) fn arrays_behind(&self) -> bool {
+        self.arrays_behind
+    }
+
+    /// The records while they are fresh, for a move that keeps them current itself (the
+    /// carried rings write their nodes' records too); `None` when they are stale.
+    pub(super) fn fresh_mut(&mut self) -> Option<&mut [Packed]> {
+        self.fresh.then_some(&mut self.packed[..])
+    }
+
+    /// Rule: something moves particles through the particle arrays (a first half-kick,
+    /// growing radii, anything between calls): the records are stale until a refresh.
+    /// The caller has brought the arrays up to date first.
+    pub(super) fn moved_through_arrays(&mut self) {
+        self.fresh = false;
+    }
+
+    /// Rule: the arrays were copied back from the records: they are current again.
+    pub(super) fn arrays_synced(&mut self) {
+        self.arrays_behind = false;
+    }
+
+    /// Rule: the records were copied from the (current) arrays: they are fresh.
+    pub(super) fn refreshed(&mut self) {
+        self.fresh = true;
+    }
+
+    /// Rule after the gather's kick: with a fused `drift` the records hold the new motion
+    /// and the arrays do too only where the drift wrote them (`arrays_written`); a kick
+    /// alone writes the arrays only, leaving the records stale.
+    pub(super) fn after_kick(&mut self, drift: bool, arrays_written: bool) {
+        self.fresh = drift;
+        self.arrays_behind = drift && !arrays_written;
+    }
+
+    /// Rule: the particle arrays were replaced (a restore): they are the state, and the
+    /// records are stale.
+    pub(super) fn arrays_replaced(&mut self) {
+        self.arrays_behind = false;
+        self.fresh = false;
+    }
+}
+
 impl Simulation {
     /// Phase 1 alone: first half-kick and drift.
     pub(super) fn kick_drift(&mut self) -> Result<(), Unstable> {
@@ -62,17 +128,17 @@ impl Simulation {
     /// first bringing the arrays up to date if only the records were.
     pub(super) fn stale_packed(&mut self) {
         self.sync_soa();
-        self.packed_fresh = false;
+        self.records.moved_through_arrays();
     }
 
     /// Copy the records' positions, velocities and spins back into the particle arrays
     /// when they are behind.
     pub(super) fn sync_soa(&mut self) {
-        if !self.soa_stale {
+        if !self.records.arrays_behind() {
             return;
         }
         let p = &mut self.particles;
-        let pk = &self.packed;
+        let pk = &self.records.packed;
         let items: Vec<_> = p
             .pos
             .chunks_mut(ROW_BLOCK)
@@ -89,18 +155,18 @@ impl Simulation {
             },
             &mut Vec::new(),
         );
-        self.soa_stale = false;
+        self.records.arrays_synced();
     }
 
     /// Copy the particle arrays into the records the pair loop reads.
     pub(super) fn refresh_packed(&mut self) {
         debug_assert!(
-            !self.soa_stale,
+            !self.records.arrays_behind(),
             "the particle arrays are current before a refresh"
         );
         let p = &self.particles;
-        self.packed.resize(p.len(), Packed::default());
-        let items: Vec<_> = self.packed.chunks_mut(ROW_BLOCK).collect();
+        self.records.packed.resize(p.len(), Packed::default());
+        let items: Vec<_> = self.records.packed.chunks_mut(ROW_BLOCK).collect();
         self.team.map(
             items,
             None,
@@ -112,7 +178,7 @@ impl Simulation {
             },
             &mut Vec::new(),
         );
-        self.packed_fresh = true;
+        self.records.refreshed();
     }
 
     /// Step 6 with the second half-kick; with `drift_next`, also the first half-kick and
@@ -152,7 +218,7 @@ impl Simulation {
             soa: !self.membranes.is_empty(),
         };
         // A drift also writes the records the next pair pass reads.
-        self.packed.resize(n, Packed::default());
+        self.records.packed.resize(n, Packed::default());
         // Chunks of ROW_BLOCK particles, as the pair pass uses.
         let items: Vec<_> = force
             .chunks_mut(ROW_BLOCK)
@@ -160,7 +226,7 @@ impl Simulation {
             .zip(vel.chunks_mut(ROW_BLOCK))
             .zip(omega.chunks_mut(ROW_BLOCK))
             .zip(pos.chunks_mut(ROW_BLOCK))
-            .zip(self.packed.chunks_mut(ROW_BLOCK))
+            .zip(self.records.packed.chunks_mut(ROW_BLOCK))
             .map(|(((((f, t), v), w), x), pk)| GatherBlock { f, t, v, w, x, pk })
             .collect();
         // The pair pass's cut, so each thread gathers the particles whose pairs it just
@@ -183,8 +249,7 @@ impl Simulation {
         if kick {
             // A drift leaves the records current (and the arrays too where membranes
             // read them); a kick alone writes the arrays.
-            self.packed_fresh = drift;
-            self.soa_stale = drift && !ctx_soa;
+            self.records.after_kick(drift, ctx_soa);
         }
         r
     }

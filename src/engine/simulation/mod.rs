@@ -32,7 +32,7 @@ pub use state::{
 
 pub use crate::engine::contact::hertz_mindlin::PairOverride;
 use crate::engine::contact::hertz_mindlin::{pair_table, PairConstants};
-use crate::engine::contact::lanes::{Packed, Sums};
+use crate::engine::contact::lanes::Sums;
 use crate::engine::contact::ContactOptions;
 use crate::engine::material::Material;
 use crate::engine::neighbor::VerletList;
@@ -41,6 +41,7 @@ use crate::engine::sleeve::{carry_clamped_rings, MembraneScratch, Sleeve};
 use crate::engine::team::Team;
 use crate::engine::walls::{Motion, Wall, WallMaterial};
 use crate::engine::Vec3;
+use gather_pass::Records;
 use pair_pass::BlockOut;
 use std::sync::Arc;
 
@@ -92,16 +93,11 @@ pub struct Simulation {
     r_min: f64,
     /// First member `i` of each pair.
     pair_first: Vec<u32>,
-    /// The particles' numbers packed for the pair loop: written by a fused drift, else
-    /// refreshed by the pair pass.
-    packed: Vec<Packed>,
-    /// `packed` holds the current positions, velocities and spins (set by a fused drift
-    /// or a refresh, cleared by whatever else moves particles).
-    packed_fresh: bool,
-    /// The particle arrays' positions, velocities and spins are behind `packed`: in a
-    /// scene without membranes the fused drift writes only the records, and the last
-    /// step of a batch (or a rebuild, or an error) copies them back ([`Self::sync_soa`]).
-    soa_stale: bool,
+    /// The particles' numbers packed for the pair loop and which copy of the motion is
+    /// current ([`Records`]): in a scene without membranes the fused drift writes only
+    /// the records, and the last step of a batch (or a rebuild, or an error) copies them
+    /// back ([`Self::sync_soa`]).
+    records: Records,
     /// Particle boundaries of the row blocks.
     row_blocks: Vec<usize>,
     /// Pair-list boundaries of the row blocks (fixed between rebuilds).
@@ -213,9 +209,7 @@ impl Simulation {
             half_inv: Vec::new(),
             r_min: 0.0,
             pair_first: Vec::new(),
-            packed: Vec::new(),
-            packed_fresh: false,
-            soa_stale: false,
+            records: Records::default(),
             row_blocks: Vec::new(),
             pair_block_bounds: Vec::new(),
             wall_block_bounds: Vec::new(),
@@ -224,7 +218,7 @@ impl Simulation {
             row_total: Vec::new(),
             wall_out: Vec::new(),
             wall_state: Vec::new(),
-            travel: f64::INFINITY,
+            travel: f64::INFINITY, // no lists yet: the first step builds them
             forces_ready: false,
             record_slots: true,
             xcol_start: Vec::new(),
@@ -269,7 +263,7 @@ impl Simulation {
         self.radius_scale = scale;
         self.growth = Ramp::hold(scale);
         self.derive_particle_constants();
-        self.travel = f64::INFINITY;
+        self.invalidate_lists();
         self.forces_ready = false;
     }
 
@@ -339,7 +333,7 @@ impl Simulation {
         }
         self.derive_particle_constants();
         if rebuild {
-            self.travel = f64::INFINITY;
+            self.invalidate_lists();
         }
     }
 
@@ -429,7 +423,7 @@ impl Simulation {
         self.apply_overlap_limits();
         self.ext_force = vec![Vec3::zeros(); self.particles.len()];
         self.derive_particle_constants();
-        self.travel = f64::INFINITY;
+        self.invalidate_lists();
         self.forces_ready = false;
     }
 
@@ -535,13 +529,15 @@ impl Simulation {
     /// when a wall changed. After [`Simulation::restore`], pass `rebuild = false`: the
     /// restored lists were built with these flags.
     pub fn set_active_walls(&mut self, active: &[bool], rebuild: bool) {
+        let mut changed = false;
         for (w, &a) in self.walls.iter_mut().zip(active) {
             if w.active != a {
                 w.active = a;
-                if rebuild {
-                    self.travel = f64::INFINITY;
-                }
+                changed = true;
             }
+        }
+        if changed && rebuild {
+            self.invalidate_lists();
         }
     }
 
@@ -607,6 +603,13 @@ impl Simulation {
         self.wall_state = vec![0; wl.particle.len()];
         self.travel = 0.0;
         self.derive_block_bounds();
+    }
+
+    /// Rule: something changed that the neighbour lists cannot follow (radii, walls
+    /// switched, clamps, membranes added): the travel bound is set beyond any skin, so the
+    /// next step rebuilds (a rebuild resets it to 0).
+    fn invalidate_lists(&mut self) {
+        self.travel = f64::INFINITY;
     }
 
     fn needs_rebuild(&self) -> bool {
@@ -681,7 +684,7 @@ impl Simulation {
         let walls = &self.walls;
         // Fresh records follow the carried nodes (so a sleeve's rings do not cost a
         // refresh of every record each step).
-        let pk = self.packed_fresh.then_some(&mut self.packed[..]);
+        let pk = self.records.fresh_mut();
         let moved = carry_clamped_rings(&self.membranes, &mut self.particles, pk, |w| {
             (walls[w].plane(), walls[w].velocity)
         });
@@ -839,8 +842,7 @@ impl Simulation {
     pub fn restore(&mut self, s: DynamicState) {
         self.particles = s.particles;
         // The restored arrays are the state; the records are refreshed from them.
-        self.soa_stale = false;
-        self.packed_fresh = false;
+        self.records.arrays_replaced();
         self.verlet = s.verlet;
         self.pair_out = s.pair_out;
         self.pair_state = s.pair_state;

@@ -32,7 +32,7 @@ impl Simulation {
     pub(super) fn pair_pass<const ROLLING: bool>(&mut self) -> u32 {
         // The records are fresh after a fused drift; anything else that moved particles
         // since (a first half-kick, carried rings, growing radii) left them stale.
-        if !self.packed_fresh {
+        if !self.records.is_fresh() {
             self.refresh_packed();
         }
         let p = &self.particles;
@@ -71,7 +71,7 @@ impl Simulation {
         );
         let wctx = WallCtx {
             p,
-            pk: &self.packed,
+            pk: &self.records.packed,
             walls: &self.walls,
             owner: &wl.particle,
             which: &wl.wall,
@@ -82,7 +82,7 @@ impl Simulation {
         };
         let ctx = PairCtx {
             p,
-            pk: &self.packed,
+            pk: &self.records.packed,
             first,
             partner,
             consts,
