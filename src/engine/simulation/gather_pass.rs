@@ -231,7 +231,7 @@ impl Simulation {
             .collect();
         // The pair pass's cut, so each thread gathers the particles whose pairs it just
         // computed.
-        let pb = &self.pair_block_bounds;
+        let pb = &self.blocks.pairs;
         let weight = (pb.len() == items.len() + 1).then_some(&pb[..]);
         let mut parts = std::mem::take(&mut self.gather_parts);
         let ctx_soa = ctx.soa;

@@ -22,13 +22,13 @@ impl Simulation {
 
     /// Write the overlap bounds into the pair and wall constants.
     pub(super) fn apply_overlap_limits(&mut self) {
-        let n = self.n_mat;
+        let n = self.tables.n_mat;
         for a in 0..n {
             for b in 0..n {
-                self.pair_consts[a * n + b].overlap_ratio = self.overlap_limit(a, Some(b)).0;
+                self.tables.pair[a * n + b].overlap_ratio = self.overlap_limit(a, Some(b)).0;
             }
             for w in 0..self.walls.len() {
-                self.wall_consts[w * n + a].overlap_ratio = self.overlap_limit(a, None).0;
+                self.tables.wall[w * n + a].overlap_ratio = self.overlap_limit(a, None).0;
             }
         }
     }

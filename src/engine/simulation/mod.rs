@@ -84,9 +84,8 @@ pub struct Simulation {
     pub stage_origin: Vec<Vec3>,
     /// Time spent in each phase since the simulation was built.
     pub phase_times: PhaseTimes,
-    pair_consts: Vec<PairConstants>,
-    wall_consts: Vec<PairConstants>,
-    n_mat: usize,
+    /// The contact constants of every material pair and wall entry.
+    tables: ContactTables,
     /// `½Δt/m` and `½Δt/I` of every particle.
     half_inv: Vec<(f64, f64)>,
     /// Smallest radius \[m\] (the travel guard uses it).
@@ -98,12 +97,8 @@ pub struct Simulation {
     /// the records, and the last step of a batch (or a rebuild, or an error) copies them
     /// back ([`Self::sync_soa`]).
     records: Records,
-    /// Particle boundaries of the row blocks.
-    row_blocks: Vec<usize>,
-    /// Pair-list boundaries of the row blocks (fixed between rebuilds).
-    pair_block_bounds: Vec<usize>,
-    /// Wall-list boundaries of the row blocks (fixed between rebuilds).
-    wall_block_bounds: Vec<usize>,
+    /// Where the fixed row blocks start in the particles, pairs and wall entries.
+    blocks: RowBlocks,
     pair_out: Vec<SlotOut>,
     pair_state: Vec<SlotState>,
     row_total: Vec<Sums>,
@@ -132,9 +127,6 @@ pub struct Simulation {
     radius_scale: f64,
     /// Radius scale ramp of the stage (from the scale at its start) [-].
     growth: Ramp,
-    /// The scene's sliding and rolling friction of each pair then each wall table entry
-    /// (a stage may override them).
-    base_friction: Vec<(f64, f64)>,
     /// Membrane work arrays ([`MembraneScratch`]).
     membrane_scratch: MembraneScratch,
     /// Energy flows since the run began.
@@ -147,6 +139,32 @@ pub struct Simulation {
     team: Arc<Team>,
     /// Per-block largest speed and travel offender of the gather pass (work array).
     gather_parts: Vec<(f64, u32)>,
+}
+
+/// The contact constants, computed once from the materials and walls (a stage may
+/// change their friction).
+struct ContactTables {
+    /// Pair constants of materials `a`, `b` at `a * n_mat + b`.
+    pair: Vec<PairConstants>,
+    /// Constants of wall `w` with material `m` at `w * n_mat + m`.
+    wall: Vec<PairConstants>,
+    /// Number of materials.
+    n_mat: usize,
+    /// The scene's sliding and rolling friction of each pair then each wall table entry
+    /// (a stage may override them).
+    base_friction: Vec<(f64, f64)>,
+}
+
+/// The fixed blocks of rows that the team's passes split the work into (so the blocks,
+/// and the result, do not depend on the thread count).
+#[derive(Default)]
+struct RowBlocks {
+    /// Particle boundaries of the row blocks.
+    rows: Vec<usize>,
+    /// Pair-list boundaries of the row blocks (fixed between rebuilds).
+    pairs: Vec<usize>,
+    /// Wall-list boundaries of the row blocks (fixed between rebuilds).
+    walls: Vec<usize>,
 }
 
 impl Simulation {
@@ -203,16 +221,17 @@ impl Simulation {
             phase_times: PhaseTimes::default(),
             team: Arc::default(),
             gather_parts: Vec::new(),
-            pair_consts,
-            wall_consts,
-            n_mat,
+            tables: ContactTables {
+                pair: pair_consts,
+                wall: wall_consts,
+                n_mat,
+                base_friction: Vec::new(),
+            },
             half_inv: Vec::new(),
             r_min: 0.0,
             pair_first: Vec::new(),
             records: Records::default(),
-            row_blocks: Vec::new(),
-            pair_block_bounds: Vec::new(),
-            wall_block_bounds: Vec::new(),
+            blocks: RowBlocks::default(),
             pair_out: Vec::new(),
             pair_state: Vec::new(),
             row_total: Vec::new(),
@@ -230,16 +249,16 @@ impl Simulation {
             full_radius: Vec::new(),
             radius_scale: 1.0,
             growth: Ramp::hold(1.0),
-            base_friction: Vec::new(),
             membrane_scratch: (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
             ledger: Ledger::default(),
             step_energy: Ledger::default(),
             block_energy: Vec::new(),
         };
-        sim.base_friction = sim
-            .pair_consts
+        sim.tables.base_friction = sim
+            .tables
+            .pair
             .iter()
-            .chain(&sim.wall_consts)
+            .chain(&sim.tables.wall)
             .map(|c| (c.friction, c.rolling_friction))
             .collect();
         sim.full_radius = sim.particles.radius.clone();
@@ -282,8 +301,8 @@ impl Simulation {
     /// for the stage just begun, e.g. a frictionless preparation; `None` restores the
     /// scene's values.
     pub fn set_stage_friction(&mut self, mu: Option<f64>, mu_r: Option<f64>) {
-        let consts = self.pair_consts.iter_mut().chain(&mut self.wall_consts);
-        for (c, &(b, b_r)) in consts.zip(&self.base_friction) {
+        let consts = self.tables.pair.iter_mut().chain(&mut self.tables.wall);
+        for (c, &(b, b_r)) in consts.zip(&self.tables.base_friction) {
             c.friction = mu.unwrap_or(b);
             c.rolling_friction = mu_r.unwrap_or(b_r);
         }
@@ -462,12 +481,12 @@ impl Simulation {
         }
         self.r_min = p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         let n = p.len();
-        self.row_blocks = (0..n)
+        self.blocks.rows = (0..n)
             .step_by(ROW_BLOCK)
             .chain(std::iter::once(n))
             .collect();
-        if self.row_blocks.len() == 1 {
-            self.row_blocks.insert(0, 0);
+        if self.blocks.rows.len() == 1 {
+            self.blocks.rows.insert(0, 0);
         }
         self.derive_pair_owners();
     }
@@ -502,19 +521,19 @@ impl Simulation {
     fn derive_block_bounds(&mut self) {
         let (rs, ws) = (&self.verlet.row_start, &self.wall_list.start);
         if rs.len() == self.particles.len() + 1 && ws.len() == rs.len() {
-            self.pair_block_bounds = self.row_blocks.iter().map(|&b| rs[b] as usize).collect();
-            self.wall_block_bounds = self.row_blocks.iter().map(|&b| ws[b] as usize).collect();
+            self.blocks.pairs = self.blocks.rows.iter().map(|&b| rs[b] as usize).collect();
+            self.blocks.walls = self.blocks.rows.iter().map(|&b| ws[b] as usize).collect();
         }
     }
 
     /// Pair constants of two materials.
     pub fn pair(&self, a: usize, b: usize) -> &PairConstants {
-        &self.pair_consts[a * self.n_mat + b]
+        &self.tables.pair[a * self.tables.n_mat + b]
     }
 
     /// Pair constants of wall `w` with material `m`.
     pub fn wall_pair(&self, w: usize, m: usize) -> &PairConstants {
-        &self.wall_consts[w * self.n_mat + m]
+        &self.tables.wall[w * self.tables.n_mat + m]
     }
 
     /// Begin a stage: walls move by `motions` relative to where they are now.

@@ -39,14 +39,14 @@ impl Simulation {
         let n = p.len();
         let dt = self.dt;
         let opts = self.opts;
-        let consts = &self.pair_consts;
-        let n_mat = self.n_mat;
+        let consts = &self.tables.pair;
+        let n_mat = self.tables.n_mat;
         let g = self.gravity;
         let vl = &mut self.verlet;
         let first = &self.pair_first;
         let partner = &vl.partner;
-        let blocks = &self.row_blocks;
-        let pair_bounds = &self.pair_block_bounds;
+        let blocks = &self.blocks.rows;
+        let pair_bounds = &self.blocks.pairs;
         self.row_total.resize(n, Sums::default());
         let pair_slots = split_slots(
             ROLLING,
@@ -57,7 +57,7 @@ impl Simulation {
         let totals = split_blocks(&mut self.row_total, blocks);
         // Wall entries are sorted by particle: split at the same particle blocks.
         let wl = &mut self.wall_list;
-        let wb = &self.wall_block_bounds;
+        let wb = &self.blocks.walls;
         let wall_slots = split_slots(
             ROLLING,
             (&mut self.wall_out, &mut self.wall_state),
@@ -75,7 +75,7 @@ impl Simulation {
             walls: &self.walls,
             owner: &wl.particle,
             which: &wl.wall,
-            consts: &self.wall_consts,
+            consts: &self.tables.wall,
             n_mat,
             opts,
             dt,
