@@ -3,9 +3,15 @@
 //! and clamped end rings. [`SleeveParams`] is what it is built from; the scene converts
 //! its `[[membranes]]` entries into them, so the engine never reads a scene type.
 
+use crate::engine::contact::lanes::Packed;
 use crate::engine::membrane::{self, Lattice};
+use crate::engine::neighbor::csr_by_key;
+use crate::engine::particles::Particles;
+use crate::engine::simulation::Ramp;
+use crate::engine::team::Team;
 use crate::engine::Vec3;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// What a sleeve is built from (SI units), besides its lattice and node slots.
 #[derive(Clone, Debug)]
@@ -69,7 +75,7 @@ pub struct Sleeve {
     pub edges: Vec<([u32; 2], f64)>,
     /// End-ring polygons (lattice node indices), bottom then top.
     pub caps: [Vec<u32>; 2],
-    /// Edge spring stiffness `k = (√3/2) E t` [N/m].
+    /// Edge spring stiffness `k = (√3/2) E t` [N/m] ([`membrane::edge_stiffness`]).
     pub k: f64,
     /// Edge dashpot [N·s/m].
     pub c: f64,
@@ -79,8 +85,8 @@ pub struct Sleeve {
     pub clamped: Vec<u32>,
     /// Walls the bottom and top rings move with (their velocity), if any.
     pub clamp_walls: Option<[usize; 2]>,
-    /// Pressure at the start of the stage, target, and ramp duration [Pa, Pa, s].
-    pub ramp: (f64, f64, f64),
+    /// Pressure ramp of the stage \[Pa\].
+    pub ramp: Ramp,
     /// Every node held in place (the sleeve lining the mould during preparation).
     pub held: bool,
     /// Edge springs carry tension only (a thin sleeve wrinkles instead of carrying
@@ -160,9 +166,97 @@ impl Sleeve {
         (0.5 * self.kb * d * d, g.map(|q| q * (-self.kb * d)))
     }
 
+    /// The sleeve's forces on its nodes this step, written to `ext` by particle slot:
+    /// each edge's spring and dashpot force on its first node, each triangle's follower
+    /// pressure load `−p A n / 3` on each of its nodes and each hinge's forces are found in
+    /// parallel on `team`; then each node sums its own in the fixed order of its incidence
+    /// lists, so the result does not depend on the thread count. Returns the edge dashpots'
+    /// loss and (with a pressure) the pressure's work this step \[J\], each summed in list
+    /// order.
+    pub(crate) fn forces(
+        &self,
+        p: &Particles,
+        dt: f64,
+        team: &Arc<Team>,
+        scratch: &mut MembraneScratch,
+        ext: &mut [Vec3],
+    ) -> (f64, Option<f64>) {
+        let m = self;
+        let (edge_f, tri_f, hinge_f, node_f) = scratch;
+        let slot = |i: u32| m.slots[i as usize] as usize;
+        // Each edge's force on its first node, each triangle's load on each of its
+        // nodes, in parallel; then each node sums its own in the fixed order of its
+        // incidence lists, so the result does not depend on the thread count.
+        team.collect(
+            m.edges.len(),
+            1024,
+            |e| match m.edge(e, &p.pos, &p.vel) {
+                Some(s) => (s.u * s.force, m.c * s.rate * s.rate * dt),
+                None => (Vec3::zeros(), 0.0),
+            },
+            edge_f,
+        );
+        let pressure = m.pressure;
+        team.collect(
+            m.triangles.len(),
+            1024,
+            |t| {
+                let [a, b, c] = m.triangles[t].map(slot);
+                // −p A n / 3 on each node, A n = area2 / 2.
+                let f = membrane::area2(p.pos[a], p.pos[b], p.pos[c]) * (-pressure / 6.0);
+                (f, f.dot(&(p.vel[a] + p.vel[b] + p.vel[c])) * dt)
+            },
+            tri_f,
+        );
+        team.collect(
+            m.hinges.len(),
+            1024,
+            |h| m.hinge(h, |i| p.pos[slot(i)]).1,
+            hinge_f,
+        );
+        let (edge_f, tri_f, hinge_f) = (&*edge_f, &*tri_f, &*hinge_f);
+        team.collect(
+            m.slots.len(),
+            512,
+            |q| {
+                let mut f = Vec3::zeros();
+                for &e in
+                    &m.node_edges.1[m.node_edges.0[q] as usize..m.node_edges.0[q + 1] as usize]
+                {
+                    let fe = edge_f[(e >> 1) as usize].0;
+                    if e & 1 == 0 {
+                        f += fe;
+                    } else {
+                        f -= fe;
+                    }
+                }
+                if pressure != 0.0 {
+                    for &t in
+                        &m.node_tris.1[m.node_tris.0[q] as usize..m.node_tris.0[q + 1] as usize]
+                    {
+                        f += tri_f[t as usize].0;
+                    }
+                }
+                let nh = &m.node_hinges;
+                for &e in &nh.1[nh.0[q] as usize..nh.0[q + 1] as usize] {
+                    f += hinge_f[(e >> 2) as usize][(e & 3) as usize];
+                }
+                f
+            },
+            node_f,
+        );
+        for (q, &s) in m.slots.iter().enumerate() {
+            ext[s as usize] = node_f[q];
+        }
+        // Energy flows, summed in list order.
+        let damping = edge_f.iter().map(|e| e.1).sum::<f64>();
+        let vacuum = (pressure != 0.0).then(|| tri_f.iter().map(|t| t.1).sum::<f64>());
+        (damping, vacuum)
+    }
+
     /// From its parameters, its lattice and the particle slots of the lattice nodes.
     pub fn new(spec: &SleeveParams, lat: &Lattice, slots: Vec<u32>) -> Sleeve {
-        let k = 3f64.sqrt() / 2.0 * spec.young * spec.thickness;
+        let k = membrane::edge_stiffness(spec.young, spec.thickness);
         let areas = lat.node_areas();
         let m_mean = spec.density * spec.thickness * areas.iter().sum::<f64>() / areas.len() as f64;
         let edges = lat
@@ -174,26 +268,14 @@ impl Sleeve {
             })
             .collect();
         let n = lat.nodes.len();
-        let csr = |lists: Vec<Vec<u32>>| {
-            let mut start = vec![0u32];
-            let mut items = Vec::new();
-            for l in lists {
-                items.extend(l);
-                start.push(items.len() as u32);
-            }
-            (start, items)
-        };
-        let mut ne = vec![Vec::new(); n];
-        for (e, [a, b]) in lat.edges.iter().enumerate() {
-            ne[*a as usize].push(2 * e as u32);
-            ne[*b as usize].push(2 * e as u32 + 1);
-        }
-        let mut nt = vec![Vec::new(); n];
-        for (t, tri) in lat.triangles.iter().enumerate() {
-            for &v in tri {
-                nt[v as usize].push(t as u32);
-            }
-        }
+        // Incidence lists as compressed rows by node: the sort key of each edge end, triangle
+        // corner or hinge node is its node, and its index in the flat list is `2 × edge +
+        // side`, `3 × triangle + corner` or `4 × hinge + position`.
+        let ends: Vec<u32> = lat.edges.iter().flatten().copied().collect();
+        let corners: Vec<u32> = lat.triangles.iter().flatten().copied().collect();
+        let ne = csr_by_key(&ends, n);
+        let (tri_start, tri_corner) = csr_by_key(&corners, n);
+        let nt = (tri_start, tri_corner.into_iter().map(|k| k / 3).collect());
         let hinges: Vec<([u32; 4], f64)> = if spec.bending {
             membrane::hinges(&lat.triangles)
                 .into_iter()
@@ -202,18 +284,13 @@ impl Sleeve {
         } else {
             Vec::new()
         };
-        let mut nh = vec![Vec::new(); n];
-        for (h, (nodes, _)) in hinges.iter().enumerate() {
-            for (q, &v) in nodes.iter().enumerate() {
-                nh[v as usize].push(4 * h as u32 + q as u32);
-            }
-        }
+        let nh = csr_by_key(&hinges.iter().flat_map(|(h, _)| *h).collect::<Vec<_>>(), n);
         Sleeve {
-            node_hinges: csr(nh),
+            node_hinges: nh,
             hinges,
             kb: membrane::hinge_stiffness(spec.young, spec.thickness),
-            node_edges: csr(ne),
-            node_tris: csr(nt),
+            node_edges: ne,
+            node_tris: nt,
             name: spec.name.clone(),
             slots,
             triangles: lat.triangles.clone(),
@@ -229,7 +306,7 @@ impl Sleeve {
                 Vec::new()
             },
             clamp_walls: None,
-            ramp: (spec.pressure, spec.pressure, 0.0),
+            ramp: Ramp::hold(spec.pressure),
             held: false,
             radial_free: spec.clamp_radial == ClampRadial::Free,
             ring_offset: Vec::new(),
@@ -280,4 +357,56 @@ impl Sleeve {
             &self.caps,
         )
     }
+}
+
+/// Work arrays of the membrane forces: each edge's force on its first node and its
+/// dashpot loss this step, each triangle's load on each node and its work, each hinge's
+/// forces on its four nodes, node totals.
+pub(crate) type MembraneScratch = (
+    Vec<(Vec3, f64)>,
+    Vec<(Vec3, f64)>,
+    Vec<[Vec3; 4]>,
+    Vec<Vec3>,
+);
+
+/// Carry every clamped ring with the wall it rides on. Held rings (no inverse mass) get
+/// the wall's velocity, so the drift moves them with it; radially free rings on a plane
+/// keep their in-plane motion and are put back at their distance from the plane, with
+/// the plane's normal velocity; with `pk`, the nodes' packed records follow. Returns the
+/// largest such correction \[m\] (it adds to the travel bound of the neighbour lists).
+pub(crate) fn carry_clamped_rings(
+    membranes: &[Sleeve],
+    p: &mut Particles,
+    mut pk: Option<&mut [Packed]>,
+    wall: impl Fn(usize) -> (Option<(Vec3, Vec3)>, Vec3),
+) -> f64 {
+    let mut moved = 0.0f64;
+    for m in membranes {
+        let Some([wa, wb]) = m.clamp_walls else {
+            continue;
+        };
+        if m.held {
+            continue;
+        }
+        let half = m.clamped.len() / 2;
+        let radial = m.radial_free && m.ring_offset.len() == m.clamped.len();
+        for (q, &c) in m.clamped.iter().enumerate() {
+            let i = m.slots[c as usize] as usize;
+            let (plane, v) = wall(if q < half { wa } else { wb });
+            match plane.filter(|_| radial) {
+                Some((x0, n)) => {
+                    let err = (p.pos[i] - x0).dot(&n) - m.ring_offset[q];
+                    p.pos[i] -= n * err;
+                    moved = moved.max(err.abs());
+                    let vi = p.vel[i];
+                    p.vel[i] = vi - n * vi.dot(&n) + n * v.dot(&n);
+                }
+                None => p.vel[i] = v,
+            }
+            if let Some(pk) = pk.as_deref_mut() {
+                pk[i].set_motion(&p.pos[i], &p.vel[i], &p.omega[i]);
+            }
+        }
+    }
+    moved
 }
