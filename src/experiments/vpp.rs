@@ -527,6 +527,52 @@ pub fn describe(s: &Sample) -> String {
     serde_json::to_string_pretty(&v).unwrap()
 }
 
+/// The sample's output: `stress_strain.csv`'s writer, the measures, the strain reference.
+pub struct SampleOut {
+    /// `stress_strain.csv`, opened for appending.
+    pub file: std::io::BufWriter<std::fs::File>,
+    /// Which membrane and platens, and the constants.
+    pub sample: Sample,
+    /// Strain reference and whether it is the start of loading (else the sample as built).
+    pub reference: (Reference, bool),
+    /// Inertial number above 1e-3 already reported in this stage.
+    pub warned: bool,
+}
+
+/// The plotting script of `stress_strain.png` (matplotlib).
+const SAMPLE_PLOT_PY: &str = include_str!("sample_plot.py");
+
+/// Draw `dir/stress_strain.png` with python3 and matplotlib; the error says what is
+/// missing.
+pub fn plot_stress_strain(dir: &std::path::Path) -> Result<(), String> {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new("python3")
+        .arg("-")
+        .arg(dir)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("python3 not found ({e}); install python3 and matplotlib (`pip install matplotlib`), or plot stress_strain.csv yourself"))?;
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(SAMPLE_PLOT_PY.as_bytes())
+        .map_err(|e| e.to_string())?;
+    let out = child.wait_with_output().map_err(|e| e.to_string())?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err.lines().last().unwrap_or("").to_string();
+        Err(format!(
+            "the plot script failed ({last}); it needs matplotlib (`pip install matplotlib`)"
+        ))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

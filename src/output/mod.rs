@@ -1,11 +1,15 @@
-//! Writers for run outputs: probes, HDF5 snapshots, VTK series.
+//! Writers for run outputs: the series, probes, HDF5 snapshots, VTK series.
 //!
 //! Every writer takes a [`Frame`]: a borrowed, read-only view of the state at one
 //! output step, so writers never reach into the simulation's internals.
 
 pub mod hdf5;
 pub mod probes;
+pub mod series;
 pub mod vtk;
+
+use crate::engine::simulation::Simulation;
+use crate::Vec3;
 
 /// A read-only view of the simulation at one output step (SI units throughout).
 pub struct Frame<'a> {
@@ -33,4 +37,40 @@ pub struct Frame<'a> {
     pub contact_force: &'a [[f64; 3]],
     /// Contact point for each contact \[m\].
     pub contact_point: &'a [[f64; 3]],
+}
+
+/// Call `f` with a [`Frame`] of `sim` as it is now (the particle arrays copied into
+/// plain arrays, the touching contacts listed).
+pub fn with_frame<R>(sim: &Simulation, f: impl FnOnce(&Frame) -> R) -> R {
+    let p = &sim.particles;
+    let arr = |v: &[Vec3]| v.iter().map(|x| [x.x, x.y, x.z]).collect::<Vec<_>>();
+    let ids: Vec<u32> = p.id.iter().map(|i| i.0).collect();
+    let (pos, vel, omega) = (arr(&p.pos), arr(&p.vel), arr(&p.omega));
+    let material: Vec<u32> = p.material.iter().map(|m| m.0).collect();
+    let kind: Vec<u32> = p
+        .kind
+        .iter()
+        .map(|k| (*k == crate::engine::particles::ParticleKind::MembraneNode) as u32)
+        .collect();
+    let contacts = sim.contacts();
+    let pairs: Vec<[u32; 2]> = contacts
+        .iter()
+        .map(|c| [ids[c.0 as usize], ids[c.1 as usize]])
+        .collect();
+    let force: Vec<[f64; 3]> = contacts.iter().map(|c| [c.2.x, c.2.y, c.2.z]).collect();
+    let point: Vec<[f64; 3]> = contacts.iter().map(|c| [c.3.x, c.3.y, c.3.z]).collect();
+    f(&Frame {
+        step: sim.step,
+        time: sim.time,
+        ids: &ids,
+        pos: &pos,
+        vel: &vel,
+        omega: &omega,
+        radius: &p.radius,
+        material: &material,
+        kind: &kind,
+        contact_pairs: &pairs,
+        contact_force: &force,
+        contact_point: &point,
+    })
 }

@@ -1,0 +1,97 @@
+//! `series.csv` (one row of whole-system measures per output step) and `final.csv`
+//! (every particle at the end of the run).
+
+use crate::engine::simulation::Simulation;
+use crate::Vec3;
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::Path;
+
+/// The header line of `series.csv` (no newline): step, time, stage and contact figures,
+/// then force \[N\] and torque \[N·m\] of every wall, the Love–Weber stress \[Pa\] when
+/// `with_stress`, and the enclosed volume \[m³\] of every membrane.
+pub fn header(sim: &Simulation, with_stress: bool) -> String {
+    let mut h = String::from(
+        "step,time_s,stage,kinetic_j,contacts,coordination,sliding_fraction,unbalanced",
+    );
+    for w in &sim.walls {
+        for c in ["fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm"] {
+            h.push_str(&format!(",{}_{c}", w.name));
+        }
+    }
+    if with_stress {
+        h.push_str(",sxx_pa,syy_pa,szz_pa,sxy_pa,sxz_pa,syz_pa");
+    }
+    for m in &sim.membranes {
+        h.push_str(&format!(",{}_volume_m3", m.name));
+    }
+    h
+}
+
+/// One `series.csv` row (no newline) of the current state in stage `stage`, in
+/// [`header`]'s order; the stress columns are the Love–Weber stress over `stress_box`
+/// (min, max corners \[m\]) when given.
+pub fn row(sim: &Simulation, stage: &str, stress_box: Option<(Vec3, Vec3)>) -> String {
+    let (nc, ns) = sim.contact_counts();
+    let mut r = format!(
+        "{},{:e},{},{:e},{},{:e},{:e},{:e}",
+        sim.step,
+        sim.time,
+        stage,
+        sim.particles.kinetic_energy(),
+        nc,
+        sim.coordination(),
+        if nc > 0 { ns as f64 / nc as f64 } else { 0.0 },
+        sim.unbalanced_force()
+    );
+    for (f, t) in sim.wall_loads() {
+        for v in [f.x, f.y, f.z, t.x, t.y, t.z] {
+            r.push_str(&format!(",{v:e}"));
+        }
+    }
+    if let Some((lo, hi)) = stress_box {
+        let s = sim.love_weber(lo, hi);
+        for (a, b) in [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)] {
+            r.push_str(&format!(",{:e}", s[a][b]));
+        }
+    }
+    for m in &sim.membranes {
+        r.push_str(&format!(",{:e}", m.volume(&sim.particles.pos)));
+    }
+    r
+}
+
+/// Write `final.csv`: one row a particle, full round-trip precision.
+pub fn write_final(path: &Path, sim: &Simulation) -> io::Result<()> {
+    let tmp = path.with_extension("csv.tmp");
+    {
+        let mut w = BufWriter::new(File::create(&tmp)?);
+        writeln!(w, "id,x,y,z,vx,vy,vz,wx,wy,wz,radius,material")?;
+        let p = &sim.particles;
+        for (id, i) in p.index_of_ids().into_iter().enumerate() {
+            let (x, v, o) = (p.pos[i], p.vel[i], p.omega[i]);
+            writeln!(
+                w,
+                "{id},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{}",
+                x.x,
+                x.y,
+                x.z,
+                v.x,
+                v.y,
+                v.z,
+                o.x,
+                o.y,
+                o.z,
+                p.radius[i],
+                sim.materials[p.material[i].0 as usize].name
+            )?;
+        }
+        w.flush()?;
+    }
+    std::fs::rename(tmp, path)
+}
+
+/// Append one CSV line and flush it (a crash keeps every complete row).
+pub fn write_row(w: &mut BufWriter<File>, row: &str) -> io::Result<()> {
+    writeln!(w, "{row}").and_then(|_| w.flush())
+}

@@ -1,0 +1,78 @@
+//! `checkpoint.bin` and the `state_<stage>.bin` files: what they hold, how they are
+//! written and read, and the trimming of the CSV files on resume.
+
+use super::summary::StageReport;
+use super::{io_err, RunError};
+use crate::engine::simulation::DynamicState;
+use crate::experiments::vpp::Reference;
+use serde::{Deserialize, Serialize};
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::Path;
+
+/// Format version of `checkpoint.bin`.
+pub(super) const CHECKPOINT_VERSION: u32 = 5;
+
+/// What `checkpoint.bin` holds.
+#[derive(Serialize, Deserialize)]
+pub(super) struct Checkpoint {
+    pub(super) version: u32,
+    /// Stage being run and steps done in it.
+    pub(super) stage: usize,
+    pub(super) stage_steps: u64,
+    /// Reports of finished stages (and the partial one).
+    pub(super) reports: Vec<StageReport>,
+    pub(super) state: DynamicState,
+    /// Strain reference of the sample (gap, volume) and whether loading has begun.
+    pub(super) sample_ref: Option<(Reference, bool)>,
+}
+
+pub(super) fn write_checkpoint(dir: &Path, ck: &Checkpoint) -> Result<(), RunError> {
+    let path = dir.join("checkpoint.bin");
+    let tmp = dir.join("checkpoint.bin.tmp");
+    let bytes = bincode::serialize(ck)
+        .map_err(|e| RunError::Io(format!("cannot encode the checkpoint: {e}")))?;
+    {
+        let mut f = File::create(&tmp).map_err(io_err("cannot create", &tmp))?;
+        f.write_all(&bytes).map_err(io_err("cannot write", &tmp))?;
+        f.sync_all().map_err(io_err("cannot sync", &tmp))?;
+    }
+    fs::rename(&tmp, &path).map_err(io_err("cannot rename onto", &path))
+}
+
+pub(super) fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
+    let bytes = fs::read(path).map_err(io_err("cannot read", path))?;
+    let ck: Checkpoint = bincode::deserialize(&bytes).map_err(|e| {
+        RunError::Io(format!(
+            "{} is not a readable checkpoint: {e}",
+            path.display()
+        ))
+    })?;
+    if ck.version != CHECKPOINT_VERSION {
+        return Err(RunError::Io(format!(
+            "{} has checkpoint version {}, this jamdem reads {CHECKPOINT_VERSION}",
+            path.display(),
+            ck.version
+        )));
+    }
+    Ok(ck)
+}
+
+/// Keep only the `series.csv` rows up to `step` (used on resume).
+pub(super) fn truncate_series(path: &Path, step: u64) -> Result<(), RunError> {
+    let text = fs::read_to_string(path).map_err(io_err("cannot read", path))?;
+    let mut kept = String::new();
+    for (n, line) in text.lines().enumerate() {
+        let keep = n == 0
+            || line
+                .split(',')
+                .next()
+                .and_then(|s| s.parse::<u64>().ok())
+                .is_some_and(|s| s <= step);
+        if keep {
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    fs::write(path, kept).map_err(io_err("cannot write", path))
+}
