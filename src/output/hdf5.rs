@@ -43,7 +43,7 @@ use super::Frame;
 /// of `frame` disagree in length; any error from the HDF5 encoder is returned
 /// as an [`io::Error`] whose message names `path`.
 pub fn write_snapshot(path: &Path, frame: &Frame) -> io::Result<()> {
-    check_lengths(path, frame)?;
+    frame.check().map_err(|msg| invalid(path, msg))?;
 
     if let Some(parent) = path.parent() {
         if !parent.as_os_str().is_empty() {
@@ -83,41 +83,6 @@ fn hdf5_to_io(e: hdf5_pure::Error) -> io::Error {
         hdf5_pure::Error::Io(inner) => inner,
         other => io::Error::other(other.to_string()),
     }
-}
-
-/// Check that every per-particle and per-contact slice has the same length.
-fn check_lengths(path: &Path, frame: &Frame) -> io::Result<()> {
-    let n = frame.ids.len();
-    let particle = [
-        ("pos", frame.pos.len()),
-        ("vel", frame.vel.len()),
-        ("omega", frame.omega.len()),
-        ("radius", frame.radius.len()),
-        ("material", frame.material.len()),
-        ("kind", frame.kind.len()),
-    ];
-    for (name, len) in particle {
-        if len != n {
-            return Err(invalid(
-                path,
-                format!("frame.{name} has {len} entries but frame.ids has {n}"),
-            ));
-        }
-    }
-    let m = frame.contact_pairs.len();
-    let contact = [
-        ("contact_force", frame.contact_force.len()),
-        ("contact_point", frame.contact_point.len()),
-    ];
-    for (name, len) in contact {
-        if len != m {
-            return Err(invalid(
-                path,
-                format!("frame.{name} has {len} entries but frame.contact_pairs has {m}"),
-            ));
-        }
-    }
-    Ok(())
 }
 
 /// An `InvalidInput` error that names the snapshot path.

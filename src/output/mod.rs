@@ -10,6 +10,9 @@ pub mod vtk;
 
 use crate::engine::simulation::Simulation;
 use crate::Vec3;
+use std::fs::{self, File};
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
 
 /// A read-only view of the simulation at one output step (SI units throughout).
 pub struct Frame<'a> {
@@ -73,4 +76,79 @@ pub fn with_frame<R>(sim: &Simulation, f: impl FnOnce(&Frame) -> R) -> R {
         contact_force: &force,
         contact_point: &point,
     })
+}
+
+impl Frame<'_> {
+    /// Check that every per-particle slice is as long as `ids`; the error names the
+    /// slice that is not.
+    pub fn check_particles(&self) -> Result<(), String> {
+        let n = self.ids.len();
+        let particle = [
+            ("pos", self.pos.len()),
+            ("vel", self.vel.len()),
+            ("omega", self.omega.len()),
+            ("radius", self.radius.len()),
+            ("material", self.material.len()),
+            ("kind", self.kind.len()),
+        ];
+        for (name, len) in particle {
+            if len != n {
+                return Err(format!(
+                    "frame.{name} has {len} entries but frame.ids has {n}"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Check that every per-particle slice is as long as `ids` and every per-contact
+    /// slice as long as `contact_pairs`; the error names the first slice that is not.
+    pub fn check(&self) -> Result<(), String> {
+        self.check_particles()?;
+        let m = self.contact_pairs.len();
+        let contact = [
+            ("contact_force", self.contact_force.len()),
+            ("contact_point", self.contact_point.len()),
+        ];
+        for (name, len) in contact {
+            if len != m {
+                return Err(format!(
+                    "frame.{name} has {len} entries but frame.contact_pairs has {m}"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The step of [`write_atomic`] that failed.
+#[derive(Debug)]
+pub struct AtomicError {
+    /// What was being done: "cannot create", "cannot write", "cannot sync" (all on the
+    /// temporary file) or "cannot rename onto" (the final name).
+    pub doing: &'static str,
+    /// The file it was done to.
+    pub path: PathBuf,
+    /// The error.
+    pub error: io::Error,
+}
+
+/// Write `bytes` to `path` atomically: into `<path>.tmp` first (synced to disk when
+/// `sync`), then renamed onto `path`, so a reader or a crash never sees a partial file.
+pub fn write_atomic(path: &Path, bytes: &[u8], sync: bool) -> Result<(), AtomicError> {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    let tmp = path.with_file_name(name);
+    let failed = |doing: &'static str, path: &Path| {
+        let path = path.to_path_buf();
+        move |error| AtomicError { doing, path, error }
+    };
+    {
+        let mut f = File::create(&tmp).map_err(failed("cannot create", &tmp))?;
+        f.write_all(bytes).map_err(failed("cannot write", &tmp))?;
+        if sync {
+            f.sync_all().map_err(failed("cannot sync", &tmp))?;
+        }
+    }
+    fs::rename(&tmp, path).map_err(failed("cannot rename onto", path))
 }

@@ -1,6 +1,7 @@
 //! `series.csv` (one row of whole-system measures per output step) and `final.csv`
 //! (every particle at the end of the run).
 
+use super::write_atomic;
 use crate::engine::simulation::Simulation;
 use crate::Vec3;
 use std::fs::File;
@@ -61,34 +62,32 @@ pub fn row(sim: &Simulation, stage: &str, stress_box: Option<(Vec3, Vec3)>) -> S
     r
 }
 
-/// Write `final.csv`: one row a particle, full round-trip precision.
+/// Write `final.csv`: one row a particle, full round-trip precision (atomically, through
+/// [`write_atomic`]).
 pub fn write_final(path: &Path, sim: &Simulation) -> io::Result<()> {
-    let tmp = path.with_extension("csv.tmp");
-    {
-        let mut w = BufWriter::new(File::create(&tmp)?);
-        writeln!(w, "id,x,y,z,vx,vy,vz,wx,wy,wz,radius,material")?;
-        let p = &sim.particles;
-        for (id, i) in p.index_of_ids().into_iter().enumerate() {
-            let (x, v, o) = (p.pos[i], p.vel[i], p.omega[i]);
-            writeln!(
-                w,
-                "{id},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{}",
-                x.x,
-                x.y,
-                x.z,
-                v.x,
-                v.y,
-                v.z,
-                o.x,
-                o.y,
-                o.z,
-                p.radius[i],
-                sim.materials[p.material[i].0 as usize].name
-            )?;
-        }
-        w.flush()?;
+    use std::fmt::Write as _;
+    let mut w = String::from("id,x,y,z,vx,vy,vz,wx,wy,wz,radius,material\n");
+    let p = &sim.particles;
+    for (id, i) in p.index_of_ids().into_iter().enumerate() {
+        let (x, v, o) = (p.pos[i], p.vel[i], p.omega[i]);
+        writeln!(
+            w,
+            "{id},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{}",
+            x.x,
+            x.y,
+            x.z,
+            v.x,
+            v.y,
+            v.z,
+            o.x,
+            o.y,
+            o.z,
+            p.radius[i],
+            sim.materials[p.material[i].0 as usize].name
+        )
+        .expect("formatting into a String cannot fail");
     }
-    std::fs::rename(tmp, path)
+    write_atomic(path, w.as_bytes(), false).map_err(|e| e.error)
 }
 
 /// Append one CSV line and flush it (a crash keeps every complete row).

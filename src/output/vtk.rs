@@ -65,7 +65,12 @@ impl VtkSeries {
     pub fn write(&mut self, frame: &Frame) -> io::Result<()> {
         let rel = format!("vtk/{}_{:08}.vtu", self.stem, frame.step);
         let path = self.dir.join(&rel);
-        check_frame(&path, frame)?;
+        frame.check_particles().map_err(|msg| {
+            io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!("{}: {msg}", path.display()),
+            )
+        })?;
         atomic_write(&path, |w| write_particles_vtu(w, frame))?;
 
         match self.entries.iter_mut().find(|(_, f)| *f == rel) {
@@ -118,31 +123,6 @@ pub fn write_triangles(
         writeln!(w, "      </Cells>")?;
         vtu_end(w)
     })
-}
-
-/// Check that the per-particle slices of `frame` have a common length.
-fn check_frame(path: &Path, frame: &Frame) -> io::Result<()> {
-    let n = frame.ids.len();
-    let lens = [
-        ("pos", frame.pos.len()),
-        ("vel", frame.vel.len()),
-        ("omega", frame.omega.len()),
-        ("radius", frame.radius.len()),
-        ("material", frame.material.len()),
-        ("kind", frame.kind.len()),
-    ];
-    for (name, len) in lens {
-        if len != n {
-            return Err(io::Error::new(
-                io::ErrorKind::InvalidInput,
-                format!(
-                    "{}: frame.{name} has {len} entries but frame.ids has {n}",
-                    path.display()
-                ),
-            ));
-        }
-    }
-    Ok(())
 }
 
 /// The body of a particle `.vtu`: one vertex cell per particle, with point data.

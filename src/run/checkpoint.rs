@@ -3,15 +3,15 @@
 
 use super::summary::StageReport;
 use super::{io_err, RunError};
-use crate::engine::simulation::DynamicState;
+use crate::engine::simulation::{DynamicState, Simulation};
 use crate::experiments::vpp::Reference;
+use crate::output::write_atomic;
 use serde::{Deserialize, Serialize};
-use std::fs::{self, File};
-use std::io::Write;
+use std::fs;
 use std::path::Path;
 
 /// Format version of `checkpoint.bin`.
-pub(super) const CHECKPOINT_VERSION: u32 = 5;
+const CHECKPOINT_VERSION: u32 = 5;
 
 /// What `checkpoint.bin` holds.
 #[derive(Serialize, Deserialize)]
@@ -27,17 +27,38 @@ pub(super) struct Checkpoint {
     pub(super) sample_ref: Option<(Reference, bool)>,
 }
 
+impl Checkpoint {
+    /// The checkpoint of `sim` now, `stage_steps` into stage `stage`.
+    pub(super) fn now(
+        stage: usize,
+        stage_steps: u64,
+        reports: &[StageReport],
+        sim: &Simulation,
+        sample_ref: Option<(Reference, bool)>,
+    ) -> Checkpoint {
+        Checkpoint {
+            version: CHECKPOINT_VERSION,
+            stage,
+            stage_steps,
+            reports: reports.to_vec(),
+            state: sim.dynamic_state(),
+            sample_ref,
+        }
+    }
+}
+
+/// Write `dir/checkpoint.bin` atomically and synced to disk.
 pub(super) fn write_checkpoint(dir: &Path, ck: &Checkpoint) -> Result<(), RunError> {
     let path = dir.join("checkpoint.bin");
-    let tmp = dir.join("checkpoint.bin.tmp");
     let bytes = bincode::serialize(ck)
         .map_err(|e| RunError::Io(format!("cannot encode the checkpoint: {e}")))?;
-    {
-        let mut f = File::create(&tmp).map_err(io_err("cannot create", &tmp))?;
-        f.write_all(&bytes).map_err(io_err("cannot write", &tmp))?;
-        f.sync_all().map_err(io_err("cannot sync", &tmp))?;
-    }
-    fs::rename(&tmp, &path).map_err(io_err("cannot rename onto", &path))
+    write_atomic(&path, &bytes, true).map_err(|e| io_err(e.doing, &e.path)(e.error))
+}
+
+/// Write the state file `path` (`state_<stage>.bin`) atomically.
+pub(super) fn write_state(path: &Path, ck: &Checkpoint) -> Result<(), RunError> {
+    let bytes = bincode::serialize(ck).expect("state encodes");
+    write_atomic(path, &bytes, false).map_err(|e| io_err("cannot write", path)(e.error))
 }
 
 pub(super) fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {

@@ -13,7 +13,7 @@ pub use summary::{StageReport, Summary};
 use crate::engine::simulation::{Simulation, Unstable};
 use crate::experiments::vpp::plot_stress_strain;
 use crate::scene::SceneError;
-use checkpoint::{write_checkpoint, Checkpoint, CHECKPOINT_VERSION};
+use checkpoint::{write_checkpoint, write_state, Checkpoint};
 use outputs::{emit, Outputs};
 use schedule::{Ended, Schedule};
 use start::Start;
@@ -265,17 +265,9 @@ impl Run<'_> {
                 let r = s.reports.last_mut().unwrap();
                 r.steps = s.stage_steps;
                 r.wall_seconds = clock.secs_before + clock.t0.elapsed().as_secs_f64();
-                write_checkpoint(
-                    &s.dir,
-                    &Checkpoint {
-                        version: CHECKPOINT_VERSION,
-                        stage: k,
-                        stage_steps: s.stage_steps,
-                        reports: s.reports.clone(),
-                        state: sim.dynamic_state(),
-                        sample_ref: self.out.sample.as_ref().map(|s| s.reference),
-                    },
-                )?;
+                let sample_ref = self.out.sample.as_ref().map(|s| s.reference);
+                let ck = Checkpoint::now(k, s.stage_steps, &s.reports, sim, sample_ref);
+                write_checkpoint(&s.dir, &ck)?;
             }
             if halt {
                 return Ok((String::from("steps"), true));
@@ -342,19 +334,11 @@ impl Run<'_> {
         let s = &self.s;
         let st = &s.scene.file.stages[k];
         let path = s.dir.join(format!("state_{}.bin", st.name));
-        let ck = Checkpoint {
-            version: CHECKPOINT_VERSION,
-            stage: k + 1,
-            stage_steps: 0,
-            reports: s.reports.clone(),
-            state: s.sim.dynamic_state(),
-            sample_ref: self.out.sample.as_ref().map(|s| s.reference),
-        };
-        let bytes = bincode::serialize(&ck).expect("state encodes");
-        let tmp = path.with_extension("bin.tmp");
-        fs::write(&tmp, bytes)
-            .and_then(|_| fs::rename(&tmp, &path))
-            .map_err(io_err("cannot write", &path))?;
+        let sample_ref = self.out.sample.as_ref().map(|s| s.reference);
+        write_state(
+            &path,
+            &Checkpoint::now(k + 1, 0, &s.reports, &s.sim, sample_ref),
+        )?;
         log(
             self.cfg,
             &format!(
@@ -386,17 +370,9 @@ impl Run<'_> {
             .flush()
             .map_err(io_err("cannot write", &series_path))?;
         if !halted {
-            write_checkpoint(
-                dir,
-                &Checkpoint {
-                    version: CHECKPOINT_VERSION,
-                    stage: scene.file.stages.len(),
-                    stage_steps: 0,
-                    reports: s.reports.clone(),
-                    state: sim.dynamic_state(),
-                    sample_ref: self.out.sample.as_ref().map(|s| s.reference),
-                },
-            )?;
+            let sample_ref = self.out.sample.as_ref().map(|s| s.reference);
+            let ck = Checkpoint::now(scene.file.stages.len(), 0, &s.reports, sim, sample_ref);
+            write_checkpoint(dir, &ck)?;
             let fp = dir.join("final.csv");
             write_final(&fp, sim).map_err(io_err("cannot write", &fp))?;
             if let Some(smp) = self.out.sample.as_mut() {

@@ -94,8 +94,8 @@ pub(super) fn start(cfg: &RunConfig, threads: usize) -> Result<Start, RunError> 
         resume_from_checkpoint(cfg, &mut start)?;
     } else if let Some(path) = &cfg.start_from {
         start_from_state(cfg, &mut start, path)?;
-        write_run_header(&start)?;
-    } else {
+    }
+    if !resume {
         write_run_header(&start)?;
     }
     Ok(start)
