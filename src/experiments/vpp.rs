@@ -1,5 +1,7 @@
-//! The vacuum-packed sample as a whole (issue 4, PHYSICS.md §4–5): the homogenised
-//! quantities of `stress_strain.csv`, one row per output step.
+//! The uniaxial test of a vacuum-packed sample (issue 4, PHYSICS.md §4–5): the strain
+//! reference, the homogenised quantities of `stress_strain.csv` (one row per output
+//! step, its columns described in `stress_strain.json`), the inertial-number warning and
+//! the plot. The measures any clamped specimen has are in [`super::specimen`].
 //!
 //! A scene has a sample when a membrane is clamped to two planes (`clamp_to`): the
 //! platens. Everything is measured from the particle state and the last force
@@ -23,50 +25,101 @@
 //!   `d` the mean grain diameter, `ρ` the grain density, `p` the vacuum (or the mean
 //!   stress when there is no vacuum).
 
+use super::specimen::{EnergyBalance, EnergyTerms, Specimen};
 use crate::engine::particles::ParticleKind;
 use crate::engine::simulation::Simulation;
-use crate::engine::walls::Shape;
 use crate::Vec3;
 
-/// Column names of `stress_strain.csv`, in order: `step`, then the 21 names downstream
-/// tools rely on (fixed), then further columns (which may grow).
-pub const COLUMNS: [&str; 35] = [
-    "step",
-    "stage",
-    "time_s",
-    "vacuum_pa",
-    "strain_axial",
-    "gap_m",
-    "force_machine_n",
-    "stress_eng_pa",
-    "strain_vol",
-    "packing_fraction",
-    "sxx_pa",
-    "syy_pa",
-    "szz_pa",
-    "sxy_pa",
-    "sxz_pa",
-    "syz_pa",
-    "p_mean_pa",
-    "q_dev_pa",
-    "coordination",
-    "sliding_fraction",
-    "kinetic_j",
-    "inertial_number",
-    "volume_m3",
-    "coordination_no_rattlers",
-    "unbalanced",
-    "grains_outside",
-    "p_skeleton_pa",
-    "q_skeleton_pa",
-    "packing_core",
-    "w_platen_j",
-    "w_vacuum_j",
-    "e_elastic_change_j",
-    "d_friction_j",
-    "d_damping_j",
-    "energy_residual_j",
+/// What a column of `stress_strain.csv` holds, and how it is written.
+#[derive(Clone, Copy)]
+pub enum Value {
+    /// The step number (an integer).
+    Step,
+    /// The stage name.
+    Stage,
+    /// The simulated time \[s\] (`{:e}`).
+    Time,
+    /// A measure of the row, written in shortest round-trip scientific form (`{:e}`).
+    Real(fn(&Row) -> f64),
+    /// A count of the row, written as an integer.
+    Count(fn(&Row) -> usize),
+}
+
+/// One column of `stress_strain.csv`: its name, unit, meaning (the text of
+/// `stress_strain.json`) and value.
+#[derive(Clone, Copy)]
+pub struct Column {
+    /// CSV header name.
+    pub name: &'static str,
+    /// Unit (`-` for none).
+    pub unit: &'static str,
+    /// What it means.
+    pub meaning: &'static str,
+    /// What it holds.
+    pub value: Value,
+}
+
+/// A column measured from the row.
+const fn real(
+    name: &'static str,
+    unit: &'static str,
+    meaning: &'static str,
+    f: fn(&Row) -> f64,
+) -> Column {
+    Column {
+        name,
+        unit,
+        meaning,
+        value: Value::Real(f),
+    }
+}
+
+/// The columns of `stress_strain.csv`, in order: `step`, then the 21 names downstream
+/// tools rely on (fixed), then further columns (which may grow). The CSV header, every
+/// row ([`Row::csv`]) and the column list of `stress_strain.json` ([`describe`]) are all
+/// made from this one table.
+pub const COLUMNS: [Column; 35] = [
+    Column { name: "step", unit: "-", meaning: "step number", value: Value::Step },
+    Column { name: "stage", unit: "-", meaning: "stage name; loading stages start with \"load\"", value: Value::Stage },
+    Column { name: "time_s", unit: "s", meaning: "simulated time", value: Value::Time },
+    real("vacuum_pa", "Pa", "pressure on the sleeve (outside minus inside)", |r| r.vacuum),
+    real("strain_axial", "-", "(L_ref - gap) / L_ref, compression positive", |r| r.strain_axial),
+    real("gap_m", "m", "distance between the platens", |r| r.gap),
+    real("force_machine_n", "N", "machine force, mean of both platens, compression positive; 0 at equilibrium under vacuum", |r| r.force),
+    real("stress_eng_pa", "Pa", "machine force / A0, compression positive", |r| r.stress_eng),
+    real("strain_vol", "-", "(V_ref - V) / V_ref, compaction positive", |r| r.strain_vol),
+    real("packing_fraction", "-", "grain volume / (V - node radius x sleeve area)", |r| r.packing),
+    real("sxx_pa", "Pa", "Love-Weber stress of grains and sleeve as one body over V (contacts incl. sleeve and platens, the sleeve's edge springs and hinges), compression positive, kinetic term subtracted", |r| r.sigma[0][0]),
+    real("syy_pa", "Pa", "as sxx_pa", |r| r.sigma[1][1]),
+    real("szz_pa", "Pa", "as sxx_pa (axial)", |r| r.sigma[2][2]),
+    real("sxy_pa", "Pa", "as sxx_pa", |r| r.sigma[0][1]),
+    real("sxz_pa", "Pa", "as sxx_pa", |r| r.sigma[0][2]),
+    real("syz_pa", "Pa", "as sxx_pa", |r| r.sigma[1][2]),
+    real("p_mean_pa", "Pa", "trace / 3, compression positive", |r| r.p_mean),
+    real("q_dev_pa", "Pa", "sqrt(3/2 s:s) of the deviatoric part", |r| r.q_dev),
+    real("coordination", "-", "contacts per grain (grains, sleeve nodes, platens)", |r| r.z.0),
+    real("sliding_fraction", "-", "sliding contacts / touching contacts", |r| r.sliding),
+    real("kinetic_j", "J", "kinetic energy of all particles", |r| r.kinetic),
+    real("inertial_number", "-", "strain rate x mean diameter x sqrt(density / vacuum)", |r| r.inertial),
+    real("volume_m3", "m^3", "V: volume enclosed by the sleeve's node centres and the end caps", |r| r.volume),
+    real("coordination_no_rattlers", "-", "coordination over grains with at least 2 contacts", |r| r.z.1),
+    real("unbalanced", "-", "mean net force / mean contact force", |r| r.unbalanced),
+    Column { name: "grains_outside", unit: "-", meaning: "grains whose centre is beyond a platen or the sleeve", value: Value::Count(|r| r.outside) },
+    real("p_skeleton_pa", "Pa", "mean stress of the grain skeleton alone (contacts only, without the sleeve's springs)", |r| r.skeleton.0),
+    real("q_skeleton_pa", "Pa", "deviator of the grain skeleton alone", |r| r.skeleton.1),
+    real("packing_core", "-", "packing fraction of the core: a coaxial cylinder two mean diameters inside the sleeve and the platens (sphere parts inside it, the cut surfaces taken locally flat)", |r| r.packing_core),
+    real("w_platen_j", "J", "work of the platens on the sample since the reference (contacts and the clamped rings)", |r| r.energy.w_platen),
+    real("w_vacuum_j", "J", "work of the vacuum on the sleeve since the reference", |r| r.energy.w_vacuum),
+    real("e_elastic_change_j", "J", "change of the elastic energy (contacts: Hertz, tangential and rolling springs; sleeve springs and hinges) since the reference", |r| r.energy.elastic_change),
+    real("d_friction_j", "J", "dissipated by Coulomb sliding and rolling-resistance slip since the reference", |r| r.energy.friction),
+    real("d_damping_j", "J", "dissipated by the contact and sleeve dashpots since the reference", |r| r.energy.damping),
+    real("energy_residual_j", "J", "w_platen + w_vacuum - e_elastic_change - kinetic change - gravity change - d_friction - d_damping", |r| r.energy.residual),
 ];
+
+/// The header line of `stress_strain.csv` (no newline): the [`COLUMNS`] names.
+pub fn header() -> String {
+    COLUMNS.map(|c| c.name).join(",")
+}
 
 /// Reference state of the strains and the energy ledger.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
@@ -75,34 +128,15 @@ pub struct Reference {
     pub gap: f64,
     /// Enclosed volume \[m³\].
     pub volume: f64,
-    /// Energy terms then \[J\]: [`energy_terms`].
-    pub energy: [f64; 7],
-}
-
-/// The ledger's terms of the current state \[J\]: work of the platens and of the vacuum,
-/// dissipation by damping and by friction (all summed since the run began), elastic
-/// energy (contacts and sleeve), kinetic energy, gravity's potential energy.
-pub fn energy_terms(sim: &Simulation) -> [f64; 7] {
-    let l = sim.ledger;
-    let (contacts, springs) = sim.elastic_energy();
-    [
-        l.platen,
-        l.vacuum,
-        l.damping,
-        l.friction,
-        contacts + springs,
-        sim.particles.kinetic_energy(),
-        sim.gravity_energy(),
-    ]
+    /// The energy ledger's terms then.
+    pub energy: EnergyTerms,
 }
 
 /// The sample of a scene: which membrane and platens, and its constants.
 #[derive(Clone, Debug)]
 pub struct Sample {
-    /// Membrane index.
-    pub membrane: usize,
-    /// Bottom and top platen (wall indices).
-    pub platens: [usize; 2],
+    /// The membrane and the two platens.
+    pub specimen: Specimen,
     /// Initial cross-section `A0 = π R²` \[m²\].
     pub area0: f64,
     /// Mean grain diameter \[m\].
@@ -154,27 +188,15 @@ pub struct Row {
     pub outside: usize,
     /// Packing fraction of the core, away from the sleeve and the platens [-].
     pub packing_core: f64,
-    /// Energy ledger since the reference \[J\]: work of the platens, work of the vacuum,
-    /// change of elastic energy, dissipated by friction, dissipated by damping, and the
-    /// balance residual (work in − stored − kinetic − gravity − dissipated).
-    pub energy: [f64; 6],
+    /// Energy balance since the reference.
+    pub energy: EnergyBalance,
 }
 
 impl Sample {
     /// The sample of `sim`: its first membrane clamped to two planes.
     pub fn find(sim: &Simulation) -> Option<Sample> {
-        let (membrane, m) = sim
-            .membranes
-            .iter()
-            .enumerate()
-            .find(|(_, m)| m.clamp_walls.is_some())?;
-        let platens = m.clamp_walls?;
-        if !platens
-            .iter()
-            .all(|&w| matches!(sim.walls[w].shape, Shape::Plane { .. }))
-        {
-            return None;
-        }
+        let specimen = Specimen::find(sim)?;
+        let m = &sim.membranes[specimen.membrane];
         // The sleeve's inner radius as built (the mould): from the scene, not from the
         // nodes, so a resumed run has the same A0.
         let r_nodes = m.radius;
@@ -194,65 +216,41 @@ impl Sample {
             .sum::<f64>()
             / n;
         Some(Sample {
-            membrane,
-            platens,
+            specimen,
             area0: std::f64::consts::PI * r * r,
             d_mean,
             rho,
         })
     }
 
-    /// Point of platen `w` and its unit normal (towards the sample).
-    fn plane(sim: &Simulation, w: usize) -> (Vec3, Vec3) {
-        sim.walls[w]
-            .plane()
-            .expect("platens are planes (checked by Sample::find)")
-    }
-
-    /// Platen gap \[m\].
-    pub fn gap(&self, sim: &Simulation) -> f64 {
-        let (x0, n0) = Self::plane(sim, self.platens[0]);
-        let (x1, _) = Self::plane(sim, self.platens[1]);
-        (x1 - x0).dot(&n0)
-    }
-
-    /// Enclosed volume \[m³\].
-    pub fn volume(&self, sim: &Simulation) -> f64 {
-        sim.membranes[self.membrane].volume(&sim.particles.pos)
-    }
-
     /// The reference state as it is now (gap, volume, energy terms).
     pub fn reference(&self, sim: &Simulation) -> Reference {
         Reference {
-            gap: self.gap(sim),
-            volume: self.volume(sim),
-            energy: energy_terms(sim),
+            gap: self.specimen.gap(sim),
+            volume: self.specimen.volume(sim),
+            energy: EnergyTerms::of(sim),
         }
     }
 
     /// Measure the row of the current state against `reference`.
     pub fn row(&self, sim: &Simulation, reference: Reference) -> Row {
-        let m = &sim.membranes[self.membrane];
+        let m = &sim.membranes[self.specimen.membrane];
         let p = &sim.particles;
-        let gap = self.gap(sim);
-        let volume = self.volume(sim);
+        let gap = self.specimen.gap(sim);
+        let volume = self.specimen.volume(sim);
         let inner = volume - m.node_radius * m.area(&p.pos);
         let grain_vol: f64 = (0..p.len())
             .filter(|&i| p.kind[i] == ParticleKind::Grain)
             .map(|i| 4.0 / 3.0 * std::f64::consts::PI * p.radius[i].powi(3))
             .sum();
-        let force = 0.5 * (sim.machine_force(self.platens[0]) + sim.machine_force(self.platens[1]));
+        let force = self.specimen.machine_force(sim);
         let skeleton = sim.love_weber_body(volume);
         let sleeve = sim.membrane_stress(volume);
         let sigma = [0, 1, 2].map(|a| [0, 1, 2].map(|b| skeleton[a][b] + sleeve[a][b]));
         let (p_mean, q_dev) = invariants(&sigma);
         let (p_skel, q_skel) = invariants(&skeleton);
         let (z, zm, sliding) = sim.grain_contact_stats();
-        let (_, n0) = Self::plane(sim, self.platens[0]);
-        let rate = (sim.walls[self.platens[0]].velocity - sim.walls[self.platens[1]].velocity)
-            .dot(&n0)
-            .abs()
-            / gap;
+        let rate = self.specimen.axial_rate(sim, gap);
         let confining = if m.pressure > 0.0 { m.pressure } else { p_mean };
         let inertial = if confining > 0.0 {
             rate * self.d_mean * (self.rho / confining).sqrt()
@@ -279,13 +277,7 @@ impl Sample {
             unbalanced: sim.unbalanced_force(),
             outside: self.grains_outside(sim),
             packing_core: self.packing_core(sim),
-            energy: {
-                let now = energy_terms(sim);
-                let d: [f64; 7] = std::array::from_fn(|k| now[k] - reference.energy[k]);
-                // In = work of platens and vacuum; out = what is stored and what is lost.
-                let residual = d[0] + d[1] - (d[4] + d[5] + d[6] + d[2] + d[3]);
-                [d[0], d[1], d[4], d[3], d[2], residual]
-            },
+            energy: EnergyBalance::since(&EnergyTerms::of(sim), &reference.energy),
         }
     }
 
@@ -296,10 +288,10 @@ impl Sample {
     /// `packing_fraction` it does not depend on how grains nest into the sleeve's
     /// lattice, so it compares the mould and the sleeve like for like.
     pub fn packing_core(&self, sim: &Simulation) -> f64 {
-        let m = &sim.membranes[self.membrane];
+        let m = &sim.membranes[self.specimen.membrane];
         let p = &sim.particles;
-        let (x0, n0) = Self::plane(sim, self.platens[0]);
-        let gap = self.gap(sim);
+        let (x0, n0) = Specimen::plane(sim, self.specimen.platens[0]);
+        let gap = self.specimen.gap(sim);
         let d = self.d_mean;
         let centre = |end: usize| {
             let ring = &m.caps[end];
@@ -357,10 +349,10 @@ impl Sample {
     /// that bracket its height (the lattice keeps its ring order and its nodes' angular
     /// order).
     pub fn grains_outside(&self, sim: &Simulation) -> usize {
-        let m = &sim.membranes[self.membrane];
+        let m = &sim.membranes[self.specimen.membrane];
         let p = &sim.particles;
-        let (x0, n0) = Self::plane(sim, self.platens[0]);
-        let (x1, n1) = Self::plane(sim, self.platens[1]);
+        let (x0, n0) = Specimen::plane(sim, self.specimen.platens[0]);
+        let (x1, n1) = Specimen::plane(sim, self.specimen.platens[1]);
         let per_ring = m.caps[0].len();
         let rings = m.slots.len() / per_ring;
         let node = |q: usize, k: usize| p.pos[m.slots[q * per_ring + k % per_ring] as usize];
@@ -428,45 +420,18 @@ pub fn invariants(s: &[[f64; 3]; 3]) -> (f64, f64) {
 impl Row {
     /// The CSV line for stage `stage` at `time` and `step`, in [`COLUMNS`] order.
     pub fn csv(&self, stage: &str, time: f64, step: u64) -> String {
-        let s = &self.sigma;
-        let v = [
-            time,
-            self.vacuum,
-            self.strain_axial,
-            self.gap,
-            self.force,
-            self.stress_eng,
-            self.strain_vol,
-            self.packing,
-            s[0][0],
-            s[1][1],
-            s[2][2],
-            s[0][1],
-            s[0][2],
-            s[1][2],
-            self.p_mean,
-            self.q_dev,
-            self.z.0,
-            self.sliding,
-            self.kinetic,
-            self.inertial,
-        ];
-        let mut line = format!("{step},{stage}");
-        for x in v {
-            line.push_str(&format!(",{x:e}"));
-        }
-        line.push_str(&format!(
-            ",{:e},{:e},{:e},{},{:e},{:e},{:e}",
-            self.volume,
-            self.z.1,
-            self.unbalanced,
-            self.outside,
-            self.skeleton.0,
-            self.skeleton.1,
-            self.packing_core
-        ));
-        for e in self.energy {
-            line.push_str(&format!(",{e:e}"));
+        let mut line = String::new();
+        for (k, c) in COLUMNS.iter().enumerate() {
+            if k > 0 {
+                line.push(',');
+            }
+            match c.value {
+                Value::Step => line.push_str(&format!("{step}")),
+                Value::Stage => line.push_str(stage),
+                Value::Time => line.push_str(&format!("{time:e}")),
+                Value::Real(f) => line.push_str(&format!("{:e}", f(self))),
+                Value::Count(f) => line.push_str(&format!("{}", f(self))),
+            }
         }
         line
     }
@@ -475,46 +440,9 @@ impl Row {
 /// `stress_strain.json`: what every column of `stress_strain.csv` means, its unit, and
 /// the sample's constants (for Python and the calibration pipeline).
 pub fn describe(s: &Sample) -> String {
-    let units = [
-        ("step", "-", "step number"),
-        ("stage", "-", "stage name; loading stages start with \"load\""),
-        ("time_s", "s", "simulated time"),
-        ("vacuum_pa", "Pa", "pressure on the sleeve (outside minus inside)"),
-        ("strain_axial", "-", "(L_ref - gap) / L_ref, compression positive"),
-        ("gap_m", "m", "distance between the platens"),
-        ("force_machine_n", "N", "machine force, mean of both platens, compression positive; 0 at equilibrium under vacuum"),
-        ("stress_eng_pa", "Pa", "machine force / A0, compression positive"),
-        ("strain_vol", "-", "(V_ref - V) / V_ref, compaction positive"),
-        ("packing_fraction", "-", "grain volume / (V - node radius x sleeve area)"),
-        ("sxx_pa", "Pa", "Love-Weber stress of grains and sleeve as one body over V (contacts incl. sleeve and platens, the sleeve's edge springs and hinges), compression positive, kinetic term subtracted"),
-        ("syy_pa", "Pa", "as sxx_pa"),
-        ("szz_pa", "Pa", "as sxx_pa (axial)"),
-        ("sxy_pa", "Pa", "as sxx_pa"),
-        ("sxz_pa", "Pa", "as sxx_pa"),
-        ("syz_pa", "Pa", "as sxx_pa"),
-        ("p_mean_pa", "Pa", "trace / 3, compression positive"),
-        ("q_dev_pa", "Pa", "sqrt(3/2 s:s) of the deviatoric part"),
-        ("coordination", "-", "contacts per grain (grains, sleeve nodes, platens)"),
-        ("sliding_fraction", "-", "sliding contacts / touching contacts"),
-        ("kinetic_j", "J", "kinetic energy of all particles"),
-        ("inertial_number", "-", "strain rate x mean diameter x sqrt(density / vacuum)"),
-        ("volume_m3", "m^3", "V: volume enclosed by the sleeve's node centres and the end caps"),
-        ("coordination_no_rattlers", "-", "coordination over grains with at least 2 contacts"),
-        ("unbalanced", "-", "mean net force / mean contact force"),
-        ("grains_outside", "-", "grains whose centre is beyond a platen or the sleeve"),
-        ("p_skeleton_pa", "Pa", "mean stress of the grain skeleton alone (contacts only, without the sleeve's springs)"),
-        ("q_skeleton_pa", "Pa", "deviator of the grain skeleton alone"),
-        ("packing_core", "-", "packing fraction of the core: a coaxial cylinder two mean diameters inside the sleeve and the platens (sphere parts inside it, the cut surfaces taken locally flat)"),
-        ("w_platen_j", "J", "work of the platens on the sample since the reference (contacts and the clamped rings)"),
-        ("w_vacuum_j", "J", "work of the vacuum on the sleeve since the reference"),
-        ("e_elastic_change_j", "J", "change of the elastic energy (contacts: Hertz, tangential and rolling springs; sleeve springs and hinges) since the reference"),
-        ("d_friction_j", "J", "dissipated by Coulomb sliding and rolling-resistance slip since the reference"),
-        ("d_damping_j", "J", "dissipated by the contact and sleeve dashpots since the reference"),
-        ("energy_residual_j", "J", "w_platen + w_vacuum - e_elastic_change - kinetic change - gravity change - d_friction - d_damping"),
-    ];
-    let cols: Vec<serde_json::Value> = units
+    let cols: Vec<serde_json::Value> = COLUMNS
         .iter()
-        .map(|(n, u, d)| serde_json::json!({"name": n, "unit": u, "meaning": d}))
+        .map(|c| serde_json::json!({"name": c.name, "unit": c.unit, "meaning": c.meaning}))
         .collect();
     let v = serde_json::json!({
         "columns": cols,
@@ -580,8 +508,10 @@ mod tests {
     #[test]
     fn the_description_names_every_column_in_order() {
         let s = Sample {
-            membrane: 0,
-            platens: [0, 1],
+            specimen: Specimen {
+                membrane: 0,
+                platens: [0, 1],
+            },
             area0: 1.0,
             d_mean: 3e-3,
             rho: 1410.0,
@@ -593,9 +523,93 @@ mod tests {
             .iter()
             .map(|c| c["name"].as_str().unwrap())
             .collect();
-        assert_eq!(names, COLUMNS.to_vec());
+        assert_eq!(names, COLUMNS.map(|c| c.name).to_vec());
         let row = Row::default().csv("load", 0.0, 0);
         assert_eq!(row.split(',').count(), COLUMNS.len());
+    }
+
+    #[test]
+    fn the_table_writes_the_header_and_rows_as_before() {
+        // The header and the row format of `stress_strain.csv` before the column table.
+        assert_eq!(header(), "step,stage,time_s,vacuum_pa,strain_axial,gap_m,force_machine_n,stress_eng_pa,strain_vol,packing_fraction,sxx_pa,syy_pa,szz_pa,sxy_pa,sxz_pa,syz_pa,p_mean_pa,q_dev_pa,coordination,sliding_fraction,kinetic_j,inertial_number,volume_m3,coordination_no_rattlers,unbalanced,grains_outside,p_skeleton_pa,q_skeleton_pa,packing_core,w_platen_j,w_vacuum_j,e_elastic_change_j,d_friction_j,d_damping_j,energy_residual_j");
+        let mut r = Row::default();
+        let mut x = 0.0;
+        let mut next = || {
+            x += 1.0;
+            x * 0.1 + 1e-17
+        };
+        r.vacuum = next();
+        r.strain_axial = next();
+        r.gap = next();
+        r.force = next();
+        r.stress_eng = next();
+        r.strain_vol = next();
+        r.volume = next();
+        r.packing = next();
+        r.sigma = [
+            [next(), next(), next()],
+            [next(), next(), next()],
+            [next(), next(), next()],
+        ];
+        r.p_mean = next();
+        r.q_dev = next();
+        r.skeleton = (next(), next());
+        r.z = (next(), next());
+        r.sliding = next();
+        r.kinetic = next();
+        r.inertial = next();
+        r.unbalanced = next();
+        r.outside = 17;
+        r.packing_core = next();
+        r.energy = EnergyBalance {
+            w_platen: next(),
+            w_vacuum: next(),
+            elastic_change: next(),
+            friction: next(),
+            damping: next(),
+            residual: next(),
+        };
+        let (s, e) = (&r.sigma, &r.energy);
+        let mut old = format!("{},{}", 12345u64, "load_1");
+        for x in [
+            -2.5e-3,
+            r.vacuum,
+            r.strain_axial,
+            r.gap,
+            r.force,
+            r.stress_eng,
+            r.strain_vol,
+            r.packing,
+            s[0][0],
+            s[1][1],
+            s[2][2],
+            s[0][1],
+            s[0][2],
+            s[1][2],
+            r.p_mean,
+            r.q_dev,
+            r.z.0,
+            r.sliding,
+            r.kinetic,
+            r.inertial,
+        ] {
+            old.push_str(&format!(",{x:e}"));
+        }
+        old.push_str(&format!(
+            ",{:e},{:e},{:e},{},{:e},{:e},{:e}",
+            r.volume, r.z.1, r.unbalanced, r.outside, r.skeleton.0, r.skeleton.1, r.packing_core
+        ));
+        for v in [
+            e.w_platen,
+            e.w_vacuum,
+            e.elastic_change,
+            e.friction,
+            e.damping,
+            e.residual,
+        ] {
+            old.push_str(&format!(",{v:e}"));
+        }
+        assert_eq!(r.csv("load_1", -2.5e-3, 12345), old);
     }
 
     #[test]

@@ -94,8 +94,7 @@ fn open_sample(
     if resume {
         truncate_series(&ss_path, sim.step)?;
     } else {
-        fs::write(&ss_path, vpp::COLUMNS.join(",") + "\n")
-            .map_err(io_err("cannot write", &ss_path))?;
+        fs::write(&ss_path, vpp::header() + "\n").map_err(io_err("cannot write", &ss_path))?;
         let meta = dir.join("stress_strain.json");
         fs::write(&meta, vpp::describe(&smp) + "\n").map_err(io_err("cannot write", &meta))?;
     }
