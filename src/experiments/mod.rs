@@ -1,7 +1,33 @@
 //! What a specimen measures and the tests run on it: the measures of a membrane clamped
 //! to two platens ([`specimen`]) and the VPP uniaxial test ([`vpp`]), with room for the
-//! paper's absorber device. An experiment reads the engine's state; it imports nothing
-//! but [`crate::engine`].
+//! paper's absorber device. An experiment reads the engine's state and writes through
+//! the [`Output`] trait; it imports nothing but [`crate::engine`] and [`crate::output`].
 
 pub mod specimen;
 pub mod vpp;
+
+use crate::engine::simulation::Simulation;
+use crate::output::Output;
+use std::io;
+
+/// What an experiment keeps across a checkpoint, opaque to the run driver. Its bincode
+/// encoding is that of checkpoint version 5's `sample_ref` (a newtype encodes as its
+/// content): the VPP test's strain reference and whether loading has begun, or none.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct Saved(pub(crate) Option<(vpp::Reference, bool)>);
+
+/// A test run on a specimen: an [`Output`] (its own CSV file, on its own schedule) that
+/// also hears when stages begin and keeps a state across checkpoints.
+pub trait Experiment: Output {
+    /// A stage begins (not when a run resumes into it); `loading` when it loads the
+    /// specimen. True when the state now is a new reference whose row the run should
+    /// write at once.
+    fn stage_begins(&mut self, sim: &Simulation, loading: bool) -> bool;
+    /// The log line at the end of stage `stage`.
+    fn stage_summary(&self, sim: &Simulation, stage: &str) -> String;
+    /// The state to checkpoint.
+    fn saved(&self) -> Saved;
+    /// The run is complete (every stage done): flush, and draw what is drawn at the end;
+    /// `log` takes the lines for the verbose log. Warnings go to stderr.
+    fn complete(&mut self, log: &dyn Fn(&str)) -> io::Result<()>;
+}

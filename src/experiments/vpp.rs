@@ -26,8 +26,10 @@
 //!   stress when there is no vacuum).
 
 use super::specimen::{EnergyBalance, EnergyTerms, Specimen};
+use super::{Experiment, Saved};
 use crate::engine::particles::ParticleKind;
 use crate::engine::simulation::Simulation;
+use crate::output::{failed, series::write_row, Output, Stage};
 use crate::Vec3;
 
 /// What a column of `stress_strain.csv` holds, and how it is written.
@@ -455,16 +457,108 @@ pub fn describe(s: &Sample) -> String {
     serde_json::to_string_pretty(&v).unwrap()
 }
 
-/// The sample's output: `stress_strain.csv`'s writer, the measures, the strain reference.
-pub struct SampleOut {
+/// The uniaxial test as a run output: `stress_strain.csv`'s writer, the sample, the
+/// strain reference.
+pub struct VppTest {
     /// `stress_strain.csv`, opened for appending.
-    pub file: std::io::BufWriter<std::fs::File>,
+    file: std::io::BufWriter<std::fs::File>,
     /// Which membrane and platens, and the constants.
-    pub sample: Sample,
+    sample: Sample,
     /// Strain reference and whether it is the start of loading (else the sample as built).
-    pub reference: (Reference, bool),
+    reference: (Reference, bool),
     /// Inertial number above 1e-3 already reported in this stage.
-    pub warned: bool,
+    warned: bool,
+    /// Steps between rows (those of `series.csv`).
+    every: u64,
+    /// The run folder.
+    dir: std::path::PathBuf,
+}
+
+impl VppTest {
+    /// The test of `sample`, rows appended to `file` in run folder `dir` every `every`
+    /// steps; its strain reference is the one `saved`, else `sim` as it is now (the
+    /// sample as built).
+    pub fn new(
+        file: std::io::BufWriter<std::fs::File>,
+        sample: Sample,
+        sim: &Simulation,
+        saved: Saved,
+        every: u64,
+        dir: &std::path::Path,
+    ) -> VppTest {
+        let reference = saved.0.unwrap_or((sample.reference(sim), false));
+        VppTest {
+            file,
+            sample,
+            reference,
+            warned: false,
+            every,
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl Output for VppTest {
+    fn every(&self) -> u64 {
+        self.every
+    }
+
+    fn write(&mut self, sim: &Simulation, stage: Stage) -> std::io::Result<()> {
+        let row = self.sample.row(sim, self.reference.0);
+        let line = row.csv(stage.name, sim.time, sim.step);
+        write_row(&mut self.file, &line).map_err(failed(format!(
+            "cannot write stress_strain.csv in {}",
+            self.dir.display()
+        )))?;
+        if stage.loading && row.inertial > 1e-3 && !self.warned {
+            self.warned = true;
+            eprintln!(
+                "warning: stage \"{}\": inertial number {:.2e} > 1e-3 (strain rate too high for a quasi-static test at this vacuum); slow the platen or report the curve as dynamic",
+                stage.name, row.inertial
+            );
+        }
+        Ok(())
+    }
+}
+
+impl Experiment for VppTest {
+    fn stage_begins(&mut self, sim: &Simulation, loading: bool) -> bool {
+        self.warned = false;
+        // Strains count from the start of the first loading stage.
+        if loading && !self.reference.1 {
+            self.reference = (self.sample.reference(sim), true);
+            return true;
+        }
+        false
+    }
+
+    fn stage_summary(&self, sim: &Simulation, stage: &str) -> String {
+        let row = self.sample.row(sim, self.reference.0);
+        format!(
+            "sample after {}: packing fraction {:.4}, vacuum {:.4e} Pa, mean stress {:.4e} Pa, deviator {:.4e} Pa, machine force {:.4e} N, axial strain {:.4e}, grains outside {}",
+            stage, row.packing, row.vacuum, row.p_mean, row.q_dev, row.force, row.strain_axial, row.outside
+        )
+    }
+
+    fn saved(&self) -> Saved {
+        Saved(Some(self.reference))
+    }
+
+    fn complete(&mut self, log: &dyn Fn(&str)) -> std::io::Result<()> {
+        use std::io::Write;
+        let ss_path = self.dir.join("stress_strain.csv");
+        self.file
+            .flush()
+            .map_err(failed(format!("cannot write {}", ss_path.display())))?;
+        match plot_stress_strain(&self.dir) {
+            Ok(()) => log(&format!(
+                "stress–strain plot: {}",
+                self.dir.join("stress_strain.png").display()
+            )),
+            Err(e) => eprintln!("warning: no stress_strain.png: {e}"),
+        }
+        Ok(())
+    }
 }
 
 /// The plotting script of `stress_strain.png` (matplotlib).

@@ -32,7 +32,44 @@ use std::path::Path;
 
 use hdf5_pure::{AttrValue, FileBuilder, GroupBuilder};
 
-use super::Frame;
+use super::{failed, with_frame, Frame, Output, Stage};
+use crate::engine::simulation::Simulation;
+use std::path::PathBuf;
+
+/// The HDF5 snapshots of a run: `dir/snapshots/snap_<step>.h5` every `every` steps.
+pub struct Snapshots {
+    /// The run folder.
+    dir: PathBuf,
+    /// Steps between snapshots.
+    every: u64,
+}
+
+impl Snapshots {
+    /// Snapshots into `dir/snapshots` (created here) every `every` steps.
+    pub fn new(dir: &Path, every: u64) -> io::Result<Snapshots> {
+        fs::create_dir_all(dir.join("snapshots"))
+            .map_err(failed(format!("cannot create {}", dir.display())))?;
+        Ok(Snapshots {
+            dir: dir.to_path_buf(),
+            every,
+        })
+    }
+}
+
+impl Output for Snapshots {
+    fn every(&self) -> u64 {
+        self.every
+    }
+
+    fn write(&mut self, sim: &Simulation, _stage: Stage) -> io::Result<()> {
+        let p = self
+            .dir
+            .join("snapshots")
+            .join(format!("snap_{:08}.h5", sim.step));
+        with_frame(sim, |f| write_snapshot(&p, f))
+            .map_err(failed(format!("cannot write {}", p.display())))
+    }
+}
 
 /// Write one snapshot file (one HDF5 file per snapshot) at `path`.
 ///

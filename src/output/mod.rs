@@ -14,6 +14,38 @@ use std::fs::{self, File};
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
+/// The stage an output writes in.
+#[derive(Clone, Copy, Debug)]
+pub struct Stage<'a> {
+    /// Its name (the `stage` column of the CSV files).
+    pub name: &'a str,
+    /// Whether it loads the specimen (today: its name starts with `load`).
+    pub loading: bool,
+}
+
+/// A run output: written every [`every`](Output::every) steps by the run loop, which
+/// sizes its step batches so that no output step is skipped.
+pub trait Output {
+    /// Steps between two writes (0: never).
+    fn every(&self) -> u64;
+    /// Write the state of `sim` now, in `stage` (the run calls it when it is due). The
+    /// error's message says what could not be written where.
+    fn write(&mut self, sim: &Simulation, stage: Stage) -> io::Result<()>;
+    /// `stage` ended (not by a halt) with `sim` in its last state. Nothing by default.
+    fn stage_ends(&mut self, _sim: &Simulation, _stage: Stage) -> io::Result<()> {
+        Ok(())
+    }
+    /// The run stops (finished or halted). Nothing by default.
+    fn finish(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+/// `e` with `what` (the file and the action) before its message.
+pub(crate) fn failed(what: String) -> impl FnOnce(io::Error) -> io::Error {
+    move |e| io::Error::new(e.kind(), format!("{what}: {e}"))
+}
+
 /// A read-only view of the simulation at one output step (SI units throughout).
 pub struct Frame<'a> {
     /// Step number since the start of the run.

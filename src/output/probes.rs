@@ -8,7 +8,11 @@
 //! The CSV column is `p{id}_{q}` for a particle and `{wall}_{q}` for a wall. The
 //! cross-check (`jamdem crosscheck`) has the peers write the same columns.
 
+use super::{failed, series::write_row, Output, Stage};
 use crate::engine::simulation::Simulation;
+use std::fs::File;
+use std::io::{self, BufWriter};
+use std::path::{Path, PathBuf};
 
 /// Particle quantities a probe may read.
 pub const PARTICLE_QUANTITIES: [&str; 12] = [
@@ -159,6 +163,51 @@ impl Sampler {
             r.push_str(&format!(",{v:e}"));
         }
         r
+    }
+}
+
+/// `probes.csv`: a row every `every` steps, and one at the end of each stage when that
+/// falls off the schedule (so a stage's last row is its final state).
+pub struct ProbeFile {
+    /// The file, opened for appending.
+    file: BufWriter<File>,
+    /// What the probes read.
+    sampler: Sampler,
+    /// Steps between rows.
+    every: u64,
+    /// The run folder (for messages).
+    dir: PathBuf,
+}
+
+impl ProbeFile {
+    /// Rows of `sampler` appended to `file` (in run folder `dir`) every `every` steps.
+    pub fn new(file: BufWriter<File>, sampler: Sampler, every: u64, dir: &Path) -> ProbeFile {
+        ProbeFile {
+            file,
+            sampler,
+            every,
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl Output for ProbeFile {
+    fn every(&self) -> u64 {
+        self.every
+    }
+
+    fn write(&mut self, sim: &Simulation, stage: Stage) -> io::Result<()> {
+        write_row(&mut self.file, &self.sampler.row(sim, stage.name)).map_err(failed(format!(
+            "cannot write probes.csv in {}",
+            self.dir.display()
+        )))
+    }
+
+    fn stage_ends(&mut self, sim: &Simulation, stage: Stage) -> io::Result<()> {
+        if self.every > 0 && !sim.step.is_multiple_of(self.every) {
+            self.write(sim, stage)?;
+        }
+        Ok(())
     }
 }
 

@@ -1,12 +1,62 @@
 //! `series.csv` (one row of whole-system measures per output step) and `final.csv`
 //! (every particle at the end of the run).
 
-use super::write_atomic;
+use super::{failed, write_atomic, Output, Stage};
 use crate::engine::simulation::Simulation;
 use crate::Vec3;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// `series.csv`: a [`row`] every `every` steps.
+pub struct Series {
+    /// The file, opened for appending.
+    file: BufWriter<File>,
+    /// Steps between rows.
+    every: u64,
+    /// Box of the stress columns (min, max corners \[m\]), if any.
+    stress_box: Option<(Vec3, Vec3)>,
+    /// The run folder (for messages).
+    dir: PathBuf,
+}
+
+impl Series {
+    /// Rows appended to `file` (in run folder `dir`) every `every` steps, with the stress
+    /// over `stress_box`.
+    pub fn new(
+        file: BufWriter<File>,
+        every: u64,
+        stress_box: Option<(Vec3, Vec3)>,
+        dir: &Path,
+    ) -> Series {
+        Series {
+            file,
+            every,
+            stress_box,
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl Output for Series {
+    fn every(&self) -> u64 {
+        self.every
+    }
+
+    fn write(&mut self, sim: &Simulation, stage: Stage) -> io::Result<()> {
+        write_row(&mut self.file, &row(sim, stage.name, self.stress_box)).map_err(failed(format!(
+            "cannot write series.csv in {}",
+            self.dir.display()
+        )))
+    }
+
+    fn finish(&mut self) -> io::Result<()> {
+        let path = self.dir.join("series.csv");
+        self.file
+            .flush()
+            .map_err(failed(format!("cannot write {}", path.display())))
+    }
+}
 
 /// The header line of `series.csv` (no newline): step, time, stage and contact figures,
 /// then force \[N\] and torque \[N·m\] of every wall, the Love–Weber stress \[Pa\] when

@@ -10,7 +10,40 @@ use std::fs;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use super::Frame;
+use super::{failed, with_frame, Frame, Output, Stage};
+use crate::engine::simulation::Simulation;
+
+/// The particles' ParaView series of a run (`particles.pvd`), a frame every `every` steps.
+pub struct Frames {
+    /// The series.
+    series: VtkSeries,
+    /// Steps between frames.
+    every: u64,
+}
+
+impl Frames {
+    /// The series `dir/particles.pvd` (and `dir/vtk/`, created here), a frame every
+    /// `every` steps.
+    pub fn new(dir: &Path, every: u64) -> io::Result<Frames> {
+        let series = VtkSeries::new(dir, "particles").map_err(failed(format!(
+            "cannot create VTK series in {}",
+            dir.display()
+        )))?;
+        Ok(Frames { series, every })
+    }
+}
+
+impl Output for Frames {
+    fn every(&self) -> u64 {
+        self.every
+    }
+
+    fn write(&mut self, sim: &Simulation, _stage: Stage) -> io::Result<()> {
+        let dir = self.series.dir.clone();
+        with_frame(sim, |f| self.series.write(f))
+            .map_err(failed(format!("cannot write VTK in {}", dir.display())))
+    }
+}
 
 /// VTK cell type code of a single-point cell.
 const VTK_VERTEX: u8 = 1;

@@ -4,7 +4,7 @@
 use super::summary::StageReport;
 use super::{io_err, RunError};
 use crate::engine::simulation::{DynamicState, Simulation};
-use crate::experiments::vpp::Reference;
+use crate::experiments::Saved;
 use crate::output::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::fs;
@@ -23,8 +23,9 @@ pub(super) struct Checkpoint {
     /// Reports of finished stages (and the partial one).
     pub(super) reports: Vec<StageReport>,
     pub(super) state: DynamicState,
-    /// Strain reference of the sample (gap, volume) and whether loading has begun.
-    pub(super) sample_ref: Option<(Reference, bool)>,
+    /// The experiment's state (version 5: the sample's strain reference and whether
+    /// loading has begun).
+    pub(super) sample_ref: Saved,
 }
 
 impl Checkpoint {
@@ -34,7 +35,7 @@ impl Checkpoint {
         stage_steps: u64,
         reports: &[StageReport],
         sim: &Simulation,
-        sample_ref: Option<(Reference, bool)>,
+        sample_ref: Saved,
     ) -> Checkpoint {
         Checkpoint {
             version: CHECKPOINT_VERSION,

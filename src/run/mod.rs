@@ -11,14 +11,14 @@ pub use crate::output::series::write_final;
 pub use summary::{StageReport, Summary};
 
 use crate::engine::simulation::{Simulation, Unstable};
-use crate::experiments::vpp::plot_stress_strain;
+use crate::output::Stage;
 use crate::scene::SceneError;
 use checkpoint::{write_checkpoint, write_state, Checkpoint};
-use outputs::{emit, Outputs};
+use outputs::Outputs;
 use schedule::{Ended, Schedule};
 use start::Start;
 use std::fs;
-use std::io::{self, Write};
+use std::io;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -84,6 +84,15 @@ fn io_err(what: &str, path: &Path) -> impl FnOnce(io::Error) -> RunError {
     let path = path.display().to_string();
     move |e| RunError::Io(format!("{what} {path}: {e}"))
 }
+/// The stage named `name` as the outputs see it: a loading stage when its name starts
+/// with `load` (the one place that gives a stage name a meaning).
+fn stage_of(name: &str) -> Stage<'_> {
+    Stage {
+        name,
+        loading: name.starts_with("load"),
+    }
+}
+
 /// Print a log line to stderr when the run is verbose.
 fn log(cfg: &RunConfig, s: &str) {
     if cfg.verbose {
@@ -193,21 +202,16 @@ impl Run<'_> {
         if let Err(u) = sim.prepare() {
             return Err(RunError::Unstable(u, s.dir.to_path_buf()));
         }
-        if let Some(smp) = self.out.sample.as_mut() {
-            if fresh {
-                smp.warned = false;
-                // Strains count from the start of the first loading stage.
-                if st.name.starts_with("load") && !smp.reference.1 {
-                    smp.reference = (smp.sample.reference(sim), true);
-                    if sim.step > 0 && spec.series_every > 0 {
-                        // The reference row: the loading stage's first state.
-                        emit(&mut self.out, sim, &st.name, s.stress_box, spec, true)?;
-                    }
-                }
+        let stage = stage_of(&st.name);
+        if let Some(e) = self.out.experiment() {
+            if fresh && e.stage_begins(sim, stage.loading) && sim.step > 0 && spec.series_every > 0
+            {
+                // The reference row: the loading stage's first state.
+                self.out.emit(sim, stage, true)?;
             }
         }
         if sim.step == 0 || (cfg.start_from.is_some() && k == s.stage0) {
-            emit(&mut self.out, sim, &st.name, s.stress_box, spec, true)?;
+            self.out.emit(sim, stage, true)?;
         }
         Ok(())
     }
@@ -235,18 +239,7 @@ impl Run<'_> {
                 }
                 None => {}
             }
-            let probe_every = if self.out.probes.is_some() {
-                spec.probe_every
-            } else {
-                0
-            };
-            let every = [
-                probe_every,
-                spec.series_every,
-                spec.snapshot_every,
-                spec.vtk_every,
-                spec.checkpoint_every,
-            ];
+            let every = self.out.every().chain([spec.checkpoint_every]);
             let batch = schedule.next_batch(st, s.stage_steps, sim.step, every, cfg.halt_at_step);
             if let Err(u) = sim.step_many(batch) {
                 bar.abandon();
@@ -259,13 +252,13 @@ impl Run<'_> {
                 let rate = n * (s.stage_steps - clock.steps_before) as f64 / secs;
                 bar.set_message(format!("{rate:.3e} particle-steps/s"));
             }
-            emit(&mut self.out, sim, &st.name, s.stress_box, spec, false)?;
+            self.out.emit(sim, stage_of(&st.name), false)?;
             let halt = cfg.halt_at_step.is_some_and(|h| sim.step >= h);
             if spec.checkpoint_every > 0 && sim.step.is_multiple_of(spec.checkpoint_every) || halt {
                 let r = s.reports.last_mut().unwrap();
                 r.steps = s.stage_steps;
                 r.wall_seconds = clock.secs_before + clock.t0.elapsed().as_secs_f64();
-                let sample_ref = self.out.sample.as_ref().map(|s| s.reference);
+                let sample_ref = self.out.saved();
                 let ck = Checkpoint::now(k, s.stage_steps, &s.reports, sim, sample_ref);
                 write_checkpoint(&s.dir, &ck)?;
             }
@@ -287,15 +280,10 @@ impl Run<'_> {
         let s = &mut self.s;
         let (scene, sim) = (&s.scene, &s.sim);
         let st = &scene.file.stages[k];
-        let spec = &scene.file.output;
         // The probes also sample the stage's last step (when off their schedule), so the
         // last row of a stage is its final state.
-        if !halted && spec.probe_every > 0 && !sim.step.is_multiple_of(spec.probe_every) {
-            if let Some((w, smp)) = self.out.probes.as_mut() {
-                writeln!(w, "{}", smp.row(sim, &st.name))
-                    .and_then(|_| w.flush())
-                    .map_err(io_err("cannot write probes.csv in", &s.dir))?;
-            }
+        if !halted {
+            self.out.stage_ends(sim, stage_of(&st.name))?;
         }
         let secs = clock.t0.elapsed().as_secs_f64();
         let r = s.reports.last_mut().unwrap();
@@ -308,12 +296,8 @@ impl Run<'_> {
             0.0
         };
         r.end = end;
-        if let Some(smp) = self.out.sample.as_ref() {
-            let row = smp.sample.row(sim, smp.reference.0);
-            log(cfg, &format!(
-                "sample after {}: packing fraction {:.4}, vacuum {:.4e} Pa, mean stress {:.4e} Pa, deviator {:.4e} Pa, machine force {:.4e} N, axial strain {:.4e}, grains outside {}",
-                st.name, row.packing, row.vacuum, row.p_mean, row.q_dev, row.force, row.strain_axial, row.outside
-            ));
+        if let Some(e) = self.out.experiment() {
+            log(cfg, &e.stage_summary(sim, &st.name));
         }
         log(
             cfg,
@@ -334,7 +318,7 @@ impl Run<'_> {
         let s = &self.s;
         let st = &s.scene.file.stages[k];
         let path = s.dir.join(format!("state_{}.bin", st.name));
-        let sample_ref = self.out.sample.as_ref().map(|s| s.reference);
+        let sample_ref = self.out.saved();
         write_state(
             &path,
             &Checkpoint::now(k + 1, 0, &s.reports, &s.sim, sample_ref),
@@ -364,30 +348,21 @@ impl Run<'_> {
                 sim.verlet.len(), sim.wall_list.particle.len(), 100.0 * pt.integrate / tot, 100.0 * pt.neighbors / tot, 100.0 * pt.pairs / tot, 100.0 * pt.membranes / tot, 100.0 * pt.gather / tot, tot
             ));
         }
-        let series_path = dir.join("series.csv");
-        self.out
-            .series
-            .flush()
-            .map_err(io_err("cannot write", &series_path))?;
+        self.out.finish()?;
         if !halted {
-            let sample_ref = self.out.sample.as_ref().map(|s| s.reference);
-            let ck = Checkpoint::now(scene.file.stages.len(), 0, &s.reports, sim, sample_ref);
+            let ck = Checkpoint::now(
+                scene.file.stages.len(),
+                0,
+                &s.reports,
+                sim,
+                self.out.saved(),
+            );
             write_checkpoint(dir, &ck)?;
             let fp = dir.join("final.csv");
             write_final(&fp, sim).map_err(io_err("cannot write", &fp))?;
-            if let Some(smp) = self.out.sample.as_mut() {
-                let ss_path = dir.join("stress_strain.csv");
-                smp.file.flush().map_err(io_err("cannot write", &ss_path))?;
-                match plot_stress_strain(dir) {
-                    Ok(()) => log(
-                        cfg,
-                        &format!(
-                            "stress–strain plot: {}",
-                            dir.join("stress_strain.png").display()
-                        ),
-                    ),
-                    Err(e) => eprintln!("warning: no stress_strain.png: {e}"),
-                }
+            if let Some(e) = self.out.experiment() {
+                e.complete(&|line| log(cfg, line))
+                    .map_err(|e| RunError::Io(e.to_string()))?;
             }
         }
         let Start {

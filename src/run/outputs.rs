@@ -5,22 +5,24 @@ use super::checkpoint::truncate_series;
 use super::start::Start;
 use super::{io_err, RunError};
 use crate::engine::simulation::Simulation;
-use crate::experiments::vpp::{self, Sample, SampleOut};
-use crate::output::{hdf5, probes, series, vtk::VtkSeries, with_frame};
-use crate::scene::OutputSpec;
-use crate::Vec3;
+use crate::experiments::vpp::{self, Sample, VppTest};
+use crate::experiments::{Experiment, Saved};
+use crate::output::hdf5::Snapshots;
+use crate::output::probes::{self, ProbeFile};
+use crate::output::series::Series;
+use crate::output::vtk::Frames;
+use crate::output::{Output, Stage};
 use std::fs::{self, File};
-use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::io::{self, BufWriter};
+use std::path::Path;
 
+/// The run's outputs, in the order they are written at an output step: `series.csv`,
+/// then the experiment, then `probes.csv`, the HDF5 snapshots and the VTK frames.
 pub(super) struct Outputs {
-    pub(super) dir: PathBuf,
-    pub(super) series: BufWriter<File>,
-    pub(super) vtk: Option<VtkSeries>,
-    /// `probes.csv` and its sampler, when the scene lists probes.
-    pub(super) probes: Option<(BufWriter<File>, probes::Sampler)>,
-    /// `stress_strain.csv`, when the scene has a sample (a membrane clamped to platens).
-    pub(super) sample: Option<SampleOut>,
+    /// `series.csv` first, then the others that the scene asks for.
+    list: Vec<Box<dyn Output>>,
+    /// The experiment, when the scene has a sample (a membrane clamped to platens).
+    experiment: Option<Box<dyn Experiment>>,
 }
 
 impl Outputs {
@@ -43,35 +45,110 @@ impl Outputs {
             }
         }
         let probes = match sampler {
-            Some(smp) => Some((BufWriter::new(append(&probes_path)?), smp)),
+            Some(smp) => {
+                let file = BufWriter::new(append(&probes_path)?);
+                Some(ProbeFile::new(file, smp, spec.probe_every, dir))
+            }
             None => None,
         };
-        let series_path = dir.join("series.csv");
-        let series = append(&series_path)?;
-        let sample = match Sample::find(sim) {
-            Some(smp) => Some(open_sample(dir, sim, resume, smp, s.sample_ref)?),
+        let series = BufWriter::new(append(&dir.join("series.csv"))?);
+        let series = Series::new(series, spec.series_every, s.stress_box, dir);
+        let experiment = match Sample::find(sim) {
+            Some(smp) => Some(open_sample(s, smp)?),
             None => None,
         };
-        let out = Outputs {
-            dir: dir.clone(),
-            series: BufWriter::new(series),
-            vtk: if spec.vtk_every > 0 {
-                Some(
-                    VtkSeries::new(dir, "particles")
-                        .map_err(io_err("cannot create VTK series in", dir))?,
-                )
-            } else {
-                None
-            },
-            probes,
-            sample,
+        let frames = if spec.vtk_every > 0 {
+            Some(Frames::new(dir, spec.vtk_every).map_err(io_msg)?)
+        } else {
+            None
         };
-        if spec.snapshot_every > 0 {
-            fs::create_dir_all(dir.join("snapshots")).map_err(io_err("cannot create", dir))?;
-        }
+        let snapshots = if spec.snapshot_every > 0 {
+            Some(Snapshots::new(dir, spec.snapshot_every).map_err(io_msg)?)
+        } else {
+            None
+        };
         write_wall_meshes(dir, sim)?;
-        Ok(out)
+        let mut list: Vec<Box<dyn Output>> = vec![Box::new(series)];
+        if let Some(p) = probes {
+            list.push(Box::new(p));
+        }
+        if let Some(h) = snapshots {
+            list.push(Box::new(h));
+        }
+        if let Some(v) = frames {
+            list.push(Box::new(v));
+        }
+        Ok(Outputs { list, experiment })
     }
+
+    /// Every output, in writing order.
+    fn all(&mut self) -> impl Iterator<Item = &mut dyn Output> {
+        let (first, rest) = self.list.split_at_mut(1);
+        let experiment = self
+            .experiment
+            .iter_mut()
+            .map(|e| &mut **e as &mut dyn Output);
+        first
+            .iter_mut()
+            .map(|o| &mut **o as &mut dyn Output)
+            .chain(experiment)
+            .chain(rest.iter_mut().map(|o| &mut **o as &mut dyn Output))
+    }
+
+    /// The intervals of all outputs \[steps\] (0: never), for batch sizing.
+    pub(super) fn every(&self) -> impl Iterator<Item = u64> + '_ {
+        let experiment = self.experiment.iter().map(|e| e.every());
+        self.list.iter().map(|o| o.every()).chain(experiment)
+    }
+
+    /// Write every output due at the current step (all of them when `force`).
+    pub(super) fn emit(
+        &mut self,
+        sim: &Simulation,
+        stage: Stage,
+        force: bool,
+    ) -> Result<(), RunError> {
+        let due = |every: u64| every > 0 && (force || sim.step.is_multiple_of(every));
+        for o in self.all() {
+            if due(o.every()) {
+                o.write(sim, stage).map_err(io_msg)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// `stage` ended (not by a halt).
+    pub(super) fn stage_ends(&mut self, sim: &Simulation, stage: Stage) -> Result<(), RunError> {
+        for o in self.all() {
+            o.stage_ends(sim, stage).map_err(io_msg)?;
+        }
+        Ok(())
+    }
+
+    /// The run stops.
+    pub(super) fn finish(&mut self) -> Result<(), RunError> {
+        for o in self.all() {
+            o.finish().map_err(io_msg)?;
+        }
+        Ok(())
+    }
+
+    /// The experiment, if any.
+    pub(super) fn experiment(&mut self) -> Option<&mut (dyn Experiment + 'static)> {
+        self.experiment.as_deref_mut()
+    }
+
+    /// The experiment's state to checkpoint.
+    pub(super) fn saved(&self) -> Saved {
+        self.experiment
+            .as_ref()
+            .map_or(Saved::default(), |e| e.saved())
+    }
+}
+
+/// An output's error, whose message says what failed where.
+fn io_msg(e: io::Error) -> RunError {
+    RunError::Io(e.to_string())
 }
 
 /// Open `path` for appending.
@@ -82,30 +159,28 @@ fn append(path: &Path) -> Result<File, RunError> {
         .map_err(io_err("cannot open", path))
 }
 
-/// `stress_strain.csv` (and on a fresh run `stress_strain.json`) of the sample `smp`.
-fn open_sample(
-    dir: &Path,
-    sim: &Simulation,
-    resume: bool,
-    smp: Sample,
-    sample_ref: Option<(vpp::Reference, bool)>,
-) -> Result<SampleOut, RunError> {
+/// `stress_strain.csv` (and on a fresh run `stress_strain.json`) of the sample `smp`,
+/// and the test that writes it.
+fn open_sample(s: &Start, smp: Sample) -> Result<Box<dyn Experiment>, RunError> {
+    let (dir, sim) = (&s.dir, &s.sim);
     let ss_path = dir.join("stress_strain.csv");
-    if resume {
+    if s.resume {
         truncate_series(&ss_path, sim.step)?;
     } else {
         fs::write(&ss_path, vpp::header() + "\n").map_err(io_err("cannot write", &ss_path))?;
         let meta = dir.join("stress_strain.json");
         fs::write(&meta, vpp::describe(&smp) + "\n").map_err(io_err("cannot write", &meta))?;
     }
-    let f = append(&ss_path)?;
-    let reference = sample_ref.unwrap_or((smp.reference(sim), false));
-    Ok(SampleOut {
-        file: BufWriter::new(f),
-        sample: smp,
-        reference,
-        warned: false,
-    })
+    let file = BufWriter::new(append(&ss_path)?);
+    let every = s.scene.file.output.series_every;
+    Ok(Box::new(VppTest::new(
+        file,
+        smp,
+        sim,
+        s.sample_ref,
+        every,
+        dir,
+    )))
 }
 
 /// `wall_<name>.vtu` for every mesh wall.
@@ -121,61 +196,6 @@ fn write_wall_meshes(dir: &Path, sim: &Simulation) -> Result<(), RunError> {
             let p = dir.join(format!("wall_{}.vtu", w.name));
             crate::output::vtk::write_triangles(&p, &v, triangles)
                 .map_err(io_err("cannot write", &p))?;
-        }
-    }
-    Ok(())
-}
-
-/// Append one CSV row and flush it; the error names the file `name` in `dir`.
-fn write_row(w: &mut BufWriter<File>, row: &str, name: &str, dir: &Path) -> Result<(), RunError> {
-    series::write_row(w, row)
-        .map_err(|e| RunError::Io(format!("cannot write {name} in {}: {e}", dir.display())))
-}
-
-/// Write every output due at the current step (all of them when `force`).
-pub(super) fn emit(
-    out: &mut Outputs,
-    sim: &Simulation,
-    stage: &str,
-    stress_box: Option<(Vec3, Vec3)>,
-    spec: &OutputSpec,
-    force: bool,
-) -> Result<(), RunError> {
-    let due = |every: u64| every > 0 && (force || sim.step.is_multiple_of(every));
-    if due(spec.series_every) {
-        let row = series::row(sim, stage, stress_box);
-        write_row(&mut out.series, &row, "series.csv", &out.dir)?;
-    }
-    if let Some(s) = out.sample.as_mut() {
-        if due(spec.series_every) {
-            let row = s.sample.row(sim, s.reference.0);
-            let line = row.csv(stage, sim.time, sim.step);
-            write_row(&mut s.file, &line, "stress_strain.csv", &out.dir)?;
-            if stage.starts_with("load") && row.inertial > 1e-3 && !s.warned {
-                s.warned = true;
-                eprintln!(
-                    "warning: stage \"{stage}\": inertial number {:.2e} > 1e-3 (strain rate too high for a quasi-static test at this vacuum); slow the platen or report the curve as dynamic",
-                    row.inertial
-                );
-            }
-        }
-    }
-    if let Some((w, smp)) = out.probes.as_mut() {
-        if due(spec.probe_every) {
-            write_row(w, &smp.row(sim, stage), "probes.csv", &out.dir)?;
-        }
-    }
-    if due(spec.snapshot_every) {
-        let p = out
-            .dir
-            .join("snapshots")
-            .join(format!("snap_{:08}.h5", sim.step));
-        with_frame(sim, |f| hdf5::write_snapshot(&p, f)).map_err(io_err("cannot write", &p))?;
-    }
-    if due(spec.vtk_every) {
-        if let Some(v) = out.vtk.as_mut() {
-            let dir = out.dir.clone();
-            with_frame(sim, |f| v.write(f)).map_err(io_err("cannot write VTK in", &dir))?;
         }
     }
     Ok(())

@@ -6,7 +6,7 @@ use super::checkpoint::{read_checkpoint, truncate_series};
 use super::summary::StageReport;
 use super::{io_err, log, RunConfig, RunError};
 use crate::engine::simulation::Simulation;
-use crate::experiments::vpp::Reference;
+use crate::experiments::Saved;
 use crate::output::series;
 use crate::scene::{Scene, StepChoice};
 use crate::Vec3;
@@ -31,8 +31,8 @@ pub(super) struct Start {
     pub(super) stage_steps: u64,
     /// Reports of the stages run so far.
     pub(super) reports: Vec<StageReport>,
-    /// The sample's strain reference read from the saved state, if any.
-    pub(super) sample_ref: Option<(Reference, bool)>,
+    /// The experiment's state read from the saved state (none on a fresh run).
+    pub(super) sample_ref: Saved,
     /// Box of the Love–Weber stress columns of `series.csv` (min, max corners \[m\]).
     pub(super) stress_box: Option<(Vec3, Vec3)>,
 }
@@ -87,7 +87,7 @@ pub(super) fn start(cfg: &RunConfig, threads: usize) -> Result<Start, RunError> 
         stage0: 0,
         stage_steps: 0,
         reports: Vec::new(),
-        sample_ref: None,
+        sample_ref: Saved::default(),
         stress_box,
     };
     if resume {
