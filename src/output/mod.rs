@@ -5,6 +5,7 @@
 
 pub mod hdf5;
 pub mod probes;
+pub mod table;
 pub mod vtk;
 
 /// A read-only view of the simulation at one output step (SI units throughout).

@@ -8,6 +8,7 @@
 //! a difference comes from the simulations and not from the post-processing.
 
 use crate::engine::simulation::Simulation;
+use crate::output::table::Table;
 use crate::peers::{self, Peer};
 use crate::run::{run, RunConfig};
 use crate::scene::{CompareSpec, Scene};
@@ -28,64 +29,6 @@ pub struct CrossReport {
     pub summary: String,
     /// Every tolerance holds.
     pub passed: bool,
-}
-
-/// A table read from a CSV file: header and rows of fields.
-pub struct Table {
-    /// Column names.
-    pub header: Vec<String>,
-    /// Rows of raw fields.
-    pub rows: Vec<Vec<String>>,
-}
-
-impl Table {
-    /// Read a comma-separated file with a header line.
-    pub fn read(path: &Path) -> Result<Table, String> {
-        let text =
-            fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-        let header: Vec<String> = lines
-            .next()
-            .ok_or_else(|| format!("{} is empty", path.display()))?
-            .split(',')
-            .map(|s| s.trim().to_string())
-            .collect();
-        let rows = lines
-            .map(|l| l.split(',').map(|s| s.trim().to_string()).collect())
-            .collect();
-        Ok(Table { header, rows })
-    }
-
-    /// A numeric column.
-    pub fn col(&self, name: &str) -> Result<Vec<f64>, String> {
-        let k = self
-            .header
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| format!("no column `{name}` (have {})", self.header.join(",")))?;
-        self.rows
-            .iter()
-            .map(|r| {
-                r.get(k)
-                    .and_then(|v| v.parse::<f64>().ok())
-                    .ok_or_else(|| format!("column `{name}`: not a number in row {r:?}"))
-            })
-            .collect()
-    }
-
-    /// A text column.
-    pub fn text(&self, name: &str) -> Result<Vec<String>, String> {
-        let k = self
-            .header
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| format!("no column `{name}`"))?;
-        Ok(self
-            .rows
-            .iter()
-            .map(|r| r.get(k).cloned().unwrap_or_default())
-            .collect())
-    }
 }
 
 /// Contact time, maximum overlap, maximum force and restitution of one impact.
@@ -352,52 +295,6 @@ fn peer_version(peer: Peer) -> String {
         .unwrap_or_else(|| "unknown (not a Debian package?)".into())
 }
 
-/// Turn LIGGGHTS's `final.dump` into jamdem's `final.csv` columns (ids and materials from
-/// 0, as jamdem's).
-fn liggghts_final(dir: &Path) -> Result<Table, String> {
-    let p = dir.join("final.dump");
-    let text = fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-    let mut lines = text.lines();
-    let mut cols: Vec<String> = Vec::new();
-    for l in lines.by_ref() {
-        if let Some(rest) = l.strip_prefix("ITEM: ATOMS") {
-            cols = rest.split_whitespace().map(String::from).collect();
-            break;
-        }
-    }
-    let idx = |n: &str| cols.iter().position(|c| c == n);
-    let want = [
-        "id", "x", "y", "z", "vx", "vy", "vz", "omegax", "omegay", "omegaz", "radius", "type",
-    ];
-    let k: Vec<usize> = want
-        .iter()
-        .map(|w| idx(w).ok_or(format!("final.dump lacks column {w}")))
-        .collect::<Result<_, _>>()?;
-    let mut rows = Vec::new();
-    for l in lines {
-        let f: Vec<&str> = l.split_whitespace().collect();
-        if f.len() < cols.len() {
-            continue;
-        }
-        let mut r: Vec<String> = k.iter().map(|&c| f[c].to_string()).collect();
-        // LIGGGHTS counts atoms and types from 1.
-        for c in [0, 11] {
-            let v: i64 = r[c].parse().map_err(|_| "bad id or type in final.dump")?;
-            r[c] = (v - 1).to_string();
-        }
-        rows.push(r);
-    }
-    Ok(Table {
-        header: [
-            "id", "x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "radius", "material",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect(),
-        rows,
-    })
-}
-
 /// Run the cross-check of `path` against `peers`.
 pub fn crosscheck(
     path: &Path,
@@ -522,7 +419,7 @@ pub fn crosscheck(
                 read(pe_dir.join("probes.csv"))?
             },
             finals: match peer {
-                Peer::Liggghts => liggghts_final(&pe_dir)?,
+                Peer::Liggghts => super::liggghts::liggghts_final(&pe_dir)?,
                 Peer::Yade => read(pe_dir.join("final.csv"))?,
             },
         };
