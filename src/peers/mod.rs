@@ -11,7 +11,13 @@
 //!
 //! Each peer has one formulation ([`Peer::matched`]); the export switches jamdem's options
 //! to it and lists every switch, so `jamdem crosscheck` runs jamdem with the same ones.
+//!
+//! This module holds what both peers share (the matched options, the refusals, the
+//! stage steps and segments, the comment header, the export driver); `liggghts.rs` and
+//! `yade.rs` write each peer's files, [`crosscheck`] runs the cross-checks and
+//! [`compare`] computes their metrics.
 
+pub mod compare;
 pub mod crosscheck;
 mod liggghts;
 mod yade;
