@@ -1,10 +1,13 @@
 //! The `jamdem` command line: parse, call the library, print.
 
-use clap::{Parser, Subcommand};
+use clap::builder::PossibleValue;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use jamdem::peers::Peer;
 use jamdem::run::{run, RunConfig};
 use jamdem::scene::Scene;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::LazyLock;
 
 const EXAMPLES: &str = "\
 Examples:
@@ -24,23 +27,86 @@ struct Cli {
     command: Command,
 }
 
+/// `--set`, which every subcommand takes (`run` gives it a longer help).
+#[derive(Args)]
+struct Overrides {
+    /// Override a scene value, as for `run`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+/// `--out` and `--set`; each subcommand but `run` says what its `--out` holds.
+#[derive(Args)]
+struct OutArgs {
+    /// Run folder (default runs/<scene name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    overrides: Overrides,
+}
+
+/// `--out`, `--set` and `--threads`, for the subcommands that run jamdem.
+#[derive(Args)]
+struct SceneArgs {
+    #[command(flatten)]
+    output: OutArgs,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// `crosscheck --with`: one peer, or every peer (`both`).
+#[derive(Clone, Copy)]
+enum With {
+    One(Peer),
+    Both,
+}
+
+/// The values of `--with`: each peer's name, then `both`.
+static WITH: LazyLock<Vec<With>> = LazyLock::new(|| {
+    Peer::ALL
+        .into_iter()
+        .map(With::One)
+        .chain([With::Both])
+        .collect()
+});
+
+impl ValueEnum for With {
+    fn value_variants<'a>() -> &'a [Self] {
+        &WITH
+    }
+
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        match self {
+            With::One(p) => p.to_possible_value(),
+            With::Both => Some(PossibleValue::new("both")),
+        }
+    }
+}
+
+impl With {
+    /// The peers named.
+    fn peers(self) -> Vec<Peer> {
+        match self {
+            With::One(p) => vec![p],
+            With::Both => Peer::ALL.to_vec(),
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a scene (or resume a run) and write its outputs to a run folder.
-    #[command(after_help = EXAMPLES)]
+    #[command(
+        after_help = EXAMPLES,
+        mut_arg("set", |a| a.help("Override a scene value: KEY=VALUE with a dotted key, arrays by 0-based index or name"))
+    )]
     Run {
         /// Scene file (TOML); not needed with --resume.
         #[arg(required_unless_present = "resume")]
         scene: Option<PathBuf>,
-        /// Run folder (default runs/<scene name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override a scene value: KEY=VALUE with a dotted key, arrays by 0-based index or name.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
+        #[command(flatten)]
+        args: SceneArgs,
         /// Continue the run in DIR from its last checkpoint.
         #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "set", "out"])]
         resume: Option<PathBuf>,
@@ -56,46 +122,41 @@ enum Command {
         quiet: bool,
     },
     /// Write a scene as a LIGGGHTS deck or a YADE script, with the particle data.
-    #[command(after_help = EXAMPLES)]
+    #[command(
+        after_help = EXAMPLES,
+        mut_arg("out", |a| a.help("Folder to write (default peers/<scene name>_<peer>)"))
+    )]
     Export {
         /// Peer code: liggghts or yade.
-        #[arg(long, value_parser = ["liggghts", "yade"])]
-        to: String,
+        #[arg(long, value_enum)]
+        to: Peer,
         /// Scene file (TOML).
         scene: PathBuf,
-        /// Folder to write (default peers/<scene name>_<peer>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override a scene value, as for `run`.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
+        #[command(flatten)]
+        args: OutArgs,
     },
     /// Run a scene in jamdem and in LIGGGHTS and/or YADE, compare what the scene's
     /// [crosscheck] table declares, write report.md with plots; exit 1 if a tolerance fails.
-    #[command(after_help = EXAMPLES)]
+    #[command(
+        after_help = EXAMPLES,
+        mut_arg("out", |a| a.help("Folder for the runs and the report (default runs/crosscheck/<scene name>)")),
+        mut_arg("threads", |a| a.help("jamdem worker threads (the peers run on one)"))
+    )]
     Crosscheck {
         /// Scene file (TOML) with a [crosscheck] table.
         scene: PathBuf,
         /// Peer(s) to compare with.
-        #[arg(long, value_parser = ["liggghts", "yade", "both"], default_value = "both")]
-        with: String,
-        /// Folder for the runs and the report (default runs/crosscheck/<scene name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override a scene value, as for `run`.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// jamdem worker threads (the peers run on one).
-        #[arg(long)]
-        threads: Option<usize>,
+        #[arg(long, value_enum, default_value = "both")]
+        with: With,
+        #[command(flatten)]
+        args: SceneArgs,
     },
     /// Validate a scene and print derived quantities (masses, E*, Rayleigh step, contact time).
     Check {
         /// Scene file (TOML).
         scene: PathBuf,
-        /// Override a scene value, as for `run`.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
+        #[command(flatten)]
+        overrides: Overrides,
     },
 }
 
@@ -104,9 +165,7 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Run {
             scene,
-            out,
-            set,
-            threads,
+            args,
             resume,
             halt_at_step,
             quiet,
@@ -114,9 +173,9 @@ fn main() -> ExitCode {
         } => {
             let cfg = RunConfig {
                 scene: scene.unwrap_or_default(),
-                out,
-                overrides: set,
-                threads,
+                out: args.output.out,
+                overrides: args.output.overrides.set,
+                threads: args.threads,
                 resume,
                 progress: !quiet,
                 halt_at_step,
@@ -144,17 +203,15 @@ fn main() -> ExitCode {
             }
         }
         Command::Export {
-            to,
+            to: peer,
             scene,
-            out,
-            set,
+            args,
         } => {
-            let peer = jamdem::peers::Peer::parse(&to).expect("clap checked the value");
-            let dir = out.unwrap_or_else(|| {
+            let dir = args.out.unwrap_or_else(|| {
                 let stem = scene.file_stem().unwrap_or_default().to_string_lossy();
-                PathBuf::from("peers").join(format!("{stem}_{to}"))
+                PathBuf::from("peers").join(format!("{stem}_{}", peer.name()))
             });
-            match jamdem::peers::export_scene(&scene, &set, peer, &dir) {
+            match jamdem::peers::export_scene(&scene, &args.overrides.set, peer, &dir) {
                 Ok(e) => {
                     for n in &e.notes {
                         eprintln!("note: {n}");
@@ -173,18 +230,16 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Command::Crosscheck {
-            scene,
-            with,
-            out,
-            set,
-            threads,
-        } => {
-            let peers: Vec<jamdem::peers::Peer> = match with.as_str() {
-                "both" => vec![jamdem::peers::Peer::Liggghts, jamdem::peers::Peer::Yade],
-                p => vec![jamdem::peers::Peer::parse(p).expect("clap checked the value")],
-            };
-            match jamdem::peers::crosscheck::crosscheck(&scene, &set, &peers, out, threads) {
+        Command::Crosscheck { scene, with, args } => {
+            let SceneArgs { output, threads } = args;
+            let peers = with.peers();
+            match jamdem::peers::crosscheck::crosscheck(
+                &scene,
+                &output.overrides.set,
+                &peers,
+                output.out,
+                threads,
+            ) {
                 Ok(r) => {
                     print!("{}", r.summary);
                     eprintln!("report: {}", r.report.display());
@@ -201,7 +256,7 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Command::Check { scene, set } => match check(&scene, &set) {
+        Command::Check { scene, overrides } => match check(&scene, &overrides.set) {
             Ok(text) => {
                 print!("{text}");
                 ExitCode::SUCCESS

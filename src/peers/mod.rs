@@ -48,6 +48,9 @@ pub enum Peer {
 }
 
 impl Peer {
+    /// Every peer, in the order the CLI lists them.
+    pub const ALL: [Peer; 2] = [Peer::Liggghts, Peer::Yade];
+
     /// Lower-case name.
     pub fn name(self) -> &'static str {
         match self {
@@ -56,13 +59,9 @@ impl Peer {
         }
     }
 
-    /// Parse `liggghts` or `yade`.
+    /// Parse `liggghts` or `yade` (exactly a [`Peer::name`]).
     pub fn parse(s: &str) -> Option<Peer> {
-        match s {
-            "liggghts" => Some(Peer::Liggghts),
-            "yade" => Some(Peer::Yade),
-            _ => None,
-        }
+        Peer::ALL.into_iter().find(|p| p.name() == s)
     }
 
     /// jamdem's contact options that reproduce this peer's formulation (PHYSICS.md §2),
@@ -140,6 +139,19 @@ impl Peer {
                 q(format!("{:?}", o.wall_geometry))
             ),
         ]
+    }
+}
+
+/// The CLI values of a peer are its [`Peer::name`]s, so clap lists and checks them. This
+/// is written out rather than derived: the derive would take the variants' doc comments
+/// as help for each value and turn `--help`'s one-line value list into a long one.
+impl clap::ValueEnum for Peer {
+    fn value_variants<'a>() -> &'a [Self] {
+        &Peer::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()))
     }
 }
 
