@@ -6,6 +6,7 @@
 pub mod hdf5;
 pub mod probes;
 pub mod series;
+pub mod table;
 pub mod vtk;
 
 use crate::engine::simulation::Simulation;
