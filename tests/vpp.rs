@@ -87,14 +87,80 @@ fn prepared() -> &'static PathBuf {
 /// From the prepared sample: vacuum `p`, equilibrium, then the top platen at `speed`
 /// (m/s along z, negative compresses) for `duration` seconds.
 fn load_run(name: &str, p: f64, speed: f64, duration: f64) -> Vec<HashMap<String, String>> {
-    let ov: Vec<String> = vec![
+    load_run_with(name, p, speed, duration, &[])
+}
+
+/// [`load_run`] with further overrides.
+fn load_run_with(
+    name: &str,
+    p: f64,
+    speed: f64,
+    duration: f64,
+    extra: &[&str],
+) -> Vec<HashMap<String, String>> {
+    let mut ov: Vec<String> = vec![
         format!("stages.2.membranes.sleeve.pressure={p}"),
         format!("stages.4.walls.top.velocity=[0.0, 0.0, {speed}]"),
         format!("stages.4.duration={duration}"),
         format!("stages.5.duration={SKIP}"),
         format!("stages.6.duration={SKIP}"),
     ];
+    ov.extend(extra.iter().map(|s| s.to_string()));
     rows(&run_vpp(name, &ov, Some(prepared()), 1))
+}
+
+/// A loading stage declared by its role (`role = "load"` on a stage of any name) with the
+/// specimen named in `[experiment]` gives the curve of the defaults (a stage named
+/// `load*`, the first membrane clamped to two planes): every column but the stage name is
+/// the same text. Without the role, a stage so renamed is not a loading stage, and its
+/// strains count from the sample as built (a non-zero strain at its first row).
+#[test]
+fn a_declared_loading_stage_and_experiment_give_the_default_curve() {
+    let (p, v, d) = (5e4, -0.02, 0.004);
+    let default = load_run_with("role_default", p, v, d, &[]);
+    let declared = load_run_with(
+        "role_declared",
+        p,
+        v,
+        d,
+        &[
+            "stages.4.name=compress",
+            "stages.4.role=load",
+            "stages.5.name=compress_back",
+            "stages.5.role=load",
+            "experiment.kind=vpp",
+            "experiment.membrane=sleeve",
+            "experiment.platens=[\"bottom\", \"top\"]",
+        ],
+    );
+    assert_eq!(default.len(), declared.len());
+    assert!(declared.iter().any(|r| r["stage"] == "compress"));
+    for (a, b) in default.iter().zip(&declared) {
+        for (k, x) in a {
+            if k != "stage" {
+                assert_eq!(x, &b[k], "column {k} at step {}", a["step"]);
+            }
+        }
+    }
+    let undeclared = load_run_with(
+        "role_undeclared",
+        p,
+        v,
+        d,
+        &["stages.4.name=compress", "stages.5.name=compress_back"],
+    );
+    let first = |rs: &[HashMap<String, String>], stage: &str| {
+        num(
+            rs.iter().find(|r| r["stage"] == stage).unwrap(),
+            "strain_axial",
+        )
+    };
+    assert_eq!(first(&declared, "compress"), 0.0);
+    let eps = first(&undeclared, "compress");
+    assert!(
+        eps.abs() > 1e-4,
+        "without a role the strain reference stays the sample as built, {eps}"
+    );
 }
 
 /// Engineering stress at axial strain `eps` (compression positive), interpolated

@@ -10,12 +10,6 @@ use crate::engine::simulation::Simulation;
 use crate::output::Output;
 use std::io;
 
-/// What an experiment keeps across a checkpoint, opaque to the run driver. Its bincode
-/// encoding is that of checkpoint version 5's `sample_ref` (a newtype encodes as its
-/// content): the VPP test's strain reference and whether loading has begun, or none.
-#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
-pub struct Saved(pub(crate) Option<(vpp::Reference, bool)>);
-
 /// A test run on a specimen: an [`Output`] (its own CSV file, on its own schedule) that
 /// also hears when stages begin and keeps a state across checkpoints.
 pub trait Experiment: Output {
@@ -25,8 +19,13 @@ pub trait Experiment: Output {
     fn stage_begins(&mut self, sim: &Simulation, loading: bool) -> bool;
     /// The log line at the end of stage `stage`.
     fn stage_summary(&self, sim: &Simulation, stage: &str) -> String;
-    /// The state to checkpoint.
-    fn saved(&self) -> Saved;
+    /// Its state to checkpoint, encoded by the experiment itself: the run driver stores
+    /// the bytes as they are (checkpoint version 6) and hands them back to
+    /// [`Experiment::restore`].
+    fn state(&self) -> Vec<u8>;
+    /// Take back the state of [`Experiment::state`] from a checkpoint or a saved stage
+    /// state; an error says why the bytes do not fit this experiment.
+    fn restore(&mut self, state: &[u8]) -> Result<(), String>;
     /// The run is complete (every stage done): flush, and draw what is drawn at the end;
     /// `log` takes the lines for the verbose log. Warnings go to stderr.
     fn complete(&mut self, log: &dyn Fn(&str)) -> io::Result<()>;

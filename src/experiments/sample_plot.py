@@ -5,17 +5,32 @@ on stdin) and writes RUN_DIR/stress_strain.png. By hand, several runs on one fig
 
     python3 src/experiments/sample_plot.py runs/p10 runs/p50 runs/p90 --out vpp.png
 
-Only rows of stages whose name starts with "load" are drawn (the loading and unloading
-of the test); the legend gives each run's vacuum.
+Only rows of the loading stages are drawn (the loading and unloading of the test: the
+stages with role "load", listed in stress_strain.json); the legend gives each run's vacuum.
 """
 import csv
+import json
 import os
 import sys
 
 
+def loading_stages(run):
+    """The loading stages of a run, from stress_strain.json (None when it does not say)."""
+    try:
+        with open(os.path.join(run, "stress_strain.json")) as f:
+            return set(json.load(f)["loading_stages"])
+    except (OSError, KeyError, ValueError):
+        return None
+
+
 def read(run):
+    stages = loading_stages(run)
     with open(os.path.join(run, "stress_strain.csv")) as f:
-        rows = [r for r in csv.DictReader(f) if r["stage"].startswith("load")]
+        if stages is None:
+            # A run folder from before the list: loading stages were named load*.
+            rows = [r for r in csv.DictReader(f) if r["stage"].startswith("load")]
+        else:
+            rows = [r for r in csv.DictReader(f) if r["stage"] in stages]
     return rows
 
 

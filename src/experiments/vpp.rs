@@ -26,7 +26,7 @@
 //!   stress when there is no vacuum).
 
 use super::specimen::{EnergyBalance, EnergyTerms, Specimen};
-use super::{Experiment, Saved};
+use super::Experiment;
 use crate::engine::particles::ParticleKind;
 use crate::engine::simulation::Simulation;
 use crate::output::{failed, series::write_row, Output, Stage};
@@ -197,7 +197,11 @@ pub struct Row {
 impl Sample {
     /// The sample of `sim`: its first membrane clamped to two planes.
     pub fn find(sim: &Simulation) -> Option<Sample> {
-        let specimen = Specimen::find(sim)?;
+        Some(Sample::of(sim, Specimen::find(sim)?))
+    }
+
+    /// The sample made of `specimen` (its membrane and platens) in `sim`.
+    pub fn of(sim: &Simulation, specimen: Specimen) -> Sample {
         let m = &sim.membranes[specimen.membrane];
         // The sleeve's inner radius as built (the mould): from the scene, not from the
         // nodes, so a resumed run has the same A0.
@@ -217,12 +221,12 @@ impl Sample {
             .map(|&i| p.mass[i] / (4.0 / 3.0 * std::f64::consts::PI * full[i].powi(3)))
             .sum::<f64>()
             / n;
-        Some(Sample {
+        Sample {
             specimen,
             area0: std::f64::consts::PI * r * r,
             d_mean,
             rho,
-        })
+        }
     }
 
     /// The reference state as it is now (gap, volume, energy terms).
@@ -441,7 +445,7 @@ impl Row {
 
 /// `stress_strain.json`: what every column of `stress_strain.csv` means, its unit, and
 /// the sample's constants (for Python and the calibration pipeline).
-pub fn describe(s: &Sample) -> String {
+pub fn describe(s: &Sample, loading_stages: &[&str]) -> String {
     let cols: Vec<serde_json::Value> = COLUMNS
         .iter()
         .map(|c| serde_json::json!({"name": c.name, "unit": c.unit, "meaning": c.meaning}))
@@ -451,7 +455,8 @@ pub fn describe(s: &Sample) -> String {
         "area0_m2": s.area0,
         "grain_mean_diameter_m": s.d_mean,
         "grain_density_kg_m3": s.rho,
-        "reference": "strains count from the start of the first stage named load*; rows before it refer to the sample as built",
+        "loading_stages": loading_stages,
+        "reference": "strains count from the start of the first loading stage (role load: by default a stage named load*); rows before it refer to the sample as built",
         "sign": "compression positive for stresses, forces and strains",
     });
     serde_json::to_string_pretty(&v).unwrap()
@@ -482,11 +487,10 @@ impl VppTest {
         file: std::io::BufWriter<std::fs::File>,
         sample: Sample,
         sim: &Simulation,
-        saved: Saved,
         every: u64,
         dir: &std::path::Path,
     ) -> VppTest {
-        let reference = saved.0.unwrap_or((sample.reference(sim), false));
+        let reference = (sample.reference(sim), false);
         VppTest {
             file,
             sample,
@@ -540,8 +544,14 @@ impl Experiment for VppTest {
         )
     }
 
-    fn saved(&self) -> Saved {
-        Saved(Some(self.reference))
+    fn state(&self) -> Vec<u8> {
+        bincode::serialize(&self.reference).expect("the reference encodes")
+    }
+
+    fn restore(&mut self, state: &[u8]) -> Result<(), String> {
+        self.reference = bincode::deserialize(state)
+            .map_err(|e| format!("not the state of a VPP test ({e})"))?;
+        Ok(())
     }
 
     fn complete(&mut self, log: &dyn Fn(&str)) -> std::io::Result<()> {
@@ -610,7 +620,9 @@ mod tests {
             d_mean: 3e-3,
             rho: 1410.0,
         };
-        let v: serde_json::Value = serde_json::from_str(&describe(&s)).unwrap();
+        let v: serde_json::Value =
+            serde_json::from_str(&describe(&s, &["load", "unload"])).unwrap();
+        assert_eq!(v["loading_stages"], serde_json::json!(["load", "unload"]));
         let names: Vec<&str> = v["columns"]
             .as_array()
             .unwrap()

@@ -198,23 +198,18 @@ fn axis_of(n: &Vec3) -> Option<usize> {
 /// their `max_duration` (the peers have no threshold end), which is noted.
 pub fn stage_steps(scene: &Scene, dt: f64, notes: &mut Vec<String>) -> Vec<u64> {
     scene
-        .file
+        .stage_plan()
         .stages
         .iter()
         .map(|st| {
-            if let Some(s) = st.steps {
-                s
-            } else if let Some(d) = st.duration {
-                (d / dt).round().max(1.0) as u64
-            } else {
-                let u = st.until.as_ref().expect("validated: one end condition");
-                let n = (u.max_duration / dt).round().max(1.0) as u64;
+            let n = st.end.max_steps(dt);
+            if st.end.step_budget(dt).is_none() {
                 notes.push(format!(
                     "stage \"{}\": its threshold end has no peer equivalent; exported as its max_duration ({n} steps)",
                     st.name
                 ));
-                n
             }
+            n
         })
         .collect()
 }

@@ -4,14 +4,16 @@
 use super::summary::StageReport;
 use super::{io_err, RunError};
 use crate::engine::simulation::{DynamicState, Simulation};
-use crate::experiments::Saved;
 use crate::output::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::fs;
 use std::path::Path;
 
 /// Format version of `checkpoint.bin`.
-const CHECKPOINT_VERSION: u32 = 5;
+///
+/// - 5: the VPP sample's strain reference stored by the driver;
+/// - 6: the experiment's state as opaque bytes that the experiment encodes itself.
+const CHECKPOINT_VERSION: u32 = 6;
 
 /// What `checkpoint.bin` holds.
 #[derive(Serialize, Deserialize)]
@@ -23,9 +25,9 @@ pub(super) struct Checkpoint {
     /// Reports of finished stages (and the partial one).
     pub(super) reports: Vec<StageReport>,
     pub(super) state: DynamicState,
-    /// The experiment's state (version 5: the sample's strain reference and whether
-    /// loading has begun).
-    pub(super) sample_ref: Saved,
+    /// The experiment's state, as [`crate::experiments::Experiment::state`] encoded it
+    /// (empty without an experiment).
+    pub(super) experiment: Vec<u8>,
 }
 
 impl Checkpoint {
@@ -35,7 +37,7 @@ impl Checkpoint {
         stage_steps: u64,
         reports: &[StageReport],
         sim: &Simulation,
-        sample_ref: Saved,
+        experiment: Vec<u8>,
     ) -> Checkpoint {
         Checkpoint {
             version: CHECKPOINT_VERSION,
@@ -43,7 +45,7 @@ impl Checkpoint {
             stage_steps,
             reports: reports.to_vec(),
             state: sim.dynamic_state(),
-            sample_ref,
+            experiment,
         }
     }
 }

@@ -10,9 +10,9 @@ mod summary;
 pub use crate::output::series::write_final;
 pub use summary::{StageReport, Summary};
 
-use crate::engine::simulation::{Simulation, Unstable};
+use crate::engine::simulation::{Entry, Simulation, Unstable};
 use crate::output::Stage;
-use crate::scene::SceneError;
+use crate::scene::{PlannedStage, Role, SceneError};
 use checkpoint::{write_checkpoint, write_state, Checkpoint};
 use outputs::Outputs;
 use schedule::{Ended, Schedule};
@@ -84,12 +84,12 @@ fn io_err(what: &str, path: &Path) -> impl FnOnce(io::Error) -> RunError {
     let path = path.display().to_string();
     move |e| RunError::Io(format!("{what} {path}: {e}"))
 }
-/// The stage named `name` as the outputs see it: a loading stage when its name starts
-/// with `load` (the one place that gives a stage name a meaning).
-fn stage_of(name: &str) -> Stage<'_> {
+/// A planned stage as the outputs see it: its name, and whether it loads the specimen
+/// (its role, declared in the scene or defaulted there).
+fn stage_of(stage: &PlannedStage) -> Stage<'_> {
     Stage {
-        name,
-        loading: name.starts_with("load"),
+        name: &stage.name,
+        loading: stage.role == Role::Load,
     }
 }
 
@@ -133,10 +133,10 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
     let n = s.sim.particles.len() as f64;
     let mut run = Run { cfg, s, out, n };
     let mut halted = false;
-    for k in run.s.stage0..run.s.scene.file.stages.len() {
+    for k in run.s.stage0..run.s.plan.stages.len() {
         run.enter_stage(k)?;
-        let st = &run.s.scene.file.stages[k];
-        let schedule = Schedule::new(st, run.s.sim.dt);
+        let st = &run.s.plan.stages[k];
+        let schedule = Schedule::new(&st.end, run.s.sim.dt);
         let bar = summary::progress_bar(cfg.progress, schedule.total(), &st.name);
         let clock = StageClock {
             t0: Instant::now(),
@@ -150,7 +150,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
         if halted {
             break;
         }
-        if run.s.scene.file.stages[k].save_state {
+        if run.s.plan.stages[k].save_state {
             run.save_state(k)?;
         }
     }
@@ -180,16 +180,11 @@ impl Run<'_> {
     fn enter_stage(&mut self, k: usize) -> Result<(), RunError> {
         let (cfg, s) = (self.cfg, &mut self.s);
         let (scene, sim) = (&s.scene, &mut s.sim);
-        let st = &scene.file.stages[k];
+        let st = &s.plan.stages[k];
         let spec = &scene.file.output;
         let fresh = !(s.resume && k == s.stage0);
         if fresh {
-            sim.begin_stage(scene.stage_motions(k));
-            sim.set_active_walls(&scene.stage_active_walls(k), true);
-            sim.set_membrane_holds(&scene.stage_membrane_holds(k), true);
-            sim.begin_stage_membranes(&scene.stage_membranes(k));
-            sim.begin_stage_growth(scene.stage_growth(k));
-            sim.set_stage_friction(st.friction, st.rolling_friction);
+            sim.enter_stage(&st.settings, Entry::Fresh);
             s.stage_steps = 0;
             s.reports.push(StageReport {
                 name: st.name.clone(),
@@ -202,7 +197,7 @@ impl Run<'_> {
         if let Err(u) = sim.prepare() {
             return Err(RunError::Unstable(u, s.dir.to_path_buf()));
         }
-        let stage = stage_of(&st.name);
+        let stage = stage_of(st);
         if let Some(e) = self.out.experiment() {
             if fresh && e.stage_begins(sim, stage.loading) && sim.step > 0 && spec.series_every > 0
             {
@@ -228,10 +223,10 @@ impl Run<'_> {
         let (cfg, n) = (self.cfg, self.n);
         let s = &mut self.s;
         let (scene, sim) = (&s.scene, &mut s.sim);
-        let st = &scene.file.stages[k];
+        let st = &s.plan.stages[k];
         let spec = &scene.file.output;
         loop {
-            match schedule.ended(st, sim, s.stage_steps) {
+            match schedule.ended(sim, s.stage_steps) {
                 Some(Ended::Done(end)) => return Ok((end, false)),
                 Some(Ended::GaveUp(end)) => {
                     bar.suspend(|| log(cfg, &format!("warning: stage \"{}\": {end}", st.name)));
@@ -240,7 +235,7 @@ impl Run<'_> {
                 None => {}
             }
             let every = self.out.every().chain([spec.checkpoint_every]);
-            let batch = schedule.next_batch(st, s.stage_steps, sim.step, every, cfg.halt_at_step);
+            let batch = schedule.next_batch(s.stage_steps, sim.step, every, cfg.halt_at_step);
             if let Err(u) = sim.step_many(batch) {
                 bar.abandon();
                 return Err(RunError::Unstable(u, s.dir.to_path_buf()));
@@ -252,14 +247,14 @@ impl Run<'_> {
                 let rate = n * (s.stage_steps - clock.steps_before) as f64 / secs;
                 bar.set_message(format!("{rate:.3e} particle-steps/s"));
             }
-            self.out.emit(sim, stage_of(&st.name), false)?;
+            self.out.emit(sim, stage_of(st), false)?;
             let halt = cfg.halt_at_step.is_some_and(|h| sim.step >= h);
             if spec.checkpoint_every > 0 && sim.step.is_multiple_of(spec.checkpoint_every) || halt {
                 let r = s.reports.last_mut().unwrap();
                 r.steps = s.stage_steps;
                 r.wall_seconds = clock.secs_before + clock.t0.elapsed().as_secs_f64();
-                let sample_ref = self.out.saved();
-                let ck = Checkpoint::now(k, s.stage_steps, &s.reports, sim, sample_ref);
+                let state = self.out.experiment_state();
+                let ck = Checkpoint::now(k, s.stage_steps, &s.reports, sim, state);
                 write_checkpoint(&s.dir, &ck)?;
             }
             if halt {
@@ -278,12 +273,12 @@ impl Run<'_> {
     ) -> Result<(), RunError> {
         let (cfg, n) = (self.cfg, self.n);
         let s = &mut self.s;
-        let (scene, sim) = (&s.scene, &s.sim);
-        let st = &scene.file.stages[k];
+        let sim = &s.sim;
+        let st = &s.plan.stages[k];
         // The probes also sample the stage's last step (when off their schedule), so the
         // last row of a stage is its final state.
         if !halted {
-            self.out.stage_ends(sim, stage_of(&st.name))?;
+            self.out.stage_ends(sim, stage_of(st))?;
         }
         let secs = clock.t0.elapsed().as_secs_f64();
         let r = s.reports.last_mut().unwrap();
@@ -316,13 +311,10 @@ impl Run<'_> {
     /// `state_<stage>.bin`: the state after stage `k`, for `--start-from`.
     fn save_state(&self, k: usize) -> Result<(), RunError> {
         let s = &self.s;
-        let st = &s.scene.file.stages[k];
+        let st = &s.plan.stages[k];
         let path = s.dir.join(format!("state_{}.bin", st.name));
-        let sample_ref = self.out.saved();
-        write_state(
-            &path,
-            &Checkpoint::now(k + 1, 0, &s.reports, &s.sim, sample_ref),
-        )?;
+        let state = self.out.experiment_state();
+        write_state(&path, &Checkpoint::now(k + 1, 0, &s.reports, &s.sim, state))?;
         log(
             self.cfg,
             &format!(
@@ -339,7 +331,7 @@ impl Run<'_> {
     fn finish(mut self, threads: usize, halted: bool) -> Result<RunOutcome, RunError> {
         let cfg = self.cfg;
         let s = &mut self.s;
-        let (scene, sim, dir) = (&s.scene, &s.sim, &s.dir);
+        let (sim, dir) = (&s.sim, &s.dir);
         let pt = sim.phase_times;
         let tot = pt.integrate + pt.neighbors + pt.pairs + pt.membranes + pt.gather;
         if tot > 0.0 {
@@ -351,11 +343,11 @@ impl Run<'_> {
         self.out.finish()?;
         if !halted {
             let ck = Checkpoint::now(
-                scene.file.stages.len(),
+                s.plan.stages.len(),
                 0,
                 &s.reports,
                 sim,
-                self.out.saved(),
+                self.out.experiment_state(),
             );
             write_checkpoint(dir, &ck)?;
             let fp = dir.join("final.csv");

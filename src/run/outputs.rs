@@ -5,13 +5,15 @@ use super::checkpoint::truncate_series;
 use super::start::Start;
 use super::{io_err, RunError};
 use crate::engine::simulation::Simulation;
+use crate::experiments::specimen::Specimen;
 use crate::experiments::vpp::{self, Sample, VppTest};
-use crate::experiments::{Experiment, Saved};
+use crate::experiments::Experiment;
 use crate::output::hdf5::Snapshots;
 use crate::output::probes::{self, ProbeFile};
 use crate::output::series::Series;
 use crate::output::vtk::Frames;
 use crate::output::{Output, Stage};
+use crate::scene::Role;
 use std::fs::{self, File};
 use std::io::{self, BufWriter};
 use std::path::Path;
@@ -53,8 +55,14 @@ impl Outputs {
         };
         let series = BufWriter::new(append(&dir.join("series.csv"))?);
         let series = Series::new(series, spec.series_every, s.stress_box, dir);
-        let experiment = match Sample::find(sim) {
-            Some(smp) => Some(open_sample(s, smp)?),
+        // The scene's `[experiment]`, else (as before the table) the first membrane
+        // clamped to two plane walls.
+        let specimen = match s.scene.experiment_parts() {
+            Some((membrane, platens)) => Some(Specimen { membrane, platens }),
+            None => Specimen::find(sim),
+        };
+        let experiment = match specimen {
+            Some(sp) => Some(open_sample(s, Sample::of(sim, sp))?),
             None => None,
         };
         let frames = if spec.vtk_every > 0 {
@@ -138,11 +146,9 @@ impl Outputs {
         self.experiment.as_deref_mut()
     }
 
-    /// The experiment's state to checkpoint.
-    pub(super) fn saved(&self) -> Saved {
-        self.experiment
-            .as_ref()
-            .map_or(Saved::default(), |e| e.saved())
+    /// The experiment's state to checkpoint (empty without one).
+    pub(super) fn experiment_state(&self) -> Vec<u8> {
+        self.experiment.as_ref().map_or(Vec::new(), |e| e.state())
     }
 }
 
@@ -169,18 +175,27 @@ fn open_sample(s: &Start, smp: Sample) -> Result<Box<dyn Experiment>, RunError> 
     } else {
         fs::write(&ss_path, vpp::header() + "\n").map_err(io_err("cannot write", &ss_path))?;
         let meta = dir.join("stress_strain.json");
-        fs::write(&meta, vpp::describe(&smp) + "\n").map_err(io_err("cannot write", &meta))?;
+        let loading: Vec<&str> = s
+            .plan
+            .stages
+            .iter()
+            .filter(|st| st.role == Role::Load)
+            .map(|st| st.name.as_str())
+            .collect();
+        fs::write(&meta, vpp::describe(&smp, &loading) + "\n")
+            .map_err(io_err("cannot write", &meta))?;
     }
     let file = BufWriter::new(append(&ss_path)?);
     let every = s.scene.file.output.series_every;
-    Ok(Box::new(VppTest::new(
-        file,
-        smp,
-        sim,
-        s.sample_ref,
-        every,
-        dir,
-    )))
+    let mut test = VppTest::new(file, smp, sim, every, dir);
+    if !s.experiment.is_empty() {
+        test.restore(&s.experiment).map_err(|e| {
+            RunError::Io(format!(
+                "the saved state the run starts from does not fit the scene's experiment: {e}"
+            ))
+        })?;
+    }
+    Ok(Box::new(test))
 }
 
 /// `wall_<name>.vtu` for every mesh wall.

@@ -3,7 +3,7 @@
 //! step loop runs uninterrupted in between.
 
 use crate::engine::simulation::Simulation;
-use crate::scene::StageSpec;
+use crate::scene::{End, UntilSpec};
 
 /// Most steps run between two looks at the clock and the progress bar.
 const PROGRESS_BATCH: u64 = 500;
@@ -14,6 +14,8 @@ pub(super) struct Schedule {
     target: Option<u64>,
     /// Most steps a threshold stage runs (`until.max_duration` in steps).
     max_steps: Option<u64>,
+    /// The threshold of a threshold stage.
+    until: Option<UntilSpec>,
 }
 
 /// How a stage ended.
@@ -25,16 +27,17 @@ pub(super) enum Ended {
 }
 
 impl Schedule {
-    /// The budget of stage `st` at time step `dt` \[s\].
-    pub(super) fn new(st: &StageSpec, dt: f64) -> Schedule {
-        let target: Option<u64> = st
-            .steps
-            .or(st.duration.map(|d| (d / dt).round().max(1.0) as u64));
-        let max_steps = st
-            .until
-            .as_ref()
-            .map(|u| (u.max_duration / dt).round().max(1.0) as u64);
-        Schedule { target, max_steps }
+    /// The budget of a stage that ends at `end`, at time step `dt` \[s\].
+    pub(super) fn new(end: &End, dt: f64) -> Schedule {
+        let until = match end {
+            End::Until(u) => Some(u.clone()),
+            _ => None,
+        };
+        Schedule {
+            target: end.step_budget(dt),
+            max_steps: until.as_ref().map(|_| end.max_steps(dt)),
+            until,
+        }
     }
 
     /// Length of the progress bar (0 when unknown).
@@ -42,17 +45,12 @@ impl Schedule {
         self.target.or(self.max_steps).unwrap_or(0)
     }
 
-    /// Whether stage `st` has ended after `stage_steps` of its steps, and how.
-    pub(super) fn ended(
-        &self,
-        st: &StageSpec,
-        sim: &Simulation,
-        stage_steps: u64,
-    ) -> Option<Ended> {
+    /// Whether the stage has ended after `stage_steps` of its steps, and how.
+    pub(super) fn ended(&self, sim: &Simulation, stage_steps: u64) -> Option<Ended> {
         if self.target.is_some_and(|t| stage_steps >= t) {
             return Some(Ended::Done(format!("reached {} steps", stage_steps)));
         }
-        if let Some(u) = &st.until {
+        if let Some(u) = &self.until {
             if stage_steps > 0 && stage_steps.is_multiple_of(u.check_every) {
                 let ke = sim.particles.kinetic_energy();
                 let ub = sim.unbalanced_force();
@@ -76,7 +74,6 @@ impl Schedule {
     /// and `halt_at_step`.
     pub(super) fn next_batch(
         &self,
-        st: &StageSpec,
         stage_steps: u64,
         step: u64,
         every: impl IntoIterator<Item = u64>,
@@ -86,7 +83,7 @@ impl Schedule {
         if let Some(t) = self.target {
             batch = batch.min(t - stage_steps);
         }
-        if let Some(u) = &st.until {
+        if let Some(u) = &self.until {
             batch = batch.min(until_every(u.check_every, stage_steps));
             batch = batch.min(
                 self.max_steps

@@ -5,10 +5,10 @@
 use super::checkpoint::{read_checkpoint, truncate_series};
 use super::summary::StageReport;
 use super::{io_err, log, RunConfig, RunError};
+use crate::engine::simulation::Entry;
 use crate::engine::simulation::Simulation;
-use crate::experiments::Saved;
 use crate::output::series;
-use crate::scene::{Scene, StepChoice};
+use crate::scene::{Scene, StagePlan, StepChoice};
 use crate::Vec3;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -31,8 +31,11 @@ pub(super) struct Start {
     pub(super) stage_steps: u64,
     /// Reports of the stages run so far.
     pub(super) reports: Vec<StageReport>,
-    /// The experiment's state read from the saved state (none on a fresh run).
-    pub(super) sample_ref: Saved,
+    /// The experiment's state read from the checkpoint or saved state (empty on a fresh
+    /// run).
+    pub(super) experiment: Vec<u8>,
+    /// Every stage resolved once: name, end, role and engine settings.
+    pub(super) plan: StagePlan,
     /// Box of the Love–Weber stress columns of `series.csv` (min, max corners \[m\]).
     pub(super) stress_box: Option<(Vec3, Vec3)>,
 }
@@ -78,6 +81,7 @@ pub(super) fn start(cfg: &RunConfig, threads: usize) -> Result<Start, RunError> 
         .stress_box
         .as_ref()
         .map(|b| (Vec3::from(b.min), Vec3::from(b.max)));
+    let plan = scene.stage_plan();
     let mut start = Start {
         scene,
         dir,
@@ -87,7 +91,8 @@ pub(super) fn start(cfg: &RunConfig, threads: usize) -> Result<Start, RunError> 
         stage0: 0,
         stage_steps: 0,
         reports: Vec::new(),
-        sample_ref: Saved::default(),
+        experiment: Vec::new(),
+        plan,
         stress_box,
     };
     if resume {
@@ -131,23 +136,17 @@ fn scene_and_folder(cfg: &RunConfig) -> Result<(Scene, PathBuf, bool), RunError>
 /// `--resume`: the state of `checkpoint.bin`, the settings of the stage it was in, and
 /// `series.csv` cut back to its step.
 fn resume_from_checkpoint(cfg: &RunConfig, s: &mut Start) -> Result<(), RunError> {
-    let (scene, sim) = (&s.scene, &mut s.sim);
+    let sim = &mut s.sim;
     let ck = read_checkpoint(&s.dir.join("checkpoint.bin"))?;
     s.stage0 = ck.stage;
     s.stage_steps = ck.stage_steps;
     s.reports = ck.reports;
-    s.sample_ref = ck.sample_ref;
+    s.experiment = ck.experiment;
     let stage0 = s.stage0;
     let step = ck.state.step;
     sim.restore(ck.state);
-    sim.motions = scene.stage_motions(stage0.min(scene.file.stages.len() - 1));
-    let last = stage0.min(scene.file.stages.len() - 1);
-    sim.set_active_walls(&scene.stage_active_walls(last), false);
-    sim.set_membrane_holds(&scene.stage_membrane_holds(last), false);
-    {
-        let st = &scene.file.stages[last];
-        sim.set_stage_friction(st.friction, st.rolling_friction);
-    }
+    let last = stage0.min(s.plan.stages.len() - 1);
+    sim.enter_stage(&s.plan.stages[last].settings, Entry::Restored);
     truncate_series(&s.dir.join("series.csv"), step)?;
     log(
         cfg,
@@ -192,12 +191,11 @@ fn start_from_state(cfg: &RunConfig, s: &mut Start, path: &Path) -> Result<(), R
     }
     s.stage0 = ck.stage;
     s.reports = ck.reports;
-    s.sample_ref = ck.sample_ref;
+    s.experiment = ck.experiment;
     let step = ck.state.step;
     sim.restore(ck.state);
-    let last = s.stage0 - 1;
-    sim.set_active_walls(&scene.stage_active_walls(last), false);
-    sim.set_membrane_holds(&scene.stage_membrane_holds(last), false);
+    // The settings of the stage that saved the state; the run then enters the next one.
+    sim.enter_stage(&s.plan.stages[s.stage0 - 1].settings, Entry::Restored);
     log(
         cfg,
         &format!(

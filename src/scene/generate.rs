@@ -263,6 +263,31 @@ impl Scene {
         self.file.walls.iter().flat_map(|w| w.names()).collect()
     }
 
+    /// Names of the plane walls (planes and box faces), in build order.
+    pub fn plane_names(&self) -> Vec<String> {
+        self.file
+            .walls
+            .iter()
+            .filter(|w| matches!(w, WallSpec::Plane { .. } | WallSpec::Box { .. }))
+            .flat_map(|w| w.names())
+            .collect()
+    }
+
+    /// The `[experiment]` parts by index: the membrane and the bottom and top platens
+    /// (wall indices); `None` without the table. Call on a validated scene.
+    pub fn experiment_parts(&self) -> Option<(usize, [usize; 2])> {
+        let x = self.file.experiment.as_ref()?;
+        let walls = self.wall_names();
+        let wall = |n: &String| walls.iter().position(|w| w == n).expect("validated");
+        let membrane = self
+            .file
+            .membranes
+            .iter()
+            .position(|m| m.name == x.membrane)
+            .expect("validated");
+        Some((membrane, [wall(&x.platens[0]), wall(&x.platens[1])]))
+    }
+
     /// The scale at which generated grains are inserted (1 unless a random fill asks for
     /// `insert_scale`; validation makes all generators agree).
     pub fn insert_scale(&self) -> f64 {

@@ -17,11 +17,12 @@ pub use crate::engine::timestep::StepChoice;
 pub use generate::{random_fill, read_xyzr, Region};
 pub use overrides::apply_override;
 pub use spec::{
-    BoxSpec, CompareSpec, CrosscheckSpec, InteractionSpec, MaterialSpec, MembraneSpec,
-    MembraneStageSpec, MotionSpec, NeighborSpec, OutputSpec, ParticleSpec, RadiusSpec, SceneFile,
-    ServoSpec, SphereSpec, StageSpec, StepSpec, TimeSpec, UntilSpec, WallSpec, BOX_FACES,
+    BoxSpec, CompareSpec, CrosscheckSpec, ExperimentKind, ExperimentSpec, InteractionSpec,
+    MaterialSpec, MembraneSpec, MembraneStageSpec, MotionSpec, NeighborSpec, OutputSpec,
+    ParticleSpec, RadiusSpec, Role, SceneFile, ServoSpec, SphereSpec, StageSpec, StepSpec,
+    TimeSpec, UntilSpec, WallSpec, BOX_FACES,
 };
-pub use stages::{End, PlannedStage, Role, StagePlan};
+pub use stages::{End, PlannedStage, StagePlan};
 
 use crate::engine::material::Material;
 use crate::engine::particles::Particles;

@@ -461,6 +461,40 @@ pub struct StageSpec {
     /// `jamdem run SCENE --start-from FILE` (a prepared sample reused). Default false.
     #[serde(default)]
     pub save_state: bool,
+    /// What the stage is for: `"prepare"` or `"load"` (the experiment's strains count from
+    /// the first `load` stage). Default: `"load"` when the name starts with `load`, else
+    /// `"prepare"` (the meaning scenes had before the key existed).
+    pub role: Option<Role>,
+}
+
+/// What a stage is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Preparing the sample (filling, settling, applying the vacuum).
+    Prepare,
+    /// Loading it: the measured part of the test.
+    Load,
+}
+
+/// `[experiment]` table: the test run on the specimen, named instead of found.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentSpec {
+    /// The test: `"vpp"` (the uniaxial test of a vacuum-packed sample, `stress_strain.csv`).
+    pub kind: ExperimentKind,
+    /// The specimen's membrane (a `[[membranes]]` name).
+    pub membrane: String,
+    /// The bottom and top platens (names of plane walls).
+    pub platens: [String; 2],
+}
+
+/// The kinds of `[experiment]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExperimentKind {
+    /// The VPP uniaxial test.
+    Vpp,
 }
 
 /// A membrane's pressure in a stage: ramped linearly from its value at the stage start to
@@ -571,6 +605,9 @@ pub struct SceneFile {
     pub output: OutputSpec,
     /// What `jamdem crosscheck` compares with the peers (ignored by `jamdem run`).
     pub crosscheck: Option<CrosscheckSpec>,
+    /// The test run on the specimen; default: a VPP test on the first membrane clamped to
+    /// two plane walls, when there is one (as before the table existed).
+    pub experiment: Option<ExperimentSpec>,
 }
 
 /// A `[[membranes]]` entry: a sleeve on the lateral surface of a cylinder along +z

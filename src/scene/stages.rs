@@ -2,7 +2,8 @@
 //! pressures and holds, grain growth; and the [`StagePlan`]: every stage resolved once,
 //! with its [`End`] and [`Role`].
 
-use super::{Scene, UntilSpec};
+use super::{Role, Scene, UntilSpec};
+use crate::engine::simulation::StageSettings;
 use crate::engine::walls::Motion;
 use crate::Vec3;
 
@@ -118,18 +119,10 @@ impl End {
     }
 }
 
-/// What a stage is for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Role {
-    /// Preparing the sample (filling, settling, applying the vacuum).
-    Prepare,
-    /// Loading it: the measured part of the test.
-    Load,
-}
-
 impl Role {
-    /// The role of a stage named `name`: `Load` when the name starts with `load`, as the
-    /// run has always told a loading stage.
+    /// The default role of a stage named `name` (no `role` key): `Load` when the name
+    /// starts with `load`, as the run told a loading stage before the key existed. The
+    /// one place a stage name has a meaning.
     pub fn of(name: &str) -> Role {
         if name.starts_with("load") {
             Role::Load
@@ -150,6 +143,8 @@ pub struct PlannedStage {
     pub save_state: bool,
     /// Preparation or loading.
     pub role: Role,
+    /// What it sets in the engine ([`crate::engine::simulation::Simulation::enter_stage`]).
+    pub settings: StageSettings,
 }
 
 /// Every stage of a scene, in order, resolved once.
@@ -176,7 +171,21 @@ impl Scene {
         }
     }
 
-    /// The stage plan: every stage's name, end, `save_state` and role.
+    /// What stage `k` sets in the engine.
+    pub fn stage_settings(&self, k: usize) -> StageSettings {
+        let st = &self.file.stages[k];
+        StageSettings {
+            motions: self.stage_motions(k),
+            active_walls: self.stage_active_walls(k),
+            membrane_holds: self.stage_membrane_holds(k),
+            pressures: self.stage_membranes(k),
+            growth: self.stage_growth(k),
+            friction: st.friction,
+            rolling_friction: st.rolling_friction,
+        }
+    }
+
+    /// The stage plan: every stage's name, end, `save_state`, role and settings.
     pub fn stage_plan(&self) -> StagePlan {
         StagePlan {
             stages: (0..self.file.stages.len())
@@ -186,7 +195,8 @@ impl Scene {
                         name: st.name.clone(),
                         end: self.stage_end(k),
                         save_state: st.save_state,
-                        role: Role::of(&st.name),
+                        role: st.role.unwrap_or(Role::of(&st.name)),
+                        settings: self.stage_settings(k),
                     }
                 })
                 .collect(),

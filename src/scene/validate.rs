@@ -47,6 +47,27 @@ impl Scene {
         }
     }
 
+    /// A membrane named under `key` must be one of the scene's `[[membranes]]`.
+    fn membrane_ref(&self, key: String, name: &str) -> Result<usize, SceneError> {
+        let f = &self.file;
+        if let Some(m) = f.membranes.iter().position(|m| m.name == name) {
+            return Ok(m);
+        }
+        let names: Vec<&str> = f.membranes.iter().map(|m| m.name.as_str()).collect();
+        Err(self.e(
+            key,
+            format!("\"{name}\""),
+            format!(
+                "a membrane name ({})",
+                if names.is_empty() {
+                    "the scene has none".to_string()
+                } else {
+                    names.join(", ")
+                }
+            ),
+        ))
+    }
+
     /// An axis-aligned box `min`–`max` under `key` (`KEY.max.q` names a bad corner)
     /// must have `max > min` along each axis.
     fn check_box(&self, key: &str, min: &[f64; 3], max: &[f64; 3]) -> Result<(), SceneError> {
@@ -76,7 +97,8 @@ impl Scene {
         self.check_stage_refs()?;
         self.check_probes()?;
         self.check_crosscheck()?;
-        self.check_stress_box()
+        self.check_stress_box()?;
+        self.check_experiment()
     }
 
     /// `version` and `[time]`.
@@ -626,21 +648,7 @@ impl Scene {
             }
             for (name, t) in &st.membranes {
                 let key = format!("stages.{k}.membranes.{name}");
-                if !f.membranes.iter().any(|m| &m.name == name) {
-                    let names: Vec<&str> = f.membranes.iter().map(|m| m.name.as_str()).collect();
-                    return Err(self.e(
-                        key,
-                        format!("\"{name}\""),
-                        format!(
-                            "a membrane name ({})",
-                            if names.is_empty() {
-                                "the scene has none".to_string()
-                            } else {
-                                names.join(", ")
-                            }
-                        ),
-                    ));
-                }
+                self.membrane_ref(key.clone(), name)?;
                 if !(t.ramp.is_finite() && t.ramp >= 0.0) {
                     return Err(self.e(format!("{key}.ramp"), t.ramp, "a duration ≥ 0 s"));
                 }
@@ -770,5 +778,35 @@ impl Scene {
             Some(b) => self.check_box("output.stress_box", &b.min, &b.max),
             None => Ok(()),
         }
+    }
+}
+
+impl Scene {
+    /// `[experiment]`: its membrane and its two platens (distinct plane walls) by name.
+    fn check_experiment(&self) -> Result<(), SceneError> {
+        let Some(x) = &self.file.experiment else {
+            return Ok(());
+        };
+        self.membrane_ref("experiment.membrane".into(), &x.membrane)?;
+        let planes = self.plane_names();
+        for (i, w) in x.platens.iter().enumerate() {
+            let key = format!("experiment.platens.{i}");
+            self.wall_ref(key.clone(), w)?;
+            if !planes.contains(w) {
+                return Err(self.e(
+                    key,
+                    format!("\"{w}\""),
+                    format!("a plane wall ({})", planes.join(", ")),
+                ));
+            }
+        }
+        if x.platens[0] == x.platens[1] {
+            return Err(self.e(
+                "experiment.platens.1",
+                format!("\"{}\"", x.platens[1]),
+                "a plane wall other than platens.0 (the bottom and top platens)",
+            ));
+        }
+        Ok(())
     }
 }

@@ -23,9 +23,11 @@ mod gather_pass;
 mod guards;
 mod observe;
 mod pair_pass;
+mod stage;
 mod state;
 
 pub use crate::engine::neighbor::WallList;
+pub use stage::{Entry, StageSettings};
 pub use state::{
     DynamicState, Ledger, Limits, PhaseTimes, Ramp, SlotOut, SlotState, Unstable, WallState,
 };
