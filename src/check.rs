@@ -8,7 +8,7 @@ use std::fmt::Write;
 /// `δ_max = (15 m* v²/(16 E* √R*))^{2/5}`, `F_max = (4/3)E*√R* δ_max^{3/2}`, `t_c = 2.94328 δ_max / v`.
 ///
 /// ```
-/// // two POM spheres of 3 mm at 1 m/s (PHYSICS.md §3)
+/// // two POM spheres of 3 mm at 1 m/s (docs/PHYSICS.md §3)
 /// let e_star = 2.9e9 / (2.0 * (1.0 - 0.35f64 * 0.35));
 /// let m = 1410.0 * 4.0 / 3.0 * std::f64::consts::PI * 1.5e-3f64.powi(3);
 /// let (d, f, t) = jamdem::check::hertz_impact(e_star, 0.75e-3, 0.5 * m, 1.0);

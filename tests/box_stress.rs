@@ -1,5 +1,5 @@
 //! Love–Weber stress of a compressed, settled packing in a box of frictionless rigid
-//! walls (scenes/box_stress.toml) against the wall forces (PHYSICS.md §3).
+//! walls (scenes/box_stress.toml) against the wall forces (docs/PHYSICS.md §3).
 
 mod common;
 use common::*;

@@ -1,5 +1,5 @@
 //! Chung & Ooi (2011), Granular Matter 13:643–656, benchmark tests 1–3 (scenes in
-//! scenes/chung_ooi/), against the published values quoted in PHYSICS.md §3.
+//! scenes/chung_ooi/), against the published values quoted in docs/PHYSICS.md §3.
 
 mod common;
 use common::*;
@@ -129,7 +129,7 @@ fn test1_limestone() {
 
 /// Test 2 for one material: sphere R = 0.1 m at 0.2 m/s on a rigid plane.
 /// Tolerance 1 % on F_max and t_c against the published values, 1 % on δ_max against the
-/// closed form (the paper's δ_max is not quoted in PHYSICS.md).
+/// closed form (the paper's δ_max is not quoted in docs/PHYSICS.md).
 fn test2(path: &str, young: f64, poisson: f64, density: f64, published: (f64, f64)) {
     let r = 0.1;
     let v = 0.2;

@@ -38,7 +38,7 @@ fn check_prints_rayleigh_time_and_effective_modulus() {
         String::from_utf8_lossy(&out.stderr)
     );
     println!("{text}");
-    // PHYSICS.md §2: t_R = π R √(ρ/G)/(0.1631 ν + 0.8766), G = E/(2(1+ν)); POM 3 mm: 5.78 µs.
+    // docs/PHYSICS.md §2: t_R = π R √(ρ/G)/(0.1631 ν + 0.8766), G = E/(2(1+ν)); POM 3 mm: 5.78 µs.
     let (e, nu, rho, r): (f64, f64, f64, f64) = (2.9e9, 0.35, 1410.0, 1.5e-3);
     let g = e / (2.0 * (1.0 + nu));
     let t_r = std::f64::consts::PI * r * (rho / g).sqrt() / (0.1631 * nu + 0.8766);

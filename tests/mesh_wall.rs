@@ -132,7 +132,7 @@ fn peak_force(dir: &Path, material: &str) -> f64 {
 #[test]
 fn wall_of_a_material_mixes_its_compliance_and_a_rigid_wall_does_not() {
     let dir = tempfile::tempdir().unwrap();
-    // Hertz closed form (PHYSICS.md §3) for a sphere on a half-space: R* = R, m* = m,
+    // Hertz closed form (docs/PHYSICS.md §3) for a sphere on a half-space: R* = R, m* = m,
     // with 1/E* = (1−ν²)/E for a rigid wall and twice that for a POM wall.
     let (e, nu, rho, r, v) = (2.9e9f64, 0.35f64, 1410.0f64, 0.0015f64, 1.0f64);
     let m = rho * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);

@@ -1,5 +1,5 @@
 //! Head-on impact of two POM spheres (scenes/two_sphere.toml) against the Hertz closed
-//! form of PHYSICS.md §3 and the restitution law of §2.
+//! form of docs/PHYSICS.md §3 and the restitution law of §2.
 
 mod common;
 use common::*;
@@ -44,7 +44,7 @@ fn impact(overrides: &[&str]) -> Outcome {
     Outcome { log, rebound }
 }
 
-/// E*, R*, m* of two equal POM spheres (PHYSICS.md §2).
+/// E*, R*, m* of two equal POM spheres (docs/PHYSICS.md §2).
 fn pair() -> (f64, f64, f64) {
     let e_star = 1.0 / (2.0 * compliance(YOUNG, POISSON));
     let m = sphere_mass(DENSITY, RADIUS);
@@ -53,7 +53,7 @@ fn pair() -> (f64, f64, f64) {
 
 #[test]
 fn closed_form_matches_the_numbers_in_physics_md() {
-    // Guard on the test's own formula: PHYSICS.md §3 lists δ_max 8.4323 µm, F_max
+    // Guard on the test's own formula: docs/PHYSICS.md §3 lists δ_max 8.4323 µm, F_max
     // 1.4775 N, t_c 24.82 µs for this pair at 1 m/s.
     let (e, r, m) = pair();
     let (d, f, t) = hertz_closed_form(e, r, m, V_REL);
@@ -95,7 +95,7 @@ fn elastic_impact_matches_hertz_within_half_a_percent() {
 
 #[test]
 fn damped_impact_restitution_is_the_input_one() {
-    // PHYSICS.md §2: with tension allowed (the default) the realised e equals the input.
+    // docs/PHYSICS.md §2: with tension allowed (the default) the realised e equals the input.
     let out = impact(&["materials.0.restitution=0.5"]);
     let e = out.rebound / V_REL;
     let tc = out.log.contact_time();
@@ -104,7 +104,7 @@ fn damped_impact_restitution_is_the_input_one() {
         out.log.max_overlap, out.log.max_force
     );
     assert!(rel(e, 0.5) < 0.01, "realised restitution {e} (input 0.5)");
-    // PHYSICS.md §3 lists for e = 0.5: t_c 27.14 µs, δ_max 6.640 µm, F_max 1.1165 N.
+    // docs/PHYSICS.md §3 lists for e = 0.5: t_c 27.14 µs, δ_max 6.640 µm, F_max 1.1165 N.
     // Tolerance 1 %: these are quoted to 4 digits.
     assert!(rel(tc, 27.14e-6) < 0.01, "t_c {tc:e} vs 27.14 µs");
     assert!(
@@ -121,7 +121,7 @@ fn damped_impact_restitution_is_the_input_one() {
 
 #[test]
 fn clipping_tension_raises_the_restitution() {
-    // PHYSICS.md §2: clipping F_n ≥ 0 turns a target of 0.5 into 0.550.
+    // docs/PHYSICS.md §2: clipping F_n ≥ 0 turns a target of 0.5 into 0.550.
     let out = impact(&["materials.0.restitution=0.5", "contact.tension=false"]);
     let e = out.rebound / V_REL;
     println!("e=0.5 clipped: realised e {e:.6}");
@@ -132,7 +132,7 @@ fn clipping_tension_raises_the_restitution() {
     // 2 % of 0.550: the value is quoted to three digits.
     assert!(
         rel(e, 0.550) < 0.02,
-        "clipped restitution {e}, PHYSICS.md says 0.550"
+        "clipped restitution {e}, docs/PHYSICS.md says 0.550"
     );
 }
 

@@ -194,7 +194,7 @@ fn preparation_reaches_the_target_packing_fraction() {
     assert!(p.abs() < 0.1 * 1e4, "prepared sample's mean stress {p} Pa");
 }
 
-/// Under vacuum alone at equilibrium (PHYSICS.md §5): Love–Weber mean stress = p within
+/// Under vacuum alone at equilibrium (docs/PHYSICS.md §5): Love–Weber mean stress = p within
 /// 5 %, deviator below 0.1 p, machine force below 1 % of p A0, no grain outside.
 #[test]
 fn vacuum_alone_loads_the_sample_isotropically() {

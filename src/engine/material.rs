@@ -44,7 +44,7 @@ impl Material {
     /// let pom = Material { name: "pom".into(), young: 2.9e9, poisson: 0.35, density: 1410.0,
     ///     friction: 0.3, restitution: 0.5, rolling_friction: 0.0 };
     /// let t = pom.rayleigh_time(1.5e-3);
-    /// assert!((t - 5.7827e-6).abs() < 1e-9); // PHYSICS.md §2: 5.78 µs
+    /// assert!((t - 5.7827e-6).abs() < 1e-9); // docs/PHYSICS.md §2: 5.78 µs
     /// ```
     pub fn rayleigh_time(&self, r: f64) -> f64 {
         std::f64::consts::PI * r * (self.density / self.shear_modulus()).sqrt()

@@ -1,6 +1,6 @@
 //! The sleeve of a vacuum-packed sample: a triangulated lattice of node particles on a
 //! cylinder's lateral surface, held together by edge springs and loaded by the vacuum as a
-//! follower pressure (PHYSICS.md §4).
+//! follower pressure (docs/PHYSICS.md §4).
 //!
 //! - Lattice: rings of `n_θ` nodes around the axis, every other ring turned by half a
 //!   spacing, ring distance `(√3/2) a`: near-equilateral triangles of side `a ≤` the

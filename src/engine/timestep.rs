@@ -1,4 +1,4 @@
-//! The time step: the smallest Rayleigh time of the grains (PHYSICS.md §2) and, for an
+//! The time step: the smallest Rayleigh time of the grains (docs/PHYSICS.md §2) and, for an
 //! automatic step, the edge springs of the sleeves, whichever is stiffer.
 
 use crate::engine::material::Material;

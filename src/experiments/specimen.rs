@@ -1,6 +1,6 @@
 //! What any specimen of one membrane clamped to two plane platens measures, whatever the
 //! test run on it: the platen gap, the machine force, the enclosed volume and the energy
-//! balance (PHYSICS.md §4–5). The uniaxial test ([`super::vpp`]) and the planned
+//! balance (docs/PHYSICS.md §4–5). The uniaxial test ([`super::vpp`]) and the planned
 //! absorber build on these.
 
 use crate::engine::simulation::Simulation;

@@ -1,4 +1,4 @@
-//! The uniaxial test of a vacuum-packed sample (issue 4, PHYSICS.md §4–5): the strain
+//! The uniaxial test of a vacuum-packed sample (issue 4, docs/PHYSICS.md §4–5): the strain
 //! reference, the homogenised quantities of `stress_strain.csv` (one row per output
 //! step, its columns described in `stress_strain.json`), the inertial-number warning and
 //! the plot. The measures any clamped specimen has are in [`super::specimen`].

@@ -64,7 +64,7 @@ impl Peer {
         Peer::ALL.into_iter().find(|p| p.name() == s)
     }
 
-    /// jamdem's contact options that reproduce this peer's formulation (PHYSICS.md §2),
+    /// jamdem's contact options that reproduce this peer's formulation (docs/PHYSICS.md §2),
     /// starting from the scene's, and a line for every option changed.
     ///
     /// LIGGGHTS `model hertz tangential history`: displacement history, damping from the

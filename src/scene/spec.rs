@@ -24,7 +24,7 @@ pub enum StepSpec {
 pub struct TimeSpec {
     /// Step \[s\] or `"auto"`. Default `"auto"`.
     pub step: StepSpec,
-    /// Fraction of the Rayleigh time used by `"auto"`. Default 0.2 (PHYSICS.md §2; the
+    /// Fraction of the Rayleigh time used by `"auto"`. Default 0.2 (docs/PHYSICS.md §2; the
     /// Rayleigh wave carries ~all contact energy, 0.2 keeps ≥ 20 steps per contact).
     pub safety: f64,
     /// Mass scaling factor `f` for quasi-static runs: every mass and moment of inertia is
@@ -65,10 +65,10 @@ pub struct MaterialSpec {
     pub poisson: f64,
     /// Density [kg/m³].
     pub density: f64,
-    /// Friction coefficient [-]. Default 0.3 (dry POM–POM, PHYSICS.md §1).
+    /// Friction coefficient [-]. Default 0.3 (dry POM–POM, docs/PHYSICS.md §1).
     #[serde(default = "default_friction")]
     pub friction: f64,
-    /// Restitution [-]. Default 0.5 (PHYSICS.md §1).
+    /// Restitution [-]. Default 0.5 (docs/PHYSICS.md §1).
     #[serde(default = "default_restitution")]
     pub restitution: f64,
     /// Rolling friction [-]. Default 0 (smooth spheres).

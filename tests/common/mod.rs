@@ -1,5 +1,5 @@
 //! Helpers shared by the integration tests: paths, closed forms written out from
-//! PHYSICS.md (never computed with the code under test), and small run loops.
+//! docs/PHYSICS.md (never computed with the code under test), and small run loops.
 #![allow(dead_code)]
 
 use jamdem::engine::simulation::Simulation;
@@ -23,7 +23,7 @@ pub fn load(rel: &str, overrides: &[&str]) -> Scene {
     Scene::load(&scene_path(rel), &o).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// The `[[materials]]` entry of the minimal scene: POM (PHYSICS.md §1) with the default
+/// The `[[materials]]` entry of the minimal scene: POM (docs/PHYSICS.md §1) with the default
 /// friction and restitution.
 pub const POM: &str = r#"[[materials]]
 name = "pom"
@@ -64,7 +64,7 @@ pub fn slot(sim: &Simulation, id: usize) -> usize {
     sim.particles.index_of_ids()[id]
 }
 
-/// Plane-strain modulus part `(1 − ν²)/E` [1/Pa] (PHYSICS.md §2).
+/// Plane-strain modulus part `(1 − ν²)/E` [1/Pa] (docs/PHYSICS.md §2).
 pub fn compliance(young: f64, poisson: f64) -> f64 {
     (1.0 - poisson * poisson) / young
 }
@@ -74,7 +74,7 @@ pub fn sphere_mass(density: f64, r: f64) -> f64 {
     density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
 }
 
-/// Hertz elastic head-on impact, PHYSICS.md §3, written out here (not the crate's
+/// Hertz elastic head-on impact, docs/PHYSICS.md §3, written out here (not the crate's
 /// `report::hertz_impact`): `δ_max = (15 m* v²/(16 E* √R*))^{2/5}`,
 /// `F_max = (4/3) E* √R* δ_max^{3/2}`, `t_c = 2.94328 δ_max / v`.
 pub fn hertz_closed_form(e_star: f64, r_star: f64, m_star: f64, v: f64) -> (f64, f64, f64) {

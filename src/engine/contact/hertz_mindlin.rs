@@ -3,7 +3,7 @@
 //! The law is the sum of four pure parts, each a function of explicit arguments:
 //! [`normal_force`] (Hertz spring and dashpot), [`tangential_force`] (Mindlin spring,
 //! dashpot and Coulomb cap), [`rolling_torque`] (EPSD2) and the pair constants in
-//! [`PairConstants`]. [`evaluate`] chains them for one contact. Formulas: PHYSICS.md §2.
+//! [`PairConstants`]. [`evaluate`] chains them for one contact. Formulas: docs/PHYSICS.md §2.
 //!
 //! Sign conventions: `n` is the unit normal pointing from the partner (sphere `j` or the
 //! wall) to sphere `i`; the overlap `δ > 0` in contact; `v_n = v_rel · n` is negative

@@ -52,7 +52,7 @@ pub enum WallGeometry {
     Yade,
 }
 
-/// The options of the Hertz–Mindlin law that differ between peer codes (PHYSICS.md §2).
+/// The options of the Hertz–Mindlin law that differ between peer codes (docs/PHYSICS.md §2).
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ContactOptions {

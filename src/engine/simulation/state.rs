@@ -93,7 +93,7 @@ pub struct WallState {
     pub stage_origin: Vec<Vec3>,
 }
 
-/// Energy flows summed over every step since the run began \[J\] (PHYSICS.md §5's
+/// Energy flows summed over every step since the run began \[J\] (docs/PHYSICS.md §5's
 /// ledger): each step adds the power of the forces of its evaluation (at the new
 /// positions, with the half-step velocities) times the step. The pair contacts' losses
 /// are summed only in scenes with a membrane (the sample's `stress_strain.csv` reads
