@@ -4,21 +4,7 @@ use crate::engine::simulation::Simulation;
 use crate::scene::{Scene, StepChoice};
 use std::fmt::Write;
 
-/// Hertz elastic head-on impact at relative speed `v`: `(δ_max, F_max, t_c)` from
-/// `δ_max = (15 m* v²/(16 E* √R*))^{2/5}`, `F_max = (4/3)E*√R* δ_max^{3/2}`, `t_c = 2.94328 δ_max / v`.
-///
-/// ```
-/// // two POM spheres of 3 mm at 1 m/s (PHYSICS.md §3)
-/// let e_star = 2.9e9 / (2.0 * (1.0 - 0.35f64 * 0.35));
-/// let m = 1410.0 * 4.0 / 3.0 * std::f64::consts::PI * 1.5e-3f64.powi(3);
-/// let (d, f, t) = jamdem::check::hertz_impact(e_star, 0.75e-3, 0.5 * m, 1.0);
-/// assert!((d - 8.4323e-6).abs() < 1e-9 && (f - 1.4775).abs() < 1e-3 && (t - 24.82e-6).abs() < 1e-8);
-/// ```
-pub fn hertz_impact(e_star: f64, r_star: f64, m_star: f64, v: f64) -> (f64, f64, f64) {
-    let d = (15.0 * m_star * v * v / (16.0 * e_star * r_star.sqrt())).powf(0.4);
-    let f = 4.0 / 3.0 * e_star * r_star.sqrt() * d.powf(1.5);
-    (d, f, 2.94328 * d / v)
-}
+pub use crate::engine::contact::hertz_mindlin::hertz_impact;
 
 /// The text `jamdem check` prints.
 pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {

@@ -11,6 +11,7 @@ pub mod material;
 pub mod membrane;
 pub mod neighbor;
 pub mod particles;
+pub mod ramp;
 pub mod rng;
 pub mod simulation;
 pub mod sleeve;

@@ -7,7 +7,7 @@ use crate::engine::contact::lanes::Packed;
 use crate::engine::membrane::{self, Lattice};
 use crate::engine::neighbor::csr_by_key;
 use crate::engine::particles::Particles;
-use crate::engine::simulation::Ramp;
+use crate::engine::ramp::Ramp;
 use crate::engine::team::Team;
 use crate::engine::Vec3;
 use serde::{Deserialize, Serialize};

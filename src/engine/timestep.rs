@@ -2,7 +2,7 @@
 //! automatic step, the edge springs of the sleeves, whichever is stiffer.
 
 use crate::engine::material::Material;
-use crate::engine::membrane::Lattice;
+use crate::engine::membrane::{edge_stiffness, Lattice};
 use crate::engine::particles::{ParticleKind, Particles};
 use crate::engine::sleeve::SleeveParams;
 use serde::Serialize;
@@ -75,7 +75,7 @@ pub fn choose(
             // Springs: an interior membrane node sits on 6 edges; Δt ≤ s · 2√(m / 6k).
             let mut spring = (f64::INFINITY, String::new());
             for (m, lat) in sleeves {
-                let k = 3f64.sqrt() / 2.0 * m.young * m.thickness;
+                let k = edge_stiffness(m.young, m.thickness);
                 let a = lat
                     .node_areas()
                     .iter()

@@ -4,6 +4,8 @@
 //! [`normal_force`] (Hertz spring and dashpot), [`tangential_force`] (Mindlin spring,
 //! dashpot and Coulomb cap), [`rolling_torque`] (EPSD2) and the pair constants in
 //! [`PairConstants`]. [`evaluate`] chains them for one contact. Formulas: PHYSICS.md §2.
+//! Beside the law: [`stored_energy`] (the elastic energy a contact holds) and
+//! [`hertz_impact`] (the closed-form head-on impact that `jamdem check` prints).
 //!
 //! Sign conventions: `n` is the unit normal pointing from the partner (sphere `j` or the
 //! wall) to sphere `i`; the overlap `δ > 0` in contact; `v_n = v_rel · n` is negative
@@ -388,6 +390,25 @@ pub fn evaluate<const ROLLING: bool>(
         sliding,
         dissipated: [damp_n + damp_t, fric + roll_work],
     }
+}
+
+/// Closed form of the elastic (Hertz) head-on impact of two spheres with effective
+/// modulus `e_star` \[Pa\], effective radius `r_star` \[m\] and effective mass `m_star`
+/// \[kg\] at relative speed `v` \[m/s\]: the largest overlap `δ_max` \[m\], the peak force
+/// `F_max` \[N\] and the contact duration `t_c` \[s\], from
+/// `δ_max = (15 m* v²/(16 E* √R*))^{2/5}`, `F_max = (4/3)E*√R* δ_max^{3/2}`, `t_c = 2.94328 δ_max / v`.
+///
+/// ```
+/// // two POM spheres of 3 mm at 1 m/s (PHYSICS.md §3)
+/// let e_star = 2.9e9 / (2.0 * (1.0 - 0.35f64 * 0.35));
+/// let m = 1410.0 * 4.0 / 3.0 * std::f64::consts::PI * 1.5e-3f64.powi(3);
+/// let (d, f, t) = jamdem::engine::contact::hertz_mindlin::hertz_impact(e_star, 0.75e-3, 0.5 * m, 1.0);
+/// assert!((d - 8.4323e-6).abs() < 1e-9 && (f - 1.4775).abs() < 1e-3 && (t - 24.82e-6).abs() < 1e-8);
+/// ```
+pub fn hertz_impact(e_star: f64, r_star: f64, m_star: f64, v: f64) -> (f64, f64, f64) {
+    let d = (15.0 * m_star * v * v / (16.0 * e_star * r_star.sqrt())).powf(0.4);
+    let f = 4.0 / 3.0 * e_star * r_star.sqrt() * d.powf(1.5);
+    (d, f, 2.94328 * d / v)
 }
 
 #[cfg(test)]

@@ -26,8 +26,9 @@ mod pair_pass;
 mod state;
 
 pub use crate::engine::neighbor::WallList;
+pub use crate::engine::ramp::Ramp;
 pub use state::{
-    DynamicState, Ledger, Limits, PhaseTimes, Ramp, SlotOut, SlotState, Unstable, WallState,
+    DynamicState, Ledger, Limits, PhaseTimes, SlotOut, SlotState, Unstable, WallState,
 };
 
 pub use crate::engine::contact::hertz_mindlin::PairOverride;
