@@ -82,9 +82,10 @@ impl Simulation {
     pub(super) fn kick_drift(&mut self) -> Result<(), Unstable> {
         self.stale_packed();
         let dt = self.dt;
-        let travel_lim2 = (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2);
+        let travel_lim2 =
+            (self.guards.limits.max_step_travel_ratio * self.guards.r_min / dt).powi(2);
         let p = &mut self.particles;
-        let half_inv = &self.half_inv;
+        let half_inv = &self.per_particle.half_inv;
         let (force, torque) = (&p.force, &p.torque);
         let items: Vec<_> = p
             .pos
@@ -120,7 +121,7 @@ impl Simulation {
             self.sync_soa();
             return Err(self.travel_error(bad as usize));
         }
-        self.travel += max_v2.sqrt() * self.dt;
+        self.status.travel += max_v2.sqrt() * self.dt;
         Ok(())
     }
 
@@ -202,17 +203,18 @@ impl Simulation {
             ..
         } = &mut self.particles;
         let ctx = GatherCtx {
-            xs: &self.xcol_start,
-            xp: &self.xcol_pair,
-            po: &self.pair_out,
-            wo: &self.wall_out,
+            xs: &self.pairs.xcol_start,
+            xp: &self.pairs.xcol_pair,
+            po: &self.pairs.out,
+            wo: &self.wall_slots.out,
             ws: &self.wall_list.start,
-            rt: &self.row_total,
-            ext: &self.ext_force,
-            half_inv: &self.half_inv,
-            clamped: &self.clamped,
+            rt: &self.work.row_total,
+            ext: &self.work.ext_force,
+            half_inv: &self.per_particle.half_inv,
+            clamped: &self.per_particle.clamped,
             dt,
-            travel_lim2: (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2),
+            travel_lim2: (self.guards.limits.max_step_travel_ratio * self.guards.r_min / dt)
+                .powi(2),
             kick,
             drift,
             soa: !self.membranes.is_empty(),
@@ -233,7 +235,7 @@ impl Simulation {
         // computed.
         let pb = &self.blocks.pairs;
         let weight = (pb.len() == items.len() + 1).then_some(&pb[..]);
-        let mut parts = std::mem::take(&mut self.gather_parts);
+        let mut parts = std::mem::take(&mut self.work.gather_parts);
         let ctx_soa = ctx.soa;
         self.team.map(
             items,
@@ -245,7 +247,7 @@ impl Simulation {
             .iter()
             .copied()
             .fold((0.0, u32::MAX), max_speed_first_bad);
-        self.gather_parts = parts;
+        self.work.gather_parts = parts;
         if kick {
             // A drift leaves the records current (and the arrays too where membranes
             // read them); a kick alone writes the arrays.

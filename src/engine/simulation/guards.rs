@@ -9,14 +9,17 @@ impl Simulation {
     /// Overlap bound ratio of a contact between materials `a` and `b` (`None`: a wall)
     /// and the scene key it comes from.
     pub fn overlap_limit(&self, a: usize, b: Option<usize>) -> (f64, &'static str) {
-        let mem = &self.membrane_material;
+        let mem = &self.guards.membrane_material;
         if mem[a] || b.is_some_and(|b| mem[b]) {
             (
-                self.limits.max_overlap_ratio_membrane,
+                self.guards.limits.max_overlap_ratio_membrane,
                 "limits.max_overlap_ratio_membrane",
             )
         } else {
-            (self.limits.max_overlap_ratio, "limits.max_overlap_ratio")
+            (
+                self.guards.limits.max_overlap_ratio,
+                "limits.max_overlap_ratio",
+            )
         }
     }
 
@@ -49,8 +52,8 @@ impl Simulation {
                 x.x,
                 x.y,
                 x.z,
-                speed * self.dt / self.r_min,
-                self.limits.max_step_travel_ratio,
+                speed * self.dt / self.guards.r_min,
+                self.guards.limits.max_step_travel_ratio,
                 self.dt,
                 self.dt / t_r
             ),
@@ -58,7 +61,7 @@ impl Simulation {
     }
 
     pub(super) fn check_overlap(&mut self) -> Result<(), Unstable> {
-        let i = self.overlap_breach;
+        let i = self.guards.overlap_breach;
         if i == u32::MAX {
             return Ok(());
         }
@@ -79,8 +82,11 @@ impl Simulation {
                 (worst, bound, with) = (ratio, lim, what());
             }
         };
-        for (k, s) in self.pair_state.iter().enumerate() {
-            let (a, b) = (self.pair_first[k] as usize, self.verlet.partner[k] as usize);
+        for (k, s) in self.pairs.state.iter().enumerate() {
+            let (a, b) = (
+                self.pairs.first[k] as usize,
+                self.verlet.partner[k] as usize,
+            );
             if *s > 0 && (a == i || b == i) {
                 let d = (p.pos[a] - p.pos[b]).norm();
                 let ratio = (p.radius[a] + p.radius[b] - d) / p.radius[a].min(p.radius[b]);

@@ -64,11 +64,6 @@ pub struct Simulation {
     pub dt: f64,
     /// Contact law options.
     pub opts: ContactOptions,
-    /// Instability guards ([`Simulation::set_limits`]).
-    limits: Limits,
-    /// Materials of membrane nodes, by material index: their contacts get
-    /// `limits.max_overlap_ratio_membrane`.
-    membrane_material: Vec<bool>,
     /// Pair list.
     pub verlet: VerletList,
     /// Sphere–wall list.
@@ -85,14 +80,18 @@ pub struct Simulation {
     pub stage_origin: Vec<Vec3>,
     /// Time spent in each phase since the simulation was built.
     pub phase_times: PhaseTimes,
+    /// Membranes (edge springs, dashpots and follower pressure on node particles).
+    pub membranes: Vec<Sleeve>,
+    /// Energy flows since the run began.
+    pub ledger: Ledger,
     /// The contact constants of every material pair and wall entry.
     tables: ContactTables,
-    /// `½Δt/m` and `½Δt/I` of every particle.
-    half_inv: Vec<(f64, f64)>,
-    /// Smallest radius \[m\] (the travel guard uses it).
-    r_min: f64,
-    /// First member `i` of each pair.
-    pair_first: Vec<u32>,
+    /// What is derived per particle for the kick and the wall list.
+    per_particle: PerParticle,
+    /// The pair list's slots: owners, results, states and the cross-block index.
+    pairs: PairSlots,
+    /// The sphere–wall list's results and states.
+    wall_slots: WallSlots,
     /// The particles' numbers packed for the pair loop and which copy of the motion is
     /// current ([`Records`]): in a scene without membranes the fused drift writes only
     /// the records, and the last step of a batch (or a rebuild, or an error) copies them
@@ -100,46 +99,20 @@ pub struct Simulation {
     records: Records,
     /// Where the fixed row blocks start in the particles, pairs and wall entries.
     blocks: RowBlocks,
-    pair_out: Vec<SlotOut>,
-    pair_state: Vec<SlotState>,
-    row_total: Vec<Sums>,
-    wall_out: Vec<SlotOut>,
-    wall_state: Vec<SlotState>,
-    travel: f64,
-    forces_ready: bool,
-    /// Write every touching pair's force to its slot in the next pair pass (outputs read them).
-    record_slots: bool,
-    /// Transposed index restricted to pairs whose first member lies in an earlier row
-    /// block than the second (the only reactions the gather still has to add).
-    xcol_start: Vec<u32>,
-    /// Pair indices of those cross-block pairs, by second member, ascending.
-    xcol_pair: Vec<u32>,
-    /// Lowest index of a particle whose overlap broke the limit in the last evaluation.
-    overlap_breach: u32,
-    /// Membranes (edge springs, dashpots and follower pressure on node particles).
-    pub membranes: Vec<Sleeve>,
-    /// Membrane forces on each particle this step (empty without membranes).
-    ext_force: Vec<Vec3>,
-    /// Particles held by a membrane clamp (they move with their platen, touch no wall).
-    clamped: Vec<bool>,
+    /// The instability guards, their settings and their last finding.
+    guards: Guards,
+    /// What the next step must redo or write.
+    status: StepStatus,
+    /// The passes' work arrays.
+    work: Work,
     /// Full-size radius of every particle \[m\]; grains have `radius_scale ×` this.
     full_radius: Vec<f64>,
     /// Current grain radius scale [-] (1 outside a growth stage).
     radius_scale: f64,
     /// Radius scale ramp of the stage (from the scale at its start) [-].
     growth: Ramp,
-    /// Membrane work arrays ([`MembraneScratch`]).
-    membrane_scratch: MembraneScratch,
-    /// Energy flows since the run began.
-    pub ledger: Ledger,
-    /// This step's energy flows, summed by the force passes.
-    step_energy: Ledger,
-    /// Per-block breach, dissipation and wall work of the pair pass (work array).
-    block_energy: Vec<BlockOut>,
     /// The threads that run the step's passes ([`crate::engine::team`]).
     team: Arc<Team>,
-    /// Per-block largest speed and travel offender of the gather pass (work array).
-    gather_parts: Vec<(f64, u32)>,
 }
 
 /// The contact constants, computed once from the materials and walls (a stage may
@@ -166,6 +139,85 @@ struct RowBlocks {
     pairs: Vec<usize>,
     /// Wall-list boundaries of the row blocks (fixed between rebuilds).
     walls: Vec<usize>,
+}
+
+/// What is derived per particle slot from the particle arrays and the membranes
+/// (after building, restoring or changing clamps).
+#[derive(Default)]
+struct PerParticle {
+    /// `½Δt/m` and `½Δt/I` of every particle (0 for what does not move or spin).
+    half_inv: Vec<(f64, f64)>,
+    /// Particles held by a membrane clamp (they move with their platen, touch no wall).
+    clamped: Vec<bool>,
+}
+
+/// The slots of the pair list ([`Simulation::verlet`]), one per pair, and the
+/// cross-block index the gather reads.
+#[derive(Default)]
+struct PairSlots {
+    /// First member `i` of each pair.
+    first: Vec<u32>,
+    /// Outputs of the last force evaluation.
+    out: Vec<SlotOut>,
+    /// States of the last force evaluation.
+    state: Vec<SlotState>,
+    /// Transposed index restricted to pairs whose first member lies in an earlier row
+    /// block than the second (the only reactions the gather still has to add).
+    xcol_start: Vec<u32>,
+    /// Pair indices of those cross-block pairs, by second member, ascending.
+    xcol_pair: Vec<u32>,
+}
+
+/// The slots of the sphere–wall list ([`Simulation::wall_list`]), one per entry.
+#[derive(Default)]
+struct WallSlots {
+    /// Forces and torques on the particles of the last force evaluation.
+    out: Vec<SlotOut>,
+    /// States of the last force evaluation.
+    state: Vec<SlotState>,
+}
+
+/// The instability guards: their settings, what they derive from the particles, and the
+/// last pair pass's finding.
+struct Guards {
+    /// Settings ([`Simulation::set_limits`]).
+    limits: Limits,
+    /// Materials of membrane nodes, by material index: their contacts get
+    /// `limits.max_overlap_ratio_membrane`.
+    membrane_material: Vec<bool>,
+    /// Smallest radius \[m\] (the travel guard uses it).
+    r_min: f64,
+    /// Lowest index of a particle whose overlap broke the limit in the last evaluation.
+    overlap_breach: u32,
+}
+
+/// What the next step must redo or write.
+struct StepStatus {
+    /// Conservative bound on the travel of any particle since the last rebuild \[m\]
+    /// (infinite: the next step rebuilds).
+    travel: f64,
+    /// Whether the forces of the current state have been computed.
+    forces_ready: bool,
+    /// Write every touching pair's force to its slot in the next pair pass (outputs read
+    /// them).
+    record_slots: bool,
+}
+
+/// Work arrays of the passes, kept between steps to spare their allocation.
+#[derive(Default)]
+struct Work {
+    /// Each particle's sums from its row block of the pair pass.
+    row_total: Vec<Sums>,
+    /// Per-block breach, dissipation and wall work of the pair pass.
+    block_energy: Vec<BlockOut>,
+    /// Per-block largest speed and travel offender of the gather pass.
+    gather_parts: Vec<(f64, u32)>,
+    /// Membrane work arrays ([`MembraneScratch`]).
+    membrane: MembraneScratch,
+    /// Membrane forces on each particle this step (empty without membranes).
+    ext_force: Vec<Vec3>,
+    /// This step's energy flows, summed by the force passes.
+    step_energy: Ledger,
 }
 
 impl Simulation {
@@ -212,48 +264,41 @@ impl Simulation {
             gravity,
             dt,
             opts,
-            limits: Limits::default(),
-            membrane_material: vec![false; n_mat],
             verlet: VerletList::new(skin),
             wall_list: WallList::default(),
             step: 0,
             time: 0.0,
             stage_start_time: 0.0,
             phase_times: PhaseTimes::default(),
-            team: Arc::default(),
-            gather_parts: Vec::new(),
+            membranes: Vec::new(),
+            ledger: Ledger::default(),
             tables: ContactTables {
                 pair: pair_consts,
                 wall: wall_consts,
                 n_mat,
                 base_friction: Vec::new(),
             },
-            half_inv: Vec::new(),
-            r_min: 0.0,
-            pair_first: Vec::new(),
+            per_particle: PerParticle::default(),
+            pairs: PairSlots::default(),
+            wall_slots: WallSlots::default(),
             records: Records::default(),
             blocks: RowBlocks::default(),
-            pair_out: Vec::new(),
-            pair_state: Vec::new(),
-            row_total: Vec::new(),
-            wall_out: Vec::new(),
-            wall_state: Vec::new(),
-            travel: f64::INFINITY, // no lists yet: the first step builds them
-            forces_ready: false,
-            record_slots: true,
-            xcol_start: Vec::new(),
-            xcol_pair: Vec::new(),
-            membranes: Vec::new(),
-            ext_force: Vec::new(),
-            clamped: Vec::new(),
-            overlap_breach: u32::MAX,
+            guards: Guards {
+                limits: Limits::default(),
+                membrane_material: vec![false; n_mat],
+                r_min: 0.0,
+                overlap_breach: u32::MAX,
+            },
+            status: StepStatus {
+                travel: f64::INFINITY, // no lists yet: the first step builds them
+                forces_ready: false,
+                record_slots: true,
+            },
+            work: Work::default(),
             full_radius: Vec::new(),
             radius_scale: 1.0,
             growth: Ramp::hold(1.0),
-            membrane_scratch: (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
-            ledger: Ledger::default(),
-            step_energy: Ledger::default(),
-            block_energy: Vec::new(),
+            team: Arc::default(),
         };
         sim.tables.base_friction = sim
             .tables
@@ -284,17 +329,17 @@ impl Simulation {
         self.growth = Ramp::hold(scale);
         self.derive_particle_constants();
         self.invalidate_lists();
-        self.forces_ready = false;
+        self.status.forces_ready = false;
     }
 
     /// The instability guards.
     pub fn limits(&self) -> &Limits {
-        &self.limits
+        &self.guards.limits
     }
 
     /// Set the instability guards (the overlap bound of every contact kind with them).
     pub fn set_limits(&mut self, limits: Limits) {
-        self.limits = limits;
+        self.guards.limits = limits;
         self.apply_overlap_limits();
     }
 
@@ -382,7 +427,7 @@ impl Simulation {
                 } * self.dt;
             }
         }
-        let s = self.step_energy;
+        let s = self.work.step_energy;
         let l = &mut self.ledger;
         l.platen += s.platen + clamp;
         l.clamp += clamp;
@@ -437,21 +482,21 @@ impl Simulation {
                 .collect();
         }
         for &s in &m.slots {
-            self.membrane_material[self.particles.material[s as usize].0 as usize] = true;
+            self.guards.membrane_material[self.particles.material[s as usize].0 as usize] = true;
         }
         self.membranes.push(m);
         self.apply_overlap_limits();
-        self.ext_force = vec![Vec3::zeros(); self.particles.len()];
+        self.work.ext_force = vec![Vec3::zeros(); self.particles.len()];
         self.derive_particle_constants();
         self.invalidate_lists();
-        self.forces_ready = false;
+        self.status.forces_ready = false;
     }
 
     /// Recompute what is derived from the particle arrays (after building or restoring).
     fn derive_particle_constants(&mut self) {
         let p = &self.particles;
         let half = 0.5 * self.dt;
-        self.half_inv = (0..p.len())
+        self.per_particle.half_inv = (0..p.len())
             .map(|i| {
                 // A membrane node is a piece of sheet, not a ball: it does not spin.
                 let rot = if p.kind[i] == ParticleKind::MembraneNode {
@@ -462,7 +507,7 @@ impl Simulation {
                 (half / p.mass[i], rot)
             })
             .collect();
-        self.clamped = vec![false; p.len()];
+        self.per_particle.clamped = vec![false; p.len()];
         for m in &self.membranes {
             let held = m.slots.iter().map(|&s| s as usize);
             let rings = m.clamped.iter().map(|&c| m.slots[c as usize] as usize);
@@ -475,12 +520,12 @@ impl Simulation {
                 // Radially free rings keep their mass: the drift moves them in the plane
                 // of their platen, and `carry_clamped_rings` ties their axial position.
                 if m.held || !m.radial_free || m.clamp_walls.is_none() {
-                    self.half_inv[i] = (0.0, 0.0);
+                    self.per_particle.half_inv[i] = (0.0, 0.0);
                 }
-                self.clamped[i] = true;
+                self.per_particle.clamped[i] = true;
             }
         }
-        self.r_min = p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
+        self.guards.r_min = p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         let n = p.len();
         self.blocks.rows = (0..n)
             .step_by(ROW_BLOCK)
@@ -495,26 +540,26 @@ impl Simulation {
     fn derive_pair_owners(&mut self) {
         let n = self.particles.len();
         let v = &self.verlet;
-        self.pair_first = vec![0; v.len()];
-        self.xcol_start = vec![0; n + 1];
-        self.xcol_pair.clear();
+        self.pairs.first = vec![0; v.len()];
+        self.pairs.xcol_start = vec![0; n + 1];
+        self.pairs.xcol_pair.clear();
         if v.row_start.len() != n + 1 {
             return;
         }
         for i in 0..n {
             for k in v.row_start[i]..v.row_start[i + 1] {
-                self.pair_first[k as usize] = i as u32;
+                self.pairs.first[k as usize] = i as u32;
             }
         }
         let block_of = |i: usize| i / ROW_BLOCK;
         for j in 0..n {
             for c in v.col_start[j]..v.col_start[j + 1] {
                 let k = v.col_pair[c as usize];
-                if block_of(self.pair_first[k as usize] as usize) != block_of(j) {
-                    self.xcol_pair.push(k);
+                if block_of(self.pairs.first[k as usize] as usize) != block_of(j) {
+                    self.pairs.xcol_pair.push(k);
                 }
             }
-            self.xcol_start[j + 1] = self.xcol_pair.len() as u32;
+            self.pairs.xcol_start[j + 1] = self.pairs.xcol_pair.len() as u32;
         }
     }
 
@@ -586,7 +631,7 @@ impl Simulation {
 
     /// Whether particle slot `i` is held by a membrane clamp.
     pub fn is_clamped(&self, i: usize) -> bool {
-        self.clamped.get(i).copied().unwrap_or(false)
+        self.per_particle.clamped.get(i).copied().unwrap_or(false)
     }
 
     fn rebuild(&mut self) {
@@ -606,8 +651,8 @@ impl Simulation {
                 .rebuild_excluding(&p.pos, &p.radius, self.opts.rolling, &bonded);
         }
         self.derive_pair_owners();
-        self.pair_out = vec![SlotOut::default(); self.verlet.len()];
-        self.pair_state = vec![0; self.verlet.len()];
+        self.pairs.out = vec![SlotOut::default(); self.verlet.len()];
+        self.pairs.state = vec![0; self.verlet.len()];
         // Clamped membrane nodes ride on their platens: no wall contacts.
         let p = &self.particles;
         let wl = &mut self.wall_list;
@@ -615,13 +660,13 @@ impl Simulation {
             &p.pos,
             &p.radius,
             &self.walls,
-            &self.clamped,
+            &self.per_particle.clamped,
             self.verlet.skin,
             self.opts.rolling,
         );
-        self.wall_out = vec![SlotOut::default(); wl.particle.len()];
-        self.wall_state = vec![0; wl.particle.len()];
-        self.travel = 0.0;
+        self.wall_slots.out = vec![SlotOut::default(); wl.particle.len()];
+        self.wall_slots.state = vec![0; wl.particle.len()];
+        self.status.travel = 0.0;
         self.derive_block_bounds();
     }
 
@@ -629,7 +674,7 @@ impl Simulation {
     /// switched, clamps, membranes added): the travel bound is set beyond any skin, so the
     /// next step rebuilds (a rebuild resets it to 0).
     fn invalidate_lists(&mut self) {
-        self.travel = f64::INFINITY;
+        self.status.travel = f64::INFINITY;
     }
 
     fn needs_rebuild(&self) -> bool {
@@ -637,13 +682,13 @@ impl Simulation {
             return true;
         }
         let skin = self.verlet.skin;
-        if self.travel > 0.5 * skin {
+        if self.status.travel > 0.5 * skin {
             return true;
         }
         self.walls
             .iter()
             .zip(&self.wall_list.ref_offset)
-            .any(|(w, r)| self.travel + (w.offset - r).norm() > skin)
+            .any(|(w, r)| self.status.travel + (w.offset - r).norm() > skin)
     }
 
     /// Step 2's drives at the current time, in this order: the walls on their paths, the
@@ -687,7 +732,7 @@ impl Simulation {
                 }
             }
             self.radius_scale = s;
-            self.travel += grow;
+            self.status.travel += grow;
         }
     }
 
@@ -708,20 +753,20 @@ impl Simulation {
         let moved = carry_clamped_rings(&self.membranes, &mut self.particles, pk, |w| {
             (walls[w].plane(), walls[w].velocity)
         });
-        self.travel += moved;
+        self.status.travel += moved;
     }
 
     /// Compute the forces of the current state if they are not yet known (first step).
     pub fn prepare(&mut self) -> Result<(), Unstable> {
-        if !self.forces_ready {
+        if !self.status.forces_ready {
             self.advance_drives();
             if self.needs_rebuild() {
                 self.rebuild();
             }
-            self.record_slots = true;
+            self.status.record_slots = true;
             self.compute_forces();
             self.gather_pass(false, false);
-            self.forces_ready = true;
+            self.status.forces_ready = true;
             self.check_overlap()?;
         }
         Ok(())
@@ -782,7 +827,7 @@ impl Simulation {
             // 4.–5. pair, wall and membrane forces (every slot on the last step, which
             // outputs may read)
             let last = s == count;
-            self.record_slots = last;
+            self.status.record_slots = last;
             self.compute_forces();
             let t4 = std::time::Instant::now();
             // 6. gather and second half-kick (fused with 1. of the next step)
@@ -799,7 +844,7 @@ impl Simulation {
 
     /// Steps 4–5, the one place they run (for the first evaluation and every step), timed.
     fn compute_forces(&mut self) {
-        self.step_energy = Ledger::default();
+        self.work.step_energy = Ledger::default();
         let t0 = std::time::Instant::now();
         self.compute_pairs();
         let t1 = std::time::Instant::now();
@@ -818,12 +863,12 @@ impl Simulation {
                 &self.particles,
                 self.dt,
                 &self.team,
-                &mut self.membrane_scratch,
-                &mut self.ext_force,
+                &mut self.work.membrane,
+                &mut self.work.ext_force,
             );
-            self.step_energy.damping += damping;
+            self.work.step_energy.damping += damping;
             if let Some(vacuum) = vacuum {
-                self.step_energy.vacuum += vacuum;
+                self.work.step_energy.vacuum += vacuum;
             }
         }
     }
@@ -833,12 +878,12 @@ impl Simulation {
         DynamicState {
             particles: self.particles.clone(),
             verlet: self.verlet.clone(),
-            pair_out: self.pair_out.clone(),
-            pair_state: self.pair_state.clone(),
+            pair_out: self.pairs.out.clone(),
+            pair_state: self.pairs.state.clone(),
             wall_list: self.wall_list.clone(),
-            wall_out: self.wall_out.clone(),
-            wall_state: self.wall_state.clone(),
-            travel: self.travel,
+            wall_out: self.wall_slots.out.clone(),
+            wall_state: self.wall_slots.state.clone(),
+            travel: self.status.travel,
             walls: WallState {
                 offset: self.walls.iter().map(|w| w.offset).collect(),
                 velocity: self.walls.iter().map(|w| w.velocity).collect(),
@@ -847,7 +892,7 @@ impl Simulation {
             step: self.step,
             time: self.time,
             stage_start_time: self.stage_start_time,
-            forces_ready: self.forces_ready,
+            forces_ready: self.status.forces_ready,
             membranes: self
                 .membranes
                 .iter()
@@ -864,12 +909,12 @@ impl Simulation {
         // The restored arrays are the state; the records are refreshed from them.
         self.records.arrays_replaced();
         self.verlet = s.verlet;
-        self.pair_out = s.pair_out;
-        self.pair_state = s.pair_state;
+        self.pairs.out = s.pair_out;
+        self.pairs.state = s.pair_state;
         self.wall_list = s.wall_list;
-        self.wall_out = s.wall_out;
-        self.wall_state = s.wall_state;
-        self.travel = s.travel;
+        self.wall_slots.out = s.wall_out;
+        self.wall_slots.state = s.wall_state;
+        self.status.travel = s.travel;
         for (k, w) in self.walls.iter_mut().enumerate() {
             w.offset = s.walls.offset[k];
             w.velocity = s.walls.velocity[k];
@@ -878,7 +923,7 @@ impl Simulation {
         self.step = s.step;
         self.time = s.time;
         self.stage_start_time = s.stage_start_time;
-        self.forces_ready = s.forces_ready;
+        self.status.forces_ready = s.forces_ready;
         for (m, (p, ramp)) in self.membranes.iter_mut().zip(s.membranes) {
             m.pressure = p;
             m.ramp = ramp;

@@ -18,11 +18,14 @@ impl Simulation {
         let p = &self.particles;
         let opts = &self.opts;
         let mut contacts = 0.0;
-        for (k, &st) in self.pair_state.iter().enumerate() {
+        for (k, &st) in self.pairs.state.iter().enumerate() {
             if st == 0 {
                 continue;
             }
-            let (i, j) = (self.pair_first[k] as usize, self.verlet.partner[k] as usize);
+            let (i, j) = (
+                self.pairs.first[k] as usize,
+                self.verlet.partner[k] as usize,
+            );
             let overlap = p.radius[i] + p.radius[j] - (p.pos[i] - p.pos[j]).norm();
             if overlap <= 0.0 {
                 continue;
@@ -37,7 +40,7 @@ impl Simulation {
         }
         let wl = &self.wall_list;
         for k in 0..wl.particle.len() {
-            if self.wall_state[k] == 0 {
+            if self.wall_slots.state[k] == 0 {
                 continue;
             }
             let (i, w) = (wl.particle[k] as usize, wl.wall[k] as usize);
@@ -135,8 +138,8 @@ impl Simulation {
         let wl = &self.wall_list;
         let mut f = Vec3::zeros();
         for k in 0..wl.particle.len() {
-            if self.wall_state[k] != 0 && wl.wall[k] as usize == w {
-                f -= self.wall_out[k].force;
+            if self.wall_slots.state[k] != 0 && wl.wall[k] as usize == w {
+                f -= self.wall_slots.out[k].force;
             }
         }
         f
@@ -174,10 +177,10 @@ impl Simulation {
         let mut loads = vec![(Vec3::zeros(), Vec3::zeros()); self.walls.len()];
         let wl = &self.wall_list;
         for k in 0..wl.particle.len() {
-            if self.wall_state[k] == 0 {
+            if self.wall_slots.state[k] == 0 {
                 continue;
             }
-            let f = self.wall_out[k].force;
+            let f = self.wall_slots.out[k].force;
             let w = wl.wall[k] as usize;
             let i = wl.particle[k] as usize;
             let wall = &self.walls[w];
@@ -191,8 +194,8 @@ impl Simulation {
 
     /// Number of particle–particle contacts in touch, and of sliding ones.
     pub fn contact_counts(&self) -> (usize, usize) {
-        let touching = self.pair_state.iter().filter(|&&s| s > 0).count();
-        let sliding = self.pair_state.iter().filter(|&&s| s == 2).count();
+        let touching = self.pairs.state.iter().filter(|&&s| s > 0).count();
+        let sliding = self.pairs.state.iter().filter(|&&s| s == 2).count();
         (touching, sliding)
     }
 
@@ -213,10 +216,11 @@ impl Simulation {
         let mut contact = 0.0;
         let mut count = 0usize;
         let slots = self
-            .pair_out
+            .pairs
+            .out
             .iter()
-            .zip(&self.pair_state)
-            .chain(self.wall_out.iter().zip(&self.wall_state));
+            .zip(&self.pairs.state)
+            .chain(self.wall_slots.out.iter().zip(&self.wall_slots.state));
         for (o, s) in slots {
             if *s > 0 {
                 contact += o.force.norm();
@@ -236,16 +240,16 @@ impl Simulation {
         let p = &self.particles;
         let mut count = vec![0u32; p.len()];
         let (mut touching, mut sliding) = (0usize, 0usize);
-        for (k, &st) in self.pair_state.iter().enumerate() {
+        for (k, &st) in self.pairs.state.iter().enumerate() {
             if st == 0 {
                 continue;
             }
             touching += 1;
             sliding += (st == 2) as usize;
-            count[self.pair_first[k] as usize] += 1;
+            count[self.pairs.first[k] as usize] += 1;
             count[self.verlet.partner[k] as usize] += 1;
         }
-        for (k, &st) in self.wall_state.iter().enumerate() {
+        for (k, &st) in self.wall_slots.state.iter().enumerate() {
             if st == 0 {
                 continue;
             }
@@ -280,11 +284,11 @@ impl Simulation {
     pub fn contacts(&self) -> Vec<(u32, u32, Vec3, Vec3)> {
         let p = &self.particles;
         let mut out = Vec::new();
-        for (k, o) in self.pair_out.iter().enumerate() {
-            if self.pair_state[k] == 0 {
+        for (k, o) in self.pairs.out.iter().enumerate() {
+            if self.pairs.state[k] == 0 {
                 continue;
             }
-            let i = self.pair_first[k] as usize;
+            let i = self.pairs.first[k] as usize;
             let j = self.verlet.partner[k] as usize;
             let d = p.pos[i] - p.pos[j];
             let dist = d.norm();
@@ -345,11 +349,11 @@ impl Simulation {
     pub(super) fn love_weber_of(&self, inside: impl Fn(&Vec3) -> bool, vol: f64) -> [[f64; 3]; 3] {
         let p = &self.particles;
         let mut s = nalgebra::Matrix3::<f64>::zeros();
-        for (k, o) in self.pair_out.iter().enumerate() {
-            if self.pair_state[k] == 0 {
+        for (k, o) in self.pairs.out.iter().enumerate() {
+            if self.pairs.state[k] == 0 {
                 continue;
             }
-            let i = self.pair_first[k] as usize;
+            let i = self.pairs.first[k] as usize;
             let j = self.verlet.partner[k] as usize;
             let d = p.pos[i] - p.pos[j];
             let dist = d.norm();
@@ -365,11 +369,11 @@ impl Simulation {
         let wl = &self.wall_list;
         for k in 0..wl.particle.len() {
             let i = wl.particle[k] as usize;
-            if self.wall_state[k] == 0 || !inside(&p.pos[i]) {
+            if self.wall_slots.state[k] == 0 || !inside(&p.pos[i]) {
                 continue;
             }
             if let Some(t) = self.walls[wl.wall[k] as usize].touch(&p.pos[i]) {
-                s += self.wall_out[k].force * (-t.n * t.dist).transpose();
+                s += self.wall_slots.out[k].force * (-t.n * t.dist).transpose();
             }
         }
         for i in 0..p.len() {

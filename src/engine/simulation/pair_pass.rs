@@ -24,7 +24,7 @@ impl Simulation {
         } else {
             self.pair_pass::<false>()
         };
-        self.overlap_breach = breach;
+        self.guards.overlap_breach = breach;
     }
 
     /// Pair forces by blocks of rows, each block followed by the wall entries of its
@@ -43,24 +43,24 @@ impl Simulation {
         let n_mat = self.tables.n_mat;
         let g = self.gravity;
         let vl = &mut self.verlet;
-        let first = &self.pair_first;
+        let first = &self.pairs.first;
         let partner = &vl.partner;
         let blocks = &self.blocks.rows;
         let pair_bounds = &self.blocks.pairs;
-        self.row_total.resize(n, Sums::default());
+        self.work.row_total.resize(n, Sums::default());
         let pair_slots = split_slots(
             ROLLING,
-            (&mut self.pair_out, &mut self.pair_state),
+            (&mut self.pairs.out, &mut self.pairs.state),
             (&mut vl.hist_t, &mut vl.hist_r),
             pair_bounds,
         );
-        let totals = split_blocks(&mut self.row_total, blocks);
+        let totals = split_blocks(&mut self.work.row_total, blocks);
         // Wall entries are sorted by particle: split at the same particle blocks.
         let wl = &mut self.wall_list;
         let wb = &self.blocks.walls;
         let wall_slots = split_slots(
             ROLLING,
-            (&mut self.wall_out, &mut self.wall_state),
+            (&mut self.wall_slots.out, &mut self.wall_slots.state),
             (&mut wl.hist_t, &mut wl.hist_r),
             wb,
         );
@@ -90,7 +90,7 @@ impl Simulation {
             opts,
             dt,
             gravity: g,
-            record: self.record_slots,
+            record: self.status.record_slots,
             energy: !self.membranes.is_empty(),
         };
         let items: Vec<_> = pair_slots
@@ -117,20 +117,20 @@ impl Simulation {
                     walls: wall_energy,
                 }
             },
-            &mut self.block_energy,
+            &mut self.work.block_energy,
         );
         // Block sums in block order, the pairs' then the walls': the same totals on any
         // number of threads.
         let mut breach = u32::MAX;
-        for b in &self.block_energy {
+        for b in &self.work.block_energy {
             breach = breach.min(b.breach);
-            self.step_energy.damping += b.pairs[0];
-            self.step_energy.friction += b.pairs[1];
+            self.work.step_energy.damping += b.pairs[0];
+            self.work.step_energy.friction += b.pairs[1];
         }
-        for b in &self.block_energy {
-            self.step_energy.platen += b.walls[0];
-            self.step_energy.damping += b.walls[1];
-            self.step_energy.friction += b.walls[2];
+        for b in &self.work.block_energy {
+            self.work.step_energy.platen += b.walls[0];
+            self.work.step_energy.damping += b.walls[1];
+            self.work.step_energy.friction += b.walls[2];
         }
         breach
     }
