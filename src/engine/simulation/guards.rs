@@ -82,14 +82,10 @@ impl Simulation {
                 (worst, bound, with) = (ratio, lim, what());
             }
         };
-        for (k, s) in self.pairs.state.iter().enumerate() {
-            let (a, b) = (
-                self.pairs.first[k] as usize,
-                self.verlet.partner[k] as usize,
-            );
-            if *s > 0 && (a == i || b == i) {
-                let d = (p.pos[a] - p.pos[b]).norm();
-                let ratio = (p.radius[a] + p.radius[b] - d) / p.radius[a].min(p.radius[b]);
+        for t in self.touching_pairs() {
+            let (a, b) = (t.i, t.j);
+            if a == i || b == i {
+                let ratio = t.overlap / p.radius[a].min(p.radius[b]);
                 let j = if a == i { b } else { a };
                 consider(ratio, self.overlap_limit(mat(a), Some(mat(b))), &|| {
                     format!("{} {}", kind(j), p.id[j].0)

@@ -8,7 +8,71 @@ use crate::engine::particles::ParticleKind;
 use crate::engine::walls::Motion;
 use crate::engine::Vec3;
 
+/// A pair in touch in the last force evaluation, with its geometry at the current
+/// positions.
+pub(super) struct PairTouch {
+    /// Pair slot.
+    pub(super) k: usize,
+    /// First particle.
+    pub(super) i: usize,
+    /// Second particle.
+    pub(super) j: usize,
+    /// Centre-to-centre vector `x_i − x_j` \[m\].
+    pub(super) d: Vec3,
+    /// Its length `|d|` \[m\].
+    pub(super) dist: f64,
+    /// Overlap `r_i + r_j − |d|` \[m\] (the positions may have moved since the
+    /// evaluation: it may be ≤ 0).
+    pub(super) overlap: f64,
+}
+
+/// A sphere–wall entry in touch in the last force evaluation.
+pub(super) struct WallSlot {
+    /// Entry of the wall list.
+    pub(super) k: usize,
+    /// Particle.
+    pub(super) i: usize,
+    /// Wall.
+    pub(super) w: usize,
+}
+
 impl Simulation {
+    /// The pairs in touch in the last force evaluation (state ≠ 0), by ascending slot,
+    /// with their geometry at the current positions (read-only; outputs and guards).
+    pub(super) fn touching_pairs(&self) -> impl Iterator<Item = PairTouch> + '_ {
+        let p = &self.particles;
+        let touching = self.pairs.state.iter().enumerate().filter(|(_, &s)| s != 0);
+        touching.map(move |(k, _)| {
+            let (i, j) = (
+                self.pairs.first[k] as usize,
+                self.verlet.partner[k] as usize,
+            );
+            let d = p.pos[i] - p.pos[j];
+            let dist = d.norm();
+            let overlap = p.radius[i] + p.radius[j] - dist;
+            PairTouch {
+                k,
+                i,
+                j,
+                d,
+                dist,
+                overlap,
+            }
+        })
+    }
+
+    /// The sphere–wall entries in touch in the last force evaluation (state ≠ 0), by
+    /// ascending entry.
+    pub(super) fn touching_walls(&self) -> impl Iterator<Item = WallSlot> + '_ {
+        let wl = &self.wall_list;
+        let touching = self.wall_slots.state.iter().enumerate();
+        touching.filter(|(_, &s)| s != 0).map(|(k, _)| WallSlot {
+            k,
+            i: wl.particle[k] as usize,
+            w: wl.wall[k] as usize,
+        })
+    }
+
     /// Elastic energy stored now \[J\]: in the contacts (Hertz `(2/5) k_n δ²`, the
     /// tangential spring `|F_t|² / (2 k_t)` and, with rolling resistance, the rolling
     /// spring `|M_r|² / (2 k_r)`; pairs and walls) and in the membranes' hinges and edge
@@ -18,15 +82,10 @@ impl Simulation {
         let p = &self.particles;
         let opts = &self.opts;
         let mut contacts = 0.0;
-        for (k, &st) in self.pairs.state.iter().enumerate() {
-            if st == 0 {
-                continue;
-            }
-            let (i, j) = (
-                self.pairs.first[k] as usize,
-                self.verlet.partner[k] as usize,
-            );
-            let overlap = p.radius[i] + p.radius[j] - (p.pos[i] - p.pos[j]).norm();
+        for PairTouch {
+            k, i, j, overlap, ..
+        } in self.touching_pairs()
+        {
             if overlap <= 0.0 {
                 continue;
             }
@@ -39,11 +98,7 @@ impl Simulation {
             contacts += e.rolling;
         }
         let wl = &self.wall_list;
-        for k in 0..wl.particle.len() {
-            if self.wall_slots.state[k] == 0 {
-                continue;
-            }
-            let (i, w) = (wl.particle[k] as usize, wl.wall[k] as usize);
+        for WallSlot { k, i, w } in self.touching_walls() {
             let Some(t) = self.walls[w].touch(&p.pos[i]) else {
                 continue;
             };
@@ -135,12 +190,9 @@ impl Simulation {
 
     /// Force exerted by the particles on wall `w` \[N\], from the last force evaluation.
     pub fn wall_load(&self, w: usize) -> Vec3 {
-        let wl = &self.wall_list;
         let mut f = Vec3::zeros();
-        for k in 0..wl.particle.len() {
-            if self.wall_slots.state[k] != 0 && wl.wall[k] as usize == w {
-                f -= self.wall_slots.out[k].force;
-            }
+        for s in self.touching_walls().filter(|s| s.w == w) {
+            f -= self.wall_slots.out[s.k].force;
         }
         f
     }
@@ -175,14 +227,8 @@ impl Simulation {
     /// anchor [N·m], from the last force evaluation.
     pub fn wall_loads(&self) -> Vec<(Vec3, Vec3)> {
         let mut loads = vec![(Vec3::zeros(), Vec3::zeros()); self.walls.len()];
-        let wl = &self.wall_list;
-        for k in 0..wl.particle.len() {
-            if self.wall_slots.state[k] == 0 {
-                continue;
-            }
+        for WallSlot { k, i, w } in self.touching_walls() {
             let f = self.wall_slots.out[k].force;
-            let w = wl.wall[k] as usize;
-            let i = wl.particle[k] as usize;
             let wall = &self.walls[w];
             let x = self.particles.pos[i];
             let contact = wall.touch(&x).map_or(x, |t| x - t.n * t.dist);
@@ -284,15 +330,16 @@ impl Simulation {
     pub fn contacts(&self) -> Vec<(u32, u32, Vec3, Vec3)> {
         let p = &self.particles;
         let mut out = Vec::new();
-        for (k, o) in self.pairs.out.iter().enumerate() {
-            if self.pairs.state[k] == 0 {
-                continue;
-            }
-            let i = self.pairs.first[k] as usize;
-            let j = self.verlet.partner[k] as usize;
-            let d = p.pos[i] - p.pos[j];
-            let dist = d.norm();
-            let overlap = p.radius[i] + p.radius[j] - dist;
+        for PairTouch {
+            k,
+            i,
+            j,
+            d,
+            dist,
+            overlap,
+        } in self.touching_pairs()
+        {
+            let o = &self.pairs.out[k];
             let point = p.pos[i] - d / dist * (p.radius[i] - 0.5 * overlap);
             out.push((i as u32, j as u32, o.force, point));
         }
@@ -349,16 +396,17 @@ impl Simulation {
     pub(super) fn love_weber_of(&self, inside: impl Fn(&Vec3) -> bool, vol: f64) -> [[f64; 3]; 3] {
         let p = &self.particles;
         let mut s = nalgebra::Matrix3::<f64>::zeros();
-        for (k, o) in self.pairs.out.iter().enumerate() {
-            if self.pairs.state[k] == 0 {
-                continue;
-            }
-            let i = self.pairs.first[k] as usize;
-            let j = self.verlet.partner[k] as usize;
-            let d = p.pos[i] - p.pos[j];
-            let dist = d.norm();
+        for PairTouch {
+            k,
+            i,
+            j,
+            d,
+            dist,
+            overlap,
+        } in self.touching_pairs()
+        {
+            let o = &self.pairs.out[k];
             let n = d / dist;
-            let overlap = p.radius[i] + p.radius[j] - dist;
             if inside(&p.pos[i]) {
                 s += o.force * (-n * (p.radius[i] - 0.5 * overlap)).transpose();
             }
@@ -366,13 +414,11 @@ impl Simulation {
                 s += (-o.force) * (n * (p.radius[j] - 0.5 * overlap)).transpose();
             }
         }
-        let wl = &self.wall_list;
-        for k in 0..wl.particle.len() {
-            let i = wl.particle[k] as usize;
-            if self.wall_slots.state[k] == 0 || !inside(&p.pos[i]) {
+        for WallSlot { k, i, w } in self.touching_walls() {
+            if !inside(&p.pos[i]) {
                 continue;
             }
-            if let Some(t) = self.walls[wl.wall[k] as usize].touch(&p.pos[i]) {
+            if let Some(t) = self.walls[w].touch(&p.pos[i]) {
                 s += self.wall_slots.out[k].force * (-t.n * t.dist).transpose();
             }
         }
