@@ -4,7 +4,7 @@
 
 use super::state::{SlotOut, Unstable};
 use super::{Simulation, ROW_BLOCK};
-use crate::engine::contact::lanes::{has_avx2, unpad, Packed, Sums};
+use crate::engine::contact::lanes::{unpad, Packed, Sums};
 use crate::engine::particles::Particles;
 use crate::engine::Vec3;
 
@@ -87,12 +87,7 @@ impl Simulation {
         let p = &mut self.particles;
         let half_inv = &self.per_particle.half_inv;
         let (force, torque) = (&p.force, &p.torque);
-        let items: Vec<_> = p
-            .pos
-            .chunks_mut(PARTICLE_CHUNK)
-            .zip(p.vel.chunks_mut(PARTICLE_CHUNK))
-            .zip(p.omega.chunks_mut(PARTICLE_CHUNK))
-            .collect();
+        let items = motion_chunks((&mut p.pos, &mut p.vel, &mut p.omega), PARTICLE_CHUNK);
         let mut parts = Vec::new();
         self.team.map(
             items,
@@ -140,12 +135,7 @@ impl Simulation {
         }
         let p = &mut self.particles;
         let pk = &self.records.packed;
-        let items: Vec<_> = p
-            .pos
-            .chunks_mut(ROW_BLOCK)
-            .zip(p.vel.chunks_mut(ROW_BLOCK))
-            .zip(p.omega.chunks_mut(ROW_BLOCK))
-            .collect();
+        let items = motion_chunks((&mut p.pos, &mut p.vel, &mut p.omega), ROW_BLOCK);
         self.team.map(
             items,
             None,
@@ -290,13 +280,7 @@ pub(super) struct GatherBlock<'a> {
 /// One block of the gather pass, from particle `i0`: the AVX2 build where the CPU has it
 /// (the same numbers, as for [`pair_block`]).
 pub(super) fn gather_block(ctx: &GatherCtx, i0: usize, blk: GatherBlock) -> (f64, u32) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if has_avx2() {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { gather_block_avx2(ctx, i0, blk) };
-        }
-    }
+    return_avx2_build!(gather_block_avx2(ctx, i0, blk));
     gather_block_impl(ctx, i0, blk)
 }
 
@@ -387,6 +371,21 @@ pub(super) fn gather_block_impl(ctx: &GatherCtx, i0: usize, blk: GatherBlock) ->
         acc = max_speed_first_bad(acc, travel_check(i, vi.norm_squared(), travel_lim2));
     }
     acc
+}
+
+/// The positions, velocities and spins cut into blocks of `size` particles, as the team's
+/// work items.
+type MotionChunk<'a> = ((&'a mut [Vec3], &'a mut [Vec3]), &'a mut [Vec3]);
+
+/// Cut `(pos, vel, omega)` into [`MotionChunk`]s of `size` particles (the last shorter).
+fn motion_chunks<'a>(
+    (pos, vel, omega): (&'a mut [Vec3], &'a mut [Vec3], &'a mut [Vec3]),
+    size: usize,
+) -> Vec<MotionChunk<'a>> {
+    pos.chunks_mut(size)
+        .zip(vel.chunks_mut(size))
+        .zip(omega.chunks_mut(size))
+        .collect()
 }
 
 /// Travel guard of one particle: its squared speed, and its index if it is NaN or beyond the limit.

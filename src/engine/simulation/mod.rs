@@ -19,6 +19,21 @@
 //! Every sum in 4–6 runs in an order fixed by the particle ids, so the result is bitwise
 //! the same on any number of threads.
 
+/// In a pass's dispatcher: return the AVX2 build's result (`$call`, an `unsafe fn` with
+/// `#[target_feature(enable = "avx2")]`) where the CPU has AVX2; elsewhere fall through
+/// to the portable build that follows.
+macro_rules! return_avx2_build {
+    ($call:expr) => {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if $crate::engine::contact::lanes::has_avx2() {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                return unsafe { $call };
+            }
+        }
+    };
+}
+
 mod gather_pass;
 mod guards;
 mod observe;

@@ -286,22 +286,22 @@ impl Simulation {
         let p = &self.particles;
         let mut count = vec![0u32; p.len()];
         let (mut touching, mut sliding) = (0usize, 0usize);
-        for (k, &st) in self.pairs.state.iter().enumerate() {
+        // Every slot, pairs then wall entries: its state and the particles it joins (a
+        // wall entry one).
+        let pairs = self.pairs.state.iter().enumerate();
+        let pairs = pairs.map(|(k, &st)| (st, self.pairs.first[k], Some(self.verlet.partner[k])));
+        let walls = self.wall_slots.state.iter().enumerate();
+        let walls = walls.map(|(k, &st)| (st, self.wall_list.particle[k], None));
+        for (st, a, b) in pairs.chain(walls) {
             if st == 0 {
                 continue;
             }
             touching += 1;
             sliding += (st == 2) as usize;
-            count[self.pairs.first[k] as usize] += 1;
-            count[self.verlet.partner[k] as usize] += 1;
-        }
-        for (k, &st) in self.wall_slots.state.iter().enumerate() {
-            if st == 0 {
-                continue;
+            count[a as usize] += 1;
+            if let Some(b) = b {
+                count[b as usize] += 1;
             }
-            touching += 1;
-            sliding += (st == 2) as usize;
-            count[self.wall_list.particle[k] as usize] += 1;
         }
         let (mut n, mut c, mut n2, mut c2) = (0usize, 0u64, 0usize, 0u64);
         for (i, &ci) in count.iter().enumerate() {
@@ -330,18 +330,10 @@ impl Simulation {
     pub fn contacts(&self) -> Vec<(u32, u32, Vec3, Vec3)> {
         let p = &self.particles;
         let mut out = Vec::new();
-        for PairTouch {
-            k,
-            i,
-            j,
-            d,
-            dist,
-            overlap,
-        } in self.touching_pairs()
-        {
-            let o = &self.pairs.out[k];
-            let point = p.pos[i] - d / dist * (p.radius[i] - 0.5 * overlap);
-            out.push((i as u32, j as u32, o.force, point));
+        for t in self.touching_pairs() {
+            let i = t.i;
+            let point = p.pos[i] - t.d / t.dist * (p.radius[i] - 0.5 * t.overlap);
+            out.push((i as u32, t.j as u32, self.pairs.out[t.k].force, point));
         }
         out
     }
@@ -396,22 +388,14 @@ impl Simulation {
     pub(super) fn love_weber_of(&self, inside: impl Fn(&Vec3) -> bool, vol: f64) -> [[f64; 3]; 3] {
         let p = &self.particles;
         let mut s = nalgebra::Matrix3::<f64>::zeros();
-        for PairTouch {
-            k,
-            i,
-            j,
-            d,
-            dist,
-            overlap,
-        } in self.touching_pairs()
-        {
-            let o = &self.pairs.out[k];
-            let n = d / dist;
+        for t in self.touching_pairs() {
+            let (i, j, f) = (t.i, t.j, self.pairs.out[t.k].force);
+            let n = t.d / t.dist;
             if inside(&p.pos[i]) {
-                s += o.force * (-n * (p.radius[i] - 0.5 * overlap)).transpose();
+                s += f * (-n * (p.radius[i] - 0.5 * t.overlap)).transpose();
             }
             if inside(&p.pos[j]) {
-                s += (-o.force) * (n * (p.radius[j] - 0.5 * overlap)).transpose();
+                s += (-f) * (n * (p.radius[j] - 0.5 * t.overlap)).transpose();
             }
         }
         for WallSlot { k, i, w } in self.touching_walls() {

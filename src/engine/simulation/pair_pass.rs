@@ -5,8 +5,8 @@ use super::state::{SlotOut, SlotState};
 use super::Simulation;
 use crate::engine::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
 use crate::engine::contact::lanes::{
-    add4, contact_group, has_avx2, pad3, sub4, unpad, GroupConsts, GroupRefs, Packed, Sums,
-    TouchWindow, LANES,
+    add4, contact_group, pad3, sub4, unpad, GroupConsts, GroupRefs, Packed, Sums, TouchWindow,
+    LANES,
 };
 use crate::engine::contact::{ContactOptions, WallGeometry};
 use crate::engine::particles::Particles;
@@ -223,13 +223,7 @@ pub(super) fn pair_block<const ROLLING: bool>(
     blk: PairBlock,
     diss: &mut [f64; 2],
 ) -> u32 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if has_avx2() {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { pair_block_avx2::<ROLLING>(ctx, rows, base, blk, diss) };
-        }
-    }
+    return_avx2_build!(pair_block_avx2::<ROLLING>(ctx, rows, base, blk, diss));
     pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, false)
 }
 
@@ -439,13 +433,7 @@ pub(super) struct WallBlock<'a> {
 /// [`pair_block`]): returns the lowest breaching particle and the block's wall work,
 /// damping and friction losses, summed in entry order.
 pub(super) fn wall_block<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u32, [f64; 3]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if has_avx2() {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { wall_block_avx2::<ROLLING>(c, blk) };
-        }
-    }
+    return_avx2_build!(wall_block_avx2::<ROLLING>(c, blk));
     wall_block_impl::<ROLLING>(c, blk)
 }
 
