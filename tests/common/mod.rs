@@ -75,7 +75,7 @@ pub fn sphere_mass(density: f64, r: f64) -> f64 {
 }
 
 /// Hertz elastic head-on impact, docs/PHYSICS.md §3, written out here (not the crate's
-/// `report::hertz_impact`): `δ_max = (15 m* v²/(16 E* √R*))^{2/5}`,
+/// `engine::contact::hertz_mindlin::hertz_impact`): `δ_max = (15 m* v²/(16 E* √R*))^{2/5}`,
 /// `F_max = (4/3) E* √R* δ_max^{3/2}`, `t_c = 2.94328 δ_max / v`.
 pub fn hertz_closed_form(e_star: f64, r_star: f64, m_star: f64, v: f64) -> (f64, f64, f64) {
     let d = (15.0 * m_star * v * v / (16.0 * e_star * r_star.sqrt())).powf(0.4);

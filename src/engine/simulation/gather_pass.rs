@@ -4,7 +4,7 @@
 
 use super::state::{SlotOut, Unstable};
 use super::{Simulation, ROW_BLOCK};
-use crate::engine::contact::lanes::{has_avx2, unpad, Packed, Sums};
+use crate::engine::contact::lanes::{unpad, Packed, Sums};
 use crate::engine::particles::Particles;
 use crate::engine::Vec3;
 
@@ -82,16 +82,12 @@ impl Simulation {
     pub(super) fn kick_drift(&mut self) -> Result<(), Unstable> {
         self.stale_packed();
         let dt = self.dt;
-        let travel_lim2 = (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2);
+        let travel_lim2 =
+            (self.guards.limits.max_step_travel_ratio * self.guards.r_min / dt).powi(2);
         let p = &mut self.particles;
-        let half_inv = &self.half_inv;
+        let half_inv = &self.per_particle.half_inv;
         let (force, torque) = (&p.force, &p.torque);
-        let items: Vec<_> = p
-            .pos
-            .chunks_mut(PARTICLE_CHUNK)
-            .zip(p.vel.chunks_mut(PARTICLE_CHUNK))
-            .zip(p.omega.chunks_mut(PARTICLE_CHUNK))
-            .collect();
+        let items = motion_chunks((&mut p.pos, &mut p.vel, &mut p.omega), PARTICLE_CHUNK);
         let mut parts = Vec::new();
         self.team.map(
             items,
@@ -120,7 +116,7 @@ impl Simulation {
             self.sync_soa();
             return Err(self.travel_error(bad as usize));
         }
-        self.travel += max_v2.sqrt() * self.dt;
+        self.status.travel += max_v2.sqrt() * self.dt;
         Ok(())
     }
 
@@ -139,12 +135,7 @@ impl Simulation {
         }
         let p = &mut self.particles;
         let pk = &self.records.packed;
-        let items: Vec<_> = p
-            .pos
-            .chunks_mut(ROW_BLOCK)
-            .zip(p.vel.chunks_mut(ROW_BLOCK))
-            .zip(p.omega.chunks_mut(ROW_BLOCK))
-            .collect();
+        let items = motion_chunks((&mut p.pos, &mut p.vel, &mut p.omega), ROW_BLOCK);
         self.team.map(
             items,
             None,
@@ -202,17 +193,18 @@ impl Simulation {
             ..
         } = &mut self.particles;
         let ctx = GatherCtx {
-            xs: &self.xcol_start,
-            xp: &self.xcol_pair,
-            po: &self.pair_out,
-            wo: &self.wall_out,
+            xs: &self.pairs.xcol_start,
+            xp: &self.pairs.xcol_pair,
+            po: &self.pairs.out,
+            wo: &self.wall_slots.out,
             ws: &self.wall_list.start,
-            rt: &self.row_total,
-            ext: &self.ext_force,
-            half_inv: &self.half_inv,
-            clamped: &self.clamped,
+            rt: &self.work.row_total,
+            ext: &self.work.ext_force,
+            half_inv: &self.per_particle.half_inv,
+            clamped: &self.per_particle.clamped,
             dt,
-            travel_lim2: (self.limits.max_step_travel_ratio * self.r_min / dt).powi(2),
+            travel_lim2: (self.guards.limits.max_step_travel_ratio * self.guards.r_min / dt)
+                .powi(2),
             kick,
             drift,
             soa: !self.membranes.is_empty(),
@@ -233,7 +225,7 @@ impl Simulation {
         // computed.
         let pb = &self.blocks.pairs;
         let weight = (pb.len() == items.len() + 1).then_some(&pb[..]);
-        let mut parts = std::mem::take(&mut self.gather_parts);
+        let mut parts = std::mem::take(&mut self.work.gather_parts);
         let ctx_soa = ctx.soa;
         self.team.map(
             items,
@@ -245,7 +237,7 @@ impl Simulation {
             .iter()
             .copied()
             .fold((0.0, u32::MAX), max_speed_first_bad);
-        self.gather_parts = parts;
+        self.work.gather_parts = parts;
         if kick {
             // A drift leaves the records current (and the arrays too where membranes
             // read them); a kick alone writes the arrays.
@@ -288,13 +280,7 @@ pub(super) struct GatherBlock<'a> {
 /// One block of the gather pass, from particle `i0`: the AVX2 build where the CPU has it
 /// (the same numbers, as for [`pair_block`]).
 pub(super) fn gather_block(ctx: &GatherCtx, i0: usize, blk: GatherBlock) -> (f64, u32) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if has_avx2() {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { gather_block_avx2(ctx, i0, blk) };
-        }
-    }
+    return_avx2_build!(gather_block_avx2(ctx, i0, blk));
     gather_block_impl(ctx, i0, blk)
 }
 
@@ -385,6 +371,21 @@ pub(super) fn gather_block_impl(ctx: &GatherCtx, i0: usize, blk: GatherBlock) ->
         acc = max_speed_first_bad(acc, travel_check(i, vi.norm_squared(), travel_lim2));
     }
     acc
+}
+
+/// The positions, velocities and spins cut into blocks of `size` particles, as the team's
+/// work items.
+type MotionChunk<'a> = ((&'a mut [Vec3], &'a mut [Vec3]), &'a mut [Vec3]);
+
+/// Cut `(pos, vel, omega)` into [`MotionChunk`]s of `size` particles (the last shorter).
+fn motion_chunks<'a>(
+    (pos, vel, omega): (&'a mut [Vec3], &'a mut [Vec3], &'a mut [Vec3]),
+    size: usize,
+) -> Vec<MotionChunk<'a>> {
+    pos.chunks_mut(size)
+        .zip(vel.chunks_mut(size))
+        .zip(omega.chunks_mut(size))
+        .collect()
 }
 
 /// Travel guard of one particle: its squared speed, and its index if it is NaN or beyond the limit.

@@ -8,7 +8,71 @@ use crate::engine::particles::ParticleKind;
 use crate::engine::walls::Motion;
 use crate::engine::Vec3;
 
+/// A pair in touch in the last force evaluation, with its geometry at the current
+/// positions.
+pub(super) struct PairTouch {
+    /// Pair slot.
+    pub(super) k: usize,
+    /// First particle.
+    pub(super) i: usize,
+    /// Second particle.
+    pub(super) j: usize,
+    /// Centre-to-centre vector `x_i − x_j` \[m\].
+    pub(super) d: Vec3,
+    /// Its length `|d|` \[m\].
+    pub(super) dist: f64,
+    /// Overlap `r_i + r_j − |d|` \[m\] (the positions may have moved since the
+    /// evaluation: it may be ≤ 0).
+    pub(super) overlap: f64,
+}
+
+/// A sphere–wall entry in touch in the last force evaluation.
+pub(super) struct WallSlot {
+    /// Entry of the wall list.
+    pub(super) k: usize,
+    /// Particle.
+    pub(super) i: usize,
+    /// Wall.
+    pub(super) w: usize,
+}
+
 impl Simulation {
+    /// The pairs in touch in the last force evaluation (state ≠ 0), by ascending slot,
+    /// with their geometry at the current positions (read-only; outputs and guards).
+    pub(super) fn touching_pairs(&self) -> impl Iterator<Item = PairTouch> + '_ {
+        let p = &self.particles;
+        let touching = self.pairs.state.iter().enumerate().filter(|(_, &s)| s != 0);
+        touching.map(move |(k, _)| {
+            let (i, j) = (
+                self.pairs.first[k] as usize,
+                self.verlet.partner[k] as usize,
+            );
+            let d = p.pos[i] - p.pos[j];
+            let dist = d.norm();
+            let overlap = p.radius[i] + p.radius[j] - dist;
+            PairTouch {
+                k,
+                i,
+                j,
+                d,
+                dist,
+                overlap,
+            }
+        })
+    }
+
+    /// The sphere–wall entries in touch in the last force evaluation (state ≠ 0), by
+    /// ascending entry.
+    pub(super) fn touching_walls(&self) -> impl Iterator<Item = WallSlot> + '_ {
+        let wl = &self.wall_list;
+        let touching = self.wall_slots.state.iter().enumerate();
+        touching.filter(|(_, &s)| s != 0).map(|(k, _)| WallSlot {
+            k,
+            i: wl.particle[k] as usize,
+            w: wl.wall[k] as usize,
+        })
+    }
+
     /// Elastic energy stored now \[J\]: in the contacts (Hertz `(2/5) k_n δ²`, the
     /// tangential spring `|F_t|² / (2 k_t)` and, with rolling resistance, the rolling
     /// spring `|M_r|² / (2 k_r)`; pairs and walls) and in the membranes' hinges and edge
@@ -18,12 +82,10 @@ impl Simulation {
         let p = &self.particles;
         let opts = &self.opts;
         let mut contacts = 0.0;
-        for (k, &st) in self.pair_state.iter().enumerate() {
-            if st == 0 {
-                continue;
-            }
-            let (i, j) = (self.pair_first[k] as usize, self.verlet.partner[k] as usize);
-            let overlap = p.radius[i] + p.radius[j] - (p.pos[i] - p.pos[j]).norm();
+        for PairTouch {
+            k, i, j, overlap, ..
+        } in self.touching_pairs()
+        {
             if overlap <= 0.0 {
                 continue;
             }
@@ -36,11 +98,7 @@ impl Simulation {
             contacts += e.rolling;
         }
         let wl = &self.wall_list;
-        for k in 0..wl.particle.len() {
-            if self.wall_state[k] == 0 {
-                continue;
-            }
-            let (i, w) = (wl.particle[k] as usize, wl.wall[k] as usize);
+        for WallSlot { k, i, w } in self.touching_walls() {
             let Some(t) = self.walls[w].touch(&p.pos[i]) else {
                 continue;
             };
@@ -132,12 +190,9 @@ impl Simulation {
 
     /// Force exerted by the particles on wall `w` \[N\], from the last force evaluation.
     pub fn wall_load(&self, w: usize) -> Vec3 {
-        let wl = &self.wall_list;
         let mut f = Vec3::zeros();
-        for k in 0..wl.particle.len() {
-            if self.wall_state[k] != 0 && wl.wall[k] as usize == w {
-                f -= self.wall_out[k].force;
-            }
+        for s in self.touching_walls().filter(|s| s.w == w) {
+            f -= self.wall_slots.out[s.k].force;
         }
         f
     }
@@ -172,14 +227,8 @@ impl Simulation {
     /// anchor [N·m], from the last force evaluation.
     pub fn wall_loads(&self) -> Vec<(Vec3, Vec3)> {
         let mut loads = vec![(Vec3::zeros(), Vec3::zeros()); self.walls.len()];
-        let wl = &self.wall_list;
-        for k in 0..wl.particle.len() {
-            if self.wall_state[k] == 0 {
-                continue;
-            }
-            let f = self.wall_out[k].force;
-            let w = wl.wall[k] as usize;
-            let i = wl.particle[k] as usize;
+        for WallSlot { k, i, w } in self.touching_walls() {
+            let f = self.wall_slots.out[k].force;
             let wall = &self.walls[w];
             let x = self.particles.pos[i];
             let contact = wall.touch(&x).map_or(x, |t| x - t.n * t.dist);
@@ -191,8 +240,8 @@ impl Simulation {
 
     /// Number of particle–particle contacts in touch, and of sliding ones.
     pub fn contact_counts(&self) -> (usize, usize) {
-        let touching = self.pair_state.iter().filter(|&&s| s > 0).count();
-        let sliding = self.pair_state.iter().filter(|&&s| s == 2).count();
+        let touching = self.pairs.state.iter().filter(|&&s| s > 0).count();
+        let sliding = self.pairs.state.iter().filter(|&&s| s == 2).count();
         (touching, sliding)
     }
 
@@ -213,10 +262,11 @@ impl Simulation {
         let mut contact = 0.0;
         let mut count = 0usize;
         let slots = self
-            .pair_out
+            .pairs
+            .out
             .iter()
-            .zip(&self.pair_state)
-            .chain(self.wall_out.iter().zip(&self.wall_state));
+            .zip(&self.pairs.state)
+            .chain(self.wall_slots.out.iter().zip(&self.wall_slots.state));
         for (o, s) in slots {
             if *s > 0 {
                 contact += o.force.norm();
@@ -236,22 +286,22 @@ impl Simulation {
         let p = &self.particles;
         let mut count = vec![0u32; p.len()];
         let (mut touching, mut sliding) = (0usize, 0usize);
-        for (k, &st) in self.pair_state.iter().enumerate() {
+        // Every slot, pairs then wall entries: its state and the particles it joins (a
+        // wall entry one).
+        let pairs = self.pairs.state.iter().enumerate();
+        let pairs = pairs.map(|(k, &st)| (st, self.pairs.first[k], Some(self.verlet.partner[k])));
+        let walls = self.wall_slots.state.iter().enumerate();
+        let walls = walls.map(|(k, &st)| (st, self.wall_list.particle[k], None));
+        for (st, a, b) in pairs.chain(walls) {
             if st == 0 {
                 continue;
             }
             touching += 1;
             sliding += (st == 2) as usize;
-            count[self.pair_first[k] as usize] += 1;
-            count[self.verlet.partner[k] as usize] += 1;
-        }
-        for (k, &st) in self.wall_state.iter().enumerate() {
-            if st == 0 {
-                continue;
+            count[a as usize] += 1;
+            if let Some(b) = b {
+                count[b as usize] += 1;
             }
-            touching += 1;
-            sliding += (st == 2) as usize;
-            count[self.wall_list.particle[k] as usize] += 1;
         }
         let (mut n, mut c, mut n2, mut c2) = (0usize, 0u64, 0usize, 0u64);
         for (i, &ci) in count.iter().enumerate() {
@@ -280,17 +330,10 @@ impl Simulation {
     pub fn contacts(&self) -> Vec<(u32, u32, Vec3, Vec3)> {
         let p = &self.particles;
         let mut out = Vec::new();
-        for (k, o) in self.pair_out.iter().enumerate() {
-            if self.pair_state[k] == 0 {
-                continue;
-            }
-            let i = self.pair_first[k] as usize;
-            let j = self.verlet.partner[k] as usize;
-            let d = p.pos[i] - p.pos[j];
-            let dist = d.norm();
-            let overlap = p.radius[i] + p.radius[j] - dist;
-            let point = p.pos[i] - d / dist * (p.radius[i] - 0.5 * overlap);
-            out.push((i as u32, j as u32, o.force, point));
+        for t in self.touching_pairs() {
+            let i = t.i;
+            let point = p.pos[i] - t.d / t.dist * (p.radius[i] - 0.5 * t.overlap);
+            out.push((i as u32, t.j as u32, self.pairs.out[t.k].force, point));
         }
         out
     }
@@ -345,31 +388,22 @@ impl Simulation {
     pub(super) fn love_weber_of(&self, inside: impl Fn(&Vec3) -> bool, vol: f64) -> [[f64; 3]; 3] {
         let p = &self.particles;
         let mut s = nalgebra::Matrix3::<f64>::zeros();
-        for (k, o) in self.pair_out.iter().enumerate() {
-            if self.pair_state[k] == 0 {
-                continue;
-            }
-            let i = self.pair_first[k] as usize;
-            let j = self.verlet.partner[k] as usize;
-            let d = p.pos[i] - p.pos[j];
-            let dist = d.norm();
-            let n = d / dist;
-            let overlap = p.radius[i] + p.radius[j] - dist;
+        for t in self.touching_pairs() {
+            let (i, j, f) = (t.i, t.j, self.pairs.out[t.k].force);
+            let n = t.d / t.dist;
             if inside(&p.pos[i]) {
-                s += o.force * (-n * (p.radius[i] - 0.5 * overlap)).transpose();
+                s += f * (-n * (p.radius[i] - 0.5 * t.overlap)).transpose();
             }
             if inside(&p.pos[j]) {
-                s += (-o.force) * (n * (p.radius[j] - 0.5 * overlap)).transpose();
+                s += (-f) * (n * (p.radius[j] - 0.5 * t.overlap)).transpose();
             }
         }
-        let wl = &self.wall_list;
-        for k in 0..wl.particle.len() {
-            let i = wl.particle[k] as usize;
-            if self.wall_state[k] == 0 || !inside(&p.pos[i]) {
+        for WallSlot { k, i, w } in self.touching_walls() {
+            if !inside(&p.pos[i]) {
                 continue;
             }
-            if let Some(t) = self.walls[wl.wall[k] as usize].touch(&p.pos[i]) {
-                s += self.wall_out[k].force * (-t.n * t.dist).transpose();
+            if let Some(t) = self.walls[w].touch(&p.pos[i]) {
+                s += self.wall_slots.out[k].force * (-t.n * t.dist).transpose();
             }
         }
         for i in 0..p.len() {
