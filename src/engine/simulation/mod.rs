@@ -1,23 +1,37 @@
 //! The simulation state and the one authoritative step order.
 //!
-//! One step (velocity Verlet with rotations), in this order and nowhere else:
+//! Velocity Verlet with rotations, in this order and nowhere else (`step()` runs one step,
+//! `step_many(n)` runs n with the same arithmetic):
 //!
-//! 1. first half-kick `v += ½Δt F/m`, `ω += ½Δt T/I`, then drift `x += Δt v`
-//!    (with the instability guard and the largest speed, which bounds the travel since
-//!    the last rebuild);
-//! 2. time advances; walls move to their prescribed positions;
-//! 3. neighbour lists are rebuilt if a particle may have moved more than half the skin
-//!    (or a particle and a wall together more than the skin);
-//! 4. pair forces, by fixed blocks of rows: each pair's force on its first member `i` is
-//!    summed into `i`'s row total in row order; the reaction on `j` is summed into the
-//!    block's totals when `j` is in the same block, else written to the pair's slot;
-//! 5. wall forces (one slot per listed sphere–wall pair);
-//! 6. gather: each particle adds the slot reactions of its cross-block pairs, then its
-//!    walls, in a fixed order; then the second half-kick (fused with the next step's
-//!    first half-kick and drift inside [`Simulation::step_many`]).
+//! 0. servo: with a force-controlled wall in the stage, its speed is set from the machine
+//!    force of the previous step (such stages run one step at a time);
+//! 1. first half-kick `v += ½Δt F/m`, `ω += ½Δt T/I`, then drift `x += Δt v`; the travel
+//!    guard stops on NaN or a too fast particle, and the largest speed extends the travel
+//!    bound since the last rebuild;
+//! 2. time advances by `Δt`; each wall is put on its motion (a servo moves at its speed),
+//!    grain radii and membrane pressures follow their stage ramps, and clamped rings ride
+//!    with their platens;
+//! 3. the neighbour lists are rebuilt when the travel bound exceeds half the skin (or a
+//!    particle and a wall together the skin); contact histories carry over;
+//! 4. pair forces, by fixed blocks of rows: a pair's force and torque go to its first
+//!    member's row sum, its reaction to the second member's row sum when that member lies in
+//!    the same block, else to the pair's slot;
+//! 5. sphere–wall forces (one slot per listed sphere–wall pair, in the same pass as 4), then
+//!    membrane forces (edge springs and dashpots, follower pressure, hinges), each node
+//!    summing its own in the fixed order of its incidence lists;
+//! 6. gather: each particle adds to its row sum the slot reactions of its cross-block pairs
+//!    (ascending pair order), its wall slots and its membrane force; then the second
+//!    half-kick (fused with the next step's 1. between outputs, in `step_many`); the step's
+//!    energy flows go to the ledger and the overlap guard stops on the lowest offender.
 //!
-//! Every sum in 4–6 runs in an order fixed by the particle ids, so the result is bitwise
-//! the same on any number of threads.
+//! Between steps the run driver (`src/run/`) checks the stage's end condition, writes the
+//! outputs whose schedule fires, and checkpoints. Every sum in 4–6 has an order fixed by the
+//! particle storage order (a Morton sort of the initial positions, fixed at build), so
+//! results are bitwise identical for any number of threads.
+//!
+//! How the passes are made fast without changing a bit of the result (packed records,
+//! touch windows, the lane kernel, the fused kick–drift, the team): ARCHITECTURE.md,
+//! "Performance mechanics".
 
 /// In a pass's dispatcher: return the AVX2 build's result (`$call`, an `unsafe fn` with
 /// `#[target_feature(enable = "avx2")]`) where the CPU has AVX2; elsewhere fall through
