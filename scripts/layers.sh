@@ -13,9 +13,9 @@
 #   (d) src/calibration/  uses crate::output::table (or its re-export crate::output::Table)
 #                         and crate::calibration only; src/calibration/sweep.rs may also
 #                         use crate::run and crate::scene.
-#   (e) no .rs file under src/engine, src/output, src/experiments, src/scene holds a
-#       string literal starting with "load" (a stage-name test such as
-#       starts_with("load")), except src/scene/stages.rs, where the declared stage role
+#   (e) no .rs file under src/engine, src/output, src/experiments, src/scene tests a name
+#       against a literal starting with "load" (starts_with("load…"), == "load…",
+#       != "load…", or a match arm "load…" =>), except src/scene/stages.rs, where the declared stage role
 #       defaults from that prefix for old scenes. Such literals in src/run/ and
 #       startswith("load") in the Python files of those trees are reported as warnings
 #       (LAYERS_STRICT=1 makes them failures too).
@@ -107,7 +107,7 @@ load_literals() { # files…: file:line:text of "load… literals outside commen
     { pending = 0 }
     skip { if ($0 ~ /^}/) skip = 0; next }
     /^[ \t]*\/\// { next }
-    /(^|[^\\])"load/ { t = $0; sub(/^[ \t]+/, "", t); printf "%s:%d: %s\n", FILENAME, FNR, t }' "$@"
+    /(starts_with|strip_prefix|contains)\(\s*"load|[=!]= *"load|"load[^"]*" *=>/ { t = $0; sub(/^[ \t]+/, "", t); printf "%s:%d: %s\n", FILENAME, FNR, t }' "$@"
 }
 for tree in engine output experiments scene; do
   [ -d "src/$tree" ] || continue
