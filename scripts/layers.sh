@@ -107,7 +107,7 @@ load_literals() { # files…: file:line:text of "load… literals outside commen
     { pending = 0 }
     skip { if ($0 ~ /^}/) skip = 0; next }
     /^[ \t]*\/\// { next }
-    /(starts_with|strip_prefix|contains)\(\s*"load|[=!]= *"load|"load[^"]*" *=>/ { t = $0; sub(/^[ \t]+/, "", t); printf "%s:%d: %s\n", FILENAME, FNR, t }' "$@"
+    /(starts_with|strip_prefix|contains)\([ \t]*"load|[=!]= *"load|"load[^"]*" *=>/ { t = $0; sub(/^[ \t]+/, "", t); printf "%s:%d: %s\n", FILENAME, FNR, t }' "$@"
 }
 for tree in engine output experiments scene; do
   [ -d "src/$tree" ] || continue
