@@ -47,6 +47,18 @@ impl Scene {
         }
     }
 
+    /// The array `table` (`materials`, `particles`) must have an entry.
+    fn at_least_one(&self, table: &str, len: usize) -> Result<(), SceneError> {
+        if len == 0 {
+            return Err(self.e(
+                table,
+                "[]",
+                format!("at least one [[{table}]] entry is needed"),
+            ));
+        }
+        Ok(())
+    }
+
     /// A membrane named under `key` must be one of the scene's `[[membranes]]`.
     fn membrane_ref(&self, key: String, name: &str) -> Result<usize, SceneError> {
         let f = &self.file;
@@ -164,13 +176,7 @@ impl Scene {
     /// `[[materials]]`.
     fn check_materials(&self) -> Result<(), SceneError> {
         let f = &self.file;
-        if f.materials.is_empty() {
-            return Err(self.e(
-                "materials",
-                "[]",
-                "at least one [[materials]] entry is needed",
-            ));
-        }
+        self.at_least_one("materials", f.materials.len())?;
         for (k, m) in f.materials.iter().enumerate() {
             let key = |s: &str| format!("materials.{k}.{s}");
             self.positive(key("young"), m.young)?;
@@ -294,13 +300,7 @@ impl Scene {
     /// `[[particles]]`.
     fn check_particles(&self) -> Result<(), SceneError> {
         let f = &self.file;
-        if f.particles.is_empty() {
-            return Err(self.e(
-                "particles",
-                "[]",
-                "at least one [[particles]] entry is needed",
-            ));
-        }
+        self.at_least_one("particles", f.particles.len())?;
         for (k, p) in f.particles.iter().enumerate() {
             let key = |s: &str| format!("particles.{k}.{s}");
             match p {
