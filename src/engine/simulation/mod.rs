@@ -136,14 +136,21 @@ pub struct Simulation {
     status: StepStatus,
     /// The passes' work arrays.
     work: Work,
-    /// Full-size radius of every particle \[m\]; grains have `radius_scale ×` this.
-    full_radius: Vec<f64>,
-    /// Current grain radius scale [-] (1 outside a growth stage).
-    radius_scale: f64,
-    /// Radius scale ramp of the stage (from the scale at its start) [-].
-    growth: Ramp,
+    /// The grains' radius scale, its stage ramp and their full-size radii.
+    growth: Growth,
     /// The threads that run the step's passes ([`crate::engine::team`]).
     team: Arc<Team>,
+}
+
+/// Grain growth to full size (a preparation stage): the grains' radii are `scale ×` their
+/// full-size radii, the scale following the stage's ramp.
+struct Growth {
+    /// Full-size radius of every particle \[m\]; grains have `scale ×` this.
+    full_radius: Vec<f64>,
+    /// Current grain radius scale [-] (1 outside a growth stage).
+    scale: f64,
+    /// Radius scale ramp of the stage (from the scale at its start) [-].
+    ramp: Ramp,
 }
 
 /// The contact constants, computed once from the materials and walls (a stage may
@@ -326,9 +333,11 @@ impl Simulation {
                 record_slots: true,
             },
             work: Work::default(),
-            full_radius: Vec::new(),
-            radius_scale: 1.0,
-            growth: Ramp::hold(1.0),
+            growth: Growth {
+                full_radius: Vec::new(),
+                scale: 1.0,
+                ramp: Ramp::hold(1.0),
+            },
             team: Arc::default(),
         };
         sim.tables.base_friction = sim
@@ -338,7 +347,7 @@ impl Simulation {
             .chain(&sim.tables.wall)
             .map(|c| (c.friction, c.rolling_friction))
             .collect();
-        sim.full_radius = sim.particles.radius.clone();
+        sim.growth.full_radius = sim.particles.radius.clone();
         sim.derive_particle_constants();
         sim.apply_overlap_limits();
         sim
@@ -355,9 +364,9 @@ impl Simulation {
                 *r = f * scale;
             }
         }
-        self.full_radius = full;
-        self.radius_scale = scale;
-        self.growth = Ramp::hold(scale);
+        self.growth.full_radius = full;
+        self.growth.scale = scale;
+        self.growth.ramp = Ramp::hold(scale);
         self.derive_particle_constants();
         self.invalidate_lists();
         self.status.forces_ready = false;
@@ -387,20 +396,20 @@ impl Simulation {
 
     /// Full-size radius of every particle slot \[m\].
     pub fn full_radius(&self) -> &[f64] {
-        &self.full_radius
+        &self.growth.full_radius
     }
 
     /// Current grain radius scale [-] (1 unless grains are growing to full size).
     pub fn radius_scale(&self) -> f64 {
-        self.radius_scale
+        self.growth.scale
     }
 
     /// Set the grain radius scale target of the stage just begun: ramped linearly from
     /// the current scale to `target` over `duration`; `None` keeps the current scale.
     pub fn begin_stage_growth(&mut self, target: Option<(f64, f64)>) {
-        let (t, d) = target.unwrap_or((self.radius_scale, 0.0));
-        self.growth = Ramp {
-            from: self.radius_scale,
+        let (t, d) = target.unwrap_or((self.growth.scale, 0.0));
+        self.growth.ramp = Ramp {
+            from: self.growth.scale,
             to: t,
             duration: d,
         };
@@ -750,19 +759,19 @@ impl Simulation {
     /// Grain growth (preparation): radii follow the stage's scale ramp at `tau` \[s\]; the
     /// travel bound grows by the largest radius change, so the lists stay valid.
     fn grow_grains(&mut self, tau: f64) {
-        let s = self.growth.at(tau);
-        if s != self.radius_scale {
+        let s = self.growth.ramp.at(tau);
+        if s != self.growth.scale {
             self.stale_packed();
             let p = &mut self.particles;
             let mut grow = 0.0f64;
             for i in 0..p.len() {
                 if p.kind[i] == ParticleKind::Grain {
-                    let r = self.full_radius[i] * s;
+                    let r = self.growth.full_radius[i] * s;
                     grow = grow.max((r - p.radius[i]).abs());
                     p.radius[i] = r;
                 }
             }
-            self.radius_scale = s;
+            self.growth.scale = s;
             self.status.travel += grow;
         }
     }
@@ -929,7 +938,7 @@ impl Simulation {
                 .iter()
                 .map(|m| (m.pressure, m.ramp))
                 .collect(),
-            growth: (self.radius_scale, self.growth),
+            growth: (self.growth.scale, self.growth.ramp),
             ledger: self.ledger,
         }
     }
@@ -959,7 +968,7 @@ impl Simulation {
             m.pressure = p;
             m.ramp = ramp;
         }
-        (self.radius_scale, self.growth) = s.growth;
+        (self.growth.scale, self.growth.ramp) = s.growth;
         self.ledger = s.ledger;
         self.derive_particle_constants();
         self.derive_block_bounds();
