@@ -110,7 +110,7 @@ duration = 1e-3
     sim.begin_stage_membranes(&scene.stage_membranes(0));
     let half = steps_for(1e-3, dt);
     sim.step_many(half).unwrap();
-    let tau = sim.time - sim.stage_start_time;
+    let tau = sim.time - sim.stage.start_time;
     let p_half = sim.membranes[0].pressure;
     assert!(
         rel(p_half, 2000.0 * tau / 2e-3) < 1e-9,
@@ -120,7 +120,7 @@ duration = 1e-3
     assert_eq!(sim.membranes[0].pressure, 2000.0);
     // The top ring rose with the platen: 0.1 m/s × the stage's time.
     let m = &sim.membranes[0];
-    let rise = 0.1 * (sim.time - sim.stage_start_time);
+    let rise = 0.1 * (sim.time - sim.stage.start_time);
     let n = m.clamped.len() / 2;
     for (q, &c) in m.clamped.iter().enumerate() {
         let z = sim.particles.pos[m.slots[c as usize] as usize].z;

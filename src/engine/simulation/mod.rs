@@ -57,7 +57,7 @@ mod state;
 
 pub use crate::engine::neighbor::WallList;
 pub use crate::engine::ramp::Ramp;
-pub use stage::{Entry, StageSettings};
+pub use stage::{CurrentStage, Entry, StageSettings};
 pub use state::{
     DynamicState, Ledger, Limits, PhaseTimes, SlotOut, SlotState, Unstable, WallState,
 };
@@ -99,16 +99,13 @@ pub struct Simulation {
     pub verlet: VerletList,
     /// Sphere–wall list.
     pub wall_list: WallList,
-    /// Motion of each wall in the current stage.
-    pub motions: Vec<Motion>,
     /// Steps since the start of the run.
     pub step: u64,
     /// Simulated time \[s\].
     pub time: f64,
-    /// Time at which the current stage started \[s\].
-    pub stage_start_time: f64,
-    /// Wall offsets at the stage start \[m\].
-    pub stage_origin: Vec<Vec3>,
+    /// The stage in progress: the walls' motions, when it started and where the walls
+    /// stood then.
+    pub stage: CurrentStage,
     /// Time spent in each phase since the simulation was built.
     pub phase_times: PhaseTimes,
     /// Membranes (edge springs, dashpots and follower pressure on node particles).
@@ -296,8 +293,11 @@ impl Simulation {
         let mut sim = Simulation {
             particles,
             materials,
-            motions: vec![Motion::Fixed; nw],
-            stage_origin: walls.iter().map(|w| w.offset).collect(),
+            stage: CurrentStage {
+                motions: vec![Motion::Fixed; nw],
+                start_time: 0.0,
+                origin: walls.iter().map(|w| w.offset).collect(),
+            },
             walls,
             gravity,
             dt,
@@ -306,7 +306,6 @@ impl Simulation {
             wall_list: WallList::default(),
             step: 0,
             time: 0.0,
-            stage_start_time: 0.0,
             phase_times: PhaseTimes::default(),
             membranes: Vec::new(),
             ledger: Ledger::default(),
@@ -478,7 +477,8 @@ impl Simulation {
 
     /// Whether any wall is force-controlled in the current stage.
     fn has_servo(&self) -> bool {
-        self.motions
+        self.stage
+            .motions
             .iter()
             .any(|m| matches!(m, Motion::Servo { .. }))
     }
@@ -490,7 +490,7 @@ impl Simulation {
                 force,
                 gain,
                 max_speed,
-            } = self.motions[w]
+            } = self.stage.motions[w]
             {
                 let crate::engine::walls::Shape::Plane { normal, .. } = self.walls[w].shape else {
                     continue;
@@ -625,9 +625,11 @@ impl Simulation {
     /// Begin a stage: walls move by `motions` relative to where they are now.
     pub fn begin_stage(&mut self, motions: Vec<Motion>) {
         assert_eq!(motions.len(), self.walls.len());
-        self.motions = motions;
-        self.stage_start_time = self.time;
-        self.stage_origin = self.walls.iter().map(|w| w.offset).collect();
+        self.stage = CurrentStage {
+            motions,
+            start_time: self.time,
+            origin: self.walls.iter().map(|w| w.offset).collect(),
+        };
     }
 
     /// Switch walls on or off (a removed mould); the wall list is rebuilt at the next step
@@ -658,7 +660,7 @@ impl Simulation {
             };
         }
         // Clamped rings take their platen's velocity before the stage's first drift.
-        let motions = &self.motions;
+        let motions = &self.stage.motions;
         let walls = &self.walls;
         carry_clamped_rings(&self.membranes, &mut self.particles, None, |w| {
             let v = match motions[w] {
@@ -735,7 +737,7 @@ impl Simulation {
     /// grain growth ramp, the membranes' pressure ramps, and the clamped rings carried by
     /// their platens.
     fn advance_drives(&mut self) {
-        let tau = self.time - self.stage_start_time;
+        let tau = self.time - self.stage.start_time;
         self.move_walls(tau);
         self.grow_grains(tau);
         self.ramp_pressures(tau);
@@ -745,13 +747,13 @@ impl Simulation {
     /// Place the walls at `tau` into the stage \[s\].
     fn move_walls(&mut self, tau: f64) {
         for (k, w) in self.walls.iter_mut().enumerate() {
-            if let Motion::Servo { .. } = self.motions[k] {
+            if let Motion::Servo { .. } = self.stage.motions[k] {
                 // Speed set by `servo_update` before the step.
                 w.offset += w.velocity * self.dt;
                 continue;
             }
-            let (d, v) = self.motions[k].at(tau);
-            w.offset = self.stage_origin[k] + d;
+            let (d, v) = self.stage.motions[k].at(tau);
+            w.offset = self.stage.origin[k] + d;
             w.velocity = v;
         }
     }
@@ -927,11 +929,11 @@ impl Simulation {
             walls: WallState {
                 offset: self.walls.iter().map(|w| w.offset).collect(),
                 velocity: self.walls.iter().map(|w| w.velocity).collect(),
-                stage_origin: self.stage_origin.clone(),
+                stage_origin: self.stage.origin.clone(),
             },
             step: self.step,
             time: self.time,
-            stage_start_time: self.stage_start_time,
+            stage_start_time: self.stage.start_time,
             forces_ready: self.status.forces_ready,
             membranes: self
                 .membranes
@@ -959,10 +961,10 @@ impl Simulation {
             w.offset = s.walls.offset[k];
             w.velocity = s.walls.velocity[k];
         }
-        self.stage_origin = s.walls.stage_origin;
+        self.stage.origin = s.walls.stage_origin;
         self.step = s.step;
         self.time = s.time;
-        self.stage_start_time = s.stage_start_time;
+        self.stage.start_time = s.stage_start_time;
         self.status.forces_ready = s.forces_ready;
         for (m, (p, ramp)) in self.membranes.iter_mut().zip(s.membranes) {
             m.pressure = p;

@@ -203,7 +203,7 @@ impl Simulation {
     pub fn servo_error(&self) -> f64 {
         let mut worst = 0.0f64;
         for w in 0..self.walls.len() {
-            let Motion::Servo { force, .. } = self.motions[w] else {
+            let Motion::Servo { force, .. } = self.stage.motions[w] else {
                 continue;
             };
             let mut load = 0.0;

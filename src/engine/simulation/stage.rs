@@ -1,9 +1,24 @@
 //! Entering a stage: [`StageSettings`] is what a stage asks of the engine, resolved once
 //! from the scene, and [`Simulation::enter_stage`] the one place it is applied, on a fresh
-//! entry and on a restored one alike.
+//! entry and on a restored one alike; [`CurrentStage`] is what the engine keeps of the stage
+//! in progress.
 
 use super::Simulation;
 use crate::engine::walls::Motion;
+use crate::engine::Vec3;
+
+/// The stage in progress as the step follows it: each wall moves by its motion from where
+/// it stood when the stage began, at the time since then.
+#[derive(Clone, Debug)]
+pub struct CurrentStage {
+    /// Motion of each wall in the stage.
+    pub motions: Vec<Motion>,
+    /// Simulated time at which the stage began \[s\].
+    pub start_time: f64,
+    /// Offset of each wall when the stage began \[m\] (a motion's displacement is added
+    /// to it).
+    pub origin: Vec<Vec3>,
+}
 
 /// What one stage sets in the engine, resolved from the scene before the run.
 #[derive(Clone, Debug)]
@@ -51,7 +66,7 @@ impl Simulation {
                 self.begin_stage_growth(s.growth);
             }
             Entry::Restored => {
-                self.motions = s.motions.clone();
+                self.stage.motions = s.motions.clone();
                 self.set_active_walls(&s.active_walls, false);
                 self.set_membrane_holds(&s.membrane_holds, false);
             }
