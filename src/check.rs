@@ -61,7 +61,7 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
         );
     }
     let _ = writeln!(s, "time step {:.6e} s: {}", choice.dt, choice.reason);
-    let _ = writeln!(s, "neighbour skin {:.4e} m", sim.verlet.skin);
+    let _ = writeln!(s, "neighbour skin {:.4e} m", sim.lists.verlet.skin);
     if sim.radius_scale() != 1.0 {
         let _ = writeln!(
             s,

@@ -331,7 +331,7 @@ fn settings(d: &mut String, sim: &Simulation, model: &str) {
     let _ = writeln!(
         d,
         "neighbor        {:e} bin\nneigh_modify    delay 0",
-        sim.verlet.skin
+        sim.lists.verlet.skin
     );
     materials(d, sim);
     let _ = writeln!(d, "pair_style      gran {model}\npair_coeff      * *");

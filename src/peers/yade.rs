@@ -46,7 +46,7 @@ pub(super) fn yade_script(
     );
     s.push_str("import math\n\n");
     let _ = writeln!(s, "DT = {:e}", sim.dt);
-    let _ = writeln!(s, "SKIN = {:e}", sim.verlet.skin);
+    let _ = writeln!(s, "SKIN = {:e}", sim.lists.verlet.skin);
     let g = sim.gravity;
     let _ = writeln!(s, "GRAVITY = ({:e}, {:e}, {:e})", g.x, g.y, g.z);
     materials(&mut s, sim);

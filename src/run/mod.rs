@@ -337,7 +337,7 @@ impl Run<'_> {
         if tot > 0.0 {
             log(cfg, &format!(
                 "{} listed pairs, {} wall entries; phases: integrate {:.1} %, neighbours {:.1} %, pairs and walls {:.1} %, membranes {:.1} %, gather {:.1} % of {:.2} s in steps",
-                sim.verlet.len(), sim.wall_list.particle.len(), 100.0 * pt.integrate / tot, 100.0 * pt.neighbors / tot, 100.0 * pt.pairs / tot, 100.0 * pt.membranes / tot, 100.0 * pt.gather / tot, tot
+                sim.lists.verlet.len(), sim.lists.wall_list.particle.len(), 100.0 * pt.integrate / tot, 100.0 * pt.neighbors / tot, 100.0 * pt.pairs / tot, 100.0 * pt.membranes / tot, 100.0 * pt.gather / tot, tot
             ));
         }
         self.out.finish()?;
@@ -376,7 +376,7 @@ impl Run<'_> {
             particles: sim.particles.len(),
             steps: sim.step,
             time: sim.time,
-            neighbor_rebuilds: sim.verlet.builds,
+            neighbor_rebuilds: sim.lists.verlet.builds,
             stages: reports,
             mass_scale: scene.file.time.mass_scale,
         };

@@ -197,7 +197,7 @@ impl Simulation {
             xp: &self.pairs.xcol_pair,
             po: &self.pairs.out,
             wo: &self.wall_slots.out,
-            ws: &self.wall_list.start,
+            ws: &self.lists.wall_list.start,
             rt: &self.work.row_total,
             ext: &self.work.ext_force,
             half_inv: &self.per_particle.half_inv,

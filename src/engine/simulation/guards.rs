@@ -92,8 +92,8 @@ impl Simulation {
                 });
             }
         }
-        for k in self.wall_list.start[i]..self.wall_list.start[i + 1] {
-            let wall = &self.walls[self.wall_list.wall[k as usize] as usize];
+        for k in self.lists.wall_list.start[i]..self.lists.wall_list.start[i + 1] {
+            let wall = &self.walls[self.lists.wall_list.wall[k as usize] as usize];
             if let Some(t) = wall.touch(&x) {
                 consider(
                     (p.radius[i] - t.dist) / p.radius[i],

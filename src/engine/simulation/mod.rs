@@ -95,10 +95,9 @@ pub struct Simulation {
     pub dt: f64,
     /// Contact law options.
     pub opts: ContactOptions,
-    /// Pair list.
-    pub verlet: VerletList,
-    /// Sphere–wall list.
-    pub wall_list: WallList,
+    /// The neighbour lists: candidate pairs and sphere–wall entries, with their contact
+    /// histories.
+    pub lists: NeighborLists,
     /// Steps since the start of the run.
     pub step: u64,
     /// Simulated time \[s\].
@@ -137,6 +136,15 @@ pub struct Simulation {
     growth: Growth,
     /// The threads that run the step's passes ([`crate::engine::team`]).
     team: Arc<Team>,
+}
+
+/// The neighbour lists, rebuilt together when the travel bound exceeds the skin (step 3);
+/// the slots of their entries are the simulation's.
+pub struct NeighborLists {
+    /// Candidate pairs within the skin, with their tangential and rolling histories.
+    pub verlet: VerletList,
+    /// Candidate sphere–wall entries within the skin, with their histories.
+    pub wall_list: WallList,
 }
 
 /// Grain growth to full size (a preparation stage): the grains' radii are `scale ×` their
@@ -186,7 +194,7 @@ struct PerParticle {
     clamped: Vec<bool>,
 }
 
-/// The slots of the pair list ([`Simulation::verlet`]), one per pair, and the
+/// The slots of the pair list ([`NeighborLists::verlet`]), one per pair, and the
 /// cross-block index the gather reads.
 #[derive(Default)]
 struct PairSlots {
@@ -203,7 +211,7 @@ struct PairSlots {
     xcol_pair: Vec<u32>,
 }
 
-/// The slots of the sphere–wall list ([`Simulation::wall_list`]), one per entry.
+/// The slots of the sphere–wall list ([`NeighborLists::wall_list`]), one per entry.
 #[derive(Default)]
 struct WallSlots {
     /// Forces and torques on the particles of the last force evaluation.
@@ -302,8 +310,10 @@ impl Simulation {
             gravity,
             dt,
             opts,
-            verlet: VerletList::new(skin),
-            wall_list: WallList::default(),
+            lists: NeighborLists {
+                verlet: VerletList::new(skin),
+                wall_list: WallList::default(),
+            },
             step: 0,
             time: 0.0,
             phase_times: PhaseTimes::default(),
@@ -579,7 +589,7 @@ impl Simulation {
 
     fn derive_pair_owners(&mut self) {
         let n = self.particles.len();
-        let v = &self.verlet;
+        let v = &self.lists.verlet;
         self.pairs.first = vec![0; v.len()];
         self.pairs.xcol_start = vec![0; n + 1];
         self.pairs.xcol_pair.clear();
@@ -605,7 +615,7 @@ impl Simulation {
 
     /// Where the row blocks start in the pair and wall lists (after a rebuild or a restore).
     fn derive_block_bounds(&mut self) {
-        let (rs, ws) = (&self.verlet.row_start, &self.wall_list.start);
+        let (rs, ws) = (&self.lists.verlet.row_start, &self.lists.wall_list.start);
         if rs.len() == self.particles.len() + 1 && ws.len() == rs.len() {
             self.blocks.pairs = self.blocks.rows.iter().map(|&b| rs[b] as usize).collect();
             self.blocks.walls = self.blocks.rows.iter().map(|&b| ws[b] as usize).collect();
@@ -681,29 +691,29 @@ impl Simulation {
         self.team.dismiss();
         self.sync_soa();
         let p = &self.particles;
+        let verlet = &mut self.lists.verlet;
         if self.membranes.is_empty() {
-            self.verlet.rebuild(&p.pos, &p.radius, self.opts.rolling);
+            verlet.rebuild(&p.pos, &p.radius, self.opts.rolling);
         } else {
             let bonded: Vec<bool> = p
                 .kind
                 .iter()
                 .map(|k| *k == ParticleKind::MembraneNode)
                 .collect();
-            self.verlet
-                .rebuild_excluding(&p.pos, &p.radius, self.opts.rolling, &bonded);
+            verlet.rebuild_excluding(&p.pos, &p.radius, self.opts.rolling, &bonded);
         }
         self.derive_pair_owners();
-        self.pairs.out = vec![SlotOut::default(); self.verlet.len()];
-        self.pairs.state = vec![0; self.verlet.len()];
+        self.pairs.out = vec![SlotOut::default(); self.lists.verlet.len()];
+        self.pairs.state = vec![0; self.lists.verlet.len()];
         // Clamped membrane nodes ride on their platens: no wall contacts.
         let p = &self.particles;
-        let wl = &mut self.wall_list;
+        let wl = &mut self.lists.wall_list;
         wl.rebuild(
             &p.pos,
             &p.radius,
             &self.walls,
             &self.per_particle.clamped,
-            self.verlet.skin,
+            self.lists.verlet.skin,
             self.opts.rolling,
         );
         self.wall_slots.out = vec![SlotOut::default(); wl.particle.len()];
@@ -720,16 +730,16 @@ impl Simulation {
     }
 
     fn needs_rebuild(&self) -> bool {
-        if self.verlet.row_start.len() != self.particles.len() + 1 {
+        if self.lists.verlet.row_start.len() != self.particles.len() + 1 {
             return true;
         }
-        let skin = self.verlet.skin;
+        let skin = self.lists.verlet.skin;
         if self.status.travel > 0.5 * skin {
             return true;
         }
         self.walls
             .iter()
-            .zip(&self.wall_list.ref_offset)
+            .zip(&self.lists.wall_list.ref_offset)
             .any(|(w, r)| self.status.travel + (w.offset - r).norm() > skin)
     }
 
@@ -919,10 +929,10 @@ impl Simulation {
     pub fn dynamic_state(&self) -> DynamicState {
         DynamicState {
             particles: self.particles.clone(),
-            verlet: self.verlet.clone(),
+            verlet: self.lists.verlet.clone(),
             pair_out: self.pairs.out.clone(),
             pair_state: self.pairs.state.clone(),
-            wall_list: self.wall_list.clone(),
+            wall_list: self.lists.wall_list.clone(),
             wall_out: self.wall_slots.out.clone(),
             wall_state: self.wall_slots.state.clone(),
             travel: self.status.travel,
@@ -950,10 +960,10 @@ impl Simulation {
         self.particles = s.particles;
         // The restored arrays are the state; the records are refreshed from them.
         self.records.arrays_replaced();
-        self.verlet = s.verlet;
+        self.lists.verlet = s.verlet;
         self.pairs.out = s.pair_out;
         self.pairs.state = s.pair_state;
-        self.wall_list = s.wall_list;
+        self.lists.wall_list = s.wall_list;
         self.wall_slots.out = s.wall_out;
         self.wall_slots.state = s.wall_state;
         self.status.travel = s.travel;

@@ -45,7 +45,7 @@ impl Simulation {
         touching.map(move |(k, _)| {
             let (i, j) = (
                 self.pairs.first[k] as usize,
-                self.verlet.partner[k] as usize,
+                self.lists.verlet.partner[k] as usize,
             );
             let d = p.pos[i] - p.pos[j];
             let dist = d.norm();
@@ -64,7 +64,7 @@ impl Simulation {
     /// The sphere–wall entries in touch in the last force evaluation (state ≠ 0), by
     /// ascending entry.
     pub(super) fn touching_walls(&self) -> impl Iterator<Item = WallSlot> + '_ {
-        let wl = &self.wall_list;
+        let wl = &self.lists.wall_list;
         let touching = self.wall_slots.state.iter().enumerate();
         touching.filter(|(_, &s)| s != 0).map(|(k, _)| WallSlot {
             k,
@@ -91,13 +91,13 @@ impl Simulation {
             }
             let r_star = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j]);
             let c = self.pair(p.material[i].0 as usize, p.material[j].0 as usize);
-            let (ht, hr) = (self.verlet.hist_t[k], self.verlet.hist_r.get(k));
+            let (ht, hr) = (self.lists.verlet.hist_t[k], self.lists.verlet.hist_r.get(k));
             let e = stored_energy(c, r_star, overlap, opts, ht, hr);
             contacts += e.normal;
             contacts += e.tangential;
             contacts += e.rolling;
         }
-        let wl = &self.wall_list;
+        let wl = &self.lists.wall_list;
         for WallSlot { k, i, w } in self.touching_walls() {
             let Some(t) = self.walls[w].touch(&p.pos[i]) else {
                 continue;
@@ -289,9 +289,10 @@ impl Simulation {
         // Every slot, pairs then wall entries: its state and the particles it joins (a
         // wall entry one).
         let pairs = self.pairs.state.iter().enumerate();
-        let pairs = pairs.map(|(k, &st)| (st, self.pairs.first[k], Some(self.verlet.partner[k])));
+        let pairs =
+            pairs.map(|(k, &st)| (st, self.pairs.first[k], Some(self.lists.verlet.partner[k])));
         let walls = self.wall_slots.state.iter().enumerate();
-        let walls = walls.map(|(k, &st)| (st, self.wall_list.particle[k], None));
+        let walls = walls.map(|(k, &st)| (st, self.lists.wall_list.particle[k], None));
         for (st, a, b) in pairs.chain(walls) {
             if st == 0 {
                 continue;

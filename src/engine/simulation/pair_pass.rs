@@ -42,7 +42,7 @@ impl Simulation {
         let consts = &self.tables.pair;
         let n_mat = self.tables.n_mat;
         let g = self.gravity;
-        let vl = &mut self.verlet;
+        let vl = &mut self.lists.verlet;
         let first = &self.pairs.first;
         let partner = &vl.partner;
         let blocks = &self.blocks.rows;
@@ -56,7 +56,7 @@ impl Simulation {
         );
         let totals = split_blocks(&mut self.work.row_total, blocks);
         // Wall entries are sorted by particle: split at the same particle blocks.
-        let wl = &mut self.wall_list;
+        let wl = &mut self.lists.wall_list;
         let wb = &self.blocks.walls;
         let wall_slots = split_slots(
             ROLLING,
