@@ -89,7 +89,7 @@ impl Simulation {
         let (force, torque) = (&p.force, &p.torque);
         let items = motion_chunks((&mut p.pos, &mut p.vel, &mut p.omega), PARTICLE_CHUNK);
         let mut parts = Vec::new();
-        self.team.map(
+        self.passes.team.map(
             items,
             None,
             |b, ((xs, vs), ws)| {
@@ -124,19 +124,19 @@ impl Simulation {
     /// first bringing the arrays up to date if only the records were.
     pub(super) fn stale_packed(&mut self) {
         self.sync_soa();
-        self.records.moved_through_arrays();
+        self.passes.records.moved_through_arrays();
     }
 
     /// Copy the records' positions, velocities and spins back into the particle arrays
     /// when they are behind.
     pub(super) fn sync_soa(&mut self) {
-        if !self.records.arrays_behind() {
+        if !self.passes.records.arrays_behind() {
             return;
         }
         let p = &mut self.particles;
-        let pk = &self.records.packed;
+        let pk = &self.passes.records.packed;
         let items = motion_chunks((&mut p.pos, &mut p.vel, &mut p.omega), ROW_BLOCK);
-        self.team.map(
+        self.passes.team.map(
             items,
             None,
             |b, ((xs, vs), ws)| {
@@ -146,19 +146,20 @@ impl Simulation {
             },
             &mut Vec::new(),
         );
-        self.records.arrays_synced();
+        self.passes.records.arrays_synced();
     }
 
     /// Copy the particle arrays into the records the pair loop reads.
     pub(super) fn refresh_packed(&mut self) {
         debug_assert!(
-            !self.records.arrays_behind(),
+            !self.passes.records.arrays_behind(),
             "the particle arrays are current before a refresh"
         );
         let p = &self.particles;
-        self.records.packed.resize(p.len(), Packed::default());
-        let items: Vec<_> = self.records.packed.chunks_mut(ROW_BLOCK).collect();
-        self.team.map(
+        let passes = &mut self.passes;
+        passes.records.packed.resize(p.len(), Packed::default());
+        let items: Vec<_> = passes.records.packed.chunks_mut(ROW_BLOCK).collect();
+        passes.team.map(
             items,
             None,
             |b, chunk| {
@@ -169,7 +170,7 @@ impl Simulation {
             },
             &mut Vec::new(),
         );
-        self.records.refreshed();
+        passes.records.refreshed();
     }
 
     /// Step 6 with the second half-kick; with `drift_next`, also the first half-kick and
@@ -192,14 +193,15 @@ impl Simulation {
             torque,
             ..
         } = &mut self.particles;
+        let (contacts, passes) = (&self.contacts, &mut self.passes);
         let ctx = GatherCtx {
-            xs: &self.pairs.xcol_start,
-            xp: &self.pairs.xcol_pair,
-            po: &self.pairs.out,
-            wo: &self.wall_slots.out,
+            xs: &contacts.pairs.xcol_start,
+            xp: &contacts.pairs.xcol_pair,
+            po: &contacts.pairs.out,
+            wo: &contacts.walls.out,
             ws: &self.lists.wall_list.start,
-            rt: &self.work.row_total,
-            ext: &self.work.ext_force,
+            rt: &passes.work.row_total,
+            ext: &passes.work.ext_force,
             half_inv: &self.per_particle.half_inv,
             clamped: &self.per_particle.clamped,
             dt,
@@ -210,7 +212,7 @@ impl Simulation {
             soa: !self.membranes.is_empty(),
         };
         // A drift also writes the records the next pair pass reads.
-        self.records.packed.resize(n, Packed::default());
+        passes.records.packed.resize(n, Packed::default());
         // Chunks of ROW_BLOCK particles, as the pair pass uses.
         let items: Vec<_> = force
             .chunks_mut(ROW_BLOCK)
@@ -218,16 +220,16 @@ impl Simulation {
             .zip(vel.chunks_mut(ROW_BLOCK))
             .zip(omega.chunks_mut(ROW_BLOCK))
             .zip(pos.chunks_mut(ROW_BLOCK))
-            .zip(self.records.packed.chunks_mut(ROW_BLOCK))
+            .zip(passes.records.packed.chunks_mut(ROW_BLOCK))
             .map(|(((((f, t), v), w), x), pk)| GatherBlock { f, t, v, w, x, pk })
             .collect();
         // The pair pass's cut, so each thread gathers the particles whose pairs it just
         // computed.
-        let pb = &self.blocks.pairs;
+        let pb = &passes.blocks.pairs;
         let weight = (pb.len() == items.len() + 1).then_some(&pb[..]);
-        let mut parts = std::mem::take(&mut self.work.gather_parts);
+        let mut parts = std::mem::take(&mut passes.work.gather_parts);
         let ctx_soa = ctx.soa;
-        self.team.map(
+        passes.team.map(
             items,
             weight,
             |b, blk| gather_block(&ctx, b * ROW_BLOCK, blk),
@@ -237,11 +239,11 @@ impl Simulation {
             .iter()
             .copied()
             .fold((0.0, u32::MAX), max_speed_first_bad);
-        self.work.gather_parts = parts;
+        passes.work.gather_parts = parts;
         if kick {
             // A drift leaves the records current (and the arrays too where membranes
             // read them); a kick alone writes the arrays.
-            self.records.after_kick(drift, ctx_soa);
+            passes.records.after_kick(drift, ctx_soa);
         }
         r
     }

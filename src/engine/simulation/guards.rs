@@ -25,13 +25,14 @@ impl Simulation {
 
     /// Write the overlap bounds into the pair and wall constants.
     pub(super) fn apply_overlap_limits(&mut self) {
-        let n = self.tables.n_mat;
+        let n = self.contacts.tables.n_mat;
         for a in 0..n {
             for b in 0..n {
-                self.tables.pair[a * n + b].overlap_ratio = self.overlap_limit(a, Some(b)).0;
+                self.contacts.tables.pair[a * n + b].overlap_ratio =
+                    self.overlap_limit(a, Some(b)).0;
             }
             for w in 0..self.walls.len() {
-                self.tables.wall[w * n + a].overlap_ratio = self.overlap_limit(a, None).0;
+                self.contacts.tables.wall[w * n + a].overlap_ratio = self.overlap_limit(a, None).0;
             }
         }
     }

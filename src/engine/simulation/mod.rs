@@ -111,29 +111,43 @@ pub struct Simulation {
     pub membranes: Vec<Sleeve>,
     /// Energy flows since the run began.
     pub ledger: Ledger,
-    /// The contact constants of every material pair and wall entry.
-    tables: ContactTables,
+    /// The contact constants and the slots of the last force evaluation.
+    contacts: Contacts,
     /// What is derived per particle for the kick and the wall list.
     per_particle: PerParticle,
-    /// The pair list's slots: owners, results, states and the cross-block index.
-    pairs: PairSlots,
-    /// The sphere–wall list's results and states.
-    wall_slots: WallSlots,
-    /// The particles' numbers packed for the pair loop and which copy of the motion is
-    /// current ([`Records`]): in a scene without membranes the fused drift writes only
-    /// the records, and the last step of a batch (or a rebuild, or an error) copies them
-    /// back ([`Self::sync_soa`]).
-    records: Records,
-    /// Where the fixed row blocks start in the particles, pairs and wall entries.
-    blocks: RowBlocks,
     /// The instability guards, their settings and their last finding.
     guards: Guards,
     /// What the next step must redo or write.
     status: StepStatus,
-    /// The passes' work arrays.
-    work: Work,
     /// The grains' radius scale, its stage ramp and their full-size radii.
     growth: Growth,
+    /// How the passes run: packed records, row blocks, work arrays and threads.
+    passes: Passes,
+}
+
+/// The contact constants and, one slot per entry of the neighbour lists, what the last
+/// force evaluation left (results, states, and for pairs the cross-block index).
+struct Contacts {
+    /// The contact constants of every material pair and wall entry.
+    tables: ContactTables,
+    /// The pair list's slots: owners, results, states and the cross-block index.
+    pairs: PairSlots,
+    /// The sphere–wall list's results and states.
+    walls: WallSlots,
+}
+
+/// What the passes run with besides the state they advance: the packed records, the row
+/// blocks, the work arrays and the team of threads.
+struct Passes {
+    /// The particles' numbers packed for the pair loop and which copy of the motion is
+    /// current ([`Records`]): in a scene without membranes the fused drift writes only
+    /// the records, and the last step of a batch (or a rebuild, or an error) copies them
+    /// back ([`Simulation::sync_soa`]).
+    records: Records,
+    /// Where the fixed row blocks start in the particles, pairs and wall entries.
+    blocks: RowBlocks,
+    /// The passes' work arrays.
+    work: Work,
     /// The threads that run the step's passes ([`crate::engine::team`]).
     team: Arc<Team>,
 }
@@ -319,17 +333,17 @@ impl Simulation {
             phase_times: PhaseTimes::default(),
             membranes: Vec::new(),
             ledger: Ledger::default(),
-            tables: ContactTables {
-                pair: pair_consts,
-                wall: wall_consts,
-                n_mat,
-                base_friction: Vec::new(),
+            contacts: Contacts {
+                tables: ContactTables {
+                    pair: pair_consts,
+                    wall: wall_consts,
+                    n_mat,
+                    base_friction: Vec::new(),
+                },
+                pairs: PairSlots::default(),
+                walls: WallSlots::default(),
             },
             per_particle: PerParticle::default(),
-            pairs: PairSlots::default(),
-            wall_slots: WallSlots::default(),
-            records: Records::default(),
-            blocks: RowBlocks::default(),
             guards: Guards {
                 limits: Limits::default(),
                 membrane_material: vec![false; n_mat],
@@ -341,19 +355,23 @@ impl Simulation {
                 forces_ready: false,
                 record_slots: true,
             },
-            work: Work::default(),
             growth: Growth {
                 full_radius: Vec::new(),
                 scale: 1.0,
                 ramp: Ramp::hold(1.0),
             },
-            team: Arc::default(),
+            passes: Passes {
+                records: Records::default(),
+                blocks: RowBlocks::default(),
+                work: Work::default(),
+                team: Arc::default(),
+            },
         };
-        sim.tables.base_friction = sim
-            .tables
+        let tables = &mut sim.contacts.tables;
+        tables.base_friction = tables
             .pair
             .iter()
-            .chain(&sim.tables.wall)
+            .chain(&tables.wall)
             .map(|c| (c.friction, c.rolling_friction))
             .collect();
         sim.growth.full_radius = sim.particles.radius.clone();
@@ -396,8 +414,9 @@ impl Simulation {
     /// for the stage just begun, e.g. a frictionless preparation; `None` restores the
     /// scene's values.
     pub fn set_stage_friction(&mut self, mu: Option<f64>, mu_r: Option<f64>) {
-        let consts = self.tables.pair.iter_mut().chain(&mut self.tables.wall);
-        for (c, &(b, b_r)) in consts.zip(&self.tables.base_friction) {
+        let tables = &mut self.contacts.tables;
+        let consts = tables.pair.iter_mut().chain(&mut tables.wall);
+        for (c, &(b, b_r)) in consts.zip(&tables.base_friction) {
             c.friction = mu.unwrap_or(b);
             c.rolling_friction = mu_r.unwrap_or(b_r);
         }
@@ -476,7 +495,7 @@ impl Simulation {
                 } * self.dt;
             }
         }
-        let s = self.work.step_energy;
+        let s = self.passes.work.step_energy;
         let l = &mut self.ledger;
         l.platen += s.platen + clamp;
         l.clamp += clamp;
@@ -536,7 +555,7 @@ impl Simulation {
         }
         self.membranes.push(m);
         self.apply_overlap_limits();
-        self.work.ext_force = vec![Vec3::zeros(); self.particles.len()];
+        self.passes.work.ext_force = vec![Vec3::zeros(); self.particles.len()];
         self.derive_particle_constants();
         self.invalidate_lists();
         self.status.forces_ready = false;
@@ -577,12 +596,13 @@ impl Simulation {
         }
         self.guards.r_min = p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         let n = p.len();
-        self.blocks.rows = (0..n)
+        let blocks = &mut self.passes.blocks;
+        blocks.rows = (0..n)
             .step_by(ROW_BLOCK)
             .chain(std::iter::once(n))
             .collect();
-        if self.blocks.rows.len() == 1 {
-            self.blocks.rows.insert(0, 0);
+        if blocks.rows.len() == 1 {
+            blocks.rows.insert(0, 0);
         }
         self.derive_pair_owners();
     }
@@ -590,26 +610,27 @@ impl Simulation {
     fn derive_pair_owners(&mut self) {
         let n = self.particles.len();
         let v = &self.lists.verlet;
-        self.pairs.first = vec![0; v.len()];
-        self.pairs.xcol_start = vec![0; n + 1];
-        self.pairs.xcol_pair.clear();
+        let pairs = &mut self.contacts.pairs;
+        pairs.first = vec![0; v.len()];
+        pairs.xcol_start = vec![0; n + 1];
+        pairs.xcol_pair.clear();
         if v.row_start.len() != n + 1 {
             return;
         }
         for i in 0..n {
             for k in v.row_start[i]..v.row_start[i + 1] {
-                self.pairs.first[k as usize] = i as u32;
+                pairs.first[k as usize] = i as u32;
             }
         }
         let block_of = |i: usize| i / ROW_BLOCK;
         for j in 0..n {
             for c in v.col_start[j]..v.col_start[j + 1] {
                 let k = v.col_pair[c as usize];
-                if block_of(self.pairs.first[k as usize] as usize) != block_of(j) {
-                    self.pairs.xcol_pair.push(k);
+                if block_of(pairs.first[k as usize] as usize) != block_of(j) {
+                    pairs.xcol_pair.push(k);
                 }
             }
-            self.pairs.xcol_start[j + 1] = self.pairs.xcol_pair.len() as u32;
+            pairs.xcol_start[j + 1] = pairs.xcol_pair.len() as u32;
         }
     }
 
@@ -617,19 +638,22 @@ impl Simulation {
     fn derive_block_bounds(&mut self) {
         let (rs, ws) = (&self.lists.verlet.row_start, &self.lists.wall_list.start);
         if rs.len() == self.particles.len() + 1 && ws.len() == rs.len() {
-            self.blocks.pairs = self.blocks.rows.iter().map(|&b| rs[b] as usize).collect();
-            self.blocks.walls = self.blocks.rows.iter().map(|&b| ws[b] as usize).collect();
+            let blocks = &mut self.passes.blocks;
+            blocks.pairs = blocks.rows.iter().map(|&b| rs[b] as usize).collect();
+            blocks.walls = blocks.rows.iter().map(|&b| ws[b] as usize).collect();
         }
     }
 
     /// Pair constants of two materials.
     pub fn pair(&self, a: usize, b: usize) -> &PairConstants {
-        &self.tables.pair[a * self.tables.n_mat + b]
+        let t = &self.contacts.tables;
+        &t.pair[a * t.n_mat + b]
     }
 
     /// Pair constants of wall `w` with material `m`.
     pub fn wall_pair(&self, w: usize, m: usize) -> &PairConstants {
-        &self.tables.wall[w * self.tables.n_mat + m]
+        let t = &self.contacts.tables;
+        &t.wall[w * t.n_mat + m]
     }
 
     /// Begin a stage: walls move by `motions` relative to where they are now.
@@ -688,7 +712,7 @@ impl Simulation {
 
     fn rebuild(&mut self) {
         // The rebuild's own rayon passes need the pool's threads.
-        self.team.dismiss();
+        self.passes.team.dismiss();
         self.sync_soa();
         let p = &self.particles;
         let verlet = &mut self.lists.verlet;
@@ -703,8 +727,8 @@ impl Simulation {
             verlet.rebuild_excluding(&p.pos, &p.radius, self.opts.rolling, &bonded);
         }
         self.derive_pair_owners();
-        self.pairs.out = vec![SlotOut::default(); self.lists.verlet.len()];
-        self.pairs.state = vec![0; self.lists.verlet.len()];
+        self.contacts.pairs.out = vec![SlotOut::default(); self.lists.verlet.len()];
+        self.contacts.pairs.state = vec![0; self.lists.verlet.len()];
         // Clamped membrane nodes ride on their platens: no wall contacts.
         let p = &self.particles;
         let wl = &mut self.lists.wall_list;
@@ -716,8 +740,8 @@ impl Simulation {
             self.lists.verlet.skin,
             self.opts.rolling,
         );
-        self.wall_slots.out = vec![SlotOut::default(); wl.particle.len()];
-        self.wall_slots.state = vec![0; wl.particle.len()];
+        self.contacts.walls.out = vec![SlotOut::default(); wl.particle.len()];
+        self.contacts.walls.state = vec![0; wl.particle.len()];
         self.status.travel = 0.0;
         self.derive_block_bounds();
     }
@@ -801,7 +825,7 @@ impl Simulation {
         let walls = &self.walls;
         // Fresh records follow the carried nodes (so a sleeve's rings do not cost a
         // refresh of every record each step).
-        let pk = self.records.fresh_mut();
+        let pk = self.passes.records.fresh_mut();
         let moved = carry_clamped_rings(&self.membranes, &mut self.particles, pk, |w| {
             (walls[w].plane(), walls[w].velocity)
         });
@@ -896,7 +920,7 @@ impl Simulation {
 
     /// Steps 4–5, the one place they run (for the first evaluation and every step), timed.
     fn compute_forces(&mut self) {
-        self.work.step_energy = Ledger::default();
+        self.passes.work.step_energy = Ledger::default();
         let t0 = std::time::Instant::now();
         self.compute_pairs();
         let t1 = std::time::Instant::now();
@@ -914,13 +938,13 @@ impl Simulation {
             let (damping, vacuum) = m.forces(
                 &self.particles,
                 self.dt,
-                &self.team,
-                &mut self.work.membrane,
-                &mut self.work.ext_force,
+                &self.passes.team,
+                &mut self.passes.work.membrane,
+                &mut self.passes.work.ext_force,
             );
-            self.work.step_energy.damping += damping;
+            self.passes.work.step_energy.damping += damping;
             if let Some(vacuum) = vacuum {
-                self.work.step_energy.vacuum += vacuum;
+                self.passes.work.step_energy.vacuum += vacuum;
             }
         }
     }
@@ -930,11 +954,11 @@ impl Simulation {
         DynamicState {
             particles: self.particles.clone(),
             verlet: self.lists.verlet.clone(),
-            pair_out: self.pairs.out.clone(),
-            pair_state: self.pairs.state.clone(),
+            pair_out: self.contacts.pairs.out.clone(),
+            pair_state: self.contacts.pairs.state.clone(),
             wall_list: self.lists.wall_list.clone(),
-            wall_out: self.wall_slots.out.clone(),
-            wall_state: self.wall_slots.state.clone(),
+            wall_out: self.contacts.walls.out.clone(),
+            wall_state: self.contacts.walls.state.clone(),
             travel: self.status.travel,
             walls: WallState {
                 offset: self.walls.iter().map(|w| w.offset).collect(),
@@ -959,13 +983,13 @@ impl Simulation {
     pub fn restore(&mut self, s: DynamicState) {
         self.particles = s.particles;
         // The restored arrays are the state; the records are refreshed from them.
-        self.records.arrays_replaced();
+        self.passes.records.arrays_replaced();
         self.lists.verlet = s.verlet;
-        self.pairs.out = s.pair_out;
-        self.pairs.state = s.pair_state;
+        self.contacts.pairs.out = s.pair_out;
+        self.contacts.pairs.state = s.pair_state;
         self.lists.wall_list = s.wall_list;
-        self.wall_slots.out = s.wall_out;
-        self.wall_slots.state = s.wall_state;
+        self.contacts.walls.out = s.wall_out;
+        self.contacts.walls.state = s.wall_state;
         self.status.travel = s.travel;
         for (k, w) in self.walls.iter_mut().enumerate() {
             w.offset = s.walls.offset[k];

@@ -41,10 +41,11 @@ impl Simulation {
     /// with their geometry at the current positions (read-only; outputs and guards).
     pub(super) fn touching_pairs(&self) -> impl Iterator<Item = PairTouch> + '_ {
         let p = &self.particles;
-        let touching = self.pairs.state.iter().enumerate().filter(|(_, &s)| s != 0);
+        let pairs = &self.contacts.pairs;
+        let touching = pairs.state.iter().enumerate().filter(|(_, &s)| s != 0);
         touching.map(move |(k, _)| {
             let (i, j) = (
-                self.pairs.first[k] as usize,
+                pairs.first[k] as usize,
                 self.lists.verlet.partner[k] as usize,
             );
             let d = p.pos[i] - p.pos[j];
@@ -65,7 +66,7 @@ impl Simulation {
     /// ascending entry.
     pub(super) fn touching_walls(&self) -> impl Iterator<Item = WallSlot> + '_ {
         let wl = &self.lists.wall_list;
-        let touching = self.wall_slots.state.iter().enumerate();
+        let touching = self.contacts.walls.state.iter().enumerate();
         touching.filter(|(_, &s)| s != 0).map(|(k, _)| WallSlot {
             k,
             i: wl.particle[k] as usize,
@@ -192,7 +193,7 @@ impl Simulation {
     pub fn wall_load(&self, w: usize) -> Vec3 {
         let mut f = Vec3::zeros();
         for s in self.touching_walls().filter(|s| s.w == w) {
-            f -= self.wall_slots.out[s.k].force;
+            f -= self.contacts.walls.out[s.k].force;
         }
         f
     }
@@ -228,7 +229,7 @@ impl Simulation {
     pub fn wall_loads(&self) -> Vec<(Vec3, Vec3)> {
         let mut loads = vec![(Vec3::zeros(), Vec3::zeros()); self.walls.len()];
         for WallSlot { k, i, w } in self.touching_walls() {
-            let f = self.wall_slots.out[k].force;
+            let f = self.contacts.walls.out[k].force;
             let wall = &self.walls[w];
             let x = self.particles.pos[i];
             let contact = wall.touch(&x).map_or(x, |t| x - t.n * t.dist);
@@ -240,8 +241,9 @@ impl Simulation {
 
     /// Number of particle–particle contacts in touch, and of sliding ones.
     pub fn contact_counts(&self) -> (usize, usize) {
-        let touching = self.pairs.state.iter().filter(|&&s| s > 0).count();
-        let sliding = self.pairs.state.iter().filter(|&&s| s == 2).count();
+        let state = &self.contacts.pairs.state;
+        let touching = state.iter().filter(|&&s| s > 0).count();
+        let sliding = state.iter().filter(|&&s| s == 2).count();
         (touching, sliding)
     }
 
@@ -261,12 +263,13 @@ impl Simulation {
         let net: f64 = free.map(|i| p.force[i].norm()).sum();
         let mut contact = 0.0;
         let mut count = 0usize;
-        let slots = self
+        let c = &self.contacts;
+        let slots = c
             .pairs
             .out
             .iter()
-            .zip(&self.pairs.state)
-            .chain(self.wall_slots.out.iter().zip(&self.wall_slots.state));
+            .zip(&c.pairs.state)
+            .chain(c.walls.out.iter().zip(&c.walls.state));
         for (o, s) in slots {
             if *s > 0 {
                 contact += o.force.norm();
@@ -288,10 +291,10 @@ impl Simulation {
         let (mut touching, mut sliding) = (0usize, 0usize);
         // Every slot, pairs then wall entries: its state and the particles it joins (a
         // wall entry one).
-        let pairs = self.pairs.state.iter().enumerate();
-        let pairs =
-            pairs.map(|(k, &st)| (st, self.pairs.first[k], Some(self.lists.verlet.partner[k])));
-        let walls = self.wall_slots.state.iter().enumerate();
+        let (slots, partner) = (&self.contacts.pairs, &self.lists.verlet.partner);
+        let pairs = slots.state.iter().enumerate();
+        let pairs = pairs.map(|(k, &st)| (st, slots.first[k], Some(partner[k])));
+        let walls = self.contacts.walls.state.iter().enumerate();
         let walls = walls.map(|(k, &st)| (st, self.lists.wall_list.particle[k], None));
         for (st, a, b) in pairs.chain(walls) {
             if st == 0 {
@@ -330,11 +333,12 @@ impl Simulation {
     /// (storage indices; map them to ids with `particles.id`).
     pub fn contacts(&self) -> Vec<(u32, u32, Vec3, Vec3)> {
         let p = &self.particles;
+        let slots = &self.contacts.pairs.out;
         let mut out = Vec::new();
         for t in self.touching_pairs() {
             let i = t.i;
             let point = p.pos[i] - t.d / t.dist * (p.radius[i] - 0.5 * t.overlap);
-            out.push((i as u32, t.j as u32, self.pairs.out[t.k].force, point));
+            out.push((i as u32, t.j as u32, slots[t.k].force, point));
         }
         out
     }
@@ -390,7 +394,7 @@ impl Simulation {
         let p = &self.particles;
         let mut s = nalgebra::Matrix3::<f64>::zeros();
         for t in self.touching_pairs() {
-            let (i, j, f) = (t.i, t.j, self.pairs.out[t.k].force);
+            let (i, j, f) = (t.i, t.j, self.contacts.pairs.out[t.k].force);
             let n = t.d / t.dist;
             if inside(&p.pos[i]) {
                 s += f * (-n * (p.radius[i] - 0.5 * t.overlap)).transpose();
@@ -404,7 +408,7 @@ impl Simulation {
                 continue;
             }
             if let Some(t) = self.walls[w].touch(&p.pos[i]) {
-                s += self.wall_slots.out[k].force * (-t.n * t.dist).transpose();
+                s += self.contacts.walls.out[k].force * (-t.n * t.dist).transpose();
             }
         }
         for i in 0..p.len() {

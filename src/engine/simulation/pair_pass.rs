@@ -32,35 +32,36 @@ impl Simulation {
     pub(super) fn pair_pass<const ROLLING: bool>(&mut self) -> u32 {
         // The records are fresh after a fused drift; anything else that moved particles
         // since (a first half-kick, carried rings, growing radii) left them stale.
-        if !self.records.is_fresh() {
+        if !self.passes.records.is_fresh() {
             self.refresh_packed();
         }
+        let (contacts, passes) = (&mut self.contacts, &mut self.passes);
         let p = &self.particles;
         let n = p.len();
         let dt = self.dt;
         let opts = self.opts;
-        let consts = &self.tables.pair;
-        let n_mat = self.tables.n_mat;
+        let consts = &contacts.tables.pair;
+        let n_mat = contacts.tables.n_mat;
         let g = self.gravity;
         let vl = &mut self.lists.verlet;
-        let first = &self.pairs.first;
+        let first = &contacts.pairs.first;
         let partner = &vl.partner;
-        let blocks = &self.blocks.rows;
-        let pair_bounds = &self.blocks.pairs;
-        self.work.row_total.resize(n, Sums::default());
+        let blocks = &passes.blocks.rows;
+        let pair_bounds = &passes.blocks.pairs;
+        passes.work.row_total.resize(n, Sums::default());
         let pair_slots = split_slots(
             ROLLING,
-            (&mut self.pairs.out, &mut self.pairs.state),
+            (&mut contacts.pairs.out, &mut contacts.pairs.state),
             (&mut vl.hist_t, &mut vl.hist_r),
             pair_bounds,
         );
-        let totals = split_blocks(&mut self.work.row_total, blocks);
+        let totals = split_blocks(&mut passes.work.row_total, blocks);
         // Wall entries are sorted by particle: split at the same particle blocks.
         let wl = &mut self.lists.wall_list;
-        let wb = &self.blocks.walls;
+        let wb = &passes.blocks.walls;
         let wall_slots = split_slots(
             ROLLING,
-            (&mut self.wall_slots.out, &mut self.wall_slots.state),
+            (&mut contacts.walls.out, &mut contacts.walls.state),
             (&mut wl.hist_t, &mut wl.hist_r),
             wb,
         );
@@ -71,18 +72,18 @@ impl Simulation {
         );
         let wctx = WallCtx {
             p,
-            pk: &self.records.packed,
+            pk: &passes.records.packed,
             walls: &self.walls,
             owner: &wl.particle,
             which: &wl.wall,
-            consts: &self.tables.wall,
+            consts: &contacts.tables.wall,
             n_mat,
             opts,
             dt,
         };
         let ctx = PairCtx {
             p,
-            pk: &self.records.packed,
+            pk: &passes.records.packed,
             first,
             partner,
             consts,
@@ -103,7 +104,7 @@ impl Simulation {
             .collect();
         // Each thread's own blocks are cut by pair counts (the cost), the same cut for the
         // wall and gather passes.
-        self.team.map(
+        passes.team.map(
             items,
             Some(pair_bounds),
             |b, (pairs, w)| {
@@ -117,20 +118,20 @@ impl Simulation {
                     walls: wall_energy,
                 }
             },
-            &mut self.work.block_energy,
+            &mut passes.work.block_energy,
         );
         // Block sums in block order, the pairs' then the walls': the same totals on any
         // number of threads.
         let mut breach = u32::MAX;
-        for b in &self.work.block_energy {
+        for b in &passes.work.block_energy {
             breach = breach.min(b.breach);
-            self.work.step_energy.damping += b.pairs[0];
-            self.work.step_energy.friction += b.pairs[1];
+            passes.work.step_energy.damping += b.pairs[0];
+            passes.work.step_energy.friction += b.pairs[1];
         }
-        for b in &self.work.block_energy {
-            self.work.step_energy.platen += b.walls[0];
-            self.work.step_energy.damping += b.walls[1];
-            self.work.step_energy.friction += b.walls[2];
+        for b in &passes.work.block_energy {
+            passes.work.step_energy.platen += b.walls[0];
+            passes.work.step_energy.damping += b.walls[1];
+            passes.work.step_energy.friction += b.walls[2];
         }
         breach
     }
