@@ -89,6 +89,8 @@ pub struct Simulation {
     pub materials: Vec<Material>,
     /// Walls.
     pub walls: Vec<Wall>,
+    /// Membranes (edge springs, dashpots and follower pressure on node particles).
+    pub membranes: Vec<Sleeve>,
     /// Gravity [m/s²].
     pub gravity: Vec3,
     /// Time step \[s\].
@@ -107,8 +109,6 @@ pub struct Simulation {
     pub stage: CurrentStage,
     /// Time spent in each phase since the simulation was built.
     pub phase_times: PhaseTimes,
-    /// Membranes (edge springs, dashpots and follower pressure on node particles).
-    pub membranes: Vec<Sleeve>,
     /// Energy flows since the run began.
     pub ledger: Ledger,
     /// The contact constants and the slots of the last force evaluation.
