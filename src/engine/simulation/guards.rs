@@ -25,13 +25,14 @@ impl Simulation {
 
     /// Write the overlap bounds into the pair and wall constants.
     pub(super) fn apply_overlap_limits(&mut self) {
-        let n = self.tables.n_mat;
+        let n = self.contacts.tables.n_mat;
         for a in 0..n {
             for b in 0..n {
-                self.tables.pair[a * n + b].overlap_ratio = self.overlap_limit(a, Some(b)).0;
+                self.contacts.tables.pair[a * n + b].overlap_ratio =
+                    self.overlap_limit(a, Some(b)).0;
             }
             for w in 0..self.walls.len() {
-                self.tables.wall[w * n + a].overlap_ratio = self.overlap_limit(a, None).0;
+                self.contacts.tables.wall[w * n + a].overlap_ratio = self.overlap_limit(a, None).0;
             }
         }
     }
@@ -92,8 +93,8 @@ impl Simulation {
                 });
             }
         }
-        for k in self.wall_list.start[i]..self.wall_list.start[i + 1] {
-            let wall = &self.walls[self.wall_list.wall[k as usize] as usize];
+        for k in self.lists.wall_list.start[i]..self.lists.wall_list.start[i + 1] {
+            let wall = &self.walls[self.lists.wall_list.wall[k as usize] as usize];
             if let Some(t) = wall.touch(&x) {
                 consider(
                     (p.radius[i] - t.dist) / p.radius[i],

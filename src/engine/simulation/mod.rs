@@ -57,7 +57,7 @@ mod state;
 
 pub use crate::engine::neighbor::WallList;
 pub use crate::engine::ramp::Ramp;
-pub use stage::{Entry, StageSettings};
+pub use stage::{CurrentStage, Entry, StageSettings};
 pub use state::{
     DynamicState, Ledger, Limits, PhaseTimes, SlotOut, SlotState, Unstable, WallState,
 };
@@ -89,61 +89,87 @@ pub struct Simulation {
     pub materials: Vec<Material>,
     /// Walls.
     pub walls: Vec<Wall>,
+    /// Membranes (edge springs, dashpots and follower pressure on node particles).
+    pub membranes: Vec<Sleeve>,
     /// Gravity [m/s²].
     pub gravity: Vec3,
     /// Time step \[s\].
     pub dt: f64,
     /// Contact law options.
     pub opts: ContactOptions,
-    /// Pair list.
-    pub verlet: VerletList,
-    /// Sphere–wall list.
-    pub wall_list: WallList,
-    /// Motion of each wall in the current stage.
-    pub motions: Vec<Motion>,
+    /// The neighbour lists: candidate pairs and sphere–wall entries, with their contact
+    /// histories.
+    pub lists: NeighborLists,
     /// Steps since the start of the run.
     pub step: u64,
     /// Simulated time \[s\].
     pub time: f64,
-    /// Time at which the current stage started \[s\].
-    pub stage_start_time: f64,
-    /// Wall offsets at the stage start \[m\].
-    pub stage_origin: Vec<Vec3>,
+    /// The stage in progress: the walls' motions, when it started and where the walls
+    /// stood then.
+    pub stage: CurrentStage,
     /// Time spent in each phase since the simulation was built.
     pub phase_times: PhaseTimes,
-    /// Membranes (edge springs, dashpots and follower pressure on node particles).
-    pub membranes: Vec<Sleeve>,
     /// Energy flows since the run began.
     pub ledger: Ledger,
-    /// The contact constants of every material pair and wall entry.
-    tables: ContactTables,
+    /// The contact constants and the slots of the last force evaluation.
+    contacts: Contacts,
     /// What is derived per particle for the kick and the wall list.
     per_particle: PerParticle,
-    /// The pair list's slots: owners, results, states and the cross-block index.
-    pairs: PairSlots,
-    /// The sphere–wall list's results and states.
-    wall_slots: WallSlots,
-    /// The particles' numbers packed for the pair loop and which copy of the motion is
-    /// current ([`Records`]): in a scene without membranes the fused drift writes only
-    /// the records, and the last step of a batch (or a rebuild, or an error) copies them
-    /// back ([`Self::sync_soa`]).
-    records: Records,
-    /// Where the fixed row blocks start in the particles, pairs and wall entries.
-    blocks: RowBlocks,
     /// The instability guards, their settings and their last finding.
     guards: Guards,
     /// What the next step must redo or write.
     status: StepStatus,
+    /// The grains' radius scale, its stage ramp and their full-size radii.
+    growth: Growth,
+    /// How the passes run: packed records, row blocks, work arrays and threads.
+    passes: Passes,
+}
+
+/// The contact constants and, one slot per entry of the neighbour lists, what the last
+/// force evaluation left (results, states, and for pairs the cross-block index).
+struct Contacts {
+    /// The contact constants of every material pair and wall entry.
+    tables: ContactTables,
+    /// The pair list's slots: owners, results, states and the cross-block index.
+    pairs: PairSlots,
+    /// The sphere–wall list's results and states.
+    walls: WallSlots,
+}
+
+/// What the passes run with besides the state they advance: the packed records, the row
+/// blocks, the work arrays and the team of threads.
+struct Passes {
+    /// The particles' numbers packed for the pair loop and which copy of the motion is
+    /// current ([`Records`]): in a scene without membranes the fused drift writes only
+    /// the records, and the last step of a batch (or a rebuild, or an error) copies them
+    /// back ([`Simulation::sync_soa`]).
+    records: Records,
+    /// Where the fixed row blocks start in the particles, pairs and wall entries.
+    blocks: RowBlocks,
     /// The passes' work arrays.
     work: Work,
-    /// Full-size radius of every particle \[m\]; grains have `radius_scale ×` this.
-    full_radius: Vec<f64>,
-    /// Current grain radius scale [-] (1 outside a growth stage).
-    radius_scale: f64,
-    /// Radius scale ramp of the stage (from the scale at its start) [-].
-    growth: Ramp,
     /// The threads that run the step's passes ([`crate::engine::team`]).
     team: Arc<Team>,
+}
+
+/// The neighbour lists, rebuilt together when the travel bound exceeds the skin (step 3);
+/// the slots of their entries are the simulation's.
+pub struct NeighborLists {
+    /// Candidate pairs within the skin, with their tangential and rolling histories.
+    pub verlet: VerletList,
+    /// Candidate sphere–wall entries within the skin, with their histories.
+    pub wall_list: WallList,
+}
+
+/// Grain growth to full size (a preparation stage): the grains' radii are `scale ×` their
+/// full-size radii, the scale following the stage's ramp.
+struct Growth {
+    /// Full-size radius of every particle \[m\]; grains have `scale ×` this.
+    full_radius: Vec<f64>,
+    /// Current grain radius scale [-] (1 outside a growth stage).
+    scale: f64,
+    /// Radius scale ramp of the stage (from the scale at its start) [-].
+    ramp: Ramp,
 }
 
 /// The contact constants, computed once from the materials and walls (a stage may
@@ -182,7 +208,7 @@ struct PerParticle {
     clamped: Vec<bool>,
 }
 
-/// The slots of the pair list ([`Simulation::verlet`]), one per pair, and the
+/// The slots of the pair list ([`NeighborLists::verlet`]), one per pair, and the
 /// cross-block index the gather reads.
 #[derive(Default)]
 struct PairSlots {
@@ -199,7 +225,7 @@ struct PairSlots {
     xcol_pair: Vec<u32>,
 }
 
-/// The slots of the sphere–wall list ([`Simulation::wall_list`]), one per entry.
+/// The slots of the sphere–wall list ([`NeighborLists::wall_list`]), one per entry.
 #[derive(Default)]
 struct WallSlots {
     /// Forces and torques on the particles of the last force evaluation.
@@ -289,31 +315,35 @@ impl Simulation {
         let mut sim = Simulation {
             particles,
             materials,
-            motions: vec![Motion::Fixed; nw],
-            stage_origin: walls.iter().map(|w| w.offset).collect(),
+            stage: CurrentStage {
+                motions: vec![Motion::Fixed; nw],
+                start_time: 0.0,
+                origin: walls.iter().map(|w| w.offset).collect(),
+            },
             walls,
             gravity,
             dt,
             opts,
-            verlet: VerletList::new(skin),
-            wall_list: WallList::default(),
+            lists: NeighborLists {
+                verlet: VerletList::new(skin),
+                wall_list: WallList::default(),
+            },
             step: 0,
             time: 0.0,
-            stage_start_time: 0.0,
             phase_times: PhaseTimes::default(),
             membranes: Vec::new(),
             ledger: Ledger::default(),
-            tables: ContactTables {
-                pair: pair_consts,
-                wall: wall_consts,
-                n_mat,
-                base_friction: Vec::new(),
+            contacts: Contacts {
+                tables: ContactTables {
+                    pair: pair_consts,
+                    wall: wall_consts,
+                    n_mat,
+                    base_friction: Vec::new(),
+                },
+                pairs: PairSlots::default(),
+                walls: WallSlots::default(),
             },
             per_particle: PerParticle::default(),
-            pairs: PairSlots::default(),
-            wall_slots: WallSlots::default(),
-            records: Records::default(),
-            blocks: RowBlocks::default(),
             guards: Guards {
                 limits: Limits::default(),
                 membrane_material: vec![false; n_mat],
@@ -325,20 +355,26 @@ impl Simulation {
                 forces_ready: false,
                 record_slots: true,
             },
-            work: Work::default(),
-            full_radius: Vec::new(),
-            radius_scale: 1.0,
-            growth: Ramp::hold(1.0),
-            team: Arc::default(),
+            growth: Growth {
+                full_radius: Vec::new(),
+                scale: 1.0,
+                ramp: Ramp::hold(1.0),
+            },
+            passes: Passes {
+                records: Records::default(),
+                blocks: RowBlocks::default(),
+                work: Work::default(),
+                team: Arc::default(),
+            },
         };
-        sim.tables.base_friction = sim
-            .tables
+        let tables = &mut sim.contacts.tables;
+        tables.base_friction = tables
             .pair
             .iter()
-            .chain(&sim.tables.wall)
+            .chain(&tables.wall)
             .map(|c| (c.friction, c.rolling_friction))
             .collect();
-        sim.full_radius = sim.particles.radius.clone();
+        sim.growth.full_radius = sim.particles.radius.clone();
         sim.derive_particle_constants();
         sim.apply_overlap_limits();
         sim
@@ -355,9 +391,9 @@ impl Simulation {
                 *r = f * scale;
             }
         }
-        self.full_radius = full;
-        self.radius_scale = scale;
-        self.growth = Ramp::hold(scale);
+        self.growth.full_radius = full;
+        self.growth.scale = scale;
+        self.growth.ramp = Ramp::hold(scale);
         self.derive_particle_constants();
         self.invalidate_lists();
         self.status.forces_ready = false;
@@ -378,8 +414,9 @@ impl Simulation {
     /// for the stage just begun, e.g. a frictionless preparation; `None` restores the
     /// scene's values.
     pub fn set_stage_friction(&mut self, mu: Option<f64>, mu_r: Option<f64>) {
-        let consts = self.tables.pair.iter_mut().chain(&mut self.tables.wall);
-        for (c, &(b, b_r)) in consts.zip(&self.tables.base_friction) {
+        let tables = &mut self.contacts.tables;
+        let consts = tables.pair.iter_mut().chain(&mut tables.wall);
+        for (c, &(b, b_r)) in consts.zip(&tables.base_friction) {
             c.friction = mu.unwrap_or(b);
             c.rolling_friction = mu_r.unwrap_or(b_r);
         }
@@ -387,20 +424,20 @@ impl Simulation {
 
     /// Full-size radius of every particle slot \[m\].
     pub fn full_radius(&self) -> &[f64] {
-        &self.full_radius
+        &self.growth.full_radius
     }
 
     /// Current grain radius scale [-] (1 unless grains are growing to full size).
     pub fn radius_scale(&self) -> f64 {
-        self.radius_scale
+        self.growth.scale
     }
 
     /// Set the grain radius scale target of the stage just begun: ramped linearly from
     /// the current scale to `target` over `duration`; `None` keeps the current scale.
     pub fn begin_stage_growth(&mut self, target: Option<(f64, f64)>) {
-        let (t, d) = target.unwrap_or((self.radius_scale, 0.0));
-        self.growth = Ramp {
-            from: self.radius_scale,
+        let (t, d) = target.unwrap_or((self.growth.scale, 0.0));
+        self.growth.ramp = Ramp {
+            from: self.growth.scale,
             to: t,
             duration: d,
         };
@@ -458,7 +495,7 @@ impl Simulation {
                 } * self.dt;
             }
         }
-        let s = self.work.step_energy;
+        let s = self.passes.work.step_energy;
         let l = &mut self.ledger;
         l.platen += s.platen + clamp;
         l.clamp += clamp;
@@ -469,7 +506,8 @@ impl Simulation {
 
     /// Whether any wall is force-controlled in the current stage.
     fn has_servo(&self) -> bool {
-        self.motions
+        self.stage
+            .motions
             .iter()
             .any(|m| matches!(m, Motion::Servo { .. }))
     }
@@ -481,7 +519,7 @@ impl Simulation {
                 force,
                 gain,
                 max_speed,
-            } = self.motions[w]
+            } = self.stage.motions[w]
             {
                 let crate::engine::walls::Shape::Plane { normal, .. } = self.walls[w].shape else {
                     continue;
@@ -517,7 +555,7 @@ impl Simulation {
         }
         self.membranes.push(m);
         self.apply_overlap_limits();
-        self.work.ext_force = vec![Vec3::zeros(); self.particles.len()];
+        self.passes.work.ext_force = vec![Vec3::zeros(); self.particles.len()];
         self.derive_particle_constants();
         self.invalidate_lists();
         self.status.forces_ready = false;
@@ -558,67 +596,74 @@ impl Simulation {
         }
         self.guards.r_min = p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         let n = p.len();
-        self.blocks.rows = (0..n)
+        let blocks = &mut self.passes.blocks;
+        blocks.rows = (0..n)
             .step_by(ROW_BLOCK)
             .chain(std::iter::once(n))
             .collect();
-        if self.blocks.rows.len() == 1 {
-            self.blocks.rows.insert(0, 0);
+        if blocks.rows.len() == 1 {
+            blocks.rows.insert(0, 0);
         }
         self.derive_pair_owners();
     }
 
     fn derive_pair_owners(&mut self) {
         let n = self.particles.len();
-        let v = &self.verlet;
-        self.pairs.first = vec![0; v.len()];
-        self.pairs.xcol_start = vec![0; n + 1];
-        self.pairs.xcol_pair.clear();
+        let v = &self.lists.verlet;
+        let pairs = &mut self.contacts.pairs;
+        pairs.first = vec![0; v.len()];
+        pairs.xcol_start = vec![0; n + 1];
+        pairs.xcol_pair.clear();
         if v.row_start.len() != n + 1 {
             return;
         }
         for i in 0..n {
             for k in v.row_start[i]..v.row_start[i + 1] {
-                self.pairs.first[k as usize] = i as u32;
+                pairs.first[k as usize] = i as u32;
             }
         }
         let block_of = |i: usize| i / ROW_BLOCK;
         for j in 0..n {
             for c in v.col_start[j]..v.col_start[j + 1] {
                 let k = v.col_pair[c as usize];
-                if block_of(self.pairs.first[k as usize] as usize) != block_of(j) {
-                    self.pairs.xcol_pair.push(k);
+                if block_of(pairs.first[k as usize] as usize) != block_of(j) {
+                    pairs.xcol_pair.push(k);
                 }
             }
-            self.pairs.xcol_start[j + 1] = self.pairs.xcol_pair.len() as u32;
+            pairs.xcol_start[j + 1] = pairs.xcol_pair.len() as u32;
         }
     }
 
     /// Where the row blocks start in the pair and wall lists (after a rebuild or a restore).
     fn derive_block_bounds(&mut self) {
-        let (rs, ws) = (&self.verlet.row_start, &self.wall_list.start);
+        let (rs, ws) = (&self.lists.verlet.row_start, &self.lists.wall_list.start);
         if rs.len() == self.particles.len() + 1 && ws.len() == rs.len() {
-            self.blocks.pairs = self.blocks.rows.iter().map(|&b| rs[b] as usize).collect();
-            self.blocks.walls = self.blocks.rows.iter().map(|&b| ws[b] as usize).collect();
+            let blocks = &mut self.passes.blocks;
+            blocks.pairs = blocks.rows.iter().map(|&b| rs[b] as usize).collect();
+            blocks.walls = blocks.rows.iter().map(|&b| ws[b] as usize).collect();
         }
     }
 
     /// Pair constants of two materials.
     pub fn pair(&self, a: usize, b: usize) -> &PairConstants {
-        &self.tables.pair[a * self.tables.n_mat + b]
+        let t = &self.contacts.tables;
+        &t.pair[a * t.n_mat + b]
     }
 
     /// Pair constants of wall `w` with material `m`.
     pub fn wall_pair(&self, w: usize, m: usize) -> &PairConstants {
-        &self.tables.wall[w * self.tables.n_mat + m]
+        let t = &self.contacts.tables;
+        &t.wall[w * t.n_mat + m]
     }
 
     /// Begin a stage: walls move by `motions` relative to where they are now.
     pub fn begin_stage(&mut self, motions: Vec<Motion>) {
         assert_eq!(motions.len(), self.walls.len());
-        self.motions = motions;
-        self.stage_start_time = self.time;
-        self.stage_origin = self.walls.iter().map(|w| w.offset).collect();
+        self.stage = CurrentStage {
+            motions,
+            start_time: self.time,
+            origin: self.walls.iter().map(|w| w.offset).collect(),
+        };
     }
 
     /// Switch walls on or off (a removed mould); the wall list is rebuilt at the next step
@@ -649,7 +694,7 @@ impl Simulation {
             };
         }
         // Clamped rings take their platen's velocity before the stage's first drift.
-        let motions = &self.motions;
+        let motions = &self.stage.motions;
         let walls = &self.walls;
         carry_clamped_rings(&self.membranes, &mut self.particles, None, |w| {
             let v = match motions[w] {
@@ -667,36 +712,36 @@ impl Simulation {
 
     fn rebuild(&mut self) {
         // The rebuild's own rayon passes need the pool's threads.
-        self.team.dismiss();
+        self.passes.team.dismiss();
         self.sync_soa();
         let p = &self.particles;
+        let verlet = &mut self.lists.verlet;
         if self.membranes.is_empty() {
-            self.verlet.rebuild(&p.pos, &p.radius, self.opts.rolling);
+            verlet.rebuild(&p.pos, &p.radius, self.opts.rolling);
         } else {
             let bonded: Vec<bool> = p
                 .kind
                 .iter()
                 .map(|k| *k == ParticleKind::MembraneNode)
                 .collect();
-            self.verlet
-                .rebuild_excluding(&p.pos, &p.radius, self.opts.rolling, &bonded);
+            verlet.rebuild_excluding(&p.pos, &p.radius, self.opts.rolling, &bonded);
         }
         self.derive_pair_owners();
-        self.pairs.out = vec![SlotOut::default(); self.verlet.len()];
-        self.pairs.state = vec![0; self.verlet.len()];
+        self.contacts.pairs.out = vec![SlotOut::default(); self.lists.verlet.len()];
+        self.contacts.pairs.state = vec![0; self.lists.verlet.len()];
         // Clamped membrane nodes ride on their platens: no wall contacts.
         let p = &self.particles;
-        let wl = &mut self.wall_list;
+        let wl = &mut self.lists.wall_list;
         wl.rebuild(
             &p.pos,
             &p.radius,
             &self.walls,
             &self.per_particle.clamped,
-            self.verlet.skin,
+            self.lists.verlet.skin,
             self.opts.rolling,
         );
-        self.wall_slots.out = vec![SlotOut::default(); wl.particle.len()];
-        self.wall_slots.state = vec![0; wl.particle.len()];
+        self.contacts.walls.out = vec![SlotOut::default(); wl.particle.len()];
+        self.contacts.walls.state = vec![0; wl.particle.len()];
         self.status.travel = 0.0;
         self.derive_block_bounds();
     }
@@ -709,16 +754,16 @@ impl Simulation {
     }
 
     fn needs_rebuild(&self) -> bool {
-        if self.verlet.row_start.len() != self.particles.len() + 1 {
+        if self.lists.verlet.row_start.len() != self.particles.len() + 1 {
             return true;
         }
-        let skin = self.verlet.skin;
+        let skin = self.lists.verlet.skin;
         if self.status.travel > 0.5 * skin {
             return true;
         }
         self.walls
             .iter()
-            .zip(&self.wall_list.ref_offset)
+            .zip(&self.lists.wall_list.ref_offset)
             .any(|(w, r)| self.status.travel + (w.offset - r).norm() > skin)
     }
 
@@ -726,7 +771,7 @@ impl Simulation {
     /// grain growth ramp, the membranes' pressure ramps, and the clamped rings carried by
     /// their platens.
     fn advance_drives(&mut self) {
-        let tau = self.time - self.stage_start_time;
+        let tau = self.time - self.stage.start_time;
         self.move_walls(tau);
         self.grow_grains(tau);
         self.ramp_pressures(tau);
@@ -736,13 +781,13 @@ impl Simulation {
     /// Place the walls at `tau` into the stage \[s\].
     fn move_walls(&mut self, tau: f64) {
         for (k, w) in self.walls.iter_mut().enumerate() {
-            if let Motion::Servo { .. } = self.motions[k] {
+            if let Motion::Servo { .. } = self.stage.motions[k] {
                 // Speed set by `servo_update` before the step.
                 w.offset += w.velocity * self.dt;
                 continue;
             }
-            let (d, v) = self.motions[k].at(tau);
-            w.offset = self.stage_origin[k] + d;
+            let (d, v) = self.stage.motions[k].at(tau);
+            w.offset = self.stage.origin[k] + d;
             w.velocity = v;
         }
     }
@@ -750,19 +795,19 @@ impl Simulation {
     /// Grain growth (preparation): radii follow the stage's scale ramp at `tau` \[s\]; the
     /// travel bound grows by the largest radius change, so the lists stay valid.
     fn grow_grains(&mut self, tau: f64) {
-        let s = self.growth.at(tau);
-        if s != self.radius_scale {
+        let s = self.growth.ramp.at(tau);
+        if s != self.growth.scale {
             self.stale_packed();
             let p = &mut self.particles;
             let mut grow = 0.0f64;
             for i in 0..p.len() {
                 if p.kind[i] == ParticleKind::Grain {
-                    let r = self.full_radius[i] * s;
+                    let r = self.growth.full_radius[i] * s;
                     grow = grow.max((r - p.radius[i]).abs());
                     p.radius[i] = r;
                 }
             }
-            self.radius_scale = s;
+            self.growth.scale = s;
             self.status.travel += grow;
         }
     }
@@ -780,7 +825,7 @@ impl Simulation {
         let walls = &self.walls;
         // Fresh records follow the carried nodes (so a sleeve's rings do not cost a
         // refresh of every record each step).
-        let pk = self.records.fresh_mut();
+        let pk = self.passes.records.fresh_mut();
         let moved = carry_clamped_rings(&self.membranes, &mut self.particles, pk, |w| {
             (walls[w].plane(), walls[w].velocity)
         });
@@ -875,7 +920,7 @@ impl Simulation {
 
     /// Steps 4–5, the one place they run (for the first evaluation and every step), timed.
     fn compute_forces(&mut self) {
-        self.work.step_energy = Ledger::default();
+        self.passes.work.step_energy = Ledger::default();
         let t0 = std::time::Instant::now();
         self.compute_pairs();
         let t1 = std::time::Instant::now();
@@ -893,13 +938,13 @@ impl Simulation {
             let (damping, vacuum) = m.forces(
                 &self.particles,
                 self.dt,
-                &self.team,
-                &mut self.work.membrane,
-                &mut self.work.ext_force,
+                &self.passes.team,
+                &mut self.passes.work.membrane,
+                &mut self.passes.work.ext_force,
             );
-            self.work.step_energy.damping += damping;
+            self.passes.work.step_energy.damping += damping;
             if let Some(vacuum) = vacuum {
-                self.work.step_energy.vacuum += vacuum;
+                self.passes.work.step_energy.vacuum += vacuum;
             }
         }
     }
@@ -908,28 +953,28 @@ impl Simulation {
     pub fn dynamic_state(&self) -> DynamicState {
         DynamicState {
             particles: self.particles.clone(),
-            verlet: self.verlet.clone(),
-            pair_out: self.pairs.out.clone(),
-            pair_state: self.pairs.state.clone(),
-            wall_list: self.wall_list.clone(),
-            wall_out: self.wall_slots.out.clone(),
-            wall_state: self.wall_slots.state.clone(),
+            verlet: self.lists.verlet.clone(),
+            pair_out: self.contacts.pairs.out.clone(),
+            pair_state: self.contacts.pairs.state.clone(),
+            wall_list: self.lists.wall_list.clone(),
+            wall_out: self.contacts.walls.out.clone(),
+            wall_state: self.contacts.walls.state.clone(),
             travel: self.status.travel,
             walls: WallState {
                 offset: self.walls.iter().map(|w| w.offset).collect(),
                 velocity: self.walls.iter().map(|w| w.velocity).collect(),
-                stage_origin: self.stage_origin.clone(),
+                stage_origin: self.stage.origin.clone(),
             },
             step: self.step,
             time: self.time,
-            stage_start_time: self.stage_start_time,
+            stage_start_time: self.stage.start_time,
             forces_ready: self.status.forces_ready,
             membranes: self
                 .membranes
                 .iter()
                 .map(|m| (m.pressure, m.ramp))
                 .collect(),
-            growth: (self.radius_scale, self.growth),
+            growth: (self.growth.scale, self.growth.ramp),
             ledger: self.ledger,
         }
     }
@@ -938,28 +983,28 @@ impl Simulation {
     pub fn restore(&mut self, s: DynamicState) {
         self.particles = s.particles;
         // The restored arrays are the state; the records are refreshed from them.
-        self.records.arrays_replaced();
-        self.verlet = s.verlet;
-        self.pairs.out = s.pair_out;
-        self.pairs.state = s.pair_state;
-        self.wall_list = s.wall_list;
-        self.wall_slots.out = s.wall_out;
-        self.wall_slots.state = s.wall_state;
+        self.passes.records.arrays_replaced();
+        self.lists.verlet = s.verlet;
+        self.contacts.pairs.out = s.pair_out;
+        self.contacts.pairs.state = s.pair_state;
+        self.lists.wall_list = s.wall_list;
+        self.contacts.walls.out = s.wall_out;
+        self.contacts.walls.state = s.wall_state;
         self.status.travel = s.travel;
         for (k, w) in self.walls.iter_mut().enumerate() {
             w.offset = s.walls.offset[k];
             w.velocity = s.walls.velocity[k];
         }
-        self.stage_origin = s.walls.stage_origin;
+        self.stage.origin = s.walls.stage_origin;
         self.step = s.step;
         self.time = s.time;
-        self.stage_start_time = s.stage_start_time;
+        self.stage.start_time = s.stage_start_time;
         self.status.forces_ready = s.forces_ready;
         for (m, (p, ramp)) in self.membranes.iter_mut().zip(s.membranes) {
             m.pressure = p;
             m.ramp = ramp;
         }
-        (self.radius_scale, self.growth) = s.growth;
+        (self.growth.scale, self.growth.ramp) = s.growth;
         self.ledger = s.ledger;
         self.derive_particle_constants();
         self.derive_block_bounds();
