@@ -109,7 +109,7 @@ impl Simulation {
             Some(pair_bounds),
             |b, (pairs, w)| {
                 let rows = blocks[b]..blocks[b + 1];
-                let mut diss = [0.0; 2];
+                let mut diss = ContactEnergy::default();
                 let breach = pair_block::<ROLLING>(&ctx, rows, pair_bounds[b], pairs, &mut diss);
                 let (wall_breach, wall_energy) = wall_block::<ROLLING>(&wctx, w);
                 BlockOut {
@@ -125,13 +125,13 @@ impl Simulation {
         let mut breach = u32::MAX;
         for b in &passes.work.block_energy {
             breach = breach.min(b.breach);
-            passes.work.step_energy.damping += b.pairs[0];
-            passes.work.step_energy.friction += b.pairs[1];
+            passes.work.step_energy.damping += b.pairs.damping;
+            passes.work.step_energy.friction += b.pairs.friction;
         }
         for b in &passes.work.block_energy {
-            passes.work.step_energy.platen += b.walls[0];
-            passes.work.step_energy.damping += b.walls[1];
-            passes.work.step_energy.friction += b.walls[2];
+            passes.work.step_energy.platen += b.walls.work;
+            passes.work.step_energy.damping += b.walls.damping;
+            passes.work.step_energy.friction += b.walls.friction;
         }
         breach
     }
@@ -222,7 +222,7 @@ pub(super) fn pair_block<const ROLLING: bool>(
     rows: std::ops::Range<usize>,
     base: usize,
     blk: PairBlock,
-    diss: &mut [f64; 2],
+    diss: &mut ContactEnergy,
 ) -> u32 {
     return_avx2_build!(pair_block_avx2::<ROLLING>(ctx, rows, base, blk, diss));
     pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, false)
@@ -235,7 +235,7 @@ pub(super) unsafe fn pair_block_avx2<const ROLLING: bool>(
     rows: std::ops::Range<usize>,
     base: usize,
     blk: PairBlock,
-    diss: &mut [f64; 2],
+    diss: &mut ContactEnergy,
 ) -> u32 {
     pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, true)
 }
@@ -247,7 +247,7 @@ pub(super) fn pair_block_impl<const ROLLING: bool>(
     rows: std::ops::Range<usize>,
     base: usize,
     blk: PairBlock,
-    diss: &mut [f64; 2],
+    diss: &mut ContactEnergy,
     simd: bool,
 ) -> u32 {
     let PairBlock {
@@ -378,8 +378,8 @@ pub(super) fn pair_block_impl<const ROLLING: bool>(
             // contact order).
             if energy {
                 for l in 0..count {
-                    diss[0] += res.d_damp[l];
-                    diss[1] += res.d_fric[l];
+                    diss.damping += res.d_damp[l];
+                    diss.friction += res.d_fric[l];
                 }
             }
             if res.breach & ((1 << count) - 1) != 0 {
@@ -405,10 +405,22 @@ pub(super) fn pair_block_impl<const ROLLING: bool>(
 pub(super) struct BlockOut {
     /// Lowest particle whose overlap (with a partner or a wall) breaks its bound.
     breach: u32,
-    /// Damping and friction losses of the block's pairs \[J\].
-    pairs: [f64; 2],
-    /// Work of the walls, damping and friction losses of the block's wall contacts \[J\].
-    walls: [f64; 3],
+    /// Damping and friction losses of the block's pairs.
+    pairs: ContactEnergy,
+    /// Work of the walls, damping and friction losses of the block's wall contacts.
+    walls: ContactEnergy,
+}
+
+/// Energy flows of contacts over one step \[J\]: summed per block, then in block order.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct ContactEnergy {
+    /// Work of the walls on the particles (wall force times the wall's velocity and `Δt`);
+    /// 0 for pairs.
+    pub(super) work: f64,
+    /// Lost in the dashpots.
+    pub(super) damping: f64,
+    /// Lost in Coulomb slip and at the rolling cap.
+    pub(super) friction: f64,
 }
 
 /// What the sphere–wall contacts of every block read.
@@ -433,7 +445,7 @@ pub(super) struct WallBlock<'a> {
 /// The sphere–wall contacts of one block (the AVX2 build where the CPU has it, as for
 /// [`pair_block`]): returns the lowest breaching particle and the block's wall work,
 /// damping and friction losses, summed in entry order.
-pub(super) fn wall_block<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u32, [f64; 3]) {
+pub(super) fn wall_block<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u32, ContactEnergy) {
     return_avx2_build!(wall_block_avx2::<ROLLING>(c, blk));
     wall_block_impl::<ROLLING>(c, blk)
 }
@@ -443,26 +455,29 @@ pub(super) fn wall_block<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u
 pub(super) unsafe fn wall_block_avx2<const ROLLING: bool>(
     c: &WallCtx,
     blk: WallBlock,
-) -> (u32, [f64; 3]) {
+) -> (u32, ContactEnergy) {
     wall_block_impl::<ROLLING>(c, blk)
 }
 
 #[inline(always)]
-pub(super) fn wall_block_impl<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u32, [f64; 3]) {
+pub(super) fn wall_block_impl<const ROLLING: bool>(
+    c: &WallCtx,
+    blk: WallBlock,
+) -> (u32, ContactEnergy) {
     let WallBlock {
         slots: SlotBlock { out, state, ht, hr },
         k0,
     } = blk;
     let mut breach = u32::MAX;
-    let mut sum = [0.0; 3];
+    let mut sum = ContactEnergy::default();
     let mut no_roll = Vec3::zeros();
     for q in 0..out.len() {
         let hrq = if ROLLING { &mut hr[q] } else { &mut no_roll };
         let (b, e) = wall_slot::<ROLLING>(c, k0 + q, &mut out[q], &mut state[q], &mut ht[q], hrq);
         breach = breach.min(b);
-        for (s, x) in sum.iter_mut().zip(e) {
-            *s += x;
-        }
+        sum.work += e.work;
+        sum.damping += e.damping;
+        sum.friction += e.friction;
     }
     (breach, sum)
 }
@@ -477,7 +492,7 @@ pub(super) fn wall_slot<const ROLLING: bool>(
     state: &mut SlotState,
     ht: &mut Vec3,
     hr: &mut Vec3,
-) -> (u32, [f64; 3]) {
+) -> (u32, ContactEnergy) {
     let i = c.owner[k] as usize;
     let w = c.which[k] as usize;
     let wall = &c.walls[w];
@@ -491,7 +506,7 @@ pub(super) fn wall_slot<const ROLLING: bool>(
             *state = 0;
             *ht = Vec3::zeros();
             *hr = Vec3::zeros();
-            return (u32::MAX, [0.0; 3]);
+            return (u32::MAX, ContactEnergy::default());
         }
     };
     let n = touch.n;
@@ -520,11 +535,11 @@ pub(super) fn wall_slot<const ROLLING: bool>(
         torque: -n.cross(&res.tangential) * lever + res.torque_roll,
     };
     *state = 1 + res.sliding as u8;
-    let energy = [
-        res.force.dot(&wall.velocity) * c.dt,
-        res.dissipated[0],
-        res.dissipated[1],
-    ];
+    let energy = ContactEnergy {
+        work: res.force.dot(&wall.velocity) * c.dt,
+        damping: res.dissipated[0],
+        friction: res.dissipated[1],
+    };
     let breach = if overlap > pc.overlap_ratio * r {
         i as u32
     } else {
