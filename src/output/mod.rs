@@ -20,7 +20,8 @@ use std::path::{Path, PathBuf};
 pub struct Stage<'a> {
     /// Its name (the `stage` column of the CSV files).
     pub name: &'a str,
-    /// Whether it loads the specimen (today: its name starts with `load`).
+    /// Whether it loads the specimen (its role `load`, declared or by default a name
+    /// starting with `load`).
     pub loading: bool,
 }
 
