@@ -9,8 +9,8 @@
 //!
 //! - **gap** `L`: distance between the two platens along the bottom platen's normal;
 //!   **axial strain** `(L_ref − L) / L_ref` and **volumetric strain** `(V_ref − V) / V_ref`,
-//!   compression positive. The reference is the state at the start of the first stage
-//!   whose name starts with `load`; rows before it refer to the sample as built.
+//!   compression positive. The reference is the state at the start of the first loading
+//!   stage (role `load`); rows before it refer to the sample as built.
 //! - **machine force**: the mean over the two platens of
 //!   [`Simulation::machine_force`] (grains + clamped ring + vacuum on the sealed platen),
 //!   compression positive, zero at equilibrium under vacuum alone; **engineering
