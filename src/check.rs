@@ -4,7 +4,7 @@ use crate::engine::simulation::Simulation;
 use crate::scene::{Scene, StepChoice};
 use std::fmt::Write;
 
-pub use crate::engine::contact::hertz_mindlin::hertz_impact;
+use crate::engine::contact::hertz_mindlin::hertz_impact;
 
 /// The text `jamdem check` prints.
 pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
