@@ -166,7 +166,7 @@ impl TouchWindow<'_> {
     /// slots of pairs now apart whose state still says touching. Returns the new `n` and
     /// the number listed in `opened`. No branch depends on a test's outcome: every index is
     /// written and the counts advance by 0 or 1, so the partners' loads overlap. With
-    /// `simd` (AVX2, from [`has_avx2`]) four pairs at a time; the same outcome either way.
+    /// `simd` (AVX2, from [`super::has_avx2`]) four pairs at a time; the same outcome either way.
     #[inline(always)]
     pub fn test(
         &self,
