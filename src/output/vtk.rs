@@ -10,7 +10,40 @@ use std::fs;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use super::Frame;
+use super::{failed, with_frame, Frame, Output, Stage};
+use crate::engine::simulation::Simulation;
+
+/// The particles' ParaView series of a run (`particles.pvd`), a frame every `every` steps.
+pub struct Frames {
+    /// The series.
+    series: VtkSeries,
+    /// Steps between frames.
+    every: u64,
+}
+
+impl Frames {
+    /// The series `dir/particles.pvd` (and `dir/vtk/`, created here), a frame every
+    /// `every` steps.
+    pub fn new(dir: &Path, every: u64) -> io::Result<Frames> {
+        let series = VtkSeries::new(dir, "particles").map_err(failed(format!(
+            "cannot create VTK series in {}",
+            dir.display()
+        )))?;
+        Ok(Frames { series, every })
+    }
+}
+
+impl Output for Frames {
+    fn every(&self) -> u64 {
+        self.every
+    }
+
+    fn write(&mut self, sim: &Simulation, _stage: Stage) -> io::Result<()> {
+        let dir = self.series.dir.clone();
+        with_frame(sim, |f| self.series.write(f))
+            .map_err(failed(format!("cannot write VTK in {}", dir.display())))
+    }
+}
 
 /// VTK cell type code of a single-point cell.
 const VTK_VERTEX: u8 = 1;
@@ -65,7 +98,12 @@ impl VtkSeries {
     pub fn write(&mut self, frame: &Frame) -> io::Result<()> {
         let rel = format!("vtk/{}_{:08}.vtu", self.stem, frame.step);
         let path = self.dir.join(&rel);
-        check_frame(&path, frame)?;
+        frame.check_particles().map_err(|msg| {
+            io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!("{}: {msg}", path.display()),
+            )
+        })?;
         atomic_write(&path, |w| write_particles_vtu(w, frame))?;
 
         match self.entries.iter_mut().find(|(_, f)| *f == rel) {
@@ -118,31 +156,6 @@ pub fn write_triangles(
         writeln!(w, "      </Cells>")?;
         vtu_end(w)
     })
-}
-
-/// Check that the per-particle slices of `frame` have a common length.
-fn check_frame(path: &Path, frame: &Frame) -> io::Result<()> {
-    let n = frame.ids.len();
-    let lens = [
-        ("pos", frame.pos.len()),
-        ("vel", frame.vel.len()),
-        ("omega", frame.omega.len()),
-        ("radius", frame.radius.len()),
-        ("material", frame.material.len()),
-        ("kind", frame.kind.len()),
-    ];
-    for (name, len) in lens {
-        if len != n {
-            return Err(io::Error::new(
-                io::ErrorKind::InvalidInput,
-                format!(
-                    "{}: frame.{name} has {len} entries but frame.ids has {n}",
-                    path.display()
-                ),
-            ));
-        }
-    }
-    Ok(())
 }
 
 /// The body of a particle `.vtu`: one vertex cell per particle, with point data.

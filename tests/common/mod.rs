@@ -1,9 +1,9 @@
 //! Helpers shared by the integration tests: paths, closed forms written out from
-//! PHYSICS.md (never computed with the code under test), and small run loops.
+//! docs/PHYSICS.md (never computed with the code under test), and small run loops.
 #![allow(dead_code)]
 
+use jamdem::engine::simulation::Simulation;
 use jamdem::scene::Scene;
-use jamdem::simulation::Simulation;
 use jamdem::Vec3;
 use std::path::{Path, PathBuf};
 
@@ -23,6 +23,35 @@ pub fn load(rel: &str, overrides: &[&str]) -> Scene {
     Scene::load(&scene_path(rel), &o).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// The `[[materials]]` entry of the minimal scene: POM (docs/PHYSICS.md §1) with the default
+/// friction and restitution.
+pub const POM: &str = r#"[[materials]]
+name = "pom"
+young = 2.9e9
+poisson = 0.35
+density = 1410.0
+"#;
+
+/// The `[[particles]]` entry of [`minimal_scene`]: one POM sphere of radius 1.5 mm,
+/// at rest 10 mm above the origin.
+pub const ONE_SPHERE: &str = r#"[[particles]]
+kind = "list"
+material = "pom"
+spheres = [{ pos = [0.0, 0.0, 0.01], radius = 0.0015 }]
+"#;
+
+/// The smallest valid scene: version 1, the [`POM`] material, [`ONE_SPHERE`], no walls,
+/// and one stage `s` of one step. Tables may be appended (`[time]`, `[output]`, …).
+pub fn minimal_scene() -> String {
+    minimal_scene_with(ONE_SPHERE)
+}
+
+/// [`minimal_scene`] with `particles` (one or more `[[particles]]` entries of material
+/// `pom`) in place of its one sphere.
+pub fn minimal_scene_with(particles: &str) -> String {
+    format!("version = 1\n{POM}{particles}\n[[stages]]\nname = \"s\"\nsteps = 1\n")
+}
+
 /// Build and prepare a simulation.
 pub fn build(scene: &Scene) -> Simulation {
     let (mut sim, _) = scene.build().unwrap_or_else(|e| panic!("{e}"));
@@ -35,7 +64,7 @@ pub fn slot(sim: &Simulation, id: usize) -> usize {
     sim.particles.index_of_ids()[id]
 }
 
-/// Plane-strain modulus part `(1 − ν²)/E` [1/Pa] (PHYSICS.md §2).
+/// Plane-strain modulus part `(1 − ν²)/E` [1/Pa] (docs/PHYSICS.md §2).
 pub fn compliance(young: f64, poisson: f64) -> f64 {
     (1.0 - poisson * poisson) / young
 }
@@ -45,8 +74,8 @@ pub fn sphere_mass(density: f64, r: f64) -> f64 {
     density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
 }
 
-/// Hertz elastic head-on impact, PHYSICS.md §3, written out here (not the crate's
-/// `report::hertz_impact`): `δ_max = (15 m* v²/(16 E* √R*))^{2/5}`,
+/// Hertz elastic head-on impact, docs/PHYSICS.md §3, written out here (not the crate's
+/// `engine::contact::hertz_mindlin::hertz_impact`): `δ_max = (15 m* v²/(16 E* √R*))^{2/5}`,
 /// `F_max = (4/3) E* √R* δ_max^{3/2}`, `t_c = 2.94328 δ_max / v`.
 pub fn hertz_closed_form(e_star: f64, r_star: f64, m_star: f64, v: f64) -> (f64, f64, f64) {
     let d = (15.0 * m_star * v * v / (16.0 * e_star * r_star.sqrt())).powf(0.4);

@@ -1,0 +1,385 @@
+//! Walls: infinite planes, finite cylinders and triangle meshes (parry3d), each moved by
+//! a prescribed translation, either rigid or made of a material.
+
+use crate::engine::particles::MaterialId;
+use crate::engine::Vec3;
+use parry3d_f64::math::{Isometry, Point};
+use parry3d_f64::query::PointQuery;
+use parry3d_f64::shape::TriMesh;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Which side of a cylinder the particles live on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CylinderSide {
+    /// Particles inside the cylinder (a mould or a pipe).
+    Inside,
+    /// Particles outside (a rod or a pin).
+    Outside,
+}
+
+/// A wall's geometry in its reference position (before any displacement).
+#[derive(Clone)]
+pub enum Shape {
+    /// Infinite plane through `point` with unit `normal` pointing to the particles' side.
+    Plane {
+        /// A point of the plane \[m\].
+        point: Vec3,
+        /// Unit normal towards the particles.
+        normal: Vec3,
+    },
+    /// Lateral surface of a finite cylinder (no end caps).
+    Cylinder {
+        /// Centre of the first end face \[m\].
+        base: Vec3,
+        /// Unit axis from the first end to the second.
+        axis: Vec3,
+        /// Radius \[m\].
+        radius: f64,
+        /// Length along the axis \[m\]; contacts exist only for `0 ≤ (x−base)·axis ≤ length`.
+        length: f64,
+        /// Inside or outside contact.
+        side: CylinderSide,
+    },
+    /// A triangle mesh, two-sided; contact with the closest point of its surface.
+    Mesh {
+        /// The mesh, in wall coordinates \[m\].
+        mesh: Arc<TriMesh>,
+        /// Its vertices, kept for output \[m\].
+        vertices: Vec<Vec3>,
+        /// Its triangles, kept for output.
+        triangles: Vec<[u32; 3]>,
+    },
+}
+
+impl std::fmt::Debug for Shape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Shape::Plane { point, normal } => write!(f, "Plane({point:?}, {normal:?})"),
+            Shape::Cylinder { radius, length, .. } => write!(f, "Cylinder(R={radius}, L={length})"),
+            Shape::Mesh { triangles, .. } => write!(f, "Mesh({} triangles)", triangles.len()),
+        }
+    }
+}
+
+/// What a wall is made of.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum WallMaterial {
+    /// Infinitely stiff: only the sphere's compliance enters `E*` and `G*`.
+    Rigid,
+    /// Made of a material of the material table.
+    Material(MaterialId),
+}
+
+/// A prescribed translation of a wall during one stage, relative to where the stage found it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+pub enum Motion {
+    /// At rest.
+    #[default]
+    Fixed,
+    /// Constant velocity [m/s].
+    Velocity(Vec3),
+    /// Piecewise-linear displacement `d(t)` through the points `(t_k, d_k)`, time from the
+    /// stage start \[s\], displacement \[m\]; held at the last point after the last time.
+    Program {
+        /// Increasing times \[s\], first one 0.
+        times: Vec<f64>,
+        /// Displacement at each time \[m\].
+        displacements: Vec<Vec3>,
+    },
+    /// Force-controlled plane (a servo): before every step the wall's speed along its
+    /// normal is set to `gain × (F − force)`, capped at `max_speed`, where `F` is its
+    /// machine force (compression positive, see `Simulation::machine_force`); it moves
+    /// away from the particles while `F` exceeds the target.
+    Servo {
+        /// Target machine force \[N\], compression positive.
+        force: f64,
+        /// Speed per newton of force error \[m/(s·N)\].
+        gain: f64,
+        /// Largest speed \[m/s\].
+        max_speed: f64,
+    },
+}
+
+impl Motion {
+    /// Displacement and velocity `τ` seconds after the stage start.
+    pub fn at(&self, tau: f64) -> (Vec3, Vec3) {
+        match self {
+            Motion::Fixed => (Vec3::zeros(), Vec3::zeros()),
+            Motion::Velocity(v) => (v * tau, *v),
+            // The servo's displacement is integrated by the simulation, not prescribed.
+            Motion::Servo { .. } => (Vec3::zeros(), Vec3::zeros()),
+            Motion::Program {
+                times,
+                displacements,
+            } => {
+                let last = times.len() - 1;
+                if tau >= times[last] {
+                    return (displacements[last], Vec3::zeros());
+                }
+                let k = times.partition_point(|&t| t <= tau).max(1) - 1;
+                let span = times[k + 1] - times[k];
+                let v = (displacements[k + 1] - displacements[k]) / span;
+                (displacements[k] + v * (tau - times[k]), v)
+            }
+        }
+    }
+}
+
+/// Contact geometry of a sphere with a wall.
+#[derive(Clone, Copy, Debug)]
+pub struct WallTouch {
+    /// Unit normal from the wall to the sphere centre.
+    pub n: Vec3,
+    /// Distance from the sphere centre to the wall surface \[m\] (overlap is `R − dist`).
+    pub dist: f64,
+}
+
+/// A wall with its state.
+#[derive(Clone, Debug)]
+pub struct Wall {
+    /// Name used in the scene and in output column names.
+    pub name: String,
+    /// Reference geometry.
+    pub shape: Shape,
+    /// Rigid or of a material.
+    pub material: WallMaterial,
+    /// Friction override for contacts with this wall (else the particle's material) [-].
+    pub friction: Option<f64>,
+    /// Restitution override for contacts with this wall (else the particle's material) [-].
+    pub restitution: Option<f64>,
+    /// Current displacement from the reference geometry \[m\].
+    pub offset: Vec3,
+    /// Current velocity [m/s].
+    pub velocity: Vec3,
+    /// Takes part in contacts (false once a stage has removed it, e.g. a mould).
+    pub active: bool,
+}
+
+impl Wall {
+    /// Current point and unit normal (towards the particles) of a plane wall; `None` for
+    /// other shapes.
+    pub fn plane(&self) -> Option<(Vec3, Vec3)> {
+        match self.shape {
+            Shape::Plane { point, normal } => Some((point + self.offset, normal)),
+            _ => None,
+        }
+    }
+
+    /// Reference point about which the wall's torque is reported (moves with the wall) \[m\].
+    pub fn anchor(&self) -> Vec3 {
+        let p = match &self.shape {
+            Shape::Plane { point, .. } => *point,
+            Shape::Cylinder { base, .. } => *base,
+            Shape::Mesh { .. } => Vec3::zeros(),
+        };
+        p + self.offset
+    }
+
+    /// Distance from `x` to the wall surface and the unit normal towards `x`, or `None`
+    /// when `x` is outside the wall's extent (beyond a cylinder's ends).
+    #[inline(always)]
+    pub fn touch(&self, x: &Vec3) -> Option<WallTouch> {
+        // Planes, the common case, inline into the wall pass; the rest is a call.
+        match &self.shape {
+            Shape::Plane { point, normal } => Some(WallTouch {
+                n: *normal,
+                dist: ((x - self.offset) - point).dot(normal),
+            }),
+            _ => self.touch_curved(x),
+        }
+    }
+
+    /// [`Wall::touch`] for cylinders and meshes.
+    #[inline(never)]
+    fn touch_curved(&self, x: &Vec3) -> Option<WallTouch> {
+        let x = x - self.offset;
+        match &self.shape {
+            Shape::Plane { .. } => unreachable!("planes are handled by Wall::touch"),
+            Shape::Cylinder {
+                base,
+                axis,
+                radius,
+                length,
+                side,
+            } => {
+                let d = x - base;
+                let h = d.dot(axis);
+                if h < 0.0 || h > *length {
+                    return None;
+                }
+                let radial = d - axis * h;
+                let r = radial.norm();
+                if r == 0.0 {
+                    return None;
+                }
+                let out = radial / r;
+                Some(match side {
+                    CylinderSide::Inside => WallTouch {
+                        n: -out,
+                        dist: radius - r,
+                    },
+                    CylinderSide::Outside => WallTouch {
+                        n: out,
+                        dist: r - radius,
+                    },
+                })
+            }
+            Shape::Mesh { mesh, .. } => {
+                let p = Point::new(x.x, x.y, x.z);
+                let proj = mesh.project_point(&Isometry::identity(), &p, false);
+                let d = p - proj.point;
+                let dist = d.norm();
+                if dist == 0.0 {
+                    return None;
+                }
+                Some(WallTouch {
+                    n: Vec3::new(d.x, d.y, d.z) / dist,
+                    dist,
+                })
+            }
+        }
+    }
+}
+
+/// Read an STL file (binary or ASCII) into vertices (merged exactly) and triangles.
+pub fn read_stl(path: &std::path::Path) -> Result<(Vec<Vec3>, Vec<[u32; 3]>), String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut raw: Vec<[Vec3; 3]> = Vec::new();
+    let binary_len = |b: &[u8]| {
+        (b.len() >= 84).then(|| u32::from_le_bytes([b[80], b[81], b[82], b[83]]) as usize)
+    };
+    match binary_len(&bytes) {
+        Some(n) if bytes.len() == 84 + 50 * n => {
+            for t in 0..n {
+                let base = 84 + 50 * t + 12;
+                let f = |k: usize| {
+                    let o = base + 4 * k;
+                    f32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]) as f64
+                };
+                raw.push([0, 1, 2].map(|v| Vec3::new(f(3 * v), f(3 * v + 1), f(3 * v + 2))));
+            }
+        }
+        _ => {
+            let text = String::from_utf8_lossy(&bytes);
+            let mut verts = Vec::new();
+            for line in text.lines() {
+                let mut w = line.split_whitespace();
+                if w.next() == Some("vertex") {
+                    let c: Vec<f64> = w.filter_map(|s| s.parse().ok()).collect();
+                    if c.len() != 3 {
+                        return Err(format!("{}: bad vertex line '{line}'", path.display()));
+                    }
+                    verts.push(Vec3::new(c[0], c[1], c[2]));
+                }
+            }
+            if verts.is_empty() || verts.len() % 3 != 0 {
+                return Err(format!(
+                    "{}: not a binary STL and no complete ASCII facets",
+                    path.display()
+                ));
+            }
+            for t in verts.chunks(3) {
+                raw.push([t[0], t[1], t[2]]);
+            }
+        }
+    }
+    let mut vertices: Vec<Vec3> = Vec::new();
+    let mut index = std::collections::HashMap::new();
+    let mut triangles = Vec::with_capacity(raw.len());
+    for tri in raw {
+        let ids = tri.map(|v| {
+            let key = [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()];
+            *index.entry(key).or_insert_with(|| {
+                vertices.push(v);
+                (vertices.len() - 1) as u32
+            })
+        });
+        triangles.push(ids);
+    }
+    Ok((vertices, triangles))
+}
+
+/// Build a parry3d mesh shape from vertices and triangles.
+pub fn make_mesh(
+    vertices: Vec<Vec3>,
+    triangles: Vec<[u32; 3]>,
+    scale: f64,
+) -> Result<Shape, String> {
+    let vertices: Vec<Vec3> = vertices.into_iter().map(|v| v * scale).collect();
+    let pts = vertices.iter().map(|v| Point::new(v.x, v.y, v.z)).collect();
+    let mesh = TriMesh::new(pts, triangles.clone());
+    Ok(Shape::Mesh {
+        mesh: Arc::new(mesh),
+        vertices,
+        triangles,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn program_motion_interpolates_and_holds() {
+        let m = Motion::Program {
+            times: vec![0.0, 1.0, 3.0],
+            displacements: vec![Vec3::zeros(), Vec3::new(0.0, 0.0, 2.0), Vec3::zeros()],
+        };
+        let (d, v) = m.at(0.5);
+        assert_eq!((d.z, v.z), (1.0, 2.0));
+        let (d, v) = m.at(2.0);
+        assert_eq!((d.z, v.z), (1.0, -1.0));
+        let (d, v) = m.at(5.0);
+        assert_eq!((d.z, v.z), (0.0, 0.0));
+    }
+
+    #[test]
+    fn cylinder_inside_distance_is_radius_minus_radial() {
+        let w = Wall {
+            name: "mould".into(),
+            shape: Shape::Cylinder {
+                base: Vec3::zeros(),
+                axis: Vec3::z(),
+                radius: 0.02,
+                length: 0.1,
+                side: CylinderSide::Inside,
+            },
+            material: WallMaterial::Rigid,
+            friction: None,
+            restitution: None,
+            offset: Vec3::zeros(),
+            velocity: Vec3::zeros(),
+            active: true,
+        };
+        let t = w.touch(&Vec3::new(0.015, 0.0, 0.05)).unwrap();
+        assert!((t.dist - 0.005).abs() < 1e-15);
+        assert!((t.n - Vec3::new(-1.0, 0.0, 0.0)).norm() < 1e-15);
+        assert!(w.touch(&Vec3::new(0.015, 0.0, 0.2)).is_none());
+    }
+
+    #[test]
+    fn mesh_square_acts_like_a_plane_inside_its_extent() {
+        let v = vec![
+            Vec3::new(-1.0, -1.0, 0.0),
+            Vec3::new(1.0, -1.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(-1.0, 1.0, 0.0),
+        ];
+        let shape = make_mesh(v, vec![[0, 1, 2], [0, 2, 3]], 1.0).unwrap();
+        let w = Wall {
+            name: "m".into(),
+            shape,
+            material: WallMaterial::Rigid,
+            friction: None,
+            restitution: None,
+            offset: Vec3::new(0.0, 0.0, 0.5),
+            velocity: Vec3::zeros(),
+            active: true,
+        };
+        let t = w.touch(&Vec3::new(0.2, 0.3, 0.75)).unwrap();
+        assert!((t.dist - 0.25).abs() < 1e-12);
+        assert!((t.n - Vec3::z()).norm() < 1e-12);
+    }
+}
