@@ -232,6 +232,13 @@ impl Scene {
     /// Build the simulation and report the step chosen.
     pub fn build(&self) -> Result<(Simulation, StepChoice), SceneError> {
         let (mut particles, lattices) = self.generate()?;
+        if particles.is_empty() {
+            return Err(self.e(
+                "particles",
+                "0 spheres",
+                "at least one sphere or membrane node: the [[particles]] entries generate none",
+            ));
+        }
         particles.sort_spatially();
         let materials = self.materials();
         let walls = self.walls()?;

@@ -93,8 +93,9 @@ fn default_rigid() -> String {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InteractionSpec {
-    /// The two material names.
-    pub materials: [String; 2],
+    /// The two material names (a list, so that any other count gets the scene's error
+    /// rather than serde's silent truncation).
+    pub materials: Vec<String>,
     /// Friction [-].
     pub friction: f64,
     /// Restitution [-].

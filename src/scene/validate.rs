@@ -33,6 +33,45 @@ impl Scene {
         }
     }
 
+    /// A vector under `key` must have three finite components (`unit` names them).
+    fn finite3(&self, key: String, v: &[f64; 3], unit: &str) -> Result<(), SceneError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.e(
+                key,
+                format!("{v:?}"),
+                format!("three finite numbers ({unit})"),
+            ))
+        }
+    }
+
+    /// A direction under `key`: finite and not zero.
+    fn direction(&self, key: String, v: &[f64; 3]) -> Result<(), SceneError> {
+        self.finite3(key.clone(), v, "a direction")?;
+        if Vec3::from(*v).norm() == 0.0 {
+            return Err(self.e(key, format!("{v:?}"), "must be a non-zero vector"));
+        }
+        Ok(())
+    }
+
+    /// A wall's or an interaction's friction and restitution overrides, in the materials'
+    /// ranges (`key` makes the keys).
+    fn check_surface(
+        &self,
+        key: impl Fn(&str) -> String,
+        friction: Option<f64>,
+        restitution: Option<f64>,
+    ) -> Result<(), SceneError> {
+        if let Some(mu) = friction {
+            self.in_range(key("friction"), mu, 0.0, 10.0, "Coulomb coefficient")?;
+        }
+        if let Some(e) = restitution {
+            self.in_range(key("restitution"), e, 1e-6, 1.0, "0 < e ≤ 1")?;
+        }
+        Ok(())
+    }
+
     /// `name` under `key` must be one of the walls the scene builds.
     fn wall_ref(&self, key: String, name: &str) -> Result<(), SceneError> {
         let walls = self.wall_names();
@@ -83,6 +122,8 @@ impl Scene {
     /// An axis-aligned box `min`–`max` under `key` (`KEY.max.q` names a bad corner)
     /// must have `max > min` along each axis.
     fn check_box(&self, key: &str, min: &[f64; 3], max: &[f64; 3]) -> Result<(), SceneError> {
+        self.finite3(format!("{key}.min"), min, "a corner in m")?;
+        self.finite3(format!("{key}.max"), max, "a corner in m")?;
         for q in 0..3 {
             if max[q] <= min[q] {
                 return Err(self.e(
@@ -147,7 +188,8 @@ impl Scene {
             1.0,
             1e8,
             "mass scaling factor (1 = real inertia)",
-        )
+        )?;
+        self.finite3("gravity".into(), &f.gravity, "an acceleration in m/s²")
     }
 
     /// `[neighbor]` and `[limits]`.
@@ -224,6 +266,13 @@ impl Scene {
     /// `[[interactions]]`.
     fn check_interactions(&self) -> Result<(), SceneError> {
         for (k, it) in self.file.interactions.iter().enumerate() {
+            if it.materials.len() != 2 {
+                return Err(self.e(
+                    format!("interactions.{k}.materials"),
+                    format!("{:?}", it.materials),
+                    "two material names: the pair the values are for",
+                ));
+            }
             for (q, name) in it.materials.iter().enumerate() {
                 self.material_index(format!("interactions.{k}.materials.{q}"), name)?;
             }
@@ -240,6 +289,13 @@ impl Scene {
                 1e-6,
                 1.0,
                 "0 < e ≤ 1",
+            )?;
+            self.in_range(
+                format!("interactions.{k}.rolling_friction"),
+                it.rolling_friction,
+                0.0,
+                1.0,
+                "rolling coefficient",
             )?;
         }
         Ok(())
@@ -307,17 +363,26 @@ impl Scene {
                 ParticleSpec::List { material, spheres } => {
                     self.material_index(key("material"), material)?;
                     for (q, s) in spheres.iter().enumerate() {
-                        self.positive(key(&format!("spheres.{q}.radius")), s.radius)?;
+                        let key = |x: &str| key(&format!("spheres.{q}.{x}"));
+                        self.finite3(key("pos"), &s.pos, "a position in m")?;
+                        self.positive(key("radius"), s.radius)?;
+                        self.finite3(key("vel"), &s.vel, "a velocity in m/s")?;
+                        self.finite3(key("omega"), &s.omega, "a spin in rad/s")?;
                     }
                 }
                 ParticleSpec::Lattice {
                     material,
+                    origin,
                     spacing,
                     radius,
+                    vel,
                     ..
                 } => {
                     self.material_index(key("material"), material)?;
+                    self.finite3(key("origin"), origin, "a position in m")?;
                     self.positive(key("radius"), *radius)?;
+                    self.finite3(key("spacing"), spacing, "spacings in m")?;
+                    self.finite3(key("vel"), vel, "a velocity in m/s")?;
                     for (q, s) in spacing.iter().enumerate() {
                         if *s < 2.0 * radius {
                             return Err(self.e(
@@ -348,6 +413,7 @@ impl Scene {
                 }
                 ParticleSpec::RandomCylinder {
                     material,
+                    base,
                     cylinder_radius,
                     length,
                     radius,
@@ -359,6 +425,7 @@ impl Scene {
                     self.material_index(key("material"), material)?;
                     self.check_radius(key, radius)?;
                     self.check_fill(key, count, packing, *insert_scale)?;
+                    self.finite3(key("base"), base, "a position in m")?;
                     self.positive(key("cylinder_radius"), *cylinder_radius)?;
                     self.positive(key("length"), *length)?;
                 }
@@ -376,28 +443,19 @@ impl Scene {
         for (k, w) in f.walls.iter().enumerate() {
             let key = |s: &str| format!("walls.{k}.{s}");
             match w {
-                WallSpec::Plane { normal, .. } => {
-                    if Vec3::from(*normal).norm() == 0.0 {
-                        return Err(self.e(
-                            key("normal"),
-                            format!("{normal:?}"),
-                            "must be a non-zero vector",
-                        ));
-                    }
+                WallSpec::Plane { point, normal, .. } => {
+                    self.finite3(key("point"), point, "a position in m")?;
+                    self.direction(key("normal"), normal)?;
                 }
                 WallSpec::Cylinder {
+                    base,
                     axis,
                     radius,
                     length,
                     ..
                 } => {
-                    if Vec3::from(*axis).norm() == 0.0 {
-                        return Err(self.e(
-                            key("axis"),
-                            format!("{axis:?}"),
-                            "must be a non-zero vector",
-                        ));
-                    }
+                    self.finite3(key("base"), base, "a position in m")?;
+                    self.direction(key("axis"), axis)?;
                     self.positive(key("radius"), *radius)?;
                     self.positive(key("length"), *length)?;
                 }
@@ -417,7 +475,9 @@ impl Scene {
                     }
                 }
             }
-            let material = w.surface().material;
+            let surface = w.surface();
+            self.check_surface(key, surface.friction, surface.restitution)?;
+            let material = surface.material;
             if material != "rigid" {
                 self.material_index(key("material"), material)?;
             }
@@ -468,6 +528,15 @@ impl Scene {
                         "needs `kinetic_energy_below` [J], `unbalanced_force_below` [-] and/or `servo_error_below` [-]",
                     ));
                 }
+                for (name, v) in [
+                    ("kinetic_energy_below", u.kinetic_energy_below),
+                    ("unbalanced_force_below", u.unbalanced_force_below),
+                    ("servo_error_below", u.servo_error_below),
+                ] {
+                    if let Some(v) = v {
+                        self.positive(key(&format!("until.{name}")), v)?;
+                    }
+                }
                 self.positive(key("until.max_duration"), u.max_duration)?;
                 if u.check_every == 0 {
                     return Err(self.e(key("until.check_every"), 0, "must be ≥ 1 step"));
@@ -475,6 +544,13 @@ impl Scene {
             }
             for (wname, m) in &s.walls {
                 self.check_stage_wall(k, wname, m)?;
+            }
+            if f.stages[..k].iter().any(|o| o.name == s.name) {
+                return Err(self.e(
+                    key("name"),
+                    format!("\"{}\"", s.name),
+                    "stage names must be unique (they name the summary's reports and state_NAME.bin)",
+                ));
             }
         }
         Ok(())
@@ -551,7 +627,9 @@ impl Scene {
             return Ok(());
         }
         match (&m.velocity, &m.times, &m.displacements) {
-            (Some(_), None, None) => {}
+            (Some(v), None, None) => {
+                self.finite3(format!("{wkey}.velocity"), v, "a velocity in m/s")?;
+            }
             (None, Some(t), Some(d)) => {
                 if t.len() < 2 || t.len() != d.len() {
                     return Err(self.e(
@@ -563,12 +641,22 @@ impl Scene {
                         ),
                     ));
                 }
-                if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
+                if t[0] != 0.0
+                    || t.iter().any(|x| !x.is_finite())
+                    || t.windows(2).any(|w| w[1] <= w[0])
+                {
                     return Err(self.e(
                         format!("{wkey}.times"),
                         format!("{t:?}"),
-                        "must start at 0 and increase strictly",
+                        "must start at 0 and increase strictly, in finite seconds",
                     ));
+                }
+                for (q, x) in d.iter().enumerate() {
+                    self.finite3(
+                        format!("{wkey}.displacements.{q}"),
+                        x,
+                        "a displacement in m",
+                    )?;
                 }
             }
             _ => {
@@ -611,6 +699,17 @@ impl Scene {
     fn check_membranes(&self) -> Result<(), SceneError> {
         for (k, m) in self.file.membranes.iter().enumerate() {
             let key = |s: &str| format!("membranes.{k}.{s}");
+            self.finite3(key("base"), &m.base, "a position in m")?;
+            if !m.pressure.is_finite() {
+                return Err(self.e(key("pressure"), m.pressure, "a finite pressure in Pa"));
+            }
+            if self.file.membranes[..k].iter().any(|o| o.name == m.name) {
+                return Err(self.e(
+                    key("name"),
+                    format!("\"{}\"", m.name),
+                    "membrane names must be unique (they name output columns and stage entries)",
+                ));
+            }
             for (name, v) in [
                 ("radius", m.radius),
                 ("length", m.length),
