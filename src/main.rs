@@ -51,8 +51,8 @@ struct SceneArgs {
     #[command(flatten)]
     output: OutArgs,
     /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[arg(long, value_parser = thread_count)]
+    threads: Option<u64>,
 }
 
 /// `crosscheck --with`: one peer, or every peer (`both`).
@@ -175,7 +175,7 @@ fn main() -> ExitCode {
                 scene: scene.unwrap_or_default(),
                 out: args.output.out,
                 overrides: args.output.overrides.set,
-                threads: args.threads,
+                threads: threads_checked(args.threads),
                 resume,
                 progress: !quiet,
                 halt_at_step,
@@ -238,7 +238,7 @@ fn main() -> ExitCode {
                 &output.overrides.set,
                 &peers,
                 output.out,
-                threads,
+                threads_checked(threads),
             ) {
                 Ok(r) => {
                     print!("{}", r.summary);
@@ -276,4 +276,26 @@ fn check(path: &std::path::Path, set: &[String]) -> Result<String, jamdem::scene
     sim.set_active_walls(&scene.stage_active_walls(0), false);
     sim.set_membrane_holds(&scene.stage_membrane_holds(0), false);
     Ok(jamdem::check::derived(&scene, &sim, &choice))
+}
+
+/// `--threads` as a count, with a warning when it exceeds the cores: the team's helpers
+/// spin between passes, so threads beyond the cores only wait for one another.
+fn threads_checked(threads: Option<u64>) -> Option<usize> {
+    let t = threads? as usize;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if t > cores {
+        eprintln!(
+            "warning: --threads {t} on {cores} cores: threads beyond the cores spin and wait for each other, so the run gets slower; use at most {cores}"
+        );
+    }
+    Some(t)
+}
+
+/// Parse `--threads`: a whole number ≥ 1.
+fn thread_count(s: &str) -> Result<u64, String> {
+    match s.parse::<u64>() {
+        Ok(0) => Err("at least 1 thread (leave --threads out to use every core)".into()),
+        Ok(n) => Ok(n),
+        Err(_) => Err("a whole number of threads ≥ 1".into()),
+    }
 }

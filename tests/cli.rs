@@ -207,3 +207,39 @@ fn probes_csv_samples_every_step_and_ends_at_the_final_state() {
         "peak contact force {fmax} N (Hertz: 1.4775)"
     );
 }
+
+/// `--threads 0` is refused with what to give instead; more threads than cores run, with
+/// a warning that says why they slow the run.
+#[test]
+fn thread_counts_are_checked() {
+    let dir = temp_dir("cli-threads");
+    let zero = jamdem()
+        .args([
+            "run",
+            "scenes/two_sphere.toml",
+            "--quiet",
+            "--threads",
+            "0",
+            "--out",
+        ])
+        .arg(dir.path().join("zero"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&zero.stderr);
+    assert!(!zero.status.success(), "exit status {:?}", zero.status);
+    assert!(err.contains("at least 1 thread"), "stderr: {err}");
+    let cores = std::thread::available_parallelism().unwrap().get();
+    let many = jamdem()
+        .args(["run", "scenes/two_sphere.toml", "--quiet", "--threads"])
+        .arg((cores + 1).to_string())
+        .arg("--out")
+        .arg(dir.path().join("many"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&many.stderr);
+    assert!(many.status.success(), "stderr: {err}");
+    assert!(
+        err.contains(&format!("--threads {} on {cores} cores", cores + 1)),
+        "stderr: {err}"
+    );
+}

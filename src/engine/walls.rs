@@ -285,6 +285,20 @@ pub fn read_stl(path: &std::path::Path) -> Result<(Vec<Vec3>, Vec<[u32; 3]>), St
             }
         }
     }
+    // parry3d's mesh build panics on a non-finite vertex: refuse it here, by facet.
+    if let Some((t, v)) = raw.iter().enumerate().find_map(|(t, tri)| {
+        tri.iter()
+            .find(|v| !v.iter().all(|x| x.is_finite()))
+            .map(|v| (t, *v))
+    }) {
+        return Err(format!(
+            "{}: facet {t} has a vertex that is not a finite number ({}, {}, {})",
+            path.display(),
+            v.x,
+            v.y,
+            v.z
+        ));
+    }
     let mut vertices: Vec<Vec3> = Vec::new();
     let mut index = std::collections::HashMap::new();
     let mut triangles = Vec::with_capacity(raw.len());

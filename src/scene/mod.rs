@@ -252,6 +252,7 @@ impl Scene {
         let params: Vec<_> = self.file.membranes.iter().map(|m| m.params()).collect();
         let sleeves: Vec<_> = params.iter().zip(&lattices).collect();
         let choice = timestep::choose(&particles, &materials, f, self.step_rule(), &sleeves);
+        self.check_step_counts(choice.dt)?;
         let mut overrides = Vec::new();
         for (k, it) in self.file.interactions.iter().enumerate() {
             let a =

@@ -6,7 +6,7 @@ use super::{
     CompareSpec, MotionSpec, ParticleSpec, RadiusSpec, Scene, SceneError, StageSpec, StepSpec,
     WallSpec,
 };
-use super::{BOX_FACES, SCENE_VERSION};
+use super::{End, BOX_FACES, SCENE_VERSION};
 use crate::Vec3;
 
 impl Scene {
@@ -904,6 +904,38 @@ impl Scene {
                 "experiment.platens.1",
                 format!("\"{}\"", x.platens[1]),
                 "a plane wall other than platens.0 (the bottom and top platens)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Most steps one stage may take. A settled 8,000-sphere bed runs about 1.5e7
+/// particle-steps/s on one core, so 1e10 steps of even a few particles take hours, and a
+/// count beyond it comes from a time step or a material far outside its range.
+const MAX_STAGE_STEPS: u64 = 10_000_000_000;
+
+impl Scene {
+    /// Every stage's step count at the chosen step `dt` \[s\] (a threshold stage's at its
+    /// `max_duration`) within [`MAX_STAGE_STEPS`].
+    pub(super) fn check_step_counts(&self, dt: f64) -> Result<(), SceneError> {
+        for (k, st) in self.stage_plan().stages.iter().enumerate() {
+            let n = st.end.max_steps(dt);
+            if n <= MAX_STAGE_STEPS {
+                continue;
+            }
+            let (key, value) = match &st.end {
+                End::Steps(s) => ("steps", s.to_string()),
+                End::Duration(d) => ("duration", d.to_string()),
+                End::Until(u) => ("until.max_duration", u.max_duration.to_string()),
+            };
+            return Err(self.e(
+                format!("stages.{k}.{key}"),
+                value,
+                format!(
+                    "at most {MAX_STAGE_STEPS:.0e} steps a stage: at the time step {dt:e} s this stage takes {}; check `time.step`, and the materials' `young` and `density`, which set the Rayleigh time",
+                    if n == u64::MAX { "more than 1.8e19".to_string() } else { format!("{n}") }
+                ),
             ));
         }
         Ok(())
