@@ -243,3 +243,16 @@ fn thread_counts_are_checked() {
         "stderr: {err}"
     );
 }
+
+/// A scene path that is not a regular file (`/dev/zero` was read until memory ran out)
+/// is refused at once.
+#[test]
+fn a_scene_that_is_not_a_file_is_refused() {
+    let out = jamdem().args(["check", "/dev/zero"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "exit status {:?}", out.status);
+    assert!(
+        err.contains("/dev/zero") && err.contains("not a regular file"),
+        "stderr: {err}"
+    );
+}

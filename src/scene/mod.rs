@@ -87,9 +87,34 @@ fn err(
     }
 }
 
+/// Largest scene file read \[bytes\]: far above any written by hand or by a script (the
+/// largest shipped scene is a few kB; particle data goes in `file` entries).
+const MAX_SCENE_BYTES: u64 = 16 << 20;
+
 impl Scene {
     /// Read, override and validate a scene file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
+        let meta = std::fs::metadata(path)
+            .map_err(|e| err(path, "", "", format!("cannot read the scene file: {e}")))?;
+        if !meta.is_file() {
+            return Err(err(
+                path,
+                "",
+                "",
+                "not a regular file: a scene is a TOML file",
+            ));
+        }
+        if meta.len() > MAX_SCENE_BYTES {
+            return Err(err(
+                path,
+                "",
+                "",
+                format!(
+                    "{} bytes: a scene is a small TOML file (at most {MAX_SCENE_BYTES} bytes; particle lists go in a `file` entry)",
+                    meta.len()
+                ),
+            ));
+        }
         let text = std::fs::read_to_string(path)
             .map_err(|e| err(path, "", "", format!("cannot read the scene file: {e}")))?;
         Scene::from_str(&text, path, overrides)

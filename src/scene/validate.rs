@@ -721,6 +721,16 @@ impl Scene {
             }
             if let Some(sp) = m.spacing {
                 self.positive(key("spacing"), sp)?;
+                let most = m.radius.min(0.5 * m.length);
+                if sp > most {
+                    return Err(self.e(
+                        key("spacing"),
+                        sp,
+                        format!(
+                            "at most {most} m (the radius and half the length): a coarser lattice is no sleeve (fewer than 7 nodes round a ring or 3 rings along)"
+                        ),
+                    ));
+                }
             }
             self.in_range(
                 key("damping"),
