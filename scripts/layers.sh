@@ -34,13 +34,16 @@ cd "$(dirname "$0")/.."
 files=$(find src -name '*.rs' | sort)
 # One record per crate:: path: file<TAB>line<TAB>path.
 # shellcheck disable=SC2086
-paths=$(awk '
+# The awk rules both scans start with: skip `#[cfg(test)]` modules and `//` comment lines.
+SKIP_TESTS_AND_COMMENTS='
   FNR == 1 { skip = 0; pending = 0 }
   /^#\[cfg\(test\)\]/ { pending = 1; next }
   pending && /^(pub )?mod [A-Za-z_0-9]+ *\{/ { skip = 1; pending = 0; next }
   { pending = 0 }
   skip { if ($0 ~ /^}/) skip = 0; next }
   /^[ \t]*\/\// { next }
+'
+paths=$(awk "$SKIP_TESTS_AND_COMMENTS"'
   {
     line = $0
     sub(/[ \t]\/\/.*$/, "", line)
@@ -100,13 +103,7 @@ done <<< "$paths"
 # Rule (e): stage names below run/.
 strict=${LAYERS_STRICT:-0}
 load_literals() { # files…: file:line:text of "load… literals outside comments and test modules
-  awk '
-    FNR == 1 { skip = 0; pending = 0 }
-    /^#\[cfg\(test\)\]/ { pending = 1; next }
-    pending && /^(pub )?mod [A-Za-z_0-9]+ *\{/ { skip = 1; pending = 0; next }
-    { pending = 0 }
-    skip { if ($0 ~ /^}/) skip = 0; next }
-    /^[ \t]*\/\// { next }
+  awk "$SKIP_TESTS_AND_COMMENTS"'
     /(starts_with|strip_prefix|contains)\([ \t]*"load|[=!]= *"load|"load[^"]*" *=>/ { t = $0; sub(/^[ \t]+/, "", t); printf "%s:%d: %s\n", FILENAME, FNR, t }' "$@"
 }
 for tree in engine output experiments scene; do

@@ -2,7 +2,7 @@
 //! lane kernel, the thread team, the sleeve and the simulation with its one step order.
 //!
 //! Nothing here reads a scene file, writes an output or knows an experiment: the engine
-//! takes its own parameter types and is driven by [`crate::run`] through
+//! takes its own parameter types and is driven by the run driver (`src/run/`) through
 //! [`simulation::Simulation`]. It imports nothing from outside `engine/` (checked by
 //! `scripts/layers.sh` in CI).
 

@@ -86,6 +86,21 @@ impl Scene {
         }
     }
 
+    /// `name` under `key` must differ from every `earlier` name of its table (`why`
+    /// says so and why it matters).
+    fn unique<'a>(
+        &self,
+        key: String,
+        name: &str,
+        mut earlier: impl Iterator<Item = &'a str>,
+        why: &str,
+    ) -> Result<(), SceneError> {
+        if earlier.any(|o| o == name) {
+            return Err(self.e(key, format!("\"{name}\""), why));
+        }
+        Ok(())
+    }
+
     /// The array `table` (`materials`, `particles`) must have an entry.
     fn at_least_one(&self, table: &str, len: usize) -> Result<(), SceneError> {
         if len == 0 {
@@ -252,13 +267,12 @@ impl Scene {
                     "`rigid` is reserved for walls of infinite stiffness",
                 ));
             }
-            if f.materials[..k].iter().any(|o| o.name == m.name) {
-                return Err(self.e(
-                    key("name"),
-                    format!("\"{}\"", m.name),
-                    "material names must be unique",
-                ));
-            }
+            self.unique(
+                key("name"),
+                &m.name,
+                f.materials[..k].iter().map(|o| o.name.as_str()),
+                "material names must be unique",
+            )?;
         }
         Ok(())
     }
@@ -545,13 +559,12 @@ impl Scene {
             for (wname, m) in &s.walls {
                 self.check_stage_wall(k, wname, m)?;
             }
-            if f.stages[..k].iter().any(|o| o.name == s.name) {
-                return Err(self.e(
-                    key("name"),
-                    format!("\"{}\"", s.name),
-                    "stage names must be unique (they name the summary's reports and state_NAME.bin)",
-                ));
-            }
+            self.unique(
+                key("name"),
+                &s.name,
+                f.stages[..k].iter().map(|o| o.name.as_str()),
+                "stage names must be unique (they name the summary's reports and state_NAME.bin)",
+            )?;
         }
         Ok(())
     }
@@ -703,13 +716,12 @@ impl Scene {
             if !m.pressure.is_finite() {
                 return Err(self.e(key("pressure"), m.pressure, "a finite pressure in Pa"));
             }
-            if self.file.membranes[..k].iter().any(|o| o.name == m.name) {
-                return Err(self.e(
-                    key("name"),
-                    format!("\"{}\"", m.name),
-                    "membrane names must be unique (they name output columns and stage entries)",
-                ));
-            }
+            self.unique(
+                key("name"),
+                &m.name,
+                self.file.membranes[..k].iter().map(|o| o.name.as_str()),
+                "membrane names must be unique (they name output columns and stage entries)",
+            )?;
             for (name, v) in [
                 ("radius", m.radius),
                 ("length", m.length),
