@@ -195,11 +195,6 @@ pub struct Row {
 }
 
 impl Sample {
-    /// The sample of `sim`: its first membrane clamped to two planes.
-    pub fn find(sim: &Simulation) -> Option<Sample> {
-        Some(Sample::of(sim, Specimen::find(sim)?))
-    }
-
     /// The sample made of `specimen` (its membrane and platens) in `sim`.
     pub fn of(sim: &Simulation, specimen: Specimen) -> Sample {
         let m = &sim.membranes[specimen.membrane];

@@ -197,16 +197,14 @@ fn axis_of(n: &Vec3) -> Option<usize> {
 /// Steps of stage `k` at step `dt`, as the run driver counts them; `until` stages run to
 /// their `max_duration` (the peers have no threshold end), which is noted.
 pub fn stage_steps(scene: &Scene, dt: f64, notes: &mut Vec<String>) -> Vec<u64> {
-    scene
-        .stage_plan()
-        .stages
-        .iter()
-        .map(|st| {
-            let n = st.end.max_steps(dt);
-            if st.end.step_budget(dt).is_none() {
+    (0..scene.file.stages.len())
+        .map(|k| {
+            let end = scene.stage_end(k);
+            let n = end.max_steps(dt);
+            if end.step_budget(dt).is_none() {
                 notes.push(format!(
                     "stage \"{}\": its threshold end has no peer equivalent; exported as its max_duration ({n} steps)",
-                    st.name
+                    scene.file.stages[k].name
                 ));
             }
             n

@@ -315,6 +315,37 @@ impl Scene {
         Ok(())
     }
 
+    /// What the two random fills share: material, radii, count or packing, insertion
+    /// scale (`key` makes the keys).
+    fn check_random_fill(
+        &self,
+        key: impl Fn(&str) -> String,
+        p: &ParticleSpec,
+    ) -> Result<(), SceneError> {
+        let (ParticleSpec::RandomBox {
+            material,
+            radius,
+            count,
+            packing,
+            insert_scale,
+            ..
+        }
+        | ParticleSpec::RandomCylinder {
+            material,
+            radius,
+            count,
+            packing,
+            insert_scale,
+            ..
+        }) = p
+        else {
+            unreachable!("called on random fills only")
+        };
+        self.material_index(key("material"), material)?;
+        self.check_radius(&key, radius)?;
+        self.check_fill(&key, count, packing, *insert_scale)
+    }
+
     /// The radii of a generated `[[particles]]` entry (`key` makes its keys).
     fn check_radius(&self, key: impl Fn(&str) -> String, r: &RadiusSpec) -> Result<(), SceneError> {
         match r {
@@ -410,35 +441,17 @@ impl Scene {
                         }
                     }
                 }
-                ParticleSpec::RandomBox {
-                    material,
-                    min,
-                    max,
-                    radius,
-                    count,
-                    packing,
-                    insert_scale,
-                    ..
-                } => {
-                    self.material_index(key("material"), material)?;
-                    self.check_radius(key, radius)?;
-                    self.check_fill(key, count, packing, *insert_scale)?;
+                ParticleSpec::RandomBox { min, max, .. } => {
+                    self.check_random_fill(key, p)?;
                     self.check_box(&format!("particles.{k}"), min, max)?;
                 }
                 ParticleSpec::RandomCylinder {
-                    material,
                     base,
                     cylinder_radius,
                     length,
-                    radius,
-                    count,
-                    packing,
-                    insert_scale,
                     ..
                 } => {
-                    self.material_index(key("material"), material)?;
-                    self.check_radius(key, radius)?;
-                    self.check_fill(key, count, packing, *insert_scale)?;
+                    self.check_random_fill(key, p)?;
                     self.finite3(key("base"), base, "a position in m")?;
                     self.positive(key("cylinder_radius"), *cylinder_radius)?;
                     self.positive(key("length"), *length)?;
@@ -941,12 +954,13 @@ impl Scene {
     /// Every stage's step count at the chosen step `dt` \[s\] (a threshold stage's at its
     /// `max_duration`) within [`MAX_STAGE_STEPS`].
     pub(super) fn check_step_counts(&self, dt: f64) -> Result<(), SceneError> {
-        for (k, st) in self.stage_plan().stages.iter().enumerate() {
-            let n = st.end.max_steps(dt);
+        for k in 0..self.file.stages.len() {
+            let end = self.stage_end(k);
+            let n = end.max_steps(dt);
             if n <= MAX_STAGE_STEPS {
                 continue;
             }
-            let (key, value) = match &st.end {
+            let (key, value) = match &end {
                 End::Steps(s) => ("steps", s.to_string()),
                 End::Duration(d) => ("duration", d.to_string()),
                 End::Until(u) => ("until.max_duration", u.max_duration.to_string()),
