@@ -117,6 +117,10 @@ enum Command {
         /// prepared sample: runs/prep/state_settle.bin) and run the stages after it.
         #[arg(long, value_name = "FILE", conflicts_with = "resume")]
         start_from: Option<PathBuf>,
+        /// Delete the outputs of an earlier run in the run folder first (only the files a
+        /// run writes; without --force such a folder is refused).
+        #[arg(long, conflicts_with = "resume")]
+        force: bool,
         /// No progress bar and no log.
         #[arg(long, short)]
         quiet: bool,
@@ -170,6 +174,7 @@ fn main() -> ExitCode {
             halt_at_step,
             quiet,
             start_from,
+            force,
         } => {
             let cfg = RunConfig {
                 scene: scene.unwrap_or_default(),
@@ -181,6 +186,7 @@ fn main() -> ExitCode {
                 halt_at_step,
                 verbose: !quiet,
                 start_from,
+                force,
             };
             match run(&cfg) {
                 Ok(o) => {

@@ -31,6 +31,16 @@ impl Frames {
         )))?;
         Ok(Frames { series, every })
     }
+
+    /// The series of a run resumed at `step`: the index rebuilt from the frames on disk
+    /// (see [`VtkSeries::resume`]).
+    pub fn resume(dir: &Path, every: u64, step: u64) -> io::Result<Frames> {
+        let series = VtkSeries::resume(dir, "particles", step).map_err(failed(format!(
+            "cannot rebuild the VTK series in {}",
+            dir.display()
+        )))?;
+        Ok(Frames { series, every })
+    }
 }
 
 impl Output for Frames {
@@ -83,6 +93,45 @@ impl VtkSeries {
             stem: stem.to_string(),
             entries: Vec::new(),
         })
+    }
+
+    /// The series of a run resumed at `step`, its index rebuilt from the frames on disk:
+    /// every `vtk/{stem}_{step}.vtu` up to `step`, at the time its `TimeValue` field holds
+    /// (or, for a frame written without one, the time the old index gave it). Frames after
+    /// `step` belong to the stretch the run repeats and are deleted; it writes them again.
+    pub fn resume(dir: &Path, stem: &str, step: u64) -> io::Result<Self> {
+        let mut series = Self::new(dir, stem)?;
+        let old = fs::read_to_string(series.pvd_path())
+            .map(|t| read_pvd(&t))
+            .unwrap_or_default();
+        let prefix = format!("{stem}_");
+        let mut frames = Vec::new();
+        for entry in fs::read_dir(dir.join("vtk"))? {
+            let name = entry?.file_name().to_string_lossy().into_owned();
+            let Some(s) = name
+                .strip_prefix(&prefix)
+                .and_then(|r| r.strip_suffix(".vtu"))
+                .and_then(|d| d.parse::<u64>().ok())
+            else {
+                continue;
+            };
+            let path = dir.join("vtk").join(&name);
+            if s > step {
+                fs::remove_file(&path)?;
+                continue;
+            }
+            let rel = format!("vtk/{name}");
+            let time =
+                time_value(&path).or_else(|| old.iter().find(|(_, f)| *f == rel).map(|(t, _)| *t));
+            if let Some(t) = time {
+                frames.push((s, t, rel));
+            }
+        }
+        frames.sort_by_key(|f| f.0);
+        series.entries = frames.into_iter().map(|(_, t, rel)| (t, rel)).collect();
+        let entries = &series.entries;
+        atomic_write(&series.pvd_path(), |w| write_pvd(w, entries))?;
+        Ok(series)
     }
 
     /// Path of the `.pvd` index this series maintains.
@@ -139,7 +188,7 @@ pub fn write_triangles(
         ));
     }
     atomic_write(path, |w| {
-        vtu_begin(w, nv, triangles.len())?;
+        vtu_begin(w, nv, triangles.len(), None)?;
         points(w, vertices)?;
         writeln!(w, "      <Cells>")?;
         array_begin(w, "connectivity", "Int64", 1)?;
@@ -161,7 +210,7 @@ pub fn write_triangles(
 /// The body of a particle `.vtu`: one vertex cell per particle, with point data.
 fn write_particles_vtu<W: Write>(w: &mut W, frame: &Frame) -> io::Result<()> {
     let n = frame.ids.len();
-    vtu_begin(w, n, n)?;
+    vtu_begin(w, n, n, Some(frame.time))?;
     writeln!(
         w,
         "      <PointData Scalars=\"radius\" Vectors=\"velocity\">"
@@ -218,14 +267,56 @@ fn write_pvd<W: Write>(w: &mut W, entries: &[(f64, String)]) -> io::Result<()> {
     writeln!(w, "</VTKFile>")
 }
 
-/// Opening tags of an UnstructuredGrid file with a single piece.
-fn vtu_begin<W: Write>(w: &mut W, points: usize, cells: usize) -> io::Result<()> {
+/// The `(time, file)` entries of a `.pvd` index that [`write_pvd`] wrote.
+fn read_pvd(text: &str) -> Vec<(f64, String)> {
+    let attr = |line: &str, key: &str| -> Option<String> {
+        let rest = &line[line.find(&format!("{key}=\""))? + key.len() + 2..];
+        Some(rest[..rest.find('"')?].to_string())
+    };
+    text.lines()
+        .filter_map(|l| {
+            let t = attr(l, "timestep")?.parse().ok()?;
+            Some((t, attr(l, "file")?))
+        })
+        .collect()
+}
+
+/// The `TimeValue` field of a particle `.vtu` (written before its piece, so in the first
+/// lines), `None` when it has none.
+fn time_value(path: &Path) -> Option<f64> {
+    use std::io::Read;
+    let mut head = vec![0u8; 1024];
+    let n = fs::File::open(path).ok()?.read(&mut head).ok()?;
+    let head = String::from_utf8_lossy(&head[..n]);
+    let at = head.find("Name=\"TimeValue\"")?;
+    let rest = &head[at..];
+    let value = &rest[rest.find('>')? + 1..];
+    value[..value.find('<')?].trim().parse().ok()
+}
+
+/// Opening tags of an UnstructuredGrid file with a single piece, and the time of a frame
+/// as its `TimeValue` field (ParaView reads it; a resume rebuilds the index from it).
+fn vtu_begin<W: Write>(
+    w: &mut W,
+    points: usize,
+    cells: usize,
+    time: Option<f64>,
+) -> io::Result<()> {
     writeln!(w, "<?xml version=\"1.0\"?>")?;
     writeln!(
         w,
         "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">"
     )?;
     writeln!(w, "  <UnstructuredGrid>")?;
+    if let Some(t) = time {
+        writeln!(w, "    <FieldData>")?;
+        writeln!(
+            w,
+            "      <DataArray type=\"Float64\" Name=\"TimeValue\" NumberOfTuples=\"1\" format=\"ascii\">{}</DataArray>",
+            Sci(t)
+        )?;
+        writeln!(w, "    </FieldData>")?;
+    }
     writeln!(
         w,
         "    <Piece NumberOfPoints=\"{points}\" NumberOfCells=\"{cells}\">"

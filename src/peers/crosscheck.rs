@@ -187,6 +187,8 @@ fn run_jamdem(job: &Job, peer: Peer) -> Result<PathBuf, String> {
         halt_at_step: None,
         verbose: false,
         start_from: None,
+        // The folder is the cross-check's own: a rerun replaces it.
+        force: true,
     })
     .map_err(|e| format!("jamdem run failed: {e}"))?;
     Ok(jd_dir)

@@ -2,12 +2,14 @@
 //! progress, timing and `summary.json`. The physics lives in [`crate::engine::simulation`].
 
 mod checkpoint;
+mod folder;
 mod outputs;
 mod schedule;
 mod start;
 mod summary;
 
 pub use crate::output::series::write_final;
+pub use folder::{is_run_file, RUN_FILES};
 pub use summary::{StageReport, Summary};
 
 use crate::engine::simulation::{Entry, Simulation, Unstable};
@@ -44,6 +46,9 @@ pub struct RunConfig {
     /// Start from a state saved at the end of a stage (`save_state = true`), e.g. a
     /// prepared sample, and run the scene's stages after that one.
     pub start_from: Option<PathBuf>,
+    /// Delete the outputs of an earlier run in the folder before a fresh run (without
+    /// it, such a folder is refused).
+    pub force: bool,
 }
 
 /// Why a run failed.
@@ -254,7 +259,7 @@ impl Run<'_> {
                 r.steps = s.stage_steps;
                 r.wall_seconds = clock.secs_before + clock.t0.elapsed().as_secs_f64();
                 let state = self.out.experiment_state();
-                let ck = Checkpoint::now(k, s.stage_steps, &s.reports, sim, state);
+                let ck = Checkpoint::now(k, s.stage_steps, &s.reports, &scene.resolved, sim, state);
                 write_checkpoint(&s.dir, &ck)?;
             }
             if halt {
@@ -314,7 +319,8 @@ impl Run<'_> {
         let st = &s.plan.stages[k];
         let path = s.dir.join(format!("state_{}.bin", st.name));
         let state = self.out.experiment_state();
-        write_state(&path, &Checkpoint::now(k + 1, 0, &s.reports, &s.sim, state))?;
+        let ck = Checkpoint::now(k + 1, 0, &s.reports, &s.scene.resolved, &s.sim, state);
+        write_state(&path, &ck)?;
         log(
             self.cfg,
             &format!(
@@ -346,6 +352,7 @@ impl Run<'_> {
                 s.plan.stages.len(),
                 0,
                 &s.reports,
+                &s.scene.resolved,
                 sim,
                 self.out.experiment_state(),
             );

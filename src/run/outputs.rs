@@ -65,7 +65,9 @@ impl Outputs {
             Some(sp) => Some(open_sample(s, Sample::of(sim, sp))?),
             None => None,
         };
-        let frames = if spec.vtk_every > 0 {
+        let frames = if spec.vtk_every > 0 && resume {
+            Some(Frames::resume(dir, spec.vtk_every, sim.step).map_err(io_msg)?)
+        } else if spec.vtk_every > 0 {
             Some(Frames::new(dir, spec.vtk_every).map_err(io_msg)?)
         } else {
             None

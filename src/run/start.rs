@@ -2,7 +2,8 @@
 //! [`Start`]: the scene, the run folder, the simulation in its first state, and where in
 //! the stage list the run goes on.
 
-use super::checkpoint::{read_checkpoint, truncate_series};
+use super::checkpoint::{read_checkpoint, truncate_series, Checkpoint};
+use super::folder::{self, Claim};
 use super::summary::StageReport;
 use super::{io_err, log, RunConfig, RunError};
 use crate::engine::simulation::Entry;
@@ -38,13 +39,21 @@ pub(super) struct Start {
     pub(super) plan: StagePlan,
     /// Box of the Love–Weber stress columns of `series.csv` (min, max corners \[m\]).
     pub(super) stress_box: Option<(Vec3, Vec3)>,
+    /// The run folder's lock, held until the run returns.
+    _claim: Claim,
 }
 
 /// Load the scene, make the run folder, build the simulation and bring it to where the
 /// run starts; a fresh run folder gets its header files.
 pub(super) fn start(cfg: &RunConfig, threads: usize) -> Result<Start, RunError> {
     let (scene, dir, resume) = scene_and_folder(cfg)?;
-    fs::create_dir_all(&dir).map_err(io_err("cannot create the run folder", &dir))?;
+    // The saved state is read before the folder is claimed: `--force` may clear the
+    // folder it lies in.
+    let saved = match &cfg.start_from {
+        Some(path) if !resume => Some((path.as_path(), read_checkpoint(path)?)),
+        _ => None,
+    };
+    let claim = folder::claim(&dir, !resume, cfg.force, &|line| log(cfg, line))?;
     let (sim, choice): (Simulation, StepChoice) = scene.build()?;
     log(
         cfg,
@@ -94,11 +103,12 @@ pub(super) fn start(cfg: &RunConfig, threads: usize) -> Result<Start, RunError> 
         experiment: Vec::new(),
         plan,
         stress_box,
+        _claim: claim,
     };
     if resume {
         resume_from_checkpoint(cfg, &mut start)?;
-    } else if let Some(path) = &cfg.start_from {
-        start_from_state(cfg, &mut start, path)?;
+    } else if let Some((path, ck)) = saved {
+        start_from_state(cfg, &mut start, path, ck)?;
     }
     if !resume {
         write_run_header(&start)?;
@@ -136,15 +146,18 @@ fn scene_and_folder(cfg: &RunConfig) -> Result<(Scene, PathBuf, bool), RunError>
 /// `--resume`: the state of `checkpoint.bin`, the settings of the stage it was in, and
 /// `series.csv` cut back to its step.
 fn resume_from_checkpoint(cfg: &RunConfig, s: &mut Start) -> Result<(), RunError> {
+    let path = s.dir.join("checkpoint.bin");
+    let ck = read_checkpoint(&path)?;
+    belongs(&path, &ck, &s.scene, None)?;
+    fits(&path, &ck, s)?;
     let sim = &mut s.sim;
-    let ck = read_checkpoint(&s.dir.join("checkpoint.bin"))?;
     s.stage0 = ck.stage;
     s.stage_steps = ck.stage_steps;
     s.reports = ck.reports;
     s.experiment = ck.experiment;
     let stage0 = s.stage0;
     let step = ck.state.step;
-    sim.restore(ck.state);
+    sim.restore(ck.state).map_err(|e| unfit(&path, e))?;
     let last = stage0.min(s.plan.stages.len() - 1);
     sim.enter_stage(&s.plan.stages[last].settings, Entry::Restored);
     truncate_series(&s.dir.join("series.csv"), step)?;
@@ -161,9 +174,13 @@ fn resume_from_checkpoint(cfg: &RunConfig, s: &mut Start) -> Result<(), RunError
 
 /// `--start-from`: the state saved at the end of a stage of the same scene, checked to
 /// fit it, and the wall and membrane settings of that stage.
-fn start_from_state(cfg: &RunConfig, s: &mut Start, path: &Path) -> Result<(), RunError> {
-    let (scene, sim) = (&s.scene, &mut s.sim);
-    let ck = read_checkpoint(path)?;
+fn start_from_state(
+    cfg: &RunConfig,
+    s: &mut Start,
+    path: &Path,
+    ck: Checkpoint,
+) -> Result<(), RunError> {
+    let (scene, sim) = (&s.scene, &s.sim);
     let n_stages = scene.file.stages.len();
     let saved = ck
         .reports
@@ -189,11 +206,14 @@ fn start_from_state(cfg: &RunConfig, s: &mut Start, path: &Path) -> Result<(), R
             sim.particles.len()
         )));
     }
+    belongs(path, &ck, scene, Some(ck.stage))?;
+    fits(path, &ck, s)?;
+    let sim = &mut s.sim;
     s.stage0 = ck.stage;
     s.reports = ck.reports;
     s.experiment = ck.experiment;
     let step = ck.state.step;
-    sim.restore(ck.state);
+    sim.restore(ck.state).map_err(|e| unfit(path, e))?;
     // The settings of the stage that saved the state; the run then enters the next one.
     sim.enter_stage(&s.plan.stages[s.stage0 - 1].settings, Entry::Restored);
     log(
@@ -204,6 +224,73 @@ fn start_from_state(cfg: &RunConfig, s: &mut Start, path: &Path) -> Result<(), R
         ),
     );
     Ok(())
+}
+
+/// Whether the saved state `ck` (read from `path`) was written by a run of `scene`: the
+/// same scene for `--resume` (`stages_run = None`), or for `--start-from` the same scene
+/// up to the stages it ran (`Some(k)`). Refused with the keys that differ.
+fn belongs(
+    path: &Path,
+    ck: &Checkpoint,
+    scene: &Scene,
+    stages_run: Option<usize>,
+) -> Result<(), RunError> {
+    let theirs = Scene::from_str(&ck.scene, path, &[]).map_err(|e| {
+        RunError::Io(format!(
+            "{} holds a scene this jamdem does not accept, so it cannot be checked against {}: {e}",
+            path.display(),
+            scene.path.display()
+        ))
+    })?;
+    let diff = scene.differences(&theirs, stages_run);
+    if diff.is_empty() {
+        return Ok(());
+    }
+    let (what, fix) = match stages_run {
+        None => (
+            "the run in this folder",
+            "a checkpoint resumes only the run that wrote it: rerun the scene (with --force) instead",
+        ),
+        Some(_) => (
+            "the stages it ran",
+            "start from a state saved by the same scene with the same values up to that stage",
+        ),
+    };
+    Err(RunError::Io(format!(
+        "{} was written by another scene than {}: for {what} they differ in\n  {}\n{fix}",
+        path.display(),
+        scene.path.display(),
+        diff.join("\n  ")
+    )))
+}
+
+/// The saved state's arrays fit the simulation the scene builds (the last check after
+/// [`belongs`]: a particle file changed since, say).
+fn fits(path: &Path, ck: &Checkpoint, s: &Start) -> Result<(), RunError> {
+    let sim = &s.sim;
+    ck.state
+        .fits(
+            sim.particles.len(),
+            sim.materials.len(),
+            sim.walls.len(),
+            sim.membranes.len(),
+        )
+        .map_err(|e| unfit(path, e))?;
+    if ck.stage > s.plan.stages.len() {
+        return Err(unfit(
+            path,
+            format!("stage {} of a scene with {}", ck.stage, s.plan.stages.len()),
+        ));
+    }
+    Ok(())
+}
+
+/// A saved state that does not fit the scene's simulation.
+fn unfit(path: &Path, why: String) -> RunError {
+    RunError::Io(format!(
+        "{} does not fit the simulation this scene builds: it holds {why}; the particles, membranes and walls must be those of the run that saved it",
+        path.display()
+    ))
 }
 
 /// The files a fresh run folder starts with: the resolved scene, its path, and the

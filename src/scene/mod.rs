@@ -8,6 +8,7 @@
 //! `stages` what each stage asks of the engine; this file ties them together.
 
 mod generate;
+mod identity;
 mod overrides;
 mod spec;
 mod stages;

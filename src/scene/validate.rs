@@ -88,6 +88,25 @@ impl Scene {
 
     /// `name` under `key` must differ from every `earlier` name of its table (`why`
     /// says so and why it matters).
+    /// `name` is a plain file name: it becomes part of a path (`runs/<name>`,
+    /// `state_<stage>.bin`, `wall_<wall>.vtu`), so it may hold only letters, digits, `_`,
+    /// `-` and `.`, not start with `.`, and have 1 to 100 characters.
+    fn plain_name(&self, key: String, name: &str) -> Result<(), SceneError> {
+        let ok = (1..=100).contains(&name.len())
+            && !name.starts_with('.')
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'));
+        if ok {
+            return Ok(());
+        }
+        Err(self.e(
+            key,
+            format!("{name:?}"),
+            "a plain file name (it names files and folders): 1 to 100 letters, digits, `_`, `-` or `.`, not starting with `.`",
+        ))
+    }
+
     fn unique<'a>(
         &self,
         key: String,
@@ -154,6 +173,7 @@ impl Scene {
     /// Every check, table by table, in the order their errors are reported.
     pub(super) fn validate(&self) -> Result<(), SceneError> {
         self.check_version_time()?;
+        self.check_names()?;
         self.check_neighbor_limits()?;
         self.check_materials()?;
         self.check_interactions()?;
@@ -167,6 +187,21 @@ impl Scene {
         self.check_crosscheck()?;
         self.check_stress_box()?;
         self.check_experiment()
+    }
+
+    /// The names that become file names: the scene's, each stage's and each wall's.
+    fn check_names(&self) -> Result<(), SceneError> {
+        let f = &self.file;
+        if let Some(n) = &f.name {
+            self.plain_name("name".into(), n)?;
+        }
+        for (k, s) in f.stages.iter().enumerate() {
+            self.plain_name(format!("stages.{k}.name"), &s.name)?;
+        }
+        for (k, w) in f.walls.iter().enumerate() {
+            self.plain_name(format!("walls.{k}.name"), w.surface().name)?;
+        }
+        Ok(())
     }
 
     /// `version` and `[time]`.

@@ -979,8 +979,16 @@ impl Simulation {
         }
     }
 
-    /// Restore a checkpointed state (the scene must be the one that produced it).
-    pub fn restore(&mut self, s: DynamicState) {
+    /// Restore a checkpointed state (the scene must be the one that produced it); a state
+    /// that does not fit this simulation's arrays is refused (see [`DynamicState::fits`])
+    /// and nothing is changed.
+    pub fn restore(&mut self, s: DynamicState) -> Result<(), String> {
+        s.fits(
+            self.particles.len(),
+            self.materials.len(),
+            self.walls.len(),
+            self.membranes.len(),
+        )?;
         self.particles = s.particles;
         // The restored arrays are the state; the records are refreshed from them.
         self.passes.records.arrays_replaced();
@@ -1008,5 +1016,6 @@ impl Simulation {
         self.ledger = s.ledger;
         self.derive_particle_constants();
         self.derive_block_bounds();
+        Ok(())
     }
 }

@@ -151,3 +151,142 @@ pub struct DynamicState {
     /// Energy flows since the run began.
     pub ledger: Ledger,
 }
+
+impl DynamicState {
+    /// Whether this state fits a simulation of `n` particles, `materials` materials,
+    /// `walls` walls and `membranes` membranes: every array of the right length and every
+    /// index in range, so that restoring it cannot panic or read out of bounds. A state
+    /// saved by another scene fails here (the run refuses it before this, naming the
+    /// scene keys that differ; this is the last line).
+    pub fn fits(
+        &self,
+        n: usize,
+        materials: usize,
+        walls: usize,
+        membranes: usize,
+    ) -> Result<(), String> {
+        let p = &self.particles;
+        let lens = [
+            ("id", p.id.len()),
+            ("pos", p.pos.len()),
+            ("vel", p.vel.len()),
+            ("omega", p.omega.len()),
+            ("force", p.force.len()),
+            ("torque", p.torque.len()),
+            ("radius", p.radius.len()),
+            ("mass", p.mass.len()),
+            ("inertia", p.inertia.len()),
+            ("material", p.material.len()),
+            ("kind", p.kind.len()),
+        ];
+        if let Some((what, len)) = lens.iter().find(|(_, l)| *l != n) {
+            return Err(format!("{len} particle {what} values for {n} particles"));
+        }
+        if let Some(m) = p.material.iter().find(|m| m.0 as usize >= materials) {
+            return Err(format!("material {} of {materials}", m.0));
+        }
+        let v = &self.verlet;
+        let pairs = v.partner.len();
+        let csr = |name: &str, start: &[u32], len: usize| -> Result<(), String> {
+            let ok = start.is_empty()
+                || (start.len() == n + 1
+                    && start[n] as usize == len
+                    && start.windows(2).all(|w| w[0] <= w[1]));
+            if ok {
+                Ok(())
+            } else {
+                Err(format!(
+                    "a malformed {name} ({} offsets for {n} particles, {len} entries)",
+                    start.len()
+                ))
+            }
+        };
+        csr("pair list", &v.row_start, pairs)?;
+        if !v.col_start.is_empty() {
+            csr("pair list transpose", &v.col_start, v.col_pair.len())?;
+        }
+        let counts = [
+            ("pair tangential histories", v.hist_t.len(), pairs),
+            // Without rolling resistance the rolling histories stay empty.
+            (
+                "pair rolling histories",
+                v.hist_r.len(),
+                if v.hist_r.is_empty() { 0 } else { pairs },
+            ),
+            (
+                "transposed pairs",
+                v.col_pair.len(),
+                if v.col_start.is_empty() {
+                    v.col_pair.len()
+                } else {
+                    pairs
+                },
+            ),
+            (
+                "pair forces",
+                self.pair_out.len(),
+                if self.pair_out.is_empty() { 0 } else { pairs },
+            ),
+            (
+                "pair states",
+                self.pair_state.len(),
+                if self.pair_state.is_empty() { 0 } else { pairs },
+            ),
+        ];
+        let w = &self.wall_list;
+        let entries = w.particle.len();
+        csr("wall list", &w.start, entries)?;
+        let wall_counts = [
+            ("wall entries' walls", w.wall.len(), entries),
+            ("wall tangential histories", w.hist_t.len(), entries),
+            (
+                "wall rolling histories",
+                w.hist_r.len(),
+                if w.hist_r.is_empty() { 0 } else { entries },
+            ),
+            (
+                "wall forces",
+                self.wall_out.len(),
+                if self.wall_out.is_empty() { 0 } else { entries },
+            ),
+            (
+                "wall states",
+                self.wall_state.len(),
+                if self.wall_state.is_empty() {
+                    0
+                } else {
+                    entries
+                },
+            ),
+            ("wall offsets", self.walls.offset.len(), walls),
+            ("wall velocities", self.walls.velocity.len(), walls),
+            ("wall stage origins", self.walls.stage_origin.len(), walls),
+            ("membrane pressures", self.membranes.len(), membranes),
+        ];
+        if let Some((what, got, want)) = counts.iter().chain(&wall_counts).find(|(_, g, w)| g != w)
+        {
+            return Err(format!("{got} {what} where {want} belong"));
+        }
+        if v.partner.iter().any(|&j| j as usize >= n) || w.particle.iter().any(|&i| i as usize >= n)
+        {
+            return Err(format!(
+                "a contact with a particle beyond the {n} there are"
+            ));
+        }
+        if v.col_pair.iter().any(|&k| k as usize >= pairs) {
+            return Err("a transposed pair beyond the pair list".into());
+        }
+        if w.wall.iter().any(|&k| k as usize >= walls) {
+            return Err(format!(
+                "a wall contact with a wall beyond the {walls} there are"
+            ));
+        }
+        if !w.ref_offset.is_empty() && w.ref_offset.len() != walls {
+            return Err(format!(
+                "{} wall reference offsets for {walls} walls",
+                w.ref_offset.len()
+            ));
+        }
+        Ok(())
+    }
+}

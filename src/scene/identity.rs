@@ -1,0 +1,167 @@
+//! Whether a saved state belongs to a scene: the keys in which two scenes differ, over
+//! the whole scene (`--resume`) or over what determines the state after the first `k`
+//! stages (`--start-from`).
+
+use super::Scene;
+use toml::Value;
+
+/// Keys that do not change the state a run reaches: its name, what it writes, the
+/// instability guards and the cross-check settings.
+const NOT_STATE: &[&str] = &["name", "output", "limits", "crosscheck"];
+
+/// At most this many differences are named.
+const SHOWN: usize = 8;
+
+impl Scene {
+    /// The keys in which the scene `other` differs from this one, each as
+    /// `key: VALUE there, VALUE here` (at most eight, then a count of the rest). Both are
+    /// compared with their defaults filled in, so a key left out and the same key set to
+    /// its default agree.
+    ///
+    /// With `stages_run = Some(k)`, only what determines the state after stages `0..k`
+    /// counts: not the keys of [`NOT_STATE`], the stages from `k` on, nor a stage's
+    /// `save_state`. With `None`, every key counts.
+    pub fn differences(&self, other: &Scene, stages_run: Option<usize>) -> Vec<String> {
+        let (mut a, mut b) = (canonical(other), canonical(self));
+        if let Some(k) = stages_run {
+            for v in [&mut a, &mut b] {
+                state_part(v, k);
+            }
+        }
+        let mut out = Vec::new();
+        diff("", &a, &b, &mut out);
+        if out.len() > SHOWN {
+            let rest = out.len() - SHOWN;
+            out.truncate(SHOWN);
+            out.push(format!("and {rest} more"));
+        }
+        out
+    }
+}
+
+/// The scene as a TOML value with every default filled in.
+fn canonical(s: &Scene) -> Value {
+    Value::try_from(&s.file).unwrap_or(Value::Table(Default::default()))
+}
+
+/// Keep what determines the state after the first `k` stages.
+fn state_part(v: &mut Value, k: usize) {
+    let Value::Table(t) = v else { return };
+    for key in NOT_STATE {
+        t.remove(*key);
+    }
+    if let Some(Value::Array(stages)) = t.get_mut("stages") {
+        stages.truncate(k);
+        for s in stages {
+            if let Value::Table(st) = s {
+                st.remove("save_state");
+            }
+        }
+    }
+}
+
+/// A value as the error shows it (short).
+fn show(v: Option<&Value>) -> String {
+    match v {
+        None => "absent".into(),
+        Some(v) => {
+            let s = v.to_string();
+            if s.chars().count() > 60 {
+                format!("{}…", s.chars().take(57).collect::<String>())
+            } else {
+                s
+            }
+        }
+    }
+}
+
+/// Append `key: THERE, HERE` for every leaf in which `a` (there) and `b` (here) differ.
+fn diff(key: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
+    let join = |k: &str| {
+        if key.is_empty() {
+            k.to_string()
+        } else {
+            format!("{key}.{k}")
+        }
+    };
+    match (a, b) {
+        (Value::Table(x), Value::Table(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            for k in keys {
+                match (x.get(k), y.get(k)) {
+                    (Some(p), Some(q)) => diff(&join(k), p, q, out),
+                    (p, q) => out.push(format!("{}: {} there, {} here", join(k), show(p), show(q))),
+                }
+            }
+        }
+        (Value::Array(x), Value::Array(y)) if x.len() == y.len() => {
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                diff(&join(&i.to_string()), p, q, out);
+            }
+        }
+        (p, q) if p != q => out.push(format!(
+            "{key}: {} there, {} here",
+            show(Some(p)),
+            show(Some(q))
+        )),
+        _ => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    const SCENE: &str = r#"
+version = 1
+[[materials]]
+name = "pom"
+young = 2.8e9
+poisson = 0.35
+density = 1400.0
+[[particles]]
+kind = "list"
+material = "pom"
+spheres = [{ pos = [0.0, 0.0, 0.0], radius = 0.0015 }]
+[[stages]]
+name = "a"
+steps = 10
+[[stages]]
+name = "b"
+steps = 10
+"#;
+
+    fn scene(sets: &[&str]) -> Scene {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Scene::from_str(SCENE, Path::new("t.toml"), &sets).unwrap()
+    }
+
+    #[test]
+    fn a_default_written_out_is_no_difference() {
+        let a = scene(&[]);
+        let b = scene(&["seed=1"]);
+        assert!(a.differences(&b, None).is_empty());
+    }
+
+    #[test]
+    fn a_changed_material_is_named_with_both_values() {
+        let d = scene(&[]).differences(&scene(&["materials.0.young=3e9"]), None);
+        assert_eq!(
+            d,
+            ["materials.0.young: 3000000000.0 there, 2800000000.0 here"]
+        );
+    }
+
+    #[test]
+    fn later_stages_and_outputs_do_not_count_for_a_saved_stage() {
+        let a = scene(&[]);
+        let b = scene(&["stages.1.steps=99", "output.series_every=7", "name=\"x\""]);
+        assert!(a.differences(&b, Some(1)).is_empty());
+        assert_eq!(a.differences(&b, None).len(), 3);
+        let c = scene(&["stages.0.steps=99"]);
+        assert_eq!(a.differences(&c, Some(1)).len(), 1);
+    }
+}
