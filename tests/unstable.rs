@@ -88,3 +88,114 @@ fn too_large_step_stops_with_particle_step_and_advice() {
         u.step
     );
 }
+
+/// Run `scenes/box_stress.toml` with `overrides` on `threads` threads: the instability
+/// it must stop with, and its message.
+fn box_stress_unstable(
+    overrides: &[&str],
+    threads: usize,
+) -> (jamdem::engine::simulation::Unstable, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = RunConfig {
+        scene: std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/box_stress.toml"),
+        out: Some(dir.path().join("run")),
+        overrides: overrides.iter().map(|s| s.to_string()).collect(),
+        threads: Some(threads),
+        ..Default::default()
+    };
+    match run(&cfg) {
+        Err(RunError::Unstable(u, _)) => {
+            let msg = u.message.clone();
+            (u, msg)
+        }
+        Err(e) => panic!("expected an instability, got: {e}"),
+        Ok(o) => panic!(
+            "{overrides:?} ran {} steps without stopping",
+            o.summary.steps
+        ),
+    }
+}
+
+/// What an overlap message cites: "overlap X of the smaller radius with PARTNER at
+/// (x, y, z) m exceeds KEY = BOUND; …" → (X, PARTNER, [x, y, z], KEY, BOUND).
+fn overlap_cited(msg: &str) -> (f64, String, [f64; 3], String, f64) {
+    fn bad<T>(msg: &str) -> T {
+        panic!("not an overlap message: {msg}")
+    }
+    fn cut<'a>(msg: &str, s: &'a str, at: &str) -> (&'a str, &'a str) {
+        s.split_once(at).unwrap_or_else(|| bad(msg))
+    }
+    let num = |s: &str| s.trim().parse::<f64>().unwrap_or_else(|_| bad(msg));
+    let rest = cut(msg, msg, "overlap ").1;
+    let (ratio, rest) = cut(msg, rest, " of the smaller radius with ");
+    let (partner, rest) = cut(msg, rest, " at (");
+    let (pos, rest) = cut(msg, rest, ") m exceeds ");
+    let (key, rest) = cut(msg, rest, " = ");
+    let bound = cut(msg, rest, ";").0;
+    let xyz: Vec<f64> = pos.split(',').map(num).collect();
+    (
+        num(ratio),
+        partner.to_string(),
+        [xyz[0], xyz[1], xyz[2]],
+        key.to_string(),
+        num(bound),
+    )
+}
+
+/// The floor of the box driven up at 1e6 m/s crosses the grains in one step (about a
+/// metre at the auto step). The message must name the wall and an overlap at or above
+/// the bound it cites, at the grain's position when the floor hit it: inside the box (the
+/// grains start at rest, no gravity), not where the contact force threw it afterwards.
+#[test]
+fn a_floor_driven_through_the_grains_is_named_with_the_overlap_that_broke_the_bound() {
+    let (u, msg) = box_stress_unstable(
+        &[
+            "limits.max_overlap_ratio=0.05",
+            "stages.0.walls.bottom.velocity=[0.0, 0.0, 1e6]",
+        ],
+        1,
+    );
+    assert_eq!(u.step, 1, "the first step breaks the bound: {msg}");
+    let (ratio, partner, x, key, bound) = overlap_cited(&msg);
+    assert_eq!(partner, "wall \"bottom\"", "{msg}");
+    assert_eq!(
+        (key.as_str(), bound),
+        ("limits.max_overlap_ratio", 0.05),
+        "{msg}"
+    );
+    assert!(
+        ratio >= bound,
+        "overlap {ratio} below the bound {bound}: {msg}"
+    );
+    // Inside the 20 × 20 × 35 mm box.
+    let inside =
+        x[0] >= 0.0 && x[0] <= 0.02 && x[1] >= 0.0 && x[1] <= 0.02 && x[2] >= 0.0 && x[2] <= 0.035;
+    assert!(inside, "position {x:?} outside the box: {msg}");
+}
+
+/// The lid at 100 m/s (0.12 mm per step at the auto step, beyond the bound's 75 µm)
+/// sinks into the top grains in the first step. The overlap reported is the one that
+/// broke the bound, so it is at least the bound; the partner is the lid (the grains start
+/// apart, and only the lid moves); and 1 and 2 threads name the same contact.
+#[test]
+fn a_fast_lid_reports_an_overlap_at_least_its_bound_on_any_thread_count() {
+    let set = [
+        "limits.max_overlap_ratio=0.05",
+        "stages.0.walls.top.velocity=[0.0, 0.0, -100.0]",
+    ];
+    let (u1, msg) = box_stress_unstable(&set, 1);
+    let (ratio, partner, _, key, bound) = overlap_cited(&msg);
+    assert_eq!(partner, "wall \"top\"", "{msg}");
+    assert_eq!(
+        (key.as_str(), bound),
+        ("limits.max_overlap_ratio", 0.05),
+        "{msg}"
+    );
+    assert!(
+        ratio >= bound,
+        "overlap {ratio} below the bound {bound}: {msg}"
+    );
+    let (u2, msg2) = box_stress_unstable(&set, 2);
+    assert_eq!((u2.step, u2.particle), (u1.step, u1.particle));
+    assert_eq!(msg2, msg, "1 and 2 threads");
+}

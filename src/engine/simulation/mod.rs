@@ -244,8 +244,9 @@ struct Guards {
     membrane_material: Vec<bool>,
     /// Smallest radius \[m\] (the travel guard uses it).
     r_min: f64,
-    /// Lowest index of a particle whose overlap broke the limit in the last evaluation.
-    overlap_breach: u32,
+    /// The breach of the overlap bound the last evaluation found, if any: its lowest
+    /// breaching particle's worst contact, as the pass saw it ([`guards::Breach`]).
+    overlap_breach: Option<guards::Breach>,
 }
 
 /// What the next step must redo or write.
@@ -348,7 +349,7 @@ impl Simulation {
                 limits: Limits::default(),
                 membrane_material: vec![false; n_mat],
                 r_min: 0.0,
-                overlap_breach: u32::MAX,
+                overlap_breach: None,
             },
             status: StepStatus {
                 travel: f64::INFINITY, // no lists yet: the first step builds them

@@ -1,6 +1,7 @@
 //! Steps 4 and 5: the pair pass, by fixed blocks of rows, each block followed by the
 //! wall entries of its particles; the hot pair loop and the sphere–wall slots.
 
+use super::guards::Breach;
 use super::state::{SlotOut, SlotState};
 use super::Simulation;
 use crate::engine::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
@@ -28,8 +29,9 @@ impl Simulation {
     }
 
     /// Pair forces by blocks of rows, each block followed by the wall entries of its
-    /// particles; returns the lowest particle index whose overlap breaks the limit.
-    pub(super) fn pair_pass<const ROLLING: bool>(&mut self) -> u32 {
+    /// particles; returns the breach of the overlap bound, if any ([`Breach::keep_worse`]:
+    /// the lowest breaching particle's worst contact).
+    pub(super) fn pair_pass<const ROLLING: bool>(&mut self) -> Option<Breach> {
         // The records are fresh after a fused drift; anything else that moved particles
         // since (a first half-kick, carried rings, growing radii) left them stale.
         if !self.passes.records.is_fresh() {
@@ -110,10 +112,14 @@ impl Simulation {
             |b, (pairs, w)| {
                 let rows = blocks[b]..blocks[b + 1];
                 let mut diss = ContactEnergy::default();
-                let breach = pair_block::<ROLLING>(&ctx, rows, pair_bounds[b], pairs, &mut diss);
+                let mut breach =
+                    pair_block::<ROLLING>(&ctx, rows, pair_bounds[b], pairs, &mut diss);
                 let (wall_breach, wall_energy) = wall_block::<ROLLING>(&wctx, w);
+                if let Some(wb) = wall_breach {
+                    Breach::keep_worse(&mut breach, wb);
+                }
                 BlockOut {
-                    breach: breach.min(wall_breach),
+                    breach,
                     pairs: diss,
                     walls: wall_energy,
                 }
@@ -122,9 +128,11 @@ impl Simulation {
         );
         // Block sums in block order, the pairs' then the walls': the same totals on any
         // number of threads.
-        let mut breach = u32::MAX;
+        let mut breach = None;
         for b in &passes.work.block_energy {
-            breach = breach.min(b.breach);
+            if let Some(bb) = b.breach {
+                Breach::keep_worse(&mut breach, bb);
+            }
             passes.work.step_energy.damping += b.pairs.damping;
             passes.work.step_energy.friction += b.pairs.friction;
         }
@@ -211,8 +219,8 @@ pub(super) struct PairBlock<'a> {
 }
 
 /// The hot loop: every pair of the rows `rows`, whose first pair has index `base`.
-/// Writes each pair's slot, state and history, and each row's total; returns the lowest
-/// particle index whose overlap breaks the limit (or `u32::MAX`). Runs the AVX2 build of
+/// Writes each pair's slot, state and history, and each row's total; returns the breach
+/// of the overlap bound, if any ([`Breach::keep_worse`]). Runs the AVX2 build of
 /// [`pair_block_impl`] where the CPU has it: the same operations in the same order (AVX2
 /// brings no fused multiply–add), so the same numbers, with the lane columns moved by
 /// shuffles and the padded sums added four at a time.
@@ -223,7 +231,7 @@ pub(super) fn pair_block<const ROLLING: bool>(
     base: usize,
     blk: PairBlock,
     diss: &mut ContactEnergy,
-) -> u32 {
+) -> Option<Breach> {
     return_avx2_build!(pair_block_avx2::<ROLLING>(ctx, rows, base, blk, diss));
     pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, false)
 }
@@ -236,7 +244,7 @@ pub(super) unsafe fn pair_block_avx2<const ROLLING: bool>(
     base: usize,
     blk: PairBlock,
     diss: &mut ContactEnergy,
-) -> u32 {
+) -> Option<Breach> {
     pair_block_impl::<ROLLING>(ctx, rows, base, blk, diss, true)
 }
 
@@ -249,7 +257,7 @@ pub(super) fn pair_block_impl<const ROLLING: bool>(
     blk: PairBlock,
     diss: &mut ContactEnergy,
     simd: bool,
-) -> u32 {
+) -> Option<Breach> {
     let PairBlock {
         slots: SlotBlock { out, state, ht, hr },
         total,
@@ -267,7 +275,7 @@ pub(super) fn pair_block_impl<const ROLLING: bool>(
         record,
         energy,
     } = *ctx;
-    let mut breach = u32::MAX;
+    let mut breach = None;
     // `total` holds each row's sums: gravity first, then every pair of the block in pair
     // order, as first member (the pair's force) or as second (its reaction). Reactions on
     // particles of later blocks go to the pair slots and are added by the gather.
@@ -382,10 +390,13 @@ pub(super) fn pair_block_impl<const ROLLING: bool>(
                     diss.friction += res.d_fric[l];
                 }
             }
+            // A breach (rare) is measured here, on the records the kernel just read.
             if res.breach & ((1 << count) - 1) != 0 {
                 for (l, &(i, j)) in ij.iter().enumerate().take(count) {
                     if (res.breach >> l) & 1 != 0 {
-                        breach = breach.min(i.min(j) as u32);
+                        let c = &consts[material[i].0 as usize * n_mat + material[j].0 as usize];
+                        let b = Breach::pair(i, j, &pk[i], &pk[j], c.overlap_ratio);
+                        Breach::keep_worse(&mut breach, b);
                     }
                 }
             }
@@ -403,8 +414,8 @@ pub(super) fn pair_block_impl<const ROLLING: bool>(
 /// What one block of the pair pass returns.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct BlockOut {
-    /// Lowest particle whose overlap (with a partner or a wall) breaks its bound.
-    breach: u32,
+    /// The block's breach of the overlap bound (with a partner or a wall), if any.
+    breach: Option<Breach>,
     /// Damping and friction losses of the block's pairs.
     pairs: ContactEnergy,
     /// Work of the walls, damping and friction losses of the block's wall contacts.
@@ -443,9 +454,12 @@ pub(super) struct WallBlock<'a> {
 }
 
 /// The sphere–wall contacts of one block (the AVX2 build where the CPU has it, as for
-/// [`pair_block`]): returns the lowest breaching particle and the block's wall work,
-/// damping and friction losses, summed in entry order.
-pub(super) fn wall_block<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u32, ContactEnergy) {
+/// [`pair_block`]): returns the block's breach of the overlap bound, if any, and its wall
+/// work, damping and friction losses, summed in entry order.
+pub(super) fn wall_block<const ROLLING: bool>(
+    c: &WallCtx,
+    blk: WallBlock,
+) -> (Option<Breach>, ContactEnergy) {
     return_avx2_build!(wall_block_avx2::<ROLLING>(c, blk));
     wall_block_impl::<ROLLING>(c, blk)
 }
@@ -455,7 +469,7 @@ pub(super) fn wall_block<const ROLLING: bool>(c: &WallCtx, blk: WallBlock) -> (u
 pub(super) unsafe fn wall_block_avx2<const ROLLING: bool>(
     c: &WallCtx,
     blk: WallBlock,
-) -> (u32, ContactEnergy) {
+) -> (Option<Breach>, ContactEnergy) {
     wall_block_impl::<ROLLING>(c, blk)
 }
 
@@ -463,18 +477,20 @@ pub(super) unsafe fn wall_block_avx2<const ROLLING: bool>(
 pub(super) fn wall_block_impl<const ROLLING: bool>(
     c: &WallCtx,
     blk: WallBlock,
-) -> (u32, ContactEnergy) {
+) -> (Option<Breach>, ContactEnergy) {
     let WallBlock {
         slots: SlotBlock { out, state, ht, hr },
         k0,
     } = blk;
-    let mut breach = u32::MAX;
+    let mut breach = None;
     let mut sum = ContactEnergy::default();
     let mut no_roll = Vec3::zeros();
     for q in 0..out.len() {
         let hrq = if ROLLING { &mut hr[q] } else { &mut no_roll };
         let (b, e) = wall_slot::<ROLLING>(c, k0 + q, &mut out[q], &mut state[q], &mut ht[q], hrq);
-        breach = breach.min(b);
+        if let Some(b) = b {
+            Breach::keep_worse(&mut breach, b);
+        }
         sum.work += e.work;
         sum.damping += e.damping;
         sum.friction += e.friction;
@@ -482,8 +498,8 @@ pub(super) fn wall_block_impl<const ROLLING: bool>(
     (breach, sum)
 }
 
-/// One sphere–wall entry `k`: writes its slot, state and histories; returns the
-/// breaching particle (or `u32::MAX`) and the wall's work, damping and friction losses.
+/// One sphere–wall entry `k`: writes its slot, state and histories; returns its breach
+/// of the overlap bound, if any, and the wall's work, damping and friction losses.
 #[inline(always)]
 pub(super) fn wall_slot<const ROLLING: bool>(
     c: &WallCtx,
@@ -492,7 +508,7 @@ pub(super) fn wall_slot<const ROLLING: bool>(
     state: &mut SlotState,
     ht: &mut Vec3,
     hr: &mut Vec3,
-) -> (u32, ContactEnergy) {
+) -> (Option<Breach>, ContactEnergy) {
     let i = c.owner[k] as usize;
     let w = c.which[k] as usize;
     let wall = &c.walls[w];
@@ -506,7 +522,7 @@ pub(super) fn wall_slot<const ROLLING: bool>(
             *state = 0;
             *ht = Vec3::zeros();
             *hr = Vec3::zeros();
-            return (u32::MAX, ContactEnergy::default());
+            return (None, ContactEnergy::default());
         }
     };
     let n = touch.n;
@@ -541,9 +557,9 @@ pub(super) fn wall_slot<const ROLLING: bool>(
         friction: res.dissipated[1],
     };
     let breach = if overlap > pc.overlap_ratio * r {
-        i as u32
+        Some(Breach::wall(i, w, x, overlap, r, pc.overlap_ratio))
     } else {
-        u32::MAX
+        None
     };
     (breach, energy)
 }

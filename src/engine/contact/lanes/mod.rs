@@ -35,6 +35,17 @@ use simd::{select, Lane, Lx, V3};
 /// Contacts evaluated together.
 pub const LANES: usize = 4;
 
+/// The overlap `r_i + r_j − |x_i − x_j|` \[m\] of one pair from its two records, bit for
+/// bit as [`contact_group`] computes it (the same operations in the same order), so a
+/// breach it flags can be measured again on the same records (the guard's message).
+#[inline]
+pub fn pair_overlap(pi: &Packed, pj: &Packed) -> f64 {
+    let (a, b) = (&pi.xr, &pj.xr);
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let dist2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    (a[3] + b[3]) - dist2.sqrt()
+}
+
 /// The pair constants of a group's contacts, one lane per contact: `E*`, `G*`, `μ`,
 /// damping factor, `√(S_t/S_n)`, `μ_r`, overlap bound ratio.
 #[derive(Clone, Copy, Debug, Default)]
@@ -532,6 +543,8 @@ mod tests {
             let nxf = n.cross(&res.tangential);
             let tj = -nxf * lj - res.torque_roll;
             let breach = overlap > ratio * ri.min(rj);
+            let again = pair_overlap(pi.last().unwrap(), pj.last().unwrap());
+            assert_eq!(again.to_bits(), overlap.to_bits(), "pair_overlap");
             scalar.push((res, h, r, nxf * li, tj, breach));
         }
         let mut slid = 0;
