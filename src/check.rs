@@ -1,7 +1,7 @@
 //! Derived quantities of a scene, printed by `jamdem check`.
 
 use crate::engine::simulation::Simulation;
-use crate::scene::{Scene, StepChoice};
+use crate::scene::{format_bytes, Memory, Scene, StepChoice};
 use std::fmt::Write;
 
 use crate::engine::contact::hertz_mindlin::hertz_impact;
@@ -23,6 +23,7 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
         sim.walls.len(),
         scene.file.stages.len()
     );
+    let _ = writeln!(s, "{}", memory(scene));
     for (m, mat) in sim.materials.iter().enumerate() {
         let idx: Vec<usize> = (0..p.len())
             .filter(|&i| p.material[i].0 as usize == m)
@@ -108,6 +109,27 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
         );
     }
     s
+}
+
+/// The memory line: the scene's estimate ([`Scene::estimate`]) and what it is held
+/// against.
+pub fn memory(scene: &Scene) -> String {
+    let est = match scene.estimate() {
+        Ok(e) => e,
+        Err(e) => return format!("memory: no estimate ({e})"),
+    };
+    let against = match Memory::limit() {
+        Ok(Some(m)) if m.from_env => {
+            format!("; JAMDEM_MEMORY_LIMIT allows {}", format_bytes(m.available))
+        }
+        Ok(Some(m)) => format!("; {} available on this machine", format_bytes(m.available)),
+        _ => String::new(),
+    };
+    format!(
+        "memory: about {}, at {:.1} listed pairs a particle{against}",
+        est.summary(),
+        est.pairs
+    )
 }
 
 /// One line on the initial state: the largest sphere–sphere and sphere–wall overlap as a

@@ -256,3 +256,68 @@ fn a_scene_that_is_not_a_file_is_refused() {
         "stderr: {err}"
     );
 }
+
+/// `check` prints the memory estimate: the 8k bench's 8000 particles in tens of MiB.
+#[test]
+fn check_prints_the_memory_estimate() {
+    let out = jamdem()
+        .args(["check", "scenes/bench_settle8k.toml"])
+        .env_remove("JAMDEM_MEMORY_LIMIT")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("memory: about "))
+        .unwrap_or_else(|| panic!("no memory line in:\n{text}"));
+    let mib = number_after(line, "about");
+    assert!(
+        line.contains(" MiB (8000 particles") && (10.0..50.0).contains(&mib),
+        "{line}"
+    );
+}
+
+/// A scene that needs more memory than `JAMDEM_MEMORY_LIMIT` allows is refused by `check`
+/// and by `run` before anything is allocated, naming the key that sets its size.
+#[test]
+fn a_scene_beyond_the_memory_limit_is_refused() {
+    let dir = temp_dir("cli-memory");
+    let run_dir = dir.path().join("run").to_string_lossy().into_owned();
+    for cmd in [&["check"][..], &["run", "--quiet", "--out", &run_dir][..]] {
+        let out = jamdem()
+            .args(cmd)
+            .arg("scenes/bench_settle8k.toml")
+            .env("JAMDEM_MEMORY_LIMIT", "1e6")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success(),
+            "{cmd:?}: exit status {:?}",
+            out.status
+        );
+        assert!(
+            err.contains("key `particles.0.path` = \"data/init_8000.txt\"")
+                && err.contains("(8000 particles) but JAMDEM_MEMORY_LIMIT allows 1 MiB"),
+            "{cmd:?}: stderr: {err}"
+        );
+    }
+    assert!(!std::path::Path::new(&run_dir)
+        .join("checkpoint.bin")
+        .exists());
+    let out = jamdem()
+        .args(["check", "scenes/two_sphere.toml"])
+        .env("JAMDEM_MEMORY_LIMIT", "a lot")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("JAMDEM_MEMORY_LIMIT = \"a lot\""),
+        "stderr: {err}"
+    );
+}

@@ -135,3 +135,51 @@ fn a_fill_too_dense_for_random_insertion_is_refused_with_the_key() {
     );
     assert!(err.contains("spheres fit"), "{err}");
 }
+
+/// The memory estimate counts what the build makes, without making it: the 8k bench's
+/// particle file row by row, `vpp_small`'s fill (by packing) and sleeve node for node.
+#[test]
+fn the_estimate_counts_the_particles_the_build_makes() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let bench = Scene::load(&root.join("scenes/bench_settle8k.toml"), &[]).unwrap();
+    let est = bench.estimate().unwrap();
+    assert_eq!((est.grains, est.nodes), (8000.0, 0.0));
+    assert_eq!(bench.particles().unwrap().len(), 8000);
+    let vpp = Scene::load(&root.join("scenes/vpp_small.toml"), &[]).unwrap();
+    let est = vpp.estimate().unwrap();
+    let (sim, _) = vpp.build().unwrap_or_else(|e| panic!("{e}"));
+    let nodes: usize = sim.membranes.iter().map(|m| m.slots.len()).sum();
+    assert_eq!(est.nodes, nodes as f64);
+    assert_eq!(est.grains + est.nodes, sim.particles.len() as f64);
+    // The figures the estimate gives these scenes (module doc of scene/estimate.rs).
+    for (e, lo, hi) in [(bench.estimate().unwrap(), 15.0, 30.0), (est, 10.0, 25.0)] {
+        let mib = e.bytes / (1024.0 * 1024.0);
+        assert!((lo..hi).contains(&mib), "{mib} MiB: {e:?}");
+    }
+}
+
+/// Where a membrane's spacing defaults to the smallest grain radius, the estimate takes
+/// the smallest radius the fill may draw: at least the nodes the build makes.
+#[test]
+fn the_estimate_of_a_default_spacing_bounds_the_build() {
+    let text = common::minimal_scene_with(
+        r#"[[particles]]
+kind = "random_cylinder"
+material = "pom"
+count = 30
+base = [0.0, 0.0, 0.0]
+cylinder_radius = 0.01
+length = 0.03
+radius = { min = 0.0014, max = 0.0016 }
+"#,
+    )
+    .replace("[[stages]]", "[[materials]]\nname = \"pe\"\nyoung = 1e7\npoisson = 0.45\ndensity = 950.0\n\n[[membranes]]\nname = \"sleeve\"\nbase = [0.0, 0.0, 0.0]\nradius = 0.0115\nlength = 0.03\nthickness = 1.5e-4\nyoung = 1e7\ndensity = 950.0\nmaterial = \"pe\"\n\n[[stages]]");
+    let s = Scene::from_str(&text, Path::new("gen.toml"), &[]).unwrap_or_else(|e| panic!("{e}"));
+    let est = s.estimate().unwrap();
+    let (sim, _) = s.build().unwrap_or_else(|e| panic!("{e}"));
+    let nodes = sim.membranes[0].slots.len() as f64;
+    assert!(
+        est.grains == 30.0 && est.nodes >= nodes && est.nodes < 1.2 * nodes,
+        "{est:?}: {nodes} nodes built"
+    );
+}

@@ -48,10 +48,9 @@ impl Lattice {
     /// radius `radius` and length `length`, node spacing at most `spacing`.
     pub fn cylinder(base: Vec3, radius: f64, length: f64, spacing: f64) -> Lattice {
         let tau = std::f64::consts::TAU;
-        let per_ring = ((tau * radius / spacing).ceil() as usize).max(3);
+        let (per_ring, rings) = Lattice::size(radius, length, spacing);
+        let (per_ring, rings) = (per_ring as usize, rings as usize);
         let side = tau * radius / per_ring as f64;
-        let h = side * 3f64.sqrt() / 2.0;
-        let rings = ((length / h).round() as usize).max(1) + 1;
         let dz = length / (rings - 1) as f64;
         let mut nodes = Vec::with_capacity(per_ring * rings);
         for r in 0..rings {
@@ -96,6 +95,19 @@ impl Lattice {
             rings,
             side,
         }
+    }
+
+    /// Nodes per ring and rings of [`Lattice::cylinder`] with these dimensions, as whole
+    /// numbers in `f64` (so a spacing far too fine gives a huge count, not an overflow):
+    /// the one place the lattice's size is worked out, which the scene's memory estimate
+    /// reads before anything is built.
+    pub fn size(radius: f64, length: f64, spacing: f64) -> (f64, f64) {
+        let tau = std::f64::consts::TAU;
+        let per_ring = (tau * radius / spacing).ceil().max(3.0);
+        let side = tau * radius / per_ring;
+        let h = side * 3f64.sqrt() / 2.0;
+        let rings = (length / h).round().max(1.0) + 1.0;
+        (per_ring, rings)
     }
 
     /// Indices of the nodes of the first and last rings.

@@ -306,15 +306,27 @@ impl Scene {
 }
 
 /// Spheres of a random fill: `count`, or `packing × V / mean sphere volume` (mean of
-/// `r³` over the uniform radius distribution).
+/// `r³` over the uniform radius distribution), [`fill_target`] as a `u32`.
 fn fill_count(
     region: &Region,
     count: Option<u32>,
     packing: Option<f64>,
     radius: &RadiusSpec,
 ) -> u32 {
+    fill_target(region, count, packing, radius) as u32
+}
+
+/// The spheres a random fill asks for, as a whole number in `f64` (the memory estimate
+/// reads it before the fill; a packing of tiny spheres in a large region may ask for more
+/// than a `u32` holds).
+pub(super) fn fill_target(
+    region: &Region,
+    count: Option<u32>,
+    packing: Option<f64>,
+    radius: &RadiusSpec,
+) -> f64 {
     if let Some(c) = count {
-        return c;
+        return c as f64;
     }
     let phi = packing.unwrap_or(0.0);
     let mean_r3 = match radius {
@@ -325,7 +337,7 @@ fn fill_count(
         RadiusSpec::Uniform { min, .. } => min.powi(3),
     };
     let v = 4.0 / 3.0 * std::f64::consts::PI * mean_r3;
-    (phi * region.volume() / v).round() as u32
+    (phi * region.volume() / v).round()
 }
 
 impl Region {

@@ -4,9 +4,11 @@
 
 //!
 //! The module is cut by concern: `spec` holds the serde schema, `overrides` the
-//! `--set` edits, `validate` the checks, `generate` the particles, lattices and walls,
-//! `stages` what each stage asks of the engine; this file ties them together.
+//! `--set` edits, `validate` the checks, `estimate` the memory a scene needs (refused
+//! before anything is allocated when it cannot fit), `generate` the particles, lattices
+//! and walls, `stages` what each stage asks of the engine; this file ties them together.
 
+mod estimate;
 mod generate;
 mod overrides;
 mod spec;
@@ -14,6 +16,7 @@ mod stages;
 mod validate;
 
 pub use crate::engine::timestep::StepChoice;
+pub use estimate::{format_bytes, Estimate, Memory, Part, MAX_PARTICLES};
 pub use generate::{random_fill, read_xyzr, Region};
 pub use overrides::apply_override;
 pub use spec::{
@@ -254,8 +257,10 @@ impl Scene {
             .collect()
     }
 
-    /// Build the simulation and report the step chosen.
+    /// Build the simulation and report the step chosen. A scene that cannot fit in memory
+    /// ([`Scene::check_memory`]) is refused before anything is generated.
     pub fn build(&self) -> Result<(Simulation, StepChoice), SceneError> {
+        self.check_memory()?;
         let (mut particles, lattices) = self.generate()?;
         if particles.is_empty() {
             return Err(self.e(
