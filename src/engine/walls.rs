@@ -315,13 +315,29 @@ pub fn read_stl(path: &std::path::Path) -> Result<(Vec<Vec3>, Vec<[u32; 3]>), St
     Ok((vertices, triangles))
 }
 
-/// Build a parry3d mesh shape from vertices and triangles.
+/// Farthest a mesh vertex may lie from the origin \[m\] (a thousand kilometres: far beyond
+/// any granular sample, far within what parry3d's bounding volumes compute safely).
+pub const MAX_MESH_EXTENT: f64 = 1e6;
+
+/// Build a parry3d mesh shape from vertices and triangles (at least one; every vertex
+/// within [`MAX_MESH_EXTENT`] after scaling).
 pub fn make_mesh(
     vertices: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
     scale: f64,
 ) -> Result<Shape, String> {
+    if triangles.is_empty() {
+        return Err("the mesh has no triangle".into());
+    }
     let vertices: Vec<Vec3> = vertices.into_iter().map(|v| v * scale).collect();
+    // parry3d's bounding volumes overflow (and its queries panic) on coordinates near the
+    // float range: a wall is refused beyond this distance from the origin.
+    if let Some(v) = vertices.iter().find(|v| v.norm().is_nan() || v.norm() > MAX_MESH_EXTENT) {
+        return Err(format!(
+            "a vertex at ({:e}, {:e}, {:e}) m after scaling by {scale}, beyond {MAX_MESH_EXTENT:e} m from the origin",
+            v.x, v.y, v.z
+        ));
+    }
     let pts = vertices.iter().map(|v| Point::new(v.x, v.y, v.z)).collect();
     let mesh = TriMesh::new(pts, triangles.clone());
     Ok(Shape::Mesh {

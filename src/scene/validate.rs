@@ -29,8 +29,57 @@ impl Scene {
         if v.is_finite() && v >= lo && v <= hi {
             Ok(())
         } else {
-            Err(self.e(key, v, format!("must lie in [{lo}, {hi}] ({what})")))
+            // Bounds far from 1 in exponent form: [1e3, 1e13], not [1000, 10000000000000].
+            let b = |x: f64| {
+                if x != 0.0 && !(1e-3..1e5).contains(&x.abs()) {
+                    format!("{x:e}")
+                } else {
+                    format!("{x}")
+                }
+            };
+            Err(self.e(
+                key,
+                v,
+                format!("must lie in [{}, {}] ({what})", b(lo), b(hi)),
+            ))
         }
+    }
+
+    /// A length of a body (a radius, a sleeve's length or wall thickness) \[m\]: from a
+    /// nanometre to a kilometre. Beyond these, masses, stiffnesses and contact times
+    /// under- or overflow (a radius of 1e300 m gave an infinite mass).
+    fn length(&self, key: String, v: f64) -> Result<(), SceneError> {
+        self.in_range(
+            key,
+            v,
+            1e-9,
+            1e3,
+            "a length in m, from a nanometre to a kilometre",
+        )
+    }
+
+    /// A Young's modulus \[Pa\]: from a gel (1 kPa) to ten times diamond. Beyond these the
+    /// Rayleigh time, and with it the step, is not a number a run can use (5e-324 Pa gave
+    /// an infinite step).
+    fn modulus(&self, key: String, v: f64) -> Result<(), SceneError> {
+        self.in_range(
+            key,
+            v,
+            1e3,
+            1e13,
+            "a Young's modulus in Pa, from a soft gel to ten times diamond",
+        )
+    }
+
+    /// A density \[kg/m³\]: from a light foam (1) to ten times osmium (1e5).
+    fn density(&self, key: String, v: f64) -> Result<(), SceneError> {
+        self.in_range(
+            key,
+            v,
+            1.0,
+            1e5,
+            "a density in kg/m³, from a light foam to ten times osmium",
+        )
     }
 
     /// A vector under `key` must have three finite components (`unit` names them).
@@ -271,7 +320,7 @@ impl Scene {
         self.at_least_one("materials", f.materials.len())?;
         for (k, m) in f.materials.iter().enumerate() {
             let key = |s: &str| format!("materials.{k}.{s}");
-            self.positive(key("young"), m.young)?;
+            self.modulus(key("young"), m.young)?;
             self.in_range(
                 key("poisson"),
                 m.poisson,
@@ -279,7 +328,7 @@ impl Scene {
                 0.5,
                 "Poisson ratio of a stable isotropic solid",
             )?;
-            self.positive(key("density"), m.density)?;
+            self.density(key("density"), m.density)?;
             self.in_range(
                 key("friction"),
                 m.friction,
@@ -384,9 +433,10 @@ impl Scene {
     /// The radii of a generated `[[particles]]` entry (`key` makes its keys).
     fn check_radius(&self, key: impl Fn(&str) -> String, r: &RadiusSpec) -> Result<(), SceneError> {
         match r {
-            RadiusSpec::Fixed(v) => self.positive(key("radius"), *v),
+            RadiusSpec::Fixed(v) => self.length(key("radius"), *v),
             RadiusSpec::Uniform { min, max } => {
-                self.positive(key("radius.min"), *min)?;
+                self.length(key("radius.min"), *min)?;
+                self.length(key("radius.max"), *max)?;
                 if max < min {
                     return Err(self.e(
                         key("radius.max"),
@@ -445,7 +495,7 @@ impl Scene {
                     for (q, s) in spheres.iter().enumerate() {
                         let key = |x: &str| key(&format!("spheres.{q}.{x}"));
                         self.finite3(key("pos"), &s.pos, "a position in m")?;
-                        self.positive(key("radius"), s.radius)?;
+                        self.length(key("radius"), s.radius)?;
                         self.finite3(key("vel"), &s.vel, "a velocity in m/s")?;
                         self.finite3(key("omega"), &s.omega, "a spin in rad/s")?;
                     }
@@ -460,7 +510,7 @@ impl Scene {
                 } => {
                     self.material_index(key("material"), material)?;
                     self.finite3(key("origin"), origin, "a position in m")?;
-                    self.positive(key("radius"), *radius)?;
+                    self.length(key("radius"), *radius)?;
                     self.finite3(key("spacing"), spacing, "spacings in m")?;
                     self.finite3(key("vel"), vel, "a velocity in m/s")?;
                     for (q, s) in spacing.iter().enumerate() {
@@ -488,8 +538,8 @@ impl Scene {
                 } => {
                     self.check_random_fill(key, p)?;
                     self.finite3(key("base"), base, "a position in m")?;
-                    self.positive(key("cylinder_radius"), *cylinder_radius)?;
-                    self.positive(key("length"), *length)?;
+                    self.length(key("cylinder_radius"), *cylinder_radius)?;
+                    self.length(key("length"), *length)?;
                 }
                 ParticleSpec::File { material, .. } => {
                     self.material_index(key("material"), material)?;
@@ -518,8 +568,8 @@ impl Scene {
                 } => {
                     self.finite3(key("base"), base, "a position in m")?;
                     self.direction(key("axis"), axis)?;
-                    self.positive(key("radius"), *radius)?;
-                    self.positive(key("length"), *length)?;
+                    self.length(key("radius"), *radius)?;
+                    self.length(key("length"), *length)?;
                 }
                 WallSpec::Mesh { scale, .. } => {
                     self.positive(key("scale"), *scale)?;
@@ -774,13 +824,13 @@ impl Scene {
                 ("radius", m.radius),
                 ("length", m.length),
                 ("thickness", m.thickness),
-                ("young", m.young),
-                ("density", m.density),
             ] {
-                self.positive(key(name), v)?;
+                self.length(key(name), v)?;
             }
+            self.modulus(key("young"), m.young)?;
+            self.density(key("density"), m.density)?;
             if let Some(sp) = m.spacing {
-                self.positive(key("spacing"), sp)?;
+                self.length(key("spacing"), sp)?;
                 let most = m.radius.min(0.5 * m.length);
                 if sp > most {
                     return Err(self.e(
@@ -985,10 +1035,30 @@ impl Scene {
 /// count beyond it comes from a time step or a material far outside its range.
 const MAX_STAGE_STEPS: u64 = 10_000_000_000;
 
+/// Longest time step \[s\]: a second is far above any step that resolves a contact
+/// between solids (microseconds), and far below where `time` overflows (time.step =
+/// 1e300 wrote NaN spins into final.csv).
+const MAX_STEP: f64 = 1.0;
+
 impl Scene {
     /// Every stage's step count at the chosen step `dt` \[s\] (a threshold stage's at its
     /// `max_duration`) within [`MAX_STAGE_STEPS`].
+    /// Also refuses a time step that is not a number of seconds in (0, [`MAX_STEP`]].
     pub(super) fn check_step_counts(&self, dt: f64) -> Result<(), SceneError> {
+        if !(dt > 0.0 && dt <= MAX_STEP) {
+            let (key, what) = match &self.file.time.step {
+                StepSpec::Fixed(_) => ("time.step", "the time step"),
+                StepSpec::Auto(_) => (
+                    "time.step",
+                    "the automatic time step (from the materials' `young` and `density`)",
+                ),
+            };
+            return Err(self.e(
+                key,
+                format!("{dt:e} s"),
+                format!("{what} must lie in (0, {MAX_STEP}] s: a longer step resolves no contact and lets time itself overflow"),
+            ));
+        }
         for k in 0..self.file.stages.len() {
             let end = self.stage_end(k);
             let n = end.max_steps(dt);
