@@ -332,7 +332,10 @@ pub fn make_mesh(
     let vertices: Vec<Vec3> = vertices.into_iter().map(|v| v * scale).collect();
     // parry3d's bounding volumes overflow (and its queries panic) on coordinates near the
     // float range: a wall is refused beyond this distance from the origin.
-    if let Some(v) = vertices.iter().find(|v| v.norm().is_nan() || v.norm() > MAX_MESH_EXTENT) {
+    if let Some(v) = vertices
+        .iter()
+        .find(|v| v.norm().is_nan() || v.norm() > MAX_MESH_EXTENT)
+    {
         return Err(format!(
             "a vertex at ({:e}, {:e}, {:e}) m after scaling by {scale}, beyond {MAX_MESH_EXTENT:e} m from the origin",
             v.x, v.y, v.z

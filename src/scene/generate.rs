@@ -470,12 +470,13 @@ pub fn read_xyzr(path: &Path) -> Result<Vec<(Vec3, f64)>, String> {
             .map(str::parse)
             .collect();
         match v {
-            Ok(v) if v.len() == 4 && v.iter().all(|x| x.is_finite()) && v[3] > 0.0 => {
+            // The radius in the range a scene's radii have (validate.rs `length`).
+            Ok(v) if v.len() == 4 && v.iter().all(|x| x.is_finite()) && (1e-9..=1e3).contains(&v[3]) => {
                 out.push((Vec3::new(v[0], v[1], v[2]), v[3]))
             }
             _ => {
                 return Err(format!(
-                "{} line {}: expected four numbers `x y z radius` with radius > 0, got '{line}'",
+                "{} line {}: expected four numbers `x y z radius` with a radius in [1e-9, 1e3] m, got '{line}'",
                 path.display(),
                 n + 1
             ))
