@@ -60,7 +60,7 @@
 //! [`Lattice::cylinder`]: crate::engine::membrane::Lattice::cylinder
 
 use super::generate::fill_target;
-use super::{ParticleSpec, RadiusSpec, Region, Scene, SceneError, WallSpec};
+use super::{ParticleSpec, RadiusSpec, Scene, SceneError, WallSpec};
 use crate::engine::membrane::Lattice;
 use std::io::{BufRead, Read};
 use std::path::Path;
@@ -306,34 +306,16 @@ impl Scene {
                 ParticleSpec::RandomBox {
                     count,
                     packing,
-                    min,
-                    max,
                     radius,
                     ..
-                } => {
-                    let region = Region::Box {
-                        min: (*min).into(),
-                        max: (*max).into(),
-                    };
-                    let n = fill_target(&region, *count, *packing, radius);
-                    let (lo, mean) = radii(radius);
-                    let (key, value) = fill_key(&key, count, packing);
-                    (key, value, n, lo, mean, 0.0)
                 }
-                ParticleSpec::RandomCylinder {
+                | ParticleSpec::RandomCylinder {
                     count,
                     packing,
-                    base,
-                    cylinder_radius,
-                    length,
                     radius,
                     ..
                 } => {
-                    let region = Region::Cylinder {
-                        base: (*base).into(),
-                        radius: *cylinder_radius,
-                        length: *length,
-                    };
+                    let region = spec.fill_region().expect("a random fill has a region");
                     let n = fill_target(&region, *count, *packing, radius);
                     let (lo, mean) = radii(radius);
                     let (key, value) = fill_key(&key, count, packing);

@@ -60,37 +60,20 @@ impl Scene {
                     count,
                     packing,
                     insert_scale,
-                    min,
-                    max,
                     radius,
                     seed,
-                } => {
-                    let region = Region::Box {
-                        min: (*min).into(),
-                        max: (*max).into(),
-                    };
-                    let n = fill_count(&region, *count, *packing, radius);
-                    (
-                        material,
-                        self.fill(&region, n, radius, *insert_scale, *seed, &key("count"))?,
-                    )
+                    ..
                 }
-                ParticleSpec::RandomCylinder {
+                | ParticleSpec::RandomCylinder {
                     material,
                     count,
                     packing,
                     insert_scale,
-                    base,
-                    cylinder_radius,
-                    length,
                     radius,
                     seed,
+                    ..
                 } => {
-                    let region = Region::Cylinder {
-                        base: (*base).into(),
-                        radius: *cylinder_radius,
-                        length: *length,
-                    };
+                    let region = spec.fill_region().expect("a random fill has a region");
                     let n = fill_count(&region, *count, *packing, radius);
                     (
                         material,
@@ -319,6 +302,29 @@ fn fill_count(
 /// The spheres a random fill asks for, as a whole number in `f64` (the memory estimate
 /// reads it before the fill; a packing of tiny spheres in a large region may ask for more
 /// than a `u32` holds).
+impl ParticleSpec {
+    /// The region a random fill fills (`None` for a list, a lattice or a file).
+    pub fn fill_region(&self) -> Option<Region> {
+        match self {
+            ParticleSpec::RandomBox { min, max, .. } => Some(Region::Box {
+                min: (*min).into(),
+                max: (*max).into(),
+            }),
+            ParticleSpec::RandomCylinder {
+                base,
+                cylinder_radius,
+                length,
+                ..
+            } => Some(Region::Cylinder {
+                base: (*base).into(),
+                radius: *cylinder_radius,
+                length: *length,
+            }),
+            _ => None,
+        }
+    }
+}
+
 pub(super) fn fill_target(
     region: &Region,
     count: Option<u32>,

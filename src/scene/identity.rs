@@ -6,8 +6,10 @@ use super::Scene;
 use toml::Value;
 
 /// Keys that do not change the state a run reaches: its name, what it writes, the
-/// instability guards and the cross-check settings.
-const NOT_STATE: &[&str] = &["name", "output", "limits", "crosscheck"];
+/// instability guards, the cross-check settings and the `[experiment]` declaration (which
+/// names what to measure, not how the grains move: a sample prepared without the table
+/// may be loaded with it; the experiment's own saved state is checked when restored).
+const NOT_STATE: &[&str] = &["name", "output", "limits", "crosscheck", "experiment"];
 
 /// At most this many differences are named.
 const SHOWN: usize = 8;
@@ -158,9 +160,14 @@ steps = 10
     #[test]
     fn later_stages_and_outputs_do_not_count_for_a_saved_stage() {
         let a = scene(&[]);
-        let b = scene(&["stages.1.steps=99", "output.series_every=7", "name=\"x\""]);
+        let b = scene(&[
+            "stages.1.steps=99",
+            "output.series_every=7",
+            "name=\"x\"",
+            "limits.max_overlap_ratio=0.1",
+        ]);
         assert!(a.differences(&b, Some(1)).is_empty());
-        assert_eq!(a.differences(&b, None).len(), 3);
+        assert_eq!(a.differences(&b, None).len(), 4);
         let c = scene(&["stages.0.steps=99"]);
         assert_eq!(a.differences(&c, Some(1)).len(), 1);
     }
