@@ -98,6 +98,85 @@ fn programmed_lid_squeezing_a_sphere() {
 }
 
 #[test]
+fn a_sphere_rolling_to_rest_on_a_plane_matches_liggghts() {
+    // μ_r 0.1 (0.143 s to rest) and 0.5 (0.029 s): speed and spin against time.
+    let r = crosscheck("scenes/crosscheck/rolling_plane.toml", "liggghts", &[]);
+    assert!(
+        r.contains("contact.rolling_stiffness: epsd → epsd2"),
+        "the report names the rolling spring switched: {r}"
+    );
+    crosscheck(
+        "scenes/crosscheck/rolling_plane.toml",
+        "liggghts",
+        &["materials.0.rolling_friction=0.5"],
+    );
+}
+
+#[test]
+fn two_spheres_rolled_against_each_other_match_liggghts() {
+    // The torque through the elastic branch and along the cap, μ_r 0.1 and 0.5.
+    crosscheck("scenes/crosscheck/rolling_pair.toml", "liggghts", &[]);
+    crosscheck(
+        "scenes/crosscheck/rolling_pair.toml",
+        "liggghts",
+        &["materials.0.rolling_friction=0.5"],
+    );
+}
+
+#[test]
+fn rolling_resistance_goes_to_liggghts_as_epsd2_with_the_pair_table() {
+    // Two materials of μ_r 0.2 and 0.6 and an [[interactions]] entry: LIGGGHTS gets
+    // jamdem's pair table as its per-type-pair matrix, and its rolling law is named.
+    let dir = temp_dir("export");
+    let out = Command::new(env!("CARGO_BIN_EXE_jamdem"))
+        .current_dir(root())
+        .args([
+            "export",
+            "--to",
+            "liggghts",
+            "tests/scenes_export/rolling_two_materials.toml",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let deck = std::fs::read_to_string(dir.path().join("in.jamdem")).unwrap();
+    // Types: 1 "a" (μ_r 0.2), 2 "b" (μ_r 0.6), 3 the rigid floor. a–a 0.2, a–b from
+    // [[interactions]] 0.35, b–b 0.6; a rigid wall takes the sphere's.
+    assert!(
+        deck.contains(
+            "coefficientRollingFriction peratomtypepair 3 2e-1 3.5e-1 2e-1 3.5e-1 6e-1 6e-1 2e-1 6e-1 0e0"
+        ),
+        "{deck}"
+    );
+    assert!(
+        deck.contains("pair_style      gran model hertz tangential history rolling_friction epsd2"),
+        "{deck}"
+    );
+    assert!(
+        deck.contains("wall/gran model hertz tangential history rolling_friction epsd2 primitive"),
+        "{deck}"
+    );
+    assert!(deck.contains("# note: rolling resistance: LIGGGHTS `rolling_friction epsd2`"));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        format!("{stdout}{stderr}").contains("k_r = k_t R*²"),
+        "the export report states the convention: {stdout}{stderr}"
+    );
+    // LIGGGHTS accepts it and runs it to the end.
+    let run = Command::new("liggghts")
+        .args(["-in", "in.jamdem"])
+        .current_dir(dir.path())
+        .env("OMP_NUM_THREADS", "1")
+        .output()
+        .expect("liggghts is installed (scripts/test.sh installs it)");
+    let log = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success() && !log.contains("ERROR"), "{log}");
+}
+
+#[test]
 fn features_a_peer_lacks_are_refused_by_name() {
     let cases = [
         // YADE has no analytic cylinder wall.
@@ -107,9 +186,9 @@ fn features_a_peer_lacks_are_refused_by_name() {
             &[][..],
             "cylinder",
         ),
-        // Neither export carries rolling resistance.
+        // YADE's Mindlin law has no EPSD rolling spring (its moment law is another one).
         (
-            "liggghts",
+            "yade",
             "scenes/two_sphere.toml",
             &["contact.rolling=true"][..],
             "rolling",

@@ -2,8 +2,9 @@
 //!
 //! A probe is written `TARGET.QUANTITY`: `TARGET` is a particle id (an integer) or a wall
 //! name; particle quantities are `x y z` (position, m), `vx vy vz` (m/s), `wx wy wz`
-//! (angular velocity, rad/s) and `fx fy fz` (contact force, N: gravity is left out so the
-//! value means the same in every code); wall quantities are `fx fy fz` (force on the
+//! (angular velocity, rad/s), `fx fy fz` (contact force, N: gravity is left out so the
+//! value means the same in every code) and `tx ty tz` (contact torque about the centre,
+//! N·m: tangential forces and rolling resistance); wall quantities are `fx fy fz` (force on the
 //! wall, N), `tx ty tz` (torque, N·m) and `dx dy dz` (displacement since the start, m).
 //! The CSV column is `p{id}_{q}` for a particle and `{wall}_{q}` for a wall. The
 //! cross-check (`jamdem crosscheck`) has the peers write the same columns.
@@ -15,8 +16,8 @@ use std::io::{self, BufWriter};
 use std::path::{Path, PathBuf};
 
 /// Particle quantities a probe may read.
-pub const PARTICLE_QUANTITIES: [&str; 12] = [
-    "x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "fx", "fy", "fz",
+pub const PARTICLE_QUANTITIES: [&str; 15] = [
+    "x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "fx", "fy", "fz", "tx", "ty", "tz",
 ];
 /// Wall quantities a probe may read.
 pub const WALL_QUANTITIES: [&str; 9] = ["fx", "fy", "fz", "tx", "ty", "tz", "dx", "dy", "dz"];
@@ -98,6 +99,29 @@ pub fn parse(s: &str, walls: &[String], particles: usize) -> Result<Probe, Strin
     })
 }
 
+/// The name of the time axis of a cross-check curve (`probes.csv`'s `time_s` column).
+pub const TIME_AXIS: &str = "time";
+
+/// Parse an axis of a cross-check curve: [`TIME_AXIS`] (`None`) or a probe ([`parse`]).
+pub fn parse_axis(s: &str, walls: &[String], particles: usize) -> Result<Option<Probe>, String> {
+    if s == TIME_AXIS {
+        return Ok(None);
+    }
+    parse(s, walls, particles)
+        .map(Some)
+        .map_err(|allowed| format!("\"{TIME_AXIS}\" or a probe: {allowed}"))
+}
+
+/// The `probes.csv` column of a curve axis: `time_s` for [`TIME_AXIS`], else the
+/// probe's [`column`].
+pub fn axis_column(s: &str) -> String {
+    if s == TIME_AXIS {
+        "time_s".into()
+    } else {
+        column(s)
+    }
+}
+
 /// Reads probes from a simulation; built once per run (it maps ids to storage slots).
 pub struct Sampler {
     probes: Vec<Probe>,
@@ -146,6 +170,7 @@ impl Sampler {
                         match q[0] {
                             b'v' => ps.vel[i][k],
                             b'w' => ps.omega[i][k],
+                            b't' => ps.torque[i][k],
                             _ => contact[k],
                         }
                     }

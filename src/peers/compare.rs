@@ -173,8 +173,11 @@ pub(super) fn needed_probes(spec: &[CompareSpec]) -> Vec<String> {
                 }
             }
             CompareSpec::Curve { x, y, .. } => {
-                add(x.clone());
-                add(y.clone());
+                for a in [x, y] {
+                    if a != crate::output::probes::TIME_AXIS {
+                        add(a.clone());
+                    }
+                }
             }
             CompareSpec::Bed { .. } => {}
         }
@@ -275,8 +278,8 @@ fn interp(x: &[f64], y: &[f64], x0: f64) -> Option<f64> {
 /// Rows of a probes table whose stage starts with `prefix`, as a sorted `(x, y)` curve.
 fn curve(t: &Table, x: &str, y: &str, prefix: &str) -> Result<(Vec<f64>, Vec<f64>), String> {
     let (xs, ys, st) = (
-        t.col(&crate::output::probes::column(x))?,
-        t.col(&crate::output::probes::column(y))?,
+        t.col(&crate::output::probes::axis_column(x))?,
+        t.col(&crate::output::probes::axis_column(y))?,
         t.text("stage")?,
     );
     let mut pts: Vec<(f64, f64)> = (0..xs.len())

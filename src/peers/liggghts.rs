@@ -170,6 +170,15 @@ pub(super) fn liggghts_deck(
     notes: &mut Vec<String>,
 ) -> Result<Deck, ExportError> {
     let (lwalls, meshes) = lwalls(scene, sim, bounds, notes)?;
+    if sim.opts.rolling {
+        notes.push(ROLLING_NOTE.to_string());
+    }
+    if !sim.prescribed().is_empty() {
+        notes.push(format!(
+            "{} prescribed sphere(s) are left out of `fix nve/sphere`: they keep their velocity and spin",
+            sim.prescribed().len()
+        ));
+    }
     let mut d = header(
         scene,
         sim,
@@ -304,10 +313,25 @@ fn lwalls(
     Ok((lwalls, meshes))
 }
 
+/// What the deck's rolling resistance is, and how jamdem reproduces it (a note of the deck
+/// and of the export report).
+const ROLLING_NOTE: &str = "rolling resistance: LIGGGHTS `rolling_friction epsd2` \
+(torsionTorque off), k_r = k_t R*² with the Hertz-Mindlin k_t = 8 G* a, cap μ_r R* |F_n| \
+(total normal force), R* = R_i R_j/(R_i + R_j) for a pair and r at a wall, rolled by the \
+relative spin less its twist (ω_i − ω_j for a pair, ω_i (r − δ/2)/(r − δ) at a wall), \
+torque kept unrotated in the global frame, M on i and −M on j, no rolling dashpot; jamdem \
+runs it with contact.rolling_stiffness = \"epsd2\", rolling_history = \"unrotated\" and \
+wall_geometry = \"liggghts\" (its default is k_r = 2.25 k_n μ_r² R*², rotated); \
+coefficientRollingFriction per type pair is jamdem's pair table (the mean of the two \
+materials unless [[interactions]] sets it; a rigid wall takes the sphere's)";
+
 /// The `model …` keywords of the granular pair style and wall fixes.
 fn gran_model(sim: &Simulation) -> String {
     let o = sim.opts;
     let mut model = String::from("model hertz tangential history");
+    if o.rolling {
+        model.push_str(" rolling_friction epsd2");
+    }
     if !o.tension {
         model.push_str(" limitForce on");
     }
@@ -352,11 +376,27 @@ fn settings(d: &mut String, sim: &Simulation, model: &str) {
             u.z
         );
     }
-    d.push_str("fix             integr all nve/sphere\n");
+    if sim.prescribed().is_empty() {
+        d.push_str("fix             integr all nve/sphere\n");
+    } else {
+        // Prescribed spheres are left out of the integrator: they keep their velocity and
+        // spin, while their contacts still load them (and their partners).
+        let ids: Vec<String> = sim
+            .prescribed()
+            .iter()
+            .map(|i| (i.0 + 1).to_string())
+            .collect();
+        let _ = writeln!(
+            d,
+            "group           prescribed id {}\ngroup           free subtract all prescribed\nfix             integr free nve/sphere",
+            ids.join(" ")
+        );
+    }
 }
 
 /// The `property/global` fixes of Young's moduli, Poisson ratios, restitutions and
-/// frictions: types 1..M are jamdem's materials, M+1.. one per wall.
+/// frictions (and rolling frictions with rolling resistance on): types 1..M are jamdem's
+/// materials, M+1.. one per wall.
 fn materials(d: &mut String, sim: &Simulation) {
     let n_mat = sim.materials.len();
     let n_types = n_mat + sim.walls.len();
@@ -380,6 +420,7 @@ fn materials(d: &mut String, sim: &Simulation) {
         }
     }
     let (mut rest, mut fric) = (vec![0.5; n_types * n_types], vec![0.5; n_types * n_types]);
+    let mut roll = vec![0.0; n_types * n_types];
     for a in 0..n_types {
         for b in 0..n_types {
             let c = match (a < n_mat, b < n_mat) {
@@ -391,6 +432,7 @@ fn materials(d: &mut String, sim: &Simulation) {
             if let Some(c) = c {
                 rest[a * n_types + b] = c.restitution;
                 fric[a * n_types + b] = c.friction;
+                roll[a * n_types + b] = c.rolling_friction;
             }
         }
     }
@@ -408,6 +450,13 @@ fn materials(d: &mut String, sim: &Simulation) {
         list(&rest),
         list(&fric)
     );
+    if sim.opts.rolling {
+        let _ = writeln!(
+            d,
+            "fix mat5 all property/global coefficientRollingFriction peratomtypepair {n_types} {}",
+            list(&roll)
+        );
+    }
 }
 
 /// One `wall/gran` fix per primitive wall, the `mesh/surface/stress` fixes and the one
@@ -475,15 +524,24 @@ fn probe_variables(
                         format!("f{}[{a}]-mass[{a}]*({:e})", &q[1..], g[k])
                     }
                     _ => {
-                        // Angular velocity: a one-atom group and a reduce over it.
-                        if computes.insert(*id) {
+                        // Angular velocity or torque: a per-atom property of a one-atom
+                        // group, reduced over it.
+                        let (name, props) = if q.starts_with('w') {
+                            ("om", "omegax omegay omegaz")
+                        } else {
+                            ("tq", "tqx tqy tqz")
+                        };
+                        if computes.insert(format!("g{id}")) {
+                            let _ = writeln!(d, "group           g{id} id {a}");
+                        }
+                        if computes.insert(format!("{name}{id}")) {
                             let _ = writeln!(
                                 d,
-                                "group           g{id} id {a}\ncompute         om{id} g{id} property/atom omegax omegay omegaz\ncompute         omr{id} g{id} reduce sum c_om{id}[1] c_om{id}[2] c_om{id}[3]"
+                                "compute         {name}{id} g{id} property/atom {props}\ncompute         {name}r{id} g{id} reduce sum c_{name}{id}[1] c_{name}{id}[2] c_{name}{id}[3]"
                             );
                         }
                         let k = (q.as_bytes()[1] - b'x') as usize + 1;
-                        format!("c_omr{id}[{k}]")
+                        format!("c_{name}r{id}[{k}]")
                     }
                 }
             }
@@ -492,7 +550,7 @@ fn probe_variables(
                 match (&lwalls[*w], pr.quantity.as_bytes()[0]) {
                     (LWall::Mesh { .. }, b'f') => format!("f_m{w}[{}]", k + 1),
                     (_, b'f') => {
-                        if computes.insert(1_000_000 + *w) {
+                        if computes.insert(format!("wf{w}")) {
                             let _ = writeln!(
                                 d,
                                 "compute         wf{w} all reduce sum f_force_w{w}[1] f_force_w{w}[2] f_force_w{w}[3]"

@@ -22,7 +22,9 @@ pub mod crosscheck;
 mod liggghts;
 mod yade;
 
-use crate::engine::contact::{ContactOptions, DampingModel, TangentialHistory, WallGeometry};
+use crate::engine::contact::{
+    ContactOptions, DampingModel, RollingHistory, RollingStiffness, TangentialHistory, WallGeometry,
+};
 use crate::engine::particles::ParticleKind;
 use crate::engine::simulation::Simulation;
 use crate::engine::walls::{Motion, WallMaterial};
@@ -37,6 +39,13 @@ use std::path::{Path, PathBuf};
 pub const RIGID_YOUNG: f64 = 1e16;
 /// Poisson ratio of that stand-in material [-].
 pub const RIGID_POISSON: f64 = 0.25;
+
+/// Why rolling resistance is not exported to YADE.
+const YADE_NO_ROLLING: &str = "rolling resistance (contact.rolling = true): YADE's \
+Law2_ScGeom_MindlinPhys_Mindlin has no EPSD spring; its moment law (includeMoment) takes a \
+constant rolling stiffness krot, adds a twisting spring ktwist and caps the bending moment at \
+eta (R1 + R2)/2 |F_n|, so jamdem does not translate its rolling law there; cross-check \
+rolling with LIGGGHTS, or switch it off (contact.rolling = false)";
 
 /// A peer code.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -70,6 +79,8 @@ impl Peer {
     /// LIGGGHTS `model hertz tangential history`: displacement history, damping from the
     /// log formula, wall `R* = r` with lever `r − δ/2`; tension and tangential damping are
     /// options there too (`limitForce`, `tangential_damping`), so the scene's values stay.
+    /// Its rolling resistance (`rolling_friction epsd2`, exported when `rolling` is on):
+    /// `k_r = k_t R*²` and the torque kept unrotated.
     /// YADE `Law2_ScGeom_MindlinPhys_Mindlin` with `en`/`es`: incremental force, force
     /// clipped at zero, Thornton's damping, shear damping on, wall `R* = r/2`, lever `r − δ`.
     pub fn matched(self, scene: &ContactOptions) -> (ContactOptions, Vec<String>) {
@@ -79,6 +90,8 @@ impl Peer {
                 o.tangential_history = TangentialHistory::Displacement;
                 o.damping = DampingModel::Log;
                 o.wall_geometry = WallGeometry::Liggghts;
+                o.rolling_stiffness = RollingStiffness::Epsd2;
+                o.rolling_history = RollingHistory::Unrotated;
             }
             Peer::Yade => {
                 o.tangential_history = TangentialHistory::Incremental;
@@ -119,6 +132,19 @@ impl Peer {
             q(format!("{:?}", scene.wall_geometry)),
             q(format!("{:?}", o.wall_geometry)),
         );
+        // The rolling spring's options change nothing without rolling resistance.
+        if scene.rolling {
+            note(
+                "rolling_stiffness",
+                q(format!("{:?}", scene.rolling_stiffness)),
+                q(format!("{:?}", o.rolling_stiffness)),
+            );
+            note(
+                "rolling_history",
+                q(format!("{:?}", scene.rolling_history)),
+                q(format!("{:?}", o.rolling_history)),
+            );
+        }
         (o, notes)
     }
 
@@ -137,6 +163,14 @@ impl Peer {
             format!(
                 "contact.wall_geometry={}",
                 q(format!("{:?}", o.wall_geometry))
+            ),
+            format!(
+                "contact.rolling_stiffness={}",
+                q(format!("{:?}", o.rolling_stiffness))
+            ),
+            format!(
+                "contact.rolling_history={}",
+                q(format!("{:?}", o.rolling_history))
             ),
         ]
     }
@@ -327,11 +361,8 @@ pub fn export(scene: &Scene, peer: Peer, dir: &Path) -> Result<Export, ExportErr
 
 /// Refusals shared by both peers.
 fn check_common(scene: &Scene, sim: &Simulation, peer: Peer) -> Result<(), ExportError> {
-    if sim.opts.rolling {
-        return refuse(
-            peer,
-            "rolling resistance (contact.rolling = true) is not exported; switch it off to cross-check",
-        );
+    if sim.opts.rolling && peer == Peer::Yade {
+        return refuse(peer, YADE_NO_ROLLING);
     }
     if sim.particles.kind.contains(&ParticleKind::MembraneNode) {
         return refuse(
@@ -397,8 +428,9 @@ fn check_common(scene: &Scene, sim: &Simulation, peer: Peer) -> Result<(), Expor
         }
     }
     for p in &scene.file.output.probes {
-        if let Some((_, q)) = p.rsplit_once('.') {
-            if q.starts_with('t') {
+        if let Some((target, q)) = p.rsplit_once('.') {
+            // A particle's torque is about its centre in every code; a wall's is not.
+            if q.starts_with('t') && target.parse::<usize>().is_err() {
                 return refuse(
                     peer,
                     format!("probe \"{p}\": wall torques are not exported (each code takes them about another point)"),

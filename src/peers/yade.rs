@@ -35,6 +35,12 @@ pub(super) fn yade_script(
 ) -> Result<String, ExportError> {
     let n_mat = sim.materials.len();
     let walls = yade_walls(sim)?;
+    if !sim.prescribed().is_empty() {
+        notes.push(format!(
+            "{} prescribed sphere(s) get blockedDOFs = 'xyzXYZ': they keep their velocity and spin",
+            sim.prescribed().len()
+        ));
+    }
     let mut s = header(
         scene,
         sim,
@@ -51,8 +57,18 @@ pub(super) fn yade_script(
     let _ = writeln!(s, "GRAVITY = ({:e}, {:e}, {:e})", g.x, g.y, g.z);
     materials(&mut s, sim);
     s.push_str(
-        "\n# spheres, in jamdem id order (YADE body id = jamdem id)\nfor line in open('particles.csv').read().split('\\n')[1:]:\n    if not line.strip():\n        continue\n    c = line.split(',')\n    i = O.bodies.append(sphere((float(c[1]), float(c[2]), float(c[3])), float(c[10]), material=mats[int(c[11])]))\n    assert i == int(c[0])\n    O.bodies[i].state.vel = Vector3(float(c[4]), float(c[5]), float(c[6]))\n    O.bodies[i].state.angVel = Vector3(float(c[7]), float(c[8]), float(c[9]))\nNSPH = len(O.bodies)\n\n# walls (infinite planes, both sides)\nWALLS = []\n",
+        "\n# spheres, in jamdem id order (YADE body id = jamdem id)\nfor line in open('particles.csv').read().split('\\n')[1:]:\n    if not line.strip():\n        continue\n    c = line.split(',')\n    i = O.bodies.append(sphere((float(c[1]), float(c[2]), float(c[3])), float(c[10]), material=mats[int(c[11])]))\n    assert i == int(c[0])\n    O.bodies[i].state.vel = Vector3(float(c[4]), float(c[5]), float(c[6]))\n    O.bodies[i].state.angVel = Vector3(float(c[7]), float(c[8]), float(c[9]))\nNSPH = len(O.bodies)\n",
     );
+    if !sim.prescribed().is_empty() {
+        // Blocked degrees of freedom keep their velocity and spin (NewtonIntegrator).
+        let ids: Vec<String> = sim.prescribed().iter().map(|i| i.0.to_string()).collect();
+        let _ = writeln!(
+            s,
+            "# prescribed spheres keep their velocity and spin\nfor i in [{}]:\n    O.bodies[i].state.blockedDOFs = 'xyzXYZ'",
+            ids.join(", ")
+        );
+    }
+    s.push_str("\n# walls (infinite planes, both sides)\nWALLS = []\n");
     for (w, (pos, k)) in walls.iter().enumerate() {
         let _ = writeln!(
             s,
@@ -199,6 +215,7 @@ fn probe_recorder(s: &mut String, scene: &Scene, probes: &[Probe]) {
                 b'v' => format!("O.bodies[{id}].state.vel[{k}]"),
                 b'w' => format!("O.bodies[{id}].state.angVel[{k}]"),
                 b'f' => format!("O.forces.f({id})[{k}]"),
+                b't' => format!("O.forces.t({id})[{k}]"),
                 _ => format!("O.bodies[{id}].state.pos[{k}]"),
             },
             Target::Wall(w) => match q.as_bytes()[0] {

@@ -3,7 +3,7 @@
 
 use super::{MembraneSpec, ParticleSpec, RadiusSpec, Scene, SceneError, WallSpec, BOX_FACES};
 use crate::engine::membrane::Lattice;
-use crate::engine::particles::{MaterialId, Particles};
+use crate::engine::particles::{MaterialId, ParticleId, Particles};
 use crate::engine::rng::Rng;
 use crate::engine::walls::{make_mesh, read_stl, Shape, Wall, WallMaterial};
 use crate::Vec3;
@@ -12,15 +12,19 @@ use std::path::Path;
 impl Scene {
     /// Generate the particles of every `[[particles]]` entry, in order.
     pub fn particles(&self) -> Result<Particles, SceneError> {
-        self.generate().map(|(particles, _)| particles)
+        self.generate().map(|(particles, ..)| particles)
     }
 
     /// The particles of every `[[particles]]` entry, then the nodes of every membrane,
     /// with the membranes' lattices (built once: their spacing defaults to the smallest
-    /// grain radius, which is known only here).
-    pub(super) fn generate(&self) -> Result<(Particles, Vec<Lattice>), SceneError> {
+    /// grain radius, which is known only here) and the ids of the listed spheres whose
+    /// motion is prescribed (`prescribed = true`).
+    pub(super) fn generate(
+        &self,
+    ) -> Result<(Particles, Vec<Lattice>, Vec<ParticleId>), SceneError> {
         let mats = self.materials();
         let mut out = Particles::default();
+        let mut prescribed = Vec::new();
         for (k, spec) in self.file.particles.iter().enumerate() {
             let key = |s: &str| format!("particles.{k}.{s}");
             let (mat_name, spheres): (&String, Vec<(Vec3, Vec3, Vec3, f64)>) = match spec {
@@ -110,8 +114,13 @@ impl Scene {
                 }
             };
             let mi = self.material_index(key("material"), mat_name)?;
+            let first = out.len();
             for (p, v, w, r) in spheres {
                 out.push_sphere(p, v, w, r, mats[mi].density, MaterialId(mi as u32));
+            }
+            if let ParticleSpec::List { spheres: list, .. } = spec {
+                let held = list.iter().enumerate().filter(|(_, s)| s.prescribed);
+                prescribed.extend(held.map(|(q, _)| ParticleId((first + q) as u32)));
             }
         }
         // Only grains are in `out` so far: this is the smallest grain radius.
@@ -140,7 +149,7 @@ impl Scene {
             }
             lattices.push(lat);
         }
-        Ok((out, lattices))
+        Ok((out, lattices, prescribed))
     }
 
     /// The lattice of membrane `m` (spacing: its own, else the smallest grain radius `r_grain`).

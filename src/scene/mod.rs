@@ -262,7 +262,7 @@ impl Scene {
     /// ([`Scene::check_memory`]) is refused before anything is generated.
     pub fn build(&self) -> Result<(Simulation, StepChoice), SceneError> {
         self.check_memory()?;
-        let (mut particles, lattices) = self.generate()?;
+        let (mut particles, lattices, prescribed) = self.generate()?;
         if particles.is_empty() {
             return Err(self.e(
                 "particles",
@@ -305,6 +305,9 @@ impl Scene {
             skin,
         );
         sim.set_limits(self.file.limits);
+        if !prescribed.is_empty() {
+            sim.prescribe(prescribed);
+        }
         let grains = sim
             .particles
             .kind

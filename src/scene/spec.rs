@@ -119,6 +119,10 @@ pub struct SphereSpec {
     /// Angular velocity [rad/s].
     #[serde(default)]
     pub omega: [f64; 3],
+    /// Keep `vel` and `omega` for the whole run (a prescribed motion): the contacts act on
+    /// the sphere (probes read their force and torque) but do not move it. Default `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub prescribed: bool,
 }
 
 /// Radii of generated spheres: one value, or uniform between `min` and `max`.
@@ -738,11 +742,11 @@ pub enum CompareSpec {
         /// Relative tolerance [-].
         tolerance: f64,
     },
-    /// Curve `y(x)` of two probes (e.g. `top.dz`, `top.fz`) over the rows whose stage
-    /// starts with `stage`: the largest gap between the curves, over the peer's largest
-    /// `|y|`, within `tolerance`.
+    /// Curve `y(x)` of two probes (e.g. `top.dz`, `top.fz`; `x = "time"` for the time)
+    /// over the rows whose stage starts with `stage`: the largest gap between the curves,
+    /// over the peer's largest `|y|`, within `tolerance`.
     Curve {
-        /// Probe on the horizontal axis.
+        /// Probe on the horizontal axis, or `"time"`.
         x: String,
         /// Probe on the vertical axis.
         y: String,

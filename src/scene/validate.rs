@@ -970,7 +970,7 @@ impl Scene {
                 tol("tolerance", *tolerance)?;
                 let walls = self.wall_names();
                 for (name, p) in [("x", px), ("y", py)] {
-                    crate::output::probes::parse(p, &walls, usize::MAX)
+                    crate::output::probes::parse_axis(p, &walls, usize::MAX)
                         .map_err(|allowed| self.e(key(name), format!("\"{p}\""), allowed))?;
                 }
             }

@@ -2,7 +2,7 @@
 //!
 //! The law is the sum of four pure parts, each a function of explicit arguments:
 //! [`normal_force`] (Hertz spring and dashpot), [`tangential_force`] (Mindlin spring,
-//! dashpot and Coulomb cap), [`rolling_torque`] (EPSD2) and the pair constants in
+//! dashpot and Coulomb cap), [`rolling_torque`] (EPSD or EPSD2 spring) and the pair constants in
 //! [`PairConstants`]. [`evaluate`] chains them for one contact. Formulas: docs/PHYSICS.md §2.
 //! Beside the law: [`stored_energy`] (the elastic energy a contact holds) and
 //! [`hertz_impact`] (the closed-form head-on impact that `jamdem check` prints).
@@ -11,7 +11,7 @@
 //! wall) to sphere `i`; the overlap `δ > 0` in contact; `v_n = v_rel · n` is negative
 //! while approaching; forces and torques returned act on sphere `i`.
 
-use super::{ContactOptions, DampingModel, TangentialHistory};
+use super::{ContactOptions, DampingModel, RollingHistory, RollingStiffness, TangentialHistory};
 use crate::engine::material::{damping_beta, damping_beta_thornton, effective_modulus, Material};
 use crate::engine::Vec3;
 
@@ -258,28 +258,47 @@ pub fn tangential_force(
     }
 }
 
-/// EPSD2 rolling resistance stiffness `k_r = 2.25 k_n μ_r² R*²` [N·m/rad].
+/// The rolling spring's stiffness [N·m/rad] for the option `model`: `2.25 k_n μ_r² R*²`
+/// ([`RollingStiffness::Epsd`]) or `k_t R*²` ([`RollingStiffness::Epsd2`]), from the
+/// contact's normal and tangential springs `kn`, `kt` [N/m].
 #[inline(always)]
-pub fn rolling_stiffness(mu_r: f64, kn: f64, r_star: f64) -> f64 {
-    2.25 * kn * (mu_r * mu_r) * r_star * r_star
+pub fn rolling_stiffness(model: RollingStiffness, mu_r: f64, kn: f64, kt: f64, r_star: f64) -> f64 {
+    match model {
+        RollingStiffness::Epsd => 2.25 * kn * (mu_r * mu_r) * r_star * r_star,
+        RollingStiffness::Epsd2 => kt * r_star * r_star,
+    }
 }
 
-/// EPSD2 rolling resistance: spring [`rolling_stiffness`] on the relative rolling
-/// rotation, capped at `μ_r R* |F_n|`. `history` holds the elastic rolling torque.
-/// Returns the torque on sphere `i` (sphere `j` receives its negative) and the energy
-/// the cap dissipated this step \[J\] (the cap torque over the plastic rolling angle
-/// `(|M_trial| − cap) / k_r`, as the Coulomb slip of the tangential spring).
+/// Rolling resistance: a spring ([`rolling_stiffness`]) on the relative rolling rotation
+/// (the relative spin less its twist about `n`), capped at `μ_r R* |F_n|` with the total
+/// normal force. `history` holds the elastic rolling torque, turned into the current
+/// tangent plane first or kept as it is ([`RollingHistory`]). Returns the torque on sphere
+/// `i` (sphere `j` receives its negative) and the energy the cap dissipated this step \[J\]
+/// (the cap torque over the plastic rolling angle `(|M_trial| − cap) / k_r`, as the
+/// Coulomb slip of the tangential spring).
 #[inline(always)]
 pub fn rolling_torque(
     c: &PairConstants,
     k: &Kinematics,
     nrm: &Normal,
     dt: f64,
+    opts: &ContactOptions,
     history: &mut Vec3,
 ) -> (Vec3, f64) {
     let w_roll = k.w_rel - k.n * k.w_rel.dot(&k.n);
-    let kr = rolling_stiffness(c.rolling_friction, nrm.kn, k.r_star);
-    let mut m = rotate_into_plane(*history, &k.n) - w_roll * (kr * dt);
+    let kt = 8.0 * c.g_star * nrm.a;
+    let kr = rolling_stiffness(
+        opts.rolling_stiffness,
+        c.rolling_friction,
+        nrm.kn,
+        kt,
+        k.r_star,
+    );
+    let old = match opts.rolling_history {
+        RollingHistory::Rotated => rotate_into_plane(*history, &k.n),
+        RollingHistory::Unrotated => *history,
+    };
+    let mut m = old - w_roll * (kr * dt);
     let cap = c.rolling_friction * k.r_star * nrm.force.abs();
     let m2 = m.norm_squared();
     let mut work = 0.0;
@@ -302,8 +321,8 @@ pub struct StoredEnergy {
     /// Tangential spring: `|F_t|² / (2 k_t)` of the stored force (incremental history) or
     /// `½ k_t |ξ|²` of the stored displacement, `k_t = 8 G* a`; 0 where `k_t ≤ 0` \[J\].
     pub tangential: f64,
-    /// Rolling spring `|M_r|² / (2 k_r)` ([`rolling_stiffness`]) with rolling resistance on
-    /// and a rolling history; else 0 \[J\].
+    /// Rolling spring `|M_r|² / (2 k_r)` ([`rolling_stiffness`] of the scene's option) with
+    /// rolling resistance on and a rolling history; else 0 \[J\].
     pub rolling: f64,
 }
 
@@ -329,7 +348,13 @@ pub fn stored_energy(
             TangentialHistory::Displacement => 0.5 * kt * hist_t.norm_squared(),
         }
     };
-    let kr = rolling_stiffness(c.rolling_friction, (4.0 / 3.0) * c.e_star * a, r_star);
+    let kr = rolling_stiffness(
+        opts.rolling_stiffness,
+        c.rolling_friction,
+        (4.0 / 3.0) * c.e_star * a,
+        kt,
+        r_star,
+    );
     let rolling = match hist_r {
         Some(h) if opts.rolling && kr > 0.0 => h.norm_squared() / (2.0 * kr),
         _ => 0.0,
@@ -379,7 +404,7 @@ pub fn evaluate<const ROLLING: bool>(
     // against the normal relative speed.
     let damp_n = (nrm.kn * k.overlap - nrm.force) * k.vn * dt;
     let (torque_roll, roll_work) = if ROLLING {
-        rolling_torque(c, k, &nrm, dt, hist_r)
+        rolling_torque(c, k, &nrm, dt, opts, hist_r)
     } else {
         (Vec3::zeros(), 0.0)
     };

@@ -45,11 +45,39 @@ pub enum WallGeometry {
     /// `r − δ`. Default: the exact Hertz geometry of a sphere on a rigid flat wall.
     #[default]
     Flat,
-    /// `R* = r`, lever `r − δ/2` as for a sphere pair (LIGGGHTS).
+    /// `R* = r`, lever `r − δ/2` as for a sphere pair, and the rolling rate at the wall
+    /// `ω (r − δ/2)/(r − δ)` (LIGGGHTS: its wall contacts scale the spin by the contact
+    /// radius over the centre's distance to the wall).
     Liggghts,
     /// `R* = r/2` (the wall counts as a sphere of the same radius) and lever `r − δ` (YADE
     /// `Ig2_Wall_Sphere_ScGeom`).
     Yade,
+}
+
+/// The stiffness of the rolling-resistance spring (docs/PHYSICS.md §2, "Rolling resistance").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RollingStiffness {
+    /// `k_r = 2.25 k_n μ_r² R*²` (Ai et al. 2011; LIGGGHTS `rolling_friction epsd`, here
+    /// without its viscous part). Default: the spring the shipped VPP results were made with.
+    #[default]
+    Epsd,
+    /// `k_r = k_t R*²` with the current Mindlin `k_t = 8 G* a` (Iwashita & Oda 1998;
+    /// LIGGGHTS `rolling_friction epsd2`).
+    Epsd2,
+}
+
+/// How the rolling-resistance torque is carried from one step to the next.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RollingHistory {
+    /// The stored torque is turned into the current tangent plane keeping its length, as
+    /// the tangential history is. Default: the torque stays a pure rolling torque.
+    #[default]
+    Rotated,
+    /// The stored torque is kept as it is, in the global frame (LIGGGHTS `epsd`, `epsd2`):
+    /// as the contact normal turns, the part of it along the new normal acts as a twist.
+    Unrotated,
 }
 
 /// The options of the Hertz–Mindlin law that differ between peer codes (docs/PHYSICS.md §2).
@@ -65,9 +93,14 @@ pub struct ContactOptions {
     /// Viscous tangential damping `−γ_t v_t` below the Coulomb limit. Default `true`
     /// (LIGGGHTS, LAMMPS); it damps tangential oscillations of resting contacts.
     pub tangential_damping: bool,
-    /// Rolling resistance (EPSD2 spring with Coulomb-like cap `μ_r R* F_n`). Default
-    /// `false`: spheres of the paper are smooth; switch on to mimic shape effects.
+    /// Rolling resistance (an elastic–plastic spring on the relative rolling rotation with
+    /// the cap `μ_r R* |F_n|`). Default `false`: spheres of the paper are smooth; switch on
+    /// to mimic shape effects.
     pub rolling: bool,
+    /// The rolling spring's stiffness; default `epsd` (see [`RollingStiffness`]).
+    pub rolling_stiffness: RollingStiffness,
+    /// How the rolling torque is carried over; default `rotated` (see [`RollingHistory`]).
+    pub rolling_history: RollingHistory,
     /// Damping from restitution; default `log` (see [`DampingModel`]).
     pub damping: DampingModel,
     /// Sphere–wall contact geometry; default `flat` (see [`WallGeometry`]).
@@ -81,6 +114,8 @@ impl Default for ContactOptions {
             tension: true,
             tangential_damping: true,
             rolling: false,
+            rolling_stiffness: RollingStiffness::Epsd,
+            rolling_history: RollingHistory::Rotated,
             damping: DampingModel::Log,
             wall_geometry: WallGeometry::Flat,
         }

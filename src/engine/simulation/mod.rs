@@ -68,7 +68,7 @@ use crate::engine::contact::lanes::Sums;
 use crate::engine::contact::ContactOptions;
 use crate::engine::material::Material;
 use crate::engine::neighbor::VerletList;
-use crate::engine::particles::{ParticleKind, Particles};
+use crate::engine::particles::{ParticleId, ParticleKind, Particles};
 use crate::engine::sleeve::{carry_clamped_rings, MembraneScratch, Sleeve};
 use crate::engine::team::Team;
 use crate::engine::walls::{Motion, Wall, WallMaterial};
@@ -123,6 +123,8 @@ pub struct Simulation {
     growth: Growth,
     /// How the passes run: packed records, row blocks, work arrays and threads.
     passes: Passes,
+    /// Particles whose motion is prescribed, by id ([`Simulation::prescribe`]).
+    prescribed: Vec<ParticleId>,
 }
 
 /// The contact constants and, one slot per entry of the neighbour lists, what the last
@@ -367,6 +369,7 @@ impl Simulation {
                 work: Work::default(),
                 team: Arc::default(),
             },
+            prescribed: Vec::new(),
         };
         let tables = &mut sim.contacts.tables;
         tables.base_friction = tables
@@ -577,6 +580,12 @@ impl Simulation {
                 (half / p.mass[i], rot)
             })
             .collect();
+        if !self.prescribed.is_empty() {
+            let slot = p.index_of_ids();
+            for id in &self.prescribed {
+                self.per_particle.half_inv[slot[id.0 as usize]] = (0.0, 0.0);
+            }
+        }
         self.per_particle.clamped = vec![false; p.len()];
         for m in &self.membranes {
             let held = m.slots.iter().map(|&s| s as usize);
@@ -704,6 +713,19 @@ impl Simulation {
             };
             (walls[w].plane(), v)
         });
+    }
+
+    /// Prescribe the motion of the particles `ids`: each keeps the velocity and spin it has
+    /// now for the rest of the run. The forces and torques on them are still computed (and
+    /// read by outputs), and their partners feel them as usual; they just do not move them.
+    pub fn prescribe(&mut self, ids: Vec<ParticleId>) {
+        self.prescribed = ids;
+        self.derive_particle_constants();
+    }
+
+    /// The particles whose motion is prescribed ([`Simulation::prescribe`]), by id.
+    pub fn prescribed(&self) -> &[ParticleId] {
+        &self.prescribed
     }
 
     /// Whether particle slot `i` is held by a membrane clamp.
@@ -841,7 +863,24 @@ impl Simulation {
                 self.rebuild();
             }
             self.status.record_slots = true;
+            // No time has passed at this evaluation: the contact histories keep what they
+            // held (zero for a fresh build), as in LIGGGHTS's setup, which computes the
+            // forces with the step's trial increment but stores none. The first step then
+            // adds the first increment, so the history at step n holds n of them.
+            let v = &self.lists.verlet;
+            let w = &self.lists.wall_list;
+            let kept = [
+                v.hist_t.clone(),
+                v.hist_r.clone(),
+                w.hist_t.clone(),
+                w.hist_r.clone(),
+            ];
             self.compute_forces();
+            let [vt, vr, wt, wr] = kept;
+            let v = &mut self.lists.verlet;
+            (v.hist_t, v.hist_r) = (vt, vr);
+            let w = &mut self.lists.wall_list;
+            (w.hist_t, w.hist_r) = (wt, wr);
             self.gather_pass(false, false);
             self.status.forces_ready = true;
             self.check_overlap()?;

@@ -542,7 +542,12 @@ pub(super) fn wall_slot<const ROLLING: bool>(
         m_star: c.p.mass[i],
         vn,
         vt: v_rel - n * vn,
-        w_rel: spin,
+        w_rel: match c.opts.wall_geometry {
+            // LIGGGHTS rolls a sphere on a wall at its spin times the contact radius over
+            // the centre's distance to the wall.
+            WallGeometry::Liggghts => spin * lever * (1.0 / touch.dist),
+            _ => spin,
+        },
     };
     let pc = &c.consts[w * c.n_mat + c.p.material[i].0 as usize];
     let res = evaluate::<ROLLING>(pc, &kin, c.dt, &c.opts, ht, hr);

@@ -26,7 +26,7 @@ pub use records::{add4, pad3, prefetch, sub4, unpad, Packed, Sums, TouchWindow};
 pub use simd::has_avx2;
 
 use super::hertz_mindlin::PairConstants;
-use super::{ContactOptions, TangentialHistory};
+use super::{ContactOptions, RollingHistory, RollingStiffness, TangentialHistory};
 use crate::engine::Vec3;
 #[cfg(target_arch = "x86_64")]
 use simd::Ly;
@@ -333,8 +333,15 @@ fn evaluate_group<const ROLLING: bool, L: Lane>(
         let mu_r = L::load(&k.k[5]);
         let w_rel = wi.sub(wj);
         let w_roll = w_rel.sub(n.scale(w_rel.dot(n)));
-        let kr = L::splat(2.25) * kn * (mu_r * mu_r) * r_star * r_star;
-        let mut mr = rotate_into_plane(inp.hr, n).sub(w_roll.scale(kr * dt_l));
+        let kr = match opts.rolling_stiffness {
+            RollingStiffness::Epsd => L::splat(2.25) * kn * (mu_r * mu_r) * r_star * r_star,
+            RollingStiffness::Epsd2 => kt * r_star * r_star,
+        };
+        let old = match opts.rolling_history {
+            RollingHistory::Rotated => rotate_into_plane(inp.hr, n),
+            RollingHistory::Unrotated => inp.hr,
+        };
+        let mut mr = old.sub(w_roll.scale(kr * dt_l));
         let cap_r = mu_r * r_star * fn_.abs();
         let m2 = mr.norm2();
         let rolls = m2.gt(cap_r * cap_r);
@@ -393,14 +400,29 @@ mod tests {
             ] {
                 for &tension in &[false, true] {
                     for &tdamp in &[false, true] {
-                        let opts = ContactOptions {
-                            tangential_history: form,
-                            tension,
-                            tangential_damping: tdamp,
-                            rolling,
-                            ..Default::default()
+                        // The rolling spring's options matter only with rolling on.
+                        let rolling_opts: &[(RollingStiffness, RollingHistory)] = if rolling {
+                            &[
+                                (RollingStiffness::Epsd, RollingHistory::Rotated),
+                                (RollingStiffness::Epsd2, RollingHistory::Rotated),
+                                (RollingStiffness::Epsd, RollingHistory::Unrotated),
+                                (RollingStiffness::Epsd2, RollingHistory::Unrotated),
+                            ]
+                        } else {
+                            &[(RollingStiffness::Epsd, RollingHistory::Rotated)]
                         };
-                        check(&mut rng, &opts);
+                        for &(rolling_stiffness, rolling_history) in rolling_opts {
+                            let opts = ContactOptions {
+                                tangential_history: form,
+                                tension,
+                                tangential_damping: tdamp,
+                                rolling,
+                                rolling_stiffness,
+                                rolling_history,
+                                ..Default::default()
+                            };
+                            check(&mut rng, &opts);
+                        }
                     }
                 }
             }
