@@ -257,7 +257,28 @@ fn settled_bed_packing_and_coordination_match_liggghts() {
 }
 
 #[test]
-#[ignore = "about 3.5 minutes: 13,800 steps of 8,000 spheres in jamdem (twice), LIGGGHTS and YADE"]
+#[ignore = "about 5 minutes: 13,800 steps of 8,000 spheres in jamdem (twice), LIGGGHTS and YADE"]
 fn oedometric_force_displacement_matches_both_peers() {
+    // The lid's force against its displacement, and the sliding fraction at the end.
     crosscheck("scenes/crosscheck/oedometer8k.toml", "both", &[]);
+}
+
+#[test]
+#[ignore = "about 1.5 minutes: 13,800 steps of 8,000 spheres in jamdem and LIGGGHTS, twice"]
+fn oedometric_compression_with_rolling_resistance_matches_liggghts() {
+    // μ_r 0.1 and 0.5 (EPSD2 in both codes). The rolling resistance stiffens the bed to
+    // 2.7 and 3.4 kN at the end, where single grain–grain overlaps pass the default guard
+    // of 5 % of the radius (LIGGGHTS has none): the guard is raised to 10 %.
+    for mu_r in ["0.1", "0.5"] {
+        let r = crosscheck(
+            "scenes/crosscheck/oedometer8k.toml",
+            "liggghts",
+            &[
+                "contact.rolling=true",
+                &format!("materials.0.rolling_friction={mu_r}"),
+                "limits.max_overlap_ratio=0.1",
+            ],
+        );
+        assert!(r.contains("sliding fraction"), "{r}");
+    }
 }

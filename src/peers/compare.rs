@@ -74,6 +74,72 @@ pub fn bed_metrics(t: &Table, lo: Vec3, hi: Vec3) -> Result<(f64, f64), String> 
     Ok((solid / vol, z_mean))
 }
 
+/// The sphere–sphere contacts of a final state: the two particle ids and the contact
+/// force on the first \[N\].
+pub type ContactForces = Vec<(usize, usize, Vec3)>;
+
+/// A contact is at the Coulomb limit when its tangential force reaches this fraction of
+/// `μ |F_n|`: on the limit both codes write `|F_t| = μ |F_n|` to rounding.
+pub const AT_COULOMB_LIMIT: f64 = 1.0 - 1e-6;
+
+/// The fraction of the sphere–sphere `contacts` of a final state (`finals`: a `final.csv`
+/// table with ids, positions and materials) whose tangential force is at the Coulomb
+/// limit, `|F_t| ≥` [`AT_COULOMB_LIMIT`] `μ |F_n|`, with `F_n` along the line of centres
+/// and `μ = friction(material of a, material of b)` (as the table spells them: jamdem's
+/// names, a peer's indices); and the number of contacts.
+pub fn sliding_fraction(
+    contacts: &[(usize, usize, Vec3)],
+    finals: &Table,
+    friction: impl Fn(&str, &str) -> Result<f64, String>,
+) -> Result<(f64, usize), String> {
+    let (id, x, y, z, mat) = (
+        finals.col("id")?,
+        finals.col("x")?,
+        finals.col("y")?,
+        finals.col("z")?,
+        finals.text("material")?,
+    );
+    let mut row = vec![usize::MAX; id.len()];
+    for (k, &i) in id.iter().enumerate() {
+        let i = i as usize;
+        if i >= row.len() {
+            return Err(format!(
+                "final state: particle id {i} beyond its {} rows",
+                id.len()
+            ));
+        }
+        row[i] = k;
+    }
+    let at = |i: usize| -> Result<usize, String> {
+        row.get(i)
+            .copied()
+            .filter(|&k| k != usize::MAX)
+            .ok_or(format!(
+                "contact with particle {i}, which the final state lacks"
+            ))
+    };
+    let mut sliding = 0usize;
+    for &(a, b, f) in contacts {
+        let (ka, kb) = (at(a)?, at(b)?);
+        let d = Vec3::new(x[ka] - x[kb], y[ka] - y[kb], z[ka] - z[kb]);
+        let n = d / d.norm();
+        let f_n = f.dot(&n);
+        let f_t = (f - n * f_n).norm();
+        if f_t >= AT_COULOMB_LIMIT * friction(&mat[ka], &mat[kb])? * f_n.abs() {
+            sliding += 1;
+        }
+    }
+    let count = contacts.len();
+    Ok((
+        if count == 0 {
+            0.0
+        } else {
+            sliding as f64 / count as f64
+        },
+        count,
+    ))
+}
+
 /// One compared quantity.
 pub(super) struct Row {
     /// The comparison and the peer, e.g. `impact 0–1 (yade)`.
@@ -131,6 +197,8 @@ pub(super) struct Outputs {
     pub(super) probes: Table,
     /// `final.csv`, or LIGGGHTS's `final.dump` in its columns.
     pub(super) finals: Table,
+    /// The final sphere–sphere contacts (empty when no comparison needs them).
+    pub(super) contacts: ContactForces,
 }
 
 /// jamdem's and one peer's outputs with that peer's formulation, and the scene built with
@@ -179,10 +247,16 @@ pub(super) fn needed_probes(spec: &[CompareSpec]) -> Vec<String> {
                     }
                 }
             }
-            CompareSpec::Bed { .. } => {}
+            CompareSpec::Bed { .. } | CompareSpec::Contacts { .. } => {}
         }
     }
     p
+}
+
+/// Whether a comparison reads the final contacts.
+pub(super) fn needs_contacts(spec: &[CompareSpec]) -> bool {
+    spec.iter()
+        .any(|c| matches!(c, CompareSpec::Contacts { .. }))
 }
 
 fn vec3(t: &Table, prefix: &str) -> Result<Vec<Vec3>, String> {
@@ -321,6 +395,9 @@ pub(super) fn compare(
                     stage,
                     tolerance,
                 } => curve_gap(run, &name, x, y, stage, tolerance)?,
+                CompareSpec::Contacts { sliding_tolerance } => {
+                    (final_contacts(run, &name, sliding_tolerance)?, Vec::new())
+                }
                 CompareSpec::Bed {
                     region,
                     packing_tolerance,
@@ -361,6 +438,7 @@ fn compare_name(c: &CompareSpec) -> String {
         CompareSpec::Rebound { a, .. } => format!("rebound of {a}"),
         CompareSpec::Curve { x, y, .. } => format!("{y} against {x}"),
         CompareSpec::Bed { .. } => "final bed".to_string(),
+        CompareSpec::Contacts { .. } => "final contacts".to_string(),
     }
 }
 
@@ -568,6 +646,32 @@ fn curve_gap(
         ],
     });
     Ok((rows, panels))
+}
+
+/// The final contacts: the fraction of sphere–sphere contacts at the Coulomb limit
+/// ([`sliding_fraction`], absolute error), and their number for the record.
+fn final_contacts(run: &PeerRun, name: &str, tolerance: &f64) -> Result<Vec<Row>, String> {
+    let (pn, jd, pe, sim) = (run.peer.name(), &run.jd, &run.pe, &run.sim);
+    // A material by name (jamdem's final.csv) or by index (the peers').
+    let index = |m: &str| -> Result<usize, String> {
+        m.parse::<usize>()
+            .ok()
+            .or_else(|| sim.materials.iter().position(|x| x.name == m))
+            .filter(|&k| k < sim.materials.len())
+            .ok_or(format!("final state: unknown material {m:?}"))
+    };
+    let mu = |a: &str, b: &str| Ok(sim.pair(index(a)?, index(b)?).friction);
+    let (sj, nj) = sliding_fraction(&jd.contacts, &jd.finals, mu)?;
+    let (sp, np) = sliding_fraction(&pe.contacts, &pe.finals, mu)?;
+    Ok(vec![Row {
+        compare: format!("{name} ({pn})"),
+        quantity: format!("sliding fraction, sphere–sphere [-] ({nj} and {np} contacts)"),
+        jamdem: sj,
+        peer: sp,
+        error: (sj - sp).abs(),
+        measure: "absolute",
+        tolerance: *tolerance,
+    }])
 }
 
 /// The final bed: packing fraction in the box (absolute error) and mean coordination

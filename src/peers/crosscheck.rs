@@ -8,12 +8,15 @@
 //! for the peer, so a difference comes from the simulations and not from the
 //! post-processing. This module only runs the codes and writes the report.
 
-use super::compare::{compare, needed_probes, Figure, Outputs, PeerRun, Row};
-use super::liggghts::liggghts_final;
+use super::compare::{
+    compare, needed_probes, needs_contacts, ContactForces, Figure, Outputs, PeerRun, Row,
+};
+use super::liggghts::{liggghts_contacts, liggghts_final};
 use crate::output::table::Table;
 use crate::peers::{self, Export, Peer};
 use crate::run::{run, RunConfig};
 use crate::scene::Scene;
+use crate::Vec3;
 use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -53,6 +56,8 @@ struct Job<'a> {
     threads: Option<usize>,
     /// No comparison needs probes (no `probes.csv` is read).
     no_probes: bool,
+    /// A comparison reads the final contacts.
+    contacts: bool,
 }
 
 /// Run the cross-check of `path` against `peers`.
@@ -104,6 +109,7 @@ pub fn crosscheck(
         dir: &dir,
         threads,
         no_probes: probes.is_empty(),
+        contacts: needs_contacts(&spec.compare),
     };
     let mut per_peer: Vec<PeerRun> = Vec::new();
     for &peer in peers {
@@ -128,7 +134,14 @@ pub fn crosscheck(
 fn run_pair(job: &Job, peer: Peer, md: &mut String) -> Result<PeerRun, String> {
     let (scene, switched) =
         peers::load_matched(job.path, job.extra, peer).map_err(|e| e.to_string())?;
-    let jd_dir = run_jamdem(job, peer)?;
+    let (sim, _) = scene.build().map_err(|e| e.to_string())?;
+    // The final contacts come from an HDF5 snapshot at the run's last step.
+    let last_step = job.contacts.then(|| {
+        peers::stage_steps(&scene, sim.dt, &mut Vec::new())
+            .iter()
+            .sum::<u64>()
+    });
+    let jd_dir = run_jamdem(job, peer, last_step)?;
     let (pe_dir, ex) = run_peer(job, &scene, peer)?;
     let probes = |d: &Path| -> Result<Table, String> {
         if job.no_probes {
@@ -140,12 +153,22 @@ fn run_pair(job: &Job, peer: Peer, md: &mut String) -> Result<PeerRun, String> {
     let jd = Outputs {
         probes: probes(&jd_dir)?,
         finals: Table::read(&jd_dir.join("final.csv"))?,
+        contacts: if job.contacts {
+            snapshot_contacts(&jd_dir.join("snapshots"))?
+        } else {
+            Vec::new()
+        },
     };
     let pe = Outputs {
         probes: probes(&pe_dir)?,
         finals: match peer {
             Peer::Liggghts => liggghts_final(&pe_dir)?,
             Peer::Yade => Table::read(&pe_dir.join("final.csv"))?,
+        },
+        contacts: match (job.contacts, peer) {
+            (false, _) => Vec::new(),
+            (true, Peer::Liggghts) => liggghts_contacts(&pe_dir)?,
+            (true, Peer::Yade) => yade_contacts(&pe_dir)?,
         },
     };
     let _ = writeln!(
@@ -167,15 +190,66 @@ fn run_pair(job: &Job, peer: Peer, md: &mut String) -> Result<PeerRun, String> {
         let _ = writeln!(md, "- note: {n}");
     }
     md.push('\n');
-    let (sim, _) = scene.build().map_err(|e| e.to_string())?;
     Ok(PeerRun { peer, jd, pe, sim })
 }
 
-/// Run jamdem with `peer`'s formulation into `jamdem_<peer>`; returns that folder.
-fn run_jamdem(job: &Job, peer: Peer) -> Result<PathBuf, String> {
+/// The sphere–sphere contacts of the last HDF5 snapshot in `dir` (`/contacts/pairs`, ids,
+/// and `/contacts/force`, the force on the first).
+fn snapshot_contacts(dir: &Path) -> Result<ContactForces, String> {
+    let last = fs::read_dir(dir)
+        .map_err(|e| format!("cannot read {}: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "h5"))
+        .max()
+        .ok_or(format!("{}: no snapshot", dir.display()))?;
+    let err = |e: hdf5_pure::Error| format!("{}: {e}", last.display());
+    let f = hdf5_pure::File::open(&last).map_err(err)?;
+    let pairs = f
+        .dataset("contacts/pairs")
+        .map_err(err)?
+        .read_u32()
+        .map_err(err)?;
+    let force = f
+        .dataset("contacts/force")
+        .map_err(err)?
+        .read_f64()
+        .map_err(err)?;
+    if pairs.len() % 2 != 0 || force.len() != 3 * (pairs.len() / 2) {
+        return Err(format!("{}: contacts of unequal lengths", last.display()));
+    }
+    Ok((0..pairs.len() / 2)
+        .map(|k| {
+            let f = Vec3::new(force[3 * k], force[3 * k + 1], force[3 * k + 2]);
+            (pairs[2 * k] as usize, pairs[2 * k + 1] as usize, f)
+        })
+        .collect())
+}
+
+/// The sphere–sphere contacts YADE's script wrote to `contacts.csv` (ids, the force on the
+/// first).
+fn yade_contacts(dir: &Path) -> Result<ContactForces, String> {
+    let t = Table::read(&dir.join("contacts.csv"))?;
+    let (a, b, fx, fy, fz) = (
+        t.col("id1")?,
+        t.col("id2")?,
+        t.col("fx")?,
+        t.col("fy")?,
+        t.col("fz")?,
+    );
+    Ok((0..a.len())
+        .map(|k| (a[k] as usize, b[k] as usize, Vec3::new(fx[k], fy[k], fz[k])))
+        .collect())
+}
+
+/// Run jamdem with `peer`'s formulation into `jamdem_<peer>`, with an HDF5 snapshot at
+/// `last_step` when given; returns that folder.
+fn run_jamdem(job: &Job, peer: Peer, last_step: Option<u64>) -> Result<PathBuf, String> {
     let jd_dir = job.dir.join(format!("jamdem_{}", peer.name()));
     let mut ov = job.extra.to_vec();
     ov.extend(peer.overrides(&job.base.file.contact));
+    if let Some(n) = last_step {
+        ov.push(format!("output.snapshot_every={}", n.max(1)));
+    }
     eprintln!("crosscheck: jamdem with {}'s formulation", peer.name());
     run(&RunConfig {
         scene: job.path.to_path_buf(),

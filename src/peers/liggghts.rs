@@ -194,7 +194,7 @@ pub(super) fn liggghts_deck(
     let cols = probe_variables(&mut d, sim, probes, &lwalls);
     stage_runs(&mut d, scene, sim, steps, &lwalls, &cols);
     d.push_str(
-        "\n# final state (jamdem reads it)\ndump            fin all custom 1 final.dump id type radius x y z vx vy vz omegax omegay omegaz\ndump_modify     fin sort id format \"%d %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\"\nrun             0\nundump          fin\n",
+        "\n# final state and sphere–sphere contacts: ids, force on the first (jamdem reads them)\ndump            fin all custom 1 final.dump id type radius x y z vx vy vz omegax omegay omegaz\ndump_modify     fin sort id format \"%d %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\"\ndump            con all local 1 contacts.dump c_cpgl[1] c_cpgl[2] c_cpgl[4] c_cpgl[5] c_cpgl[6]\ndump_modify     con format \"%.17g %.17g %.17g %.17g %.17g\"\nrun             0\nundump          fin\nundump          con\n",
     );
     Ok(Deck { text: d, meshes })
 }
@@ -358,7 +358,12 @@ fn settings(d: &mut String, sim: &Simulation, model: &str) {
         sim.lists.verlet.skin
     );
     materials(d, sim);
-    let _ = writeln!(d, "pair_style      gran {model}\npair_coeff      * *");
+    // The final sphere–sphere contacts are dumped from this compute (defined before the
+    // first run, as LIGGGHTS requires).
+    let _ = writeln!(
+        d,
+        "pair_style      gran {model}\npair_coeff      * *\ncompute         cpgl all pair/gran/local id force"
+    );
     let _ = writeln!(
         d,
         "variable        dt equal {:e}\ntimestep        ${{dt}}",
@@ -631,6 +636,41 @@ fn stage_runs(
         }
         step0 += seg.steps;
     }
+}
+
+/// The sphere–sphere contacts of LIGGGHTS's `contacts.dump` (`compute pair/gran/local id
+/// force` at the final state): ids from 0, as jamdem's, and the force on the first.
+pub(super) fn liggghts_contacts(dir: &Path) -> Result<Vec<(usize, usize, Vec3)>, String> {
+    let p = dir.join("contacts.dump");
+    let text = fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+    let mut out = Vec::new();
+    let mut body = false;
+    for l in text.lines() {
+        if l.starts_with("ITEM: ENTRIES") {
+            body = true;
+            continue;
+        }
+        if !body || l.trim().is_empty() {
+            continue;
+        }
+        let v: Vec<f64> = l
+            .split_whitespace()
+            .map(|x| x.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| format!("{}: bad line {l:?}", p.display()))?;
+        if v.len() != 5 || v[0] < 1.0 || v[1] < 1.0 {
+            return Err(format!("{}: bad line {l:?}", p.display()));
+        }
+        out.push((
+            v[0] as usize - 1,
+            v[1] as usize - 1,
+            Vec3::new(v[2], v[3], v[4]),
+        ));
+    }
+    if !body {
+        return Err(format!("{}: no ITEM: ENTRIES section", p.display()));
+    }
+    Ok(out)
 }
 
 /// Turn LIGGGHTS's `final.dump` into jamdem's `final.csv` columns (ids and materials from

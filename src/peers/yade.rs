@@ -102,7 +102,7 @@ pub(super) fn yade_script(
         let _ = writeln!(s, "O.run({}, True)", seg.steps);
     }
     s.push_str(
-        "probes.close()\n\n# final state, jamdem's final.csv columns\nwith open('final.csv', 'w') as f:\n    f.write('id,x,y,z,vx,vy,vz,wx,wy,wz,radius,material\\n')\n    for i in range(NSPH):\n        b = O.bodies[i]\n        x, v, w = b.state.pos, b.state.vel, b.state.angVel\n        f.write('%d,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%d\\n' % (i, x[0], x[1], x[2], v[0], v[1], v[2], w[0], w[1], w[2], b.shape.radius, mats.index(b.material.id)))\n",
+        "probes.close()\n\n# final state, jamdem's final.csv columns\nwith open('final.csv', 'w') as f:\n    f.write('id,x,y,z,vx,vy,vz,wx,wy,wz,radius,material\\n')\n    for i in range(NSPH):\n        b = O.bodies[i]\n        x, v, w = b.state.pos, b.state.vel, b.state.angVel\n        f.write('%d,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%d\\n' % (i, x[0], x[1], x[2], v[0], v[1], v[2], w[0], w[1], w[2], b.shape.radius, mats.index(b.material.id)))\n\n# final sphere-sphere contacts: ids and the force on the first (Law2 puts -(Fn + Fs) on id1)\nwith open('contacts.csv', 'w') as f:\n    f.write('id1,id2,fx,fy,fz\\n')\n    for I in O.interactions:\n        if not I.isReal or I.id1 >= NSPH or I.id2 >= NSPH or I.geom.penetrationDepth <= 0:\n            continue\n        F = -(I.phys.normalForce + I.phys.shearForce)\n        f.write('%d,%d,%.17g,%.17g,%.17g\\n' % (I.id1, I.id2, F[0], F[1], F[2]))\n",
     );
     Ok(s)
 }

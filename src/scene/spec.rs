@@ -756,6 +756,13 @@ pub enum CompareSpec {
         /// Relative tolerance [-].
         tolerance: f64,
     },
+    /// The final contacts: the fraction of sphere–sphere contacts at the Coulomb limit
+    /// (`|F_t| ≥ (1 − 10⁻⁶) μ |F_n|`, from each code's final contact forces and positions,
+    /// by the same function), within `sliding_tolerance` (absolute).
+    Contacts {
+        /// Absolute tolerance on the sliding fraction [-].
+        sliding_tolerance: f64,
+    },
     /// The final packing: packing fraction of the spheres whose centres lie in the box
     /// (absolute tolerance) and mean coordination number of sphere–sphere contacts
     /// (relative tolerance), both from the final positions of each code.

@@ -974,6 +974,9 @@ impl Scene {
                         .map_err(|allowed| self.e(key(name), format!("\"{p}\""), allowed))?;
                 }
             }
+            CompareSpec::Contacts { sliding_tolerance } => {
+                tol("sliding_tolerance", *sliding_tolerance)?;
+            }
             CompareSpec::Bed {
                 packing_tolerance,
                 coordination_tolerance,
