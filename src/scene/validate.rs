@@ -29,7 +29,7 @@ impl Scene {
         if v.is_finite() && v >= lo && v <= hi {
             Ok(())
         } else {
-            // Bounds far from 1 in exponent form: [1e3, 1e13], not [1000, 10000000000000].
+            // Values far from 1 in exponent form: [1e3, 1e13], not [1000, 10000000000000].
             let b = |x: f64| {
                 if x != 0.0 && !(1e-3..1e5).contains(&x.abs()) {
                     format!("{x:e}")
@@ -39,7 +39,7 @@ impl Scene {
             };
             Err(self.e(
                 key,
-                v,
+                b(v),
                 format!("must lie in [{}, {}] ({what})", b(lo), b(hi)),
             ))
         }
@@ -1038,6 +1038,11 @@ impl Scene {
 /// count beyond it comes from a time step or a material far outside its range.
 const MAX_STAGE_STEPS: u64 = 10_000_000_000;
 
+/// Shortest time step \[s\]: a femtosecond, far below the Rayleigh time of any grain a
+/// scene may hold (time.step = 5e-324 gave `check` an infinite number of steps per
+/// contact).
+const MIN_STEP: f64 = 1e-15;
+
 /// Longest time step \[s\]: a second is far above any step that resolves a contact
 /// between solids (microseconds), and far below where `time` overflows (time.step =
 /// 1e300 wrote NaN spins into final.csv).
@@ -1046,22 +1051,8 @@ const MAX_STEP: f64 = 1.0;
 impl Scene {
     /// Every stage's step count at the chosen step `dt` \[s\] (a threshold stage's at its
     /// `max_duration`) within [`MAX_STAGE_STEPS`].
-    /// Also refuses a time step that is not a number of seconds in (0, [`MAX_STEP`]].
+    /// Also refuses a time step outside [[`MIN_STEP`], [`MAX_STEP`]] s.
     pub(super) fn check_step_counts(&self, dt: f64) -> Result<(), SceneError> {
-        if !(dt > 0.0 && dt <= MAX_STEP) {
-            let (key, what) = match &self.file.time.step {
-                StepSpec::Fixed(_) => ("time.step", "the time step"),
-                StepSpec::Auto(_) => (
-                    "time.step",
-                    "the automatic time step (from the materials' `young` and `density`)",
-                ),
-            };
-            return Err(self.e(
-                key,
-                format!("{dt:e} s"),
-                format!("{what} must lie in (0, {MAX_STEP}] s: a longer step resolves no contact and lets time itself overflow"),
-            ));
-        }
         for k in 0..self.file.stages.len() {
             let end = self.stage_end(k);
             let n = end.max_steps(dt);
@@ -1080,6 +1071,20 @@ impl Scene {
                     "at most {MAX_STAGE_STEPS:.0e} steps a stage: at the time step {dt:e} s this stage takes {}; check `time.step`, and the materials' `young` and `density`, which set the Rayleigh time",
                     if n == u64::MAX { "more than 1.8e19".to_string() } else { format!("{n}") }
                 ),
+            ));
+        }
+        if !(MIN_STEP..=MAX_STEP).contains(&dt) {
+            let (key, what) = match &self.file.time.step {
+                StepSpec::Fixed(_) => ("time.step", "the time step"),
+                StepSpec::Auto(_) => (
+                    "time.step",
+                    "the automatic time step (from the materials' `young` and `density`)",
+                ),
+            };
+            return Err(self.e(
+                key,
+                format!("{dt:e} s"),
+                format!("{what} must lie in [{MIN_STEP:e}, {MAX_STEP}] s: a longer step resolves no contact and lets time itself overflow, a shorter one makes every contact time an overflow of steps"),
             ));
         }
         Ok(())
