@@ -101,79 +101,50 @@ impl Peer {
                 o.wall_geometry = WallGeometry::Yade;
             }
         }
-        let mut notes = Vec::new();
-        let mut note = |key: &str, from: String, to: String| {
-            if from != to {
-                notes.push(format!(
-                    "contact.{key}: {from} → {to} ({}'s formulation)",
-                    self.name()
-                ));
-            }
-        };
-        let q = |s: String| s.to_lowercase();
-        note(
-            "tangential_history",
-            q(format!("{:?}", scene.tangential_history)),
-            q(format!("{:?}", o.tangential_history)),
-        );
-        note("tension", scene.tension.to_string(), o.tension.to_string());
-        note(
-            "tangential_damping",
-            scene.tangential_damping.to_string(),
-            o.tangential_damping.to_string(),
-        );
-        note(
-            "damping",
-            q(format!("{:?}", scene.damping)),
-            q(format!("{:?}", o.damping)),
-        );
-        note(
-            "wall_geometry",
-            q(format!("{:?}", scene.wall_geometry)),
-            q(format!("{:?}", o.wall_geometry)),
-        );
         // The rolling spring's options change nothing without rolling resistance.
-        if scene.rolling {
-            note(
-                "rolling_stiffness",
-                q(format!("{:?}", scene.rolling_stiffness)),
-                q(format!("{:?}", o.rolling_stiffness)),
-            );
-            note(
-                "rolling_history",
-                q(format!("{:?}", scene.rolling_history)),
-                q(format!("{:?}", o.rolling_history)),
-            );
-        }
+        let notes = option_values(scene)
+            .into_iter()
+            .zip(option_values(&o))
+            .filter(|((key, _), _)| scene.rolling || !key.starts_with("rolling_"))
+            .filter(|((_, from), (_, to))| from != to)
+            .map(|((key, from), (_, to))| {
+                format!(
+                    "contact.{key}: {} → {} ({}'s formulation)",
+                    from.trim_matches('"'),
+                    to.trim_matches('"'),
+                    self.name()
+                )
+            })
+            .collect();
         (o, notes)
     }
 
     /// `--set` overrides that put [`Peer::matched`] options into a scene.
     pub fn overrides(self, scene: &ContactOptions) -> Vec<String> {
         let (o, _) = self.matched(scene);
-        let q = |s: String| format!("\"{}\"", s.to_lowercase());
-        vec![
-            format!(
-                "contact.tangential_history={}",
-                q(format!("{:?}", o.tangential_history))
-            ),
-            format!("contact.tension={}", o.tension),
-            format!("contact.tangential_damping={}", o.tangential_damping),
-            format!("contact.damping={}", q(format!("{:?}", o.damping))),
-            format!(
-                "contact.wall_geometry={}",
-                q(format!("{:?}", o.wall_geometry))
-            ),
-            format!(
-                "contact.rolling_stiffness={}",
-                q(format!("{:?}", o.rolling_stiffness))
-            ),
-            format!(
-                "contact.rolling_history={}",
-                q(format!("{:?}", o.rolling_history))
-            ),
-        ]
+        option_values(&o)
+            .into_iter()
+            .map(|(key, value)| format!("contact.{key}={value}"))
+            .collect()
     }
+}
+
+/// Each contact option a peer's formulation sets, as its key and TOML value, in one
+/// order: the notes of [`Peer::matched`] and the `--set`s of [`Peer::overrides`].
+fn option_values(o: &ContactOptions) -> [(&'static str, String); 7] {
+    let q = |s: String| format!("\"{}\"", s.to_lowercase());
+    [
+        (
+            "tangential_history",
+            q(format!("{:?}", o.tangential_history)),
+        ),
+        ("tension", o.tension.to_string()),
+        ("tangential_damping", o.tangential_damping.to_string()),
+        ("damping", q(format!("{:?}", o.damping))),
+        ("wall_geometry", q(format!("{:?}", o.wall_geometry))),
+        ("rolling_stiffness", q(format!("{:?}", o.rolling_stiffness))),
+        ("rolling_history", q(format!("{:?}", o.rolling_history))),
+    ]
 }
 
 /// The CLI values of a peer are its [`Peer::name`]s, so clap lists and checks them. This
