@@ -3,6 +3,7 @@
 
 mod common;
 use common::*;
+use jamdem::engine::simulation::ContactCount;
 use jamdem::Vec3;
 
 const G: f64 = 9.81;
@@ -24,6 +25,8 @@ struct Run {
     omega_r: f64,
     /// Largest slip speed over the measuring interval [m/s].
     max_slip: f64,
+    /// The sphere's contact with the plane at the end, as the engine counts it.
+    contact: ContactCount,
 }
 
 fn incline(theta_deg: f64, mu: f64) -> Run {
@@ -84,6 +87,7 @@ fn incline(theta_deg: f64, mu: f64) -> Run {
         slip: slip_of(&sim),
         omega_r: p.omega[0].norm() * R,
         max_slip,
+        contact: sim.grain_sliding().walls[0],
     }
 }
 
@@ -121,6 +125,15 @@ fn rolls(theta_deg: f64, mu: f64) {
         r.v
     );
     assert!(rel(r.omega_r, r.v) < 1e-3, "ωR {} vs v {}", r.omega_r, r.v);
+    // The engine's contact count agrees: one contact in touch, below the Coulomb cap.
+    let stuck = ContactCount {
+        touching: 1,
+        sliding: 0,
+    };
+    assert_eq!(
+        r.contact, stuck,
+        "a rolling sphere's contact must not slide"
+    );
 }
 
 fn slides(theta_deg: f64, mu: f64) {
@@ -156,6 +169,14 @@ fn slides(theta_deg: f64, mu: f64) {
         "slip speed {} vs centre speed {}",
         r.slip,
         r.v
+    );
+    let sliding = ContactCount {
+        touching: 1,
+        sliding: 1,
+    };
+    assert_eq!(
+        r.contact, sliding,
+        "a sliding sphere's contact is at the cap"
     );
 }
 

@@ -387,6 +387,8 @@ const COMMON_KEYS: &[&str] = &[
     "limits.max_overlap_ratio",
     "limits.max_step_travel_ratio",
     "contact.rolling",
+    "contact.rolling_stiffness",
+    "contact.rolling_history",
     "contact.tension",
     "contact.damping",
     "contact.tangential_history",
@@ -431,6 +433,7 @@ const LIST_KEYS: &[&str] = &[
     "particles.0.spheres.0.radius",
     "particles.0.spheres.0.vel",
     "particles.0.spheres.0.omega",
+    "particles.0.spheres.0.prescribed",
 ];
 
 const PLANE_KEYS: &[&str] = &[
@@ -1143,6 +1146,8 @@ fn hinted(key: &str) -> &'static [&'static str] {
     match (key, last) {
         ("contact.damping", _) => &["\"log\"", "\"thornton\"", "\"none\""],
         (_, "tangential_history") => &["\"incremental\"", "\"displacement\"", "\"x\""],
+        (_, "rolling_stiffness") => &["\"epsd\"", "\"epsd2\"", "\"cdt\""],
+        (_, "rolling_history") => &["\"rotated\"", "\"unrotated\"", "\"\""],
         (_, "wall_geometry") => &["\"flat\"", "\"liggghts\"", "\"yade\"", "\"\""],
         (_, "role") => &["\"load\"", "\"prepare\"", "\"unload\""],
         (_, "springs") => &["\"tension_only\"", "\"linear\""],
@@ -1154,7 +1159,10 @@ fn hinted(key: &str) -> &'static [&'static str] {
             "{ kind = \"vpp\", membrane = \"sleeve\", platens = [\"bottom\", \"top\"] }",
             "{ kind = \"vpp\", membrane = \"nope\" }",
         ],
-        (_, "tension" | "tangential_damping" | "rolling" | "save_state" | "hold")
+        (
+            _,
+            "tension" | "tangential_damping" | "rolling" | "save_state" | "hold" | "prescribed",
+        )
         | (_, "clamp_ends" | "bending") => BOOL,
         (_, "seed" | "steps" | "check_every") => EVERY,
         (_, "series_every" | "snapshot_every" | "vtk_every" | "checkpoint_every")

@@ -80,7 +80,7 @@ const fn real(
 /// tools rely on (fixed), then further columns (which may grow). The CSV header, every
 /// row ([`Row::csv`]) and the column list of `stress_strain.json` ([`describe`]) are all
 /// made from this one table.
-pub const COLUMNS: [Column; 35] = [
+pub const COLUMNS: [Column; 38] = [
     Column { name: "step", unit: "-", meaning: "step number", value: Value::Step },
     Column { name: "stage", unit: "-", meaning: "stage name; loading stages start with \"load\"", value: Value::Stage },
     Column { name: "time_s", unit: "s", meaning: "simulated time", value: Value::Time },
@@ -116,6 +116,9 @@ pub const COLUMNS: [Column; 35] = [
     real("d_friction_j", "J", "dissipated by Coulomb sliding and rolling-resistance slip since the reference", |r| r.energy.friction),
     real("d_damping_j", "J", "dissipated by the contact and sleeve dashpots since the reference", |r| r.energy.damping),
     real("energy_residual_j", "J", "w_platen + w_vacuum - e_elastic_change - kinetic change - gravity change - d_friction - d_damping", |r| r.energy.residual),
+    real("sliding_grain_grain", "-", "grain-grain contacts at the Coulomb limit / touching grain-grain contacts", |r| r.sliding_by[0]),
+    real("sliding_grain_sleeve", "-", "grain-sleeve-node contacts at the Coulomb limit / touching ones", |r| r.sliding_by[1]),
+    real("sliding_grain_platen", "-", "grain-platen contacts (both platens) at the Coulomb limit / touching ones", |r| r.sliding_by[2]),
 ];
 
 /// The header line of `stress_strain.csv` (no newline): the [`COLUMNS`] names.
@@ -179,6 +182,9 @@ pub struct Row {
     pub z: (f64, f64),
     /// Sliding fraction [-].
     pub sliding: f64,
+    /// Sliding fraction of the grains' contacts with grains, sleeve nodes and the two
+    /// platens [-].
+    pub sliding_by: [f64; 3],
     /// Kinetic energy \[J\].
     pub kinetic: f64,
     /// Inertial number [-].
@@ -251,6 +257,10 @@ impl Sample {
         let (p_mean, q_dev) = invariants(&sigma);
         let (p_skel, q_skel) = invariants(&skeleton);
         let (z, zm, sliding) = sim.grain_contact_stats();
+        let by = sim.grain_sliding();
+        let [lo, hi] = self.specimen.platens;
+        let platens = by.walls[lo].plus(by.walls[hi]);
+        let sliding_by = [by.grains, by.nodes, platens].map(|c| c.fraction());
         let rate = self.specimen.axial_rate(sim, gap);
         let confining = if m.pressure > 0.0 { m.pressure } else { p_mean };
         let inertial = if confining > 0.0 {
@@ -273,6 +283,7 @@ impl Sample {
             skeleton: (p_skel, q_skel),
             z: (z, zm),
             sliding,
+            sliding_by,
             kinetic: p.kinetic_energy(),
             inertial,
             unbalanced: sim.unbalanced_force(),
@@ -632,7 +643,7 @@ mod tests {
     #[test]
     fn the_table_writes_the_header_and_rows_as_before() {
         // The header and the row format of `stress_strain.csv` before the column table.
-        assert_eq!(header(), "step,stage,time_s,vacuum_pa,strain_axial,gap_m,force_machine_n,stress_eng_pa,strain_vol,packing_fraction,sxx_pa,syy_pa,szz_pa,sxy_pa,sxz_pa,syz_pa,p_mean_pa,q_dev_pa,coordination,sliding_fraction,kinetic_j,inertial_number,volume_m3,coordination_no_rattlers,unbalanced,grains_outside,p_skeleton_pa,q_skeleton_pa,packing_core,w_platen_j,w_vacuum_j,e_elastic_change_j,d_friction_j,d_damping_j,energy_residual_j");
+        assert_eq!(header(), "step,stage,time_s,vacuum_pa,strain_axial,gap_m,force_machine_n,stress_eng_pa,strain_vol,packing_fraction,sxx_pa,syy_pa,szz_pa,sxy_pa,sxz_pa,syz_pa,p_mean_pa,q_dev_pa,coordination,sliding_fraction,kinetic_j,inertial_number,volume_m3,coordination_no_rattlers,unbalanced,grains_outside,p_skeleton_pa,q_skeleton_pa,packing_core,w_platen_j,w_vacuum_j,e_elastic_change_j,d_friction_j,d_damping_j,energy_residual_j,sliding_grain_grain,sliding_grain_sleeve,sliding_grain_platen");
         let mut r = Row::default();
         let mut x = 0.0;
         let mut next = || {
@@ -670,6 +681,7 @@ mod tests {
             damping: next(),
             residual: next(),
         };
+        r.sliding_by = [next(), next(), next()];
         let (s, e) = (&r.sigma, &r.energy);
         let mut old = format!("{},{}", 12345u64, "load_1");
         for x in [
@@ -707,6 +719,9 @@ mod tests {
             e.friction,
             e.damping,
             e.residual,
+            r.sliding_by[0],
+            r.sliding_by[1],
+            r.sliding_by[2],
         ] {
             old.push_str(&format!(",{v:e}"));
         }

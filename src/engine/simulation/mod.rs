@@ -57,6 +57,7 @@ mod state;
 
 pub use crate::engine::neighbor::WallList;
 pub use crate::engine::ramp::Ramp;
+pub use observe::{ContactCount, GrainSliding};
 pub use stage::{CurrentStage, Entry, StageSettings};
 pub use state::{
     DynamicState, Ledger, Limits, PhaseTimes, SlotOut, SlotState, Unstable, WallState,

@@ -26,6 +26,50 @@ pub(super) struct PairTouch {
     pub(super) overlap: f64,
 }
 
+/// Touching and sliding contacts of one kind.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ContactCount {
+    /// Contacts in touch.
+    pub touching: usize,
+    /// Of them, those at the Coulomb cap.
+    pub sliding: usize,
+}
+
+impl ContactCount {
+    fn add(&mut self, sliding: bool) {
+        self.touching += 1;
+        self.sliding += sliding as usize;
+    }
+
+    /// Sliding over touching contacts; 0 when none touches [-].
+    pub fn fraction(&self) -> f64 {
+        if self.touching == 0 {
+            0.0
+        } else {
+            self.sliding as f64 / self.touching as f64
+        }
+    }
+
+    /// The sum of two counts.
+    pub fn plus(self, other: ContactCount) -> ContactCount {
+        ContactCount {
+            touching: self.touching + other.touching,
+            sliding: self.sliding + other.sliding,
+        }
+    }
+}
+
+/// The contacts of the grains by partner: [`Simulation::grain_sliding`].
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct GrainSliding {
+    /// Grain–grain contacts.
+    pub grains: ContactCount,
+    /// Grain–membrane-node contacts.
+    pub nodes: ContactCount,
+    /// Grain–wall contacts, per wall.
+    pub walls: Vec<ContactCount>,
+}
+
 /// A sphere–wall entry in touch in the last force evaluation.
 pub(super) struct WallSlot {
     /// Entry of the wall list.
@@ -327,6 +371,39 @@ impl Simulation {
             0.0
         };
         (z, zm, sf)
+    }
+
+    /// Touching and sliding contacts of the grains by what they touch: other grains,
+    /// membrane nodes, and each wall (indexed as `walls`). Node–node contacts are left
+    /// out. A contact slides when the last force evaluation put its tangential force at
+    /// the Coulomb cap (contact state 2).
+    pub fn grain_sliding(&self) -> GrainSliding {
+        let kind = &self.particles.kind;
+        let grain = |i: u32| kind[i as usize] == ParticleKind::Grain;
+        let mut out = GrainSliding {
+            walls: vec![ContactCount::default(); self.walls.len()],
+            ..GrainSliding::default()
+        };
+        let pairs = &self.contacts.pairs;
+        for (k, &st) in pairs.state.iter().enumerate() {
+            if st == 0 {
+                continue;
+            }
+            let (a, b) = (grain(pairs.first[k]), grain(self.lists.verlet.partner[k]));
+            let count = match (a, b) {
+                (true, true) => &mut out.grains,
+                (true, false) | (false, true) => &mut out.nodes,
+                (false, false) => continue,
+            };
+            count.add(st == 2);
+        }
+        let wl = &self.lists.wall_list;
+        for (k, &st) in self.contacts.walls.state.iter().enumerate() {
+            if st != 0 && grain(wl.particle[k]) {
+                out.walls[wl.wall[k] as usize].add(st == 2);
+            }
+        }
+        out
     }
 
     /// Touching particle pairs as `(index i, index j, force on i, contact point)`
