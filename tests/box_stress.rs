@@ -77,6 +77,28 @@ fn love_weber_equals_wall_force_over_area() {
         rel(f_bottom, f_top) < 0.02,
         "bottom {f_bottom} vs top {f_top}"
     );
+    // The per-particle stress moments sum to the same tensor: −(1/V) Σ_p M_p over the
+    // box's particles is its Love–Weber stress (the sub-volume stresses of the VPP
+    // diagnostics are made of these moments), to round-off.
+    let moments = sim.stress_moments();
+    let p = &sim.particles;
+    let mut sum = nalgebra::Matrix3::<f64>::zeros();
+    for (i, m) in moments.iter().enumerate() {
+        if (0..3).all(|k| p.pos[i][k] >= lo[k] && p.pos[i][k] <= hi[k]) {
+            sum += m;
+        }
+    }
+    let vol = lx * ly * top_z;
+    for a in 0..3 {
+        for b in 0..3 {
+            let from_moments = -sum[(a, b)] / vol;
+            assert!(
+                (from_moments - s[a][b]).abs() < 1e-9 * trace3.abs(),
+                "σ_{a}{b}: {from_moments:e} from the moments, {:e} from love_weber",
+                s[a][b]
+            );
+        }
+    }
     for (a, b) in [(0, 1), (0, 2), (1, 2)] {
         {
             let asym = (s[a][b] - s[b][a]).abs();

@@ -216,6 +216,18 @@ fn vacuum_alone_loads_the_sample_isotropically() {
         assert!((pm - p).abs() < 0.05 * p, "mean stress {pm} at p = {p}");
         assert!(q < 0.1 * p, "deviator {q} at p = {p}");
         assert!(f.abs() < 0.01 * p * AREA0, "machine force {f} at p = {p}");
+        // Grain-scale diagnostics at rest under vacuum: the stress scatters less over
+        // larger cubes; the 8-diameter cube (24 mm) fits nowhere in this 25.5 mm sleeve.
+        let (cv2, cv4) = (num(eq, "cv_axial_2d"), num(eq, "cv_axial_4d"));
+        println!(
+            "p = {p:e} Pa: axial-stress scatter over 2d cubes {cv2:.3}, over 4d cubes {cv4:.3}"
+        );
+        assert!(
+            cv4 < cv2,
+            "scatter over 4d cubes {cv4} not below 2d cubes' {cv2}"
+        );
+        assert_eq!(eq["cubes_8d"], "0");
+        assert!(num(eq, "cv_axial_8d").is_nan());
         for r in &rs {
             assert_eq!(
                 r["grains_outside"], "0",
@@ -242,6 +254,19 @@ fn strengths(p: f64, far: bool) -> (f64, f64) {
         }
     }
     let last = c.iter().rfind(|r| r["stage"] == "load").unwrap();
+    // The non-affine displacement counts from the start of loading: nil in its first
+    // row, grown by the end of the compression.
+    let first = c.iter().find(|r| r["stage"] == "load").unwrap();
+    let (na0, na) = (num(first, "nonaffine_rms_d"), num(last, "nonaffine_rms_d"));
+    println!("p = {p:e} Pa: non-affine RMS displacement {na:.4} d at the end of the compression");
+    assert!(
+        na0.abs() < 1e-9,
+        "non-affine displacement {na0} d at the start of loading"
+    );
+    assert!(
+        na > 1e-3,
+        "non-affine displacement {na} d after the compression"
+    );
     if far {
         assert!(
             num(last, "strain_axial") > 0.199,

@@ -3,6 +3,7 @@
 //! paper's absorber device. An experiment reads the engine's state and writes through
 //! the [`Output`] trait; it imports nothing but [`crate::engine`] and [`crate::output`].
 
+pub mod grain_scale;
 pub mod specimen;
 pub mod vpp;
 

@@ -25,6 +25,7 @@
 //!   `d` the mean grain diameter, `ρ` the grain density, `p` the vacuum (or the mean
 //!   stress when there is no vacuum).
 
+use super::grain_scale::{self, Cylinder};
 use super::specimen::{EnergyBalance, EnergyTerms, Specimen};
 use super::Experiment;
 use crate::engine::particles::ParticleKind;
@@ -80,7 +81,7 @@ const fn real(
 /// tools rely on (fixed), then further columns (which may grow). The CSV header, every
 /// row ([`Row::csv`]) and the column list of `stress_strain.json` ([`describe`]) are all
 /// made from this one table.
-pub const COLUMNS: [Column; 38] = [
+pub const COLUMNS: [Column; 45] = [
     Column { name: "step", unit: "-", meaning: "step number", value: Value::Step },
     Column { name: "stage", unit: "-", meaning: "stage name; loading stages start with \"load\"", value: Value::Stage },
     Column { name: "time_s", unit: "s", meaning: "simulated time", value: Value::Time },
@@ -119,6 +120,13 @@ pub const COLUMNS: [Column; 38] = [
     real("sliding_grain_grain", "-", "grain-grain contacts at the Coulomb limit / touching grain-grain contacts", |r| r.sliding_by[0]),
     real("sliding_grain_sleeve", "-", "grain-sleeve-node contacts at the Coulomb limit / touching ones", |r| r.sliding_by[1]),
     real("sliding_grain_platen", "-", "grain-platen contacts (both platens) at the Coulomb limit / touching ones", |r| r.sliding_by[2]),
+    real("sleeve_axial_share", "-", "the sleeve's springs' part of the axial Love-Weber stress (negative: the stretched sleeve pulls the platens together)", |r| r.sleeve_share),
+    real("weight_pa", "Pa", "the grains' weight along the axis / A0 (0 without gravity)", |r| r.weight),
+    real("cv_axial_2d", "-", "coefficient of variation of the axial stress over cubes of 2 mean diameters wholly inside the sample (grid spacing half an edge)", |r| r.cv[0]),
+    real("cv_axial_4d", "-", "the same over cubes of 4 mean diameters", |r| r.cv[1]),
+    real("cv_axial_8d", "-", "the same over cubes of 8 mean diameters", |r| r.cv[2]),
+    Column { name: "cubes_8d", unit: "-", meaning: "number of 8-diameter cubes behind cv_axial_8d", value: Value::Count(|r| r.cubes_8d) },
+    real("nonaffine_rms_d", "-", "RMS of the grains' displacement from the best affine map of the whole sample since the reference, / mean diameter", |r| r.nonaffine),
 ];
 
 /// The header line of `stress_strain.csv` (no newline): the [`COLUMNS`] names.
@@ -194,6 +202,17 @@ pub struct Row {
     /// Grains whose centre lies outside the sleeve's current radius at their height, or
     /// beyond a platen.
     pub outside: usize,
+    /// The sleeve's part of the axial stress [-].
+    pub sleeve_share: f64,
+    /// The grains' weight along the axis over `A0` \[Pa\].
+    pub weight: f64,
+    /// Coefficient of variation of the axial stress over cubes of 2, 4 and 8 mean
+    /// diameters [-].
+    pub cv: [f64; 3],
+    /// Number of 8-diameter cubes.
+    pub cubes_8d: usize,
+    /// RMS non-affine displacement since the reference, over the mean diameter [-].
+    pub nonaffine: f64,
     /// Packing fraction of the core, away from the sleeve and the platens [-].
     pub packing_core: f64,
     /// Energy balance since the reference.
@@ -239,8 +258,14 @@ impl Sample {
         }
     }
 
-    /// Measure the row of the current state against `reference`.
-    pub fn row(&self, sim: &Simulation, reference: Reference) -> Row {
+    /// Measure the row of the current state against `reference` (and the grains'
+    /// positions then, `positions`, for the non-affine displacement).
+    pub fn row(
+        &self,
+        sim: &Simulation,
+        reference: Reference,
+        positions: &[(u32, [f64; 3])],
+    ) -> Row {
         let m = &sim.membranes[self.specimen.membrane];
         let p = &sim.particles;
         let gap = self.specimen.gap(sim);
@@ -261,6 +286,22 @@ impl Sample {
         let [lo, hi] = self.specimen.platens;
         let platens = by.walls[lo].plus(by.walls[hi]);
         let sliding_by = [by.grains, by.nodes, platens].map(|c| c.fraction());
+        let cyl = self.cylinder(sim);
+        let n = cyl.axis;
+        let axial = |s: &[[f64; 3]; 3]| {
+            (0..3)
+                .map(|a| (0..3).map(|b| n[a] * s[a][b] * n[b]).sum::<f64>())
+                .sum::<f64>()
+        };
+        let moments = sim.stress_moments();
+        let cubes = [2.0, 4.0, 8.0]
+            .map(|k| grain_scale::cube_stresses(sim, &cyl, &moments, k * self.d_mean));
+        let weight = (0..p.len())
+            .filter(|&i| p.kind[i] == ParticleKind::Grain)
+            .map(|i| p.mass[i])
+            .sum::<f64>()
+            * sim.gravity.dot(&n).abs()
+            / self.area0;
         let rate = self.specimen.axial_rate(sim, gap);
         let confining = if m.pressure > 0.0 { m.pressure } else { p_mean };
         let inertial = if confining > 0.0 {
@@ -284,6 +325,11 @@ impl Sample {
             z: (z, zm),
             sliding,
             sliding_by,
+            sleeve_share: axial(&sleeve) / axial(&sigma),
+            weight,
+            cv: [0, 1, 2].map(|k| grain_scale::variation(&cubes[k])),
+            cubes_8d: cubes[2].len(),
+            nonaffine: grain_scale::nonaffine_rms(sim, positions) / self.d_mean,
             kinetic: p.kinetic_energy(),
             inertial,
             unbalanced: sim.unbalanced_force(),
@@ -293,26 +339,19 @@ impl Sample {
         }
     }
 
-    /// Packing fraction of the core cylinder: coaxial with the sleeve, radius the sleeve's
-    /// mean inner radius less two mean diameters, from two diameters above the bottom
-    /// platen to two below the top one. Each grain counts with the part of its volume
-    /// inside, the cylinder's surfaces taken as flat at the grain's scale. Unlike
-    /// `packing_fraction` it does not depend on how grains nest into the sleeve's
-    /// lattice, so it compares the mould and the sleeve like for like.
-    pub fn packing_core(&self, sim: &Simulation) -> f64 {
+    /// The centre of the bottom ring and the sleeve's inner radius now: its nodes' mean
+    /// distance from the axis through that centre along the bottom platen's normal, less
+    /// a node radius \[m\].
+    fn sleeve_axis(&self, sim: &Simulation) -> (Vec3, f64) {
         let m = &sim.membranes[self.specimen.membrane];
         let p = &sim.particles;
-        let (x0, n0) = Specimen::plane(sim, self.specimen.platens[0]);
-        let gap = self.specimen.gap(sim);
-        let d = self.d_mean;
-        let centre = |end: usize| {
-            let ring = &m.caps[end];
-            ring.iter()
-                .map(|&c| p.pos[m.slots[c as usize] as usize])
-                .sum::<Vec3>()
-                / ring.len() as f64
-        };
-        let c0 = centre(0);
+        let (_, n0) = Specimen::plane(sim, self.specimen.platens[0]);
+        let ring = &m.caps[0];
+        let c0 = ring
+            .iter()
+            .map(|&c| p.pos[m.slots[c as usize] as usize])
+            .sum::<Vec3>()
+            / ring.len() as f64;
         let radial = |x: Vec3| {
             let r = x - c0;
             (r - n0 * r.dot(&n0)).norm()
@@ -324,6 +363,38 @@ impl Sample {
             .sum::<f64>()
             / m.slots.len() as f64
             - m.node_radius;
+        (c0, r_sleeve)
+    }
+
+    /// The specimen's cylinder now, for the grain-scale diagnostics.
+    pub fn cylinder(&self, sim: &Simulation) -> Cylinder {
+        let (x0, n0) = Specimen::plane(sim, self.specimen.platens[0]);
+        let (c0, radius) = self.sleeve_axis(sim);
+        Cylinder {
+            origin: c0 - n0 * (c0 - x0).dot(&n0),
+            axis: n0,
+            across: grain_scale::across(&n0),
+            radius,
+            length: self.specimen.gap(sim),
+        }
+    }
+
+    /// Packing fraction of the core cylinder: coaxial with the sleeve, radius the sleeve's
+    /// mean inner radius less two mean diameters, from two diameters above the bottom
+    /// platen to two below the top one. Each grain counts with the part of its volume
+    /// inside, the cylinder's surfaces taken as flat at the grain's scale. Unlike
+    /// `packing_fraction` it does not depend on how grains nest into the sleeve's
+    /// lattice, so it compares the mould and the sleeve like for like.
+    pub fn packing_core(&self, sim: &Simulation) -> f64 {
+        let p = &sim.particles;
+        let (x0, n0) = Specimen::plane(sim, self.specimen.platens[0]);
+        let gap = self.specimen.gap(sim);
+        let d = self.d_mean;
+        let (c0, r_sleeve) = self.sleeve_axis(sim);
+        let radial = |x: Vec3| {
+            let r = x - c0;
+            (r - n0 * r.dot(&n0)).norm()
+        };
         let r_core = r_sleeve - 2.0 * d;
         let (z_lo, z_hi) = (2.0 * d, gap - 2.0 * d);
         if r_core <= 0.0 || z_hi <= z_lo {
@@ -477,6 +548,8 @@ pub struct VppTest {
     sample: Sample,
     /// Strain reference and whether it is the start of loading (else the sample as built).
     reference: (Reference, bool),
+    /// The grains' positions by id at the reference.
+    positions: Vec<(u32, [f64; 3])>,
     /// Inertial number above 1e-3 already reported in this stage.
     warned: bool,
     /// Steps between rows (those of `series.csv`).
@@ -501,6 +574,7 @@ impl VppTest {
             file,
             sample,
             reference,
+            positions: grain_scale::grain_positions(sim),
             warned: false,
             every,
             dir: dir.to_path_buf(),
@@ -514,7 +588,7 @@ impl Output for VppTest {
     }
 
     fn write(&mut self, sim: &Simulation, stage: Stage) -> std::io::Result<()> {
-        let row = self.sample.row(sim, self.reference.0);
+        let row = self.sample.row(sim, self.reference.0, &self.positions);
         let line = row.csv(stage.name, sim.time, sim.step);
         write_row(&mut self.file, &line).map_err(failed(format!(
             "cannot write stress_strain.csv in {}",
@@ -537,13 +611,14 @@ impl Experiment for VppTest {
         // Strains count from the start of the first loading stage.
         if loading && !self.reference.1 {
             self.reference = (self.sample.reference(sim), true);
+            self.positions = grain_scale::grain_positions(sim);
             return true;
         }
         false
     }
 
     fn stage_summary(&self, sim: &Simulation, stage: &str) -> String {
-        let row = self.sample.row(sim, self.reference.0);
+        let row = self.sample.row(sim, self.reference.0, &self.positions);
         format!(
             "sample after {}: packing fraction {:.4}, vacuum {:.4e} Pa, mean stress {:.4e} Pa, deviator {:.4e} Pa, machine force {:.4e} N, axial strain {:.4e}, grains outside {}",
             stage, row.packing, row.vacuum, row.p_mean, row.q_dev, row.force, row.strain_axial, row.outside
@@ -551,12 +626,25 @@ impl Experiment for VppTest {
     }
 
     fn state(&self) -> Vec<u8> {
-        bincode::serialize(&self.reference).expect("the reference encodes")
+        bincode::serialize(&(&self.reference, &self.positions)).expect("the reference encodes")
     }
 
     fn restore(&mut self, state: &[u8]) -> Result<(), String> {
-        self.reference = bincode::deserialize(state)
-            .map_err(|e| format!("not the state of a VPP test ({e})"))?;
+        type Saved = ((Reference, bool), Vec<(u32, [f64; 3])>);
+        match bincode::deserialize::<Saved>(state) {
+            Ok((reference, positions)) => {
+                self.reference = reference;
+                self.positions = positions;
+            }
+            // A state saved before the positions were kept (the same checkpoint
+            // version): the strains and the ledger go on; the non-affine displacement
+            // reads NaN until the next reference.
+            Err(_) => {
+                self.reference = bincode::deserialize(state)
+                    .map_err(|e| format!("not the state of a VPP test ({e})"))?;
+                self.positions.clear();
+            }
+        }
         Ok(())
     }
 
@@ -643,7 +731,7 @@ mod tests {
     #[test]
     fn the_table_writes_the_header_and_rows_as_before() {
         // The header and the row format of `stress_strain.csv` before the column table.
-        assert_eq!(header(), "step,stage,time_s,vacuum_pa,strain_axial,gap_m,force_machine_n,stress_eng_pa,strain_vol,packing_fraction,sxx_pa,syy_pa,szz_pa,sxy_pa,sxz_pa,syz_pa,p_mean_pa,q_dev_pa,coordination,sliding_fraction,kinetic_j,inertial_number,volume_m3,coordination_no_rattlers,unbalanced,grains_outside,p_skeleton_pa,q_skeleton_pa,packing_core,w_platen_j,w_vacuum_j,e_elastic_change_j,d_friction_j,d_damping_j,energy_residual_j,sliding_grain_grain,sliding_grain_sleeve,sliding_grain_platen");
+        assert_eq!(header(), "step,stage,time_s,vacuum_pa,strain_axial,gap_m,force_machine_n,stress_eng_pa,strain_vol,packing_fraction,sxx_pa,syy_pa,szz_pa,sxy_pa,sxz_pa,syz_pa,p_mean_pa,q_dev_pa,coordination,sliding_fraction,kinetic_j,inertial_number,volume_m3,coordination_no_rattlers,unbalanced,grains_outside,p_skeleton_pa,q_skeleton_pa,packing_core,w_platen_j,w_vacuum_j,e_elastic_change_j,d_friction_j,d_damping_j,energy_residual_j,sliding_grain_grain,sliding_grain_sleeve,sliding_grain_platen,sleeve_axial_share,weight_pa,cv_axial_2d,cv_axial_4d,cv_axial_8d,cubes_8d,nonaffine_rms_d");
         let mut r = Row::default();
         let mut x = 0.0;
         let mut next = || {
@@ -682,6 +770,11 @@ mod tests {
             residual: next(),
         };
         r.sliding_by = [next(), next(), next()];
+        r.sleeve_share = next();
+        r.weight = next();
+        r.cv = [next(), next(), next()];
+        r.cubes_8d = 23;
+        r.nonaffine = next();
         let (s, e) = (&r.sigma, &r.energy);
         let mut old = format!("{},{}", 12345u64, "load_1");
         for x in [
@@ -722,9 +815,15 @@ mod tests {
             r.sliding_by[0],
             r.sliding_by[1],
             r.sliding_by[2],
+            r.sleeve_share,
+            r.weight,
+            r.cv[0],
+            r.cv[1],
+            r.cv[2],
         ] {
             old.push_str(&format!(",{v:e}"));
         }
+        old.push_str(&format!(",{},{:e}", r.cubes_8d, r.nonaffine));
         assert_eq!(r.csv("load_1", -2.5e-3, 12345), old);
     }
 

@@ -467,6 +467,31 @@ impl Simulation {
         [0, 1, 2].map(|a| [0, 1, 2].map(|b| s[(a, b)]))
     }
 
+    /// Each particle's stress moment `Σ_c f_c ⊗ (x_c − x_p) − m v ⊗ v` over its contacts
+    /// (pairs and walls; `f_c` the force on it, `x_c` the contact point) \[N m\]: the
+    /// terms [`Simulation::love_weber_body`] sums, per particle and before the sign and
+    /// the volume. Summed over the particles of a sub-volume `V` and scaled by `−1/V`
+    /// it is that sub-volume's Love–Weber stress (compression positive).
+    pub fn stress_moments(&self) -> Vec<nalgebra::Matrix3<f64>> {
+        let p = &self.particles;
+        let mut m = vec![nalgebra::Matrix3::<f64>::zeros(); p.len()];
+        for t in self.touching_pairs() {
+            let (i, j, f) = (t.i, t.j, self.contacts.pairs.out[t.k].force);
+            let n = t.d / t.dist;
+            m[i] += f * (-n * (p.radius[i] - 0.5 * t.overlap)).transpose();
+            m[j] += (-f) * (n * (p.radius[j] - 0.5 * t.overlap)).transpose();
+        }
+        for WallSlot { k, i, w } in self.touching_walls() {
+            if let Some(t) = self.walls[w].touch(&p.pos[i]) {
+                m[i] += self.contacts.walls.out[k].force * (-t.n * t.dist).transpose();
+            }
+        }
+        for (i, mi) in m.iter_mut().enumerate() {
+            *mi -= p.vel[i] * p.vel[i].transpose() * p.mass[i];
+        }
+        m
+    }
+
     pub(super) fn love_weber_of(&self, inside: impl Fn(&Vec3) -> bool, vol: f64) -> [[f64; 3]; 3] {
         let p = &self.particles;
         let mut s = nalgebra::Matrix3::<f64>::zeros();
