@@ -155,6 +155,30 @@ enum Command {
         #[command(flatten)]
         args: SceneArgs,
     },
+    /// Fit the JC-p model (docs/PHYSICS.md §6) to loading curves by Levenberg–Marquardt;
+    /// write fit.toml, fit.md, fit_curves.csv and fit.png (README "Calibration").
+    Fit {
+        /// Run folders (stress_strain.csv + .json) and CSV files of curves (columns
+        /// strain, stress_pa, vacuum_pa, rate; signed, compression positive).
+        #[arg(required = true, value_name = "RUN_DIR_OR_CSV")]
+        inputs: Vec<PathBuf>,
+        /// Branch to fit (default: every branch the inputs have data for).
+        #[arg(long, value_enum)]
+        branch: Option<FitBranch>,
+        /// Report folder (default: fit/ beside the first input).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Reference strain rate ε̇₀ [1/s] (default 1: calibration/table1.toml's setting).
+        #[arg(long, value_name = "R")]
+        rate_ref: Option<f64>,
+        /// Hold a constant fixed: NAME=VALUE or BRANCH.NAME=VALUE, NAME one of alpha,
+        /// beta, psi, gamma, upsilon, chi, xi, mu (Table 1's units).
+        #[arg(long, value_name = "NAME=VALUE")]
+        fix: Vec<String>,
+        /// Strain floor: points at smaller strain magnitude are left out of the fit.
+        #[arg(long, value_name = "EPS", default_value_t = jamdem::calibration::fit::STRAIN_MIN)]
+        strain_min: f64,
+    },
     /// Validate a scene and print derived quantities (masses, E*, Rayleigh step, contact time).
     Check {
         /// Scene file (TOML).
@@ -262,6 +286,14 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::Fit {
+            inputs,
+            branch,
+            out,
+            rate_ref,
+            fix,
+            strain_min,
+        } => fit(inputs, branch, out, rate_ref, fix, strain_min),
         Command::Check { scene, overrides } => match check(&scene, &overrides.set) {
             Ok(text) => {
                 print!("{text}");
@@ -272,6 +304,56 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+    }
+}
+
+/// `fit --branch`.
+#[derive(Clone, Copy, ValueEnum)]
+enum FitBranch {
+    Compression,
+    Tension,
+    Both,
+}
+
+/// `jamdem fit`: exit 0 with the reports written (a missing plot is a warning), 2 on an
+/// error.
+fn fit(
+    inputs: Vec<PathBuf>,
+    branch: Option<FitBranch>,
+    out: Option<PathBuf>,
+    rate_ref: Option<f64>,
+    fix: Vec<String>,
+    strain_min: f64,
+) -> ExitCode {
+    use jamdem::calibration::fit::{self, BranchChoice};
+    use jamdem::calibration::jcp::Branch;
+    let branch = match branch {
+        None => BranchChoice::Present,
+        Some(FitBranch::Compression) => BranchChoice::One(Branch::Compression),
+        Some(FitBranch::Tension) => BranchChoice::One(Branch::Tension),
+        Some(FitBranch::Both) => BranchChoice::Both,
+    };
+    let req = fit::Request {
+        inputs,
+        branch,
+        out,
+        rate_ref,
+        fix,
+        strain_min,
+    };
+    match fit::run(&req) {
+        Ok(o) => {
+            print!("{}", o.summary);
+            if let Some(e) = &o.plot_error {
+                eprintln!("warning: no fit.png: {e}");
+            }
+            eprintln!("reports in {}", o.dir.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
     }
 }
 

@@ -1,4 +1,7 @@
-//! The continuum calibration pipeline (planned, its own issue): the JC-p model of the
-//! paper, fits of it to the homogenised stress–strain curves of run folders, sweeps, and
-//! the LS-DYNA card. It will read run folders (`stress_strain.csv` and its JSON
-//! description through [`crate::output`]), never the engine's internals.
+//! The continuum calibration pipeline (docs/PHYSICS.md §6): the paper's JC-p model
+//! ([`jcp`]) and its fit to the stress–strain curves of run folders and CSV files
+//! ([`fit`], `jamdem fit`). It reads run folders through [`crate::output::table`],
+//! never the engine's internals.
+
+pub mod fit;
+pub mod jcp;
