@@ -20,10 +20,11 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 
 # h5py and numpy read the HDF5 snapshots in tests/outputs.rs (the writer is pure Rust,
-# so no system HDF5 library is needed); matplotlib draws the cross-check plots.
-if ! python3 -c 'import h5py, numpy, matplotlib' 2>/dev/null; then
-  echo "installing h5py, numpy and matplotlib for the output tests and plots"
-  python3 -m pip install --quiet h5py numpy matplotlib
+# so no system HDF5 library is needed); matplotlib draws the cross-check and fit plots;
+# scipy fits JC-p independently in tests/calibration.rs (tests/py/fit_scipy.py).
+if ! python3 -c 'import h5py, numpy, matplotlib, scipy' 2>/dev/null; then
+  echo "installing h5py, numpy, matplotlib and scipy for the output tests, plots and the fit check"
+  python3 -m pip install --quiet h5py numpy matplotlib scipy
 fi
 
 cargo build --release --bins

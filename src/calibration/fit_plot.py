@@ -31,7 +31,7 @@ for (c, kind), rs in curves.items():
         key = (v, tension)
         if key not in labelled:
             labelled.add(key)
-            label = f"{v / 1e3:g} kPa, {'tension' if tension else 'compression'}, rate {float(rs[0]['rate_per_s']):g} /s"
+            label = f"{v / 1e3:g} kPa, {'tension' if tension else 'compression'}"
         ax.plot(x, y, "--" if tension else "-", color=colour[v], label=label)
 ax.set_xlabel("strain magnitude [%]")
 ax.set_ylabel("stress magnitude [kPa]")
