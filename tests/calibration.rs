@@ -159,6 +159,11 @@ fn write_csv(path: &Path, cs: &[Curve]) {
     std::fs::write(path, s).unwrap();
 }
 
+/// The agreement is limited by the flatness of the objective along its weakest direction,
+/// not by the tolerances: on the compression data γ has a standard error of about 40 % of
+/// its value, and the objective's rounding (1e-16 relative) lets γ drift by ~1e-7
+/// relative before either code can see a change. Measured: 1e-7 (compression) and 1e-14
+/// (tension), against the 1e-6 required.
 #[test]
 fn scipy_least_squares_finds_the_same_constants() {
     let py = Command::new("python3")
@@ -270,6 +275,27 @@ fn the_cli_fits_csv_curves_and_writes_its_reports() {
             );
         }
     }
+    // Without python3 the reports are still written, stderr says how to get the plot,
+    // and the status is 0.
+    let bare = dir.path().join("bare");
+    let o = Command::new(env!("CARGO_BIN_EXE_jamdem"))
+        .args([
+            "fit",
+            csv.to_str().unwrap(),
+            "--out",
+            bare.to_str().unwrap(),
+        ])
+        .env("PATH", "/nonexistent")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("no fit.png") && err.contains("pip install matplotlib"),
+        "{err}"
+    );
+    assert!(bare.join("fit.toml").is_file() && bare.join("fit.md").is_file());
+    assert!(!bare.join("fit.png").exists());
     let md = std::fs::read_to_string(out.join("fit.md")).unwrap();
     assert!(
         md.contains("| at 2 % | at 5 % | at 10 % |") && md.contains("## tension"),
@@ -480,14 +506,12 @@ fn bad_inputs_are_refused_with_what_is_wrong() {
     // A run folder whose loading rows hold a NaN.
     run_folder(&dir.path().join("run"), 1.0, 1.0, 5e4);
     let p = dir.path().join("run/stress_strain.csv");
-    let text = std::fs::read_to_string(&p)
-        .unwrap()
-        .replacen(",load,", ",load,", 1);
+    let text = std::fs::read_to_string(&p).unwrap();
     let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
-    lines[5] = lines[5].rsplitn(2, ',').nth(1).unwrap().to_string() + ",NaN";
+    lines[5] = lines[5].rsplit_once(',').unwrap().0.to_string() + ",NaN";
     std::fs::write(&p, lines.join("\n")).unwrap();
     fails_with(
         &["fit", &d("run")],
-        &["stress_strain.csv", "column `stress_eng_pa`", "data row"],
+        &["stress_strain.csv", "column `stress_eng_pa`", "data row 5:"],
     );
 }

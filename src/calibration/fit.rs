@@ -90,13 +90,14 @@ impl Curve {
     }
 }
 
-/// A finite number or an error naming the file, column and row.
-fn finite(v: &[f64], file: &Path, col: &str, first_row: usize) -> Result<(), String> {
+/// Finite numbers, or an error naming the file, column and (1-based) data row; `rows[i]`
+/// is the 0-based data row of `v[i]`.
+fn finite(v: &[f64], file: &Path, col: &str, rows: &[usize]) -> Result<(), String> {
     match v.iter().position(|x| !x.is_finite()) {
         Some(i) => Err(format!(
             "{}: column `{col}`, data row {}: {} (a curve must hold finite numbers)",
             file.display(),
-            first_row + i,
+            rows[i] + 1,
             v[i]
         )),
         None => Ok(()),
@@ -160,7 +161,7 @@ pub fn read_run_folder(dir: &Path) -> Result<Curve, String> {
     let pick = |name: &str| -> Result<Vec<f64>, String> {
         let all = t.col(name).map_err(on)?;
         let v: Vec<f64> = rows.iter().map(|&i| all[i]).collect();
-        finite(&v, &csv, name, rows[0] + 1)?;
+        finite(&v, &csv, name, &rows)?;
         Ok(v)
     };
     let (time, strain, stress, vacuum) = (
@@ -219,7 +220,7 @@ pub fn read_csv_curves(path: &Path) -> Result<Vec<Curve>, String> {
                 path.display()
             )
         })?;
-        finite(&v, path, name, 1)?;
+        finite(&v, path, name, &(0..v.len()).collect::<Vec<_>>())?;
         Ok(v)
     };
     let (strain, stress, vacuum, rate) = (
