@@ -503,6 +503,41 @@ fn bad_inputs_are_refused_with_what_is_wrong() {
         &["fit", &d("ok.csv"), "--rate-ref", "0"],
         &["--rate-ref", "> 0"],
     );
+    // Every curve at one strain only: Ψ ε^Υ cannot be told from Ψ' ε^Υ' (nor α from it
+    // at one rate factor), which the rank check names.
+    let mut one_strain = String::from("strain,stress_pa,vacuum_pa,rate\n");
+    let k = table1(Branch::Compression);
+    for &p in &VACUUMS_PA {
+        for &r in &RATES {
+            let _ = writeln!(
+                one_strain,
+                "0.05,{:e},{p:e},{r:e}",
+                k.sigma_pa(0.05, r, p, 1.0).unwrap()
+            );
+        }
+    }
+    std::fs::write(dir.path().join("one_strain.csv"), one_strain).unwrap();
+    fails_with(
+        &["fit", &d("one_strain.csv")],
+        &[
+            "cannot determine",
+            "condition number",
+            "psi",
+            "upsilon",
+            "--fix",
+        ],
+    );
+    // Tension written with a positive stress: the points are dropped, and the error says why.
+    std::fs::write(dir.path().join("signs.csv"), "strain,stress_pa,vacuum_pa,rate\n-0.01,1e4,5e4,1\n-0.02,1.5e4,5e4,1\n-0.03,1.9e4,5e4,1\n-0.04,2.2e4,5e4,1\n").unwrap();
+    fails_with(
+        &["fit", &d("signs.csv")],
+        &[
+            "tension",
+            "0 points",
+            "4 points beyond the floor were left out",
+            "opposite sign",
+        ],
+    );
     // A run folder whose loading rows hold a NaN.
     run_folder(&dir.path().join("run"), 1.0, 1.0, 5e4);
     let p = dir.path().join("run/stress_strain.csv");

@@ -661,8 +661,14 @@ pub fn fit_branch(
     }
     let free = held.iter().filter(|h| **h == Held::Free).count();
     if points.len() <= free {
+        let dropped: usize = mine.iter().map(|c| c.dropped(strain_min)).sum();
+        let note = if dropped > 0 {
+            format!("; {dropped} points beyond the floor were left out because their stress is 0 or of the opposite sign to the strain (signed data: compression positive)")
+        } else {
+            String::new()
+        };
         return Err(format!(
-            "{branch}: {} points at strains >= {strain_min} for {free} free constants: need more than {free} (more data, a lower strain floor, or --fix)",
+            "{branch}: {} points at strains >= {strain_min} for {free} free constants: need more than {free} (more data, a lower strain floor, or --fix){note}",
             points.len()
         ));
     }
@@ -759,7 +765,7 @@ fn conditioning(j: &DMatrix<f64>, cols: &[usize]) -> Result<(f64, usize), String
             .map(|m| NAMES[cols[m]])
             .collect();
         return Err(format!(
-            "the data cannot determine the free constants (condition number {cond:.3e} > {MAX_CONDITION:e}, rank {rank} of {}); the weak combination involves {}: fix one with --fix NAME=VALUE or add curves at other vacuums or rates",
+            "the data cannot determine the free constants (condition number {cond:.3e} > {MAX_CONDITION:e}, rank {rank} of {}); the weak combination involves {}: fix one with --fix NAME=VALUE, or add curves at other vacuums, rates or strains",
             cols.len(),
             names.join(", ")
         ));
