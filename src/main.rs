@@ -188,6 +188,26 @@ enum Command {
     },
 }
 
+/// After a VPP run: the JC-p curve of Table 1 at the run's vacuum and rate beside it
+/// (`jcp_table1.csv`), and `stress_strain.png` drawn again with it. A failure is a
+/// warning: the run's own outputs are complete.
+fn jcp_overlay(dir: &std::path::Path, quiet: bool) {
+    use jamdem::calibration::{jcp::Table1, overlay};
+    match overlay::write(dir, &Table1::shipped().model(), "Table 1") {
+        Ok(path) => {
+            if let Err(e) = jamdem::experiments::vpp::plot_stress_strain(dir) {
+                eprintln!("warning: stress_strain.png without the JC-p curve: {e}");
+            } else if !quiet {
+                eprintln!(
+                    "JC-p (Table 1) at the run's vacuum and rate: {} (drawn in stress_strain.png)",
+                    path.display()
+                );
+            }
+        }
+        Err(e) => eprintln!("warning: no JC-p curve beside the run: {e}"),
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
@@ -214,6 +234,9 @@ fn main() -> ExitCode {
             };
             match run(&cfg) {
                 Ok(o) => {
+                    if !o.halted && o.dir.join("stress_strain.csv").is_file() {
+                        jcp_overlay(&o.dir, quiet);
+                    }
                     if !quiet {
                         let s = &o.summary;
                         eprintln!(

@@ -550,3 +550,39 @@ fn bad_inputs_are_refused_with_what_is_wrong() {
         &["stress_strain.csv", "column `stress_eng_pa`", "data row 5:"],
     );
 }
+
+/// The JC-p curve beside a run (`jcp_table1.csv`, which `jamdem run` writes after a VPP
+/// run for its plot): eq. 3 of Table 1 at the folder's vacuum and rate over its loading
+/// leg, signed as `stress_strain.csv` (a tension run: negative strain and stress).
+#[test]
+fn the_jcp_curve_beside_a_run_is_table1_at_its_vacuum_and_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().join("t");
+    run_folder(&d, -1.0, 2.0, 7e4);
+    let model = jamdem::calibration::jcp::Table1::shipped().model();
+    let path = jamdem::calibration::overlay::write(&d, &model, "Table 1").unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines = text.lines();
+    let head = lines.next().unwrap();
+    assert!(head.starts_with("# JC-p (Table 1), tension"), "{head}");
+    assert_eq!(lines.next(), Some("strain_axial,stress_eng_pa"));
+    let k = table1(Branch::Tension);
+    let mut n = 0;
+    for l in lines {
+        let (e, s) = l.split_once(',').unwrap();
+        let (e, s): (f64, f64) = (e.parse().unwrap(), s.parse().unwrap());
+        assert!(e <= 0.0 && e >= -0.1 - 1e-15, "strain {e}");
+        let want = -k.sigma_pa(-e, 2.0, 7e4, 1.0).unwrap();
+        assert!(
+            (s - want).abs() <= 1e-12 * want.abs(),
+            "{s} vs {want} at {e}"
+        );
+        n += 1;
+    }
+    assert_eq!(n, 101);
+    // A folder without a loading curve is refused with the reason.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let e = jamdem::calibration::overlay::write(&empty, &model, "Table 1").unwrap_err();
+    assert!(e.contains("no stress_strain.csv"), "{e}");
+}

@@ -7,6 +7,9 @@ on stdin) and writes RUN_DIR/stress_strain.png. By hand, several runs on one fig
 
 Only rows of the loading stages are drawn (the loading and unloading of the test: the
 stages with role "load", listed in stress_strain.json); the legend gives each run's vacuum.
+Where a run folder holds jcp_table1.csv (jamdem run writes it for a VPP run: the JC-p
+model of Table 1 at the run's vacuum and rate), that curve is drawn dotted in the run's
+colour.
 """
 import csv
 import json
@@ -32,6 +35,20 @@ def read(run):
         else:
             rows = [r for r in csv.DictReader(f) if r["stage"] in stages]
     return rows
+
+
+def read_jcp(run):
+    """The JC-p curve jamdem writes beside a VPP run (jcp_table1.csv), as percent and
+    kPa; None when there is none."""
+    try:
+        with open(os.path.join(run, "jcp_table1.csv")) as f:
+            rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    except OSError:
+        return None
+    return (
+        [100 * float(r["strain_axial"]) for r in rows],
+        [1e-3 * float(r["stress_eng_pa"]) for r in rows],
+    )
 
 
 def main(argv):
@@ -71,6 +88,10 @@ def main(argv):
         colour = colours.setdefault(p, f"C{len(colours)}")
         style = "--" if pull else "-"
         ax1.plot(eps, sig, style, color=colour, label=label)
+        model = read_jcp(run)
+        if model:
+            jlabel = f"JC-p (Table 1), {p / 1e6:.2f} MPa" + (", tension" if pull else "")
+            ax1.plot(model[0], model[1], ":", color=colour, lw=1.5, label=jlabel)
         ax2.plot(eps, vol, style, color=colour, label=label)
         drawn += 1
     ax1.set_xlabel("axial strain [%] (compression +)")
