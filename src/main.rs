@@ -20,6 +20,13 @@ Examples:
   jamdem export --to liggghts scenes/two_sphere.toml --out peers/two_sphere
   jamdem crosscheck scenes/crosscheck/two_sphere_e05.toml --with both";
 
+const SWEEP_EXAMPLES: &str = "\
+Examples:
+  jamdem sweep calibration/vacuum_sweep.toml --jobs 2        # all runs here, 2 at a time
+  jamdem sweep calibration/vacuum_sweep.toml --shard 0/3     # the first of 3 parts
+  jamdem sweep calibration/vacuum_sweep.toml --collect       # merge the parts' indexes
+  jamdem sweep calibration/vacuum_sweep.toml --slurm 3       # write a Slurm job array of 3 shards";
+
 #[derive(Parser)]
 #[command(name = "jamdem", version, about = "Discrete-element simulator of granular jamming", after_help = EXAMPLES)]
 struct Cli {
@@ -155,6 +162,28 @@ enum Command {
         #[command(flatten)]
         args: SceneArgs,
     },
+    /// Run a sweep file: the cross product of its axes over a base scene, each sample
+    /// prepared once and every loading run started from it, recorded in index.csv.
+    #[command(after_help = SWEEP_EXAMPLES)]
+    Sweep {
+        /// Sweep file (TOML; see the README, "Sweeps").
+        file: PathBuf,
+        /// Runs at a time (default: the cores / the sweep's threads per run).
+        #[arg(long, value_parser = thread_count)]
+        jobs: Option<u64>,
+        /// Run only the I-th of N disjoint parts (0-based), with its own index file.
+        #[arg(long, value_name = "I/N", conflicts_with_all = ["slurm", "collect"])]
+        shard: Option<jamdem::calibration::sweep::Shard>,
+        /// Write sweep.sbatch (a job array of TASKS shards) and collect.sbatch instead of running.
+        #[arg(long, value_name = "TASKS", conflicts_with = "collect")]
+        slurm: Option<usize>,
+        /// Merge the shards' indexes into index.csv.
+        #[arg(long)]
+        collect: bool,
+        /// Output root instead of the sweep file's `out`.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Validate a scene and print derived quantities (masses, E*, Rayleigh step, contact time).
     Check {
         /// Scene file (TOML).
@@ -254,6 +283,46 @@ fn main() -> ExitCode {
                     } else {
                         eprintln!("crosscheck FAILED: a tolerance is exceeded (see the report)");
                         ExitCode::from(1)
+                    }
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Command::Sweep {
+            file,
+            jobs,
+            shard,
+            slurm,
+            collect,
+            out,
+        } => {
+            let opts = jamdem::calibration::sweep::SweepOptions {
+                file,
+                out,
+                jobs: jobs.map(|j| j as usize),
+                shard,
+                slurm,
+                collect,
+                exe: None,
+            };
+            match jamdem::calibration::sweep::sweep(&opts) {
+                Ok(r) => {
+                    for n in &r.notes {
+                        eprintln!("{n}");
+                    }
+                    if slurm.is_none() {
+                        eprintln!(
+                            "{} runs: {} skipped (done before), {} done, {} failed, {} pending; {} samples prepared; index: {}",
+                            r.runs, r.skipped, r.done, r.failed, r.pending, r.prepared, r.index.display()
+                        );
+                    }
+                    if r.failed > 0 && !collect {
+                        ExitCode::from(1)
+                    } else {
+                        ExitCode::SUCCESS
                     }
                 }
                 Err(e) => {
