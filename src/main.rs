@@ -22,6 +22,7 @@ Examples:
 
 const SWEEP_EXAMPLES: &str = "\
 Examples:
+  jamdem sweep calibration/vacuum_sweep.toml --plan          # list the runs and samples, run nothing
   jamdem sweep calibration/vacuum_sweep.toml --jobs 2        # all runs here, 2 at a time
   jamdem sweep calibration/vacuum_sweep.toml --shard 0/3     # the first of 3 parts
   jamdem sweep calibration/vacuum_sweep.toml --collect       # merge the parts' indexes
@@ -180,6 +181,13 @@ enum Command {
         /// Merge the shards' indexes into index.csv.
         #[arg(long)]
         collect: bool,
+        /// Run the rows of a GrainLearning parameter table (its columns name axes,
+        /// shortcuts or scene keys) instead of the cross product.
+        #[arg(long, value_name = "FILE")]
+        table: Option<PathBuf>,
+        /// Print the runs and their preparations, and run nothing.
+        #[arg(long = "plan", conflicts_with_all = ["slurm", "collect"])]
+        plan_only: bool,
         /// Output root instead of the sweep file's `out`.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -297,6 +305,8 @@ fn main() -> ExitCode {
             shard,
             slurm,
             collect,
+            plan_only,
+            table,
             out,
         } => {
             let opts = jamdem::calibration::sweep::SweepOptions {
@@ -306,6 +316,8 @@ fn main() -> ExitCode {
                 shard,
                 slurm,
                 collect,
+                plan_only,
+                table,
                 exe: None,
             };
             match jamdem::calibration::sweep::sweep(&opts) {
@@ -313,7 +325,7 @@ fn main() -> ExitCode {
                     for n in &r.notes {
                         eprintln!("{n}");
                     }
-                    if slurm.is_none() {
+                    if slurm.is_none() && !plan_only {
                         eprintln!(
                             "{} runs: {} skipped (done before), {} done, {} failed, {} pending; {} samples prepared; index: {}",
                             r.runs, r.skipped, r.done, r.failed, r.pending, r.prepared, r.index.display()

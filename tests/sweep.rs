@@ -226,7 +226,7 @@ fn stable_sweep(tag: &str) -> (tempfile::TempDir, PathBuf) {
 #[test]
 fn shards_are_disjoint_and_together_give_the_runs_of_one_sweep() {
     // The partition itself, for every shard count up to past the run count.
-    let sweep = plan(&root().join("tests/sweep/tiny_sweep.toml"), None).unwrap();
+    let sweep = plan(&root().join("tests/sweep/tiny_sweep.toml"), None, None).unwrap();
     assert_eq!(sweep.runs.len(), 6);
     assert_eq!(sweep.groups.len(), 2);
     for n in 1..=8 {
@@ -374,4 +374,58 @@ fn bad_sweep_files_are_refused_with_the_file_key_and_what_is_allowed() {
 
     let e = bad(|t| t.to_string(), &["--shard", "3/2"]);
     assert!(e.contains("3/2") && e.contains("0 ≤ I < N"), "{e}");
+}
+
+#[test]
+fn a_grainlearning_table_drives_the_runs() {
+    // A table as GrainLearning's write_to_table writes it: the seed (a shortcut), the
+    // rate (a shortcut) and a scene key as parameter names.
+    let (tmp, _) = sweep_dir("table");
+    let table = tmp.path().join("tiny_Iter0_Samples.txt");
+    fs::write(
+        &table,
+        "!OMP_NUM_THREADS description key seed rate materials.0.friction \n\
+          1 tiny_Iter0_Sample0         0       1.0000000000e+00       5.0000000000e-01       3.0000000000e-01 \n\
+          1 tiny_Iter0_Sample1         1       1.0000000000e+00       1.0000000000e+00       3.0000000000e-01 \n\
+          1 tiny_Iter0_Sample2         2       1.0000000000e+00       1.0000000000e+00       4.5000000000e-01 \n",
+    )
+    .unwrap();
+    let file = tmp.path().join("gl.toml");
+    fs::write(
+        &file,
+        "scene = \"tiny.toml\"\nprepare = \"settle\"\nrate_length = 0.03\n",
+    )
+    .unwrap();
+    let out = tmp.path().join("out");
+    let r = jamdem(&[
+        "sweep",
+        file.to_str().unwrap(),
+        "--table",
+        table.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let rows = read_index(&out.join("index.csv"));
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[2]["folder"], "runs/r002_tiny-Iter0-Sample2");
+    assert_eq!(rows[2]["materials.0.friction"], "0.45");
+    assert!(rows.iter().all(|r| r["status"] == "done"), "{rows:?}");
+    // The friction shapes the sample: rows 0 and 1 share one, row 2 has its own.
+    assert_eq!(rows[0]["sample"], rows[1]["sample"]);
+    assert_ne!(rows[1]["sample"], rows[2]["sample"]);
+    let resolved =
+        fs::read_to_string(out.join(&rows[2]["folder"]).join("scene.resolved.toml")).unwrap();
+    assert!(resolved.contains("friction = 0.45"), "{resolved}");
+    // The table the sweep writes back holds the same parameters.
+    let gl = fs::read_to_string(out.join("gl_Iter0_Samples.txt")).unwrap();
+    let last: Vec<f64> = gl
+        .lines()
+        .nth(3)
+        .unwrap()
+        .split_whitespace()
+        .skip(3)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    assert_eq!(last, [1.0, 1.0, 0.45]);
 }

@@ -72,8 +72,10 @@ struct SweepFile {
     out: Option<String>,
     threads: Option<usize>,
     rate_length: Option<f64>,
+    table: Option<String>,
     #[serde(default)]
     keys: Keys,
+    #[serde(default)]
     axes: Vec<AxisSpec>,
 }
 
@@ -92,6 +94,7 @@ struct Keys {
 struct AxisSpec {
     name: String,
     key: Option<String>,
+    #[serde(default)]
     values: Vec<toml::Value>,
     labels: Option<Vec<String>>,
 }
@@ -164,6 +167,8 @@ pub struct Sweep {
     pub root: PathBuf,
     /// The prepare stage's name.
     pub prepare: String,
+    /// Its index in the scenes' stage lists.
+    pub prepare_stage: usize,
     /// Threads per run (`threads`, default 1).
     pub threads: usize,
     /// The axes, in file order.
@@ -222,6 +227,11 @@ pub struct SweepOptions {
     pub slurm: Option<usize>,
     /// Merge the shard indexes into `index.csv` instead of running.
     pub collect: bool,
+    /// Print the runs and their preparations instead of running (nothing is written).
+    pub plan_only: bool,
+    /// A GrainLearning parameter table whose rows are the runs (instead of the file's
+    /// `table`, or of the cross product).
+    pub table: Option<PathBuf>,
     /// The jamdem binary the runs use (default: this process's executable).
     pub exe: Option<PathBuf>,
 }
@@ -259,8 +269,9 @@ pub fn default_jobs(threads: usize) -> usize {
 // ----------------------------------------------------------------------------------
 // Planning
 
-/// Read the sweep file, resolve every run's scene and check it, form the groups.
-pub fn plan(file: &Path, out: Option<&Path>) -> Result<Sweep, SweepError> {
+/// Read the sweep file, resolve every run's scene and check it, form the groups. With a
+/// `table` (here or the file's key), the runs are its rows instead of the cross product.
+pub fn plan(file: &Path, out: Option<&Path>, table: Option<&Path>) -> Result<Sweep, SweepError> {
     let f = file.display();
     let text = fs::read_to_string(file)
         .map_err(|e| SweepError(format!("{f}: cannot read the sweep file: {e}")))?;
@@ -269,20 +280,13 @@ pub fn plan(file: &Path, out: Option<&Path>) -> Result<Sweep, SweepError> {
         let key = e.path().to_string().replace('[', ".").replace(']', "");
         let msg = e.inner().message().trim().to_string();
         if key == "." || key.is_empty() {
-            SweepError(format!("{f}: {msg} (a sweep file has scene, prepare, out, name, threads, rate_length, [keys] and [[axes]])"))
+            SweepError(format!("{f}: {msg} (a sweep file has scene, prepare, out, name, threads, rate_length, table, [keys] and [[axes]])"))
         } else {
             SweepError(format!("{f}: key `{key}`: {msg}"))
         }
     })?;
     let dir = file.parent().unwrap_or(Path::new("."));
-    let rel = |p: &str| {
-        let p = Path::new(p);
-        if p.is_absolute() {
-            p.to_path_buf()
-        } else {
-            dir.join(p)
-        }
-    };
+    let rel = |p: &str| join(dir, p);
     let name = spec.name.clone().unwrap_or_else(|| {
         file.file_stem()
             .map_or("sweep".into(), |s| s.to_string_lossy().into_owned())
@@ -314,6 +318,20 @@ pub fn plan(file: &Path, out: Option<&Path>) -> Result<Sweep, SweepError> {
             .as_deref()
             .map_or_else(|| PathBuf::from("runs").join(&name), rel),
     };
+    let table = table
+        .map(Path::to_path_buf)
+        .or_else(|| spec.table.as_deref().map(rel));
+    if let Some(t) = &table {
+        return finish_plan(
+            file,
+            dir,
+            &spec,
+            name,
+            root,
+            threads,
+            table_axes(file, &spec, t)?,
+        );
+    }
     if spec.axes.is_empty() {
         return fail(format!("{f}: key `axes`: no axis; give at least one [[axes]] entry (name, values, and key unless the name is a shortcut: {})", shortcut_names()));
     }
@@ -401,30 +419,51 @@ pub fn plan(file: &Path, out: Option<&Path>) -> Result<Sweep, SweepError> {
             labels,
         });
     }
-    let base = rel(&spec.scene);
+    // The cross product, first axis slowest.
+    let total: usize = axes.iter().map(|a| a.values.len()).product();
+    let combos = (0..total)
+        .map(|n| {
+            let mut values = vec![0; axes.len()];
+            let mut rest = n;
+            for (k, a) in axes.iter().enumerate().rev() {
+                values[k] = rest % a.values.len();
+                rest /= a.values.len();
+            }
+            (values, None)
+        })
+        .collect();
+    finish_plan(file, dir, &spec, name, root, threads, (axes, combos))
+}
+
+/// The runs: for each combination (value indices, and a folder tag in table mode) its
+/// scene resolved and checked; then the groups.
+#[allow(clippy::too_many_arguments)]
+fn finish_plan(
+    file: &Path,
+    dir: &Path,
+    spec: &SweepFile,
+    name: String,
+    root: PathBuf,
+    threads: usize,
+    (axes, combos): (Vec<Axis>, Vec<Combo>),
+) -> Result<Sweep, SweepError> {
+    let f = file.display();
+    let base = join(dir, &spec.scene);
     let ctx = Ctx {
         file,
         dir,
-        spec: &spec,
+        spec,
         base: &base,
     };
-
-    // The cross product, first axis slowest.
-    let total: usize = axes.iter().map(|a| a.values.len()).product();
+    let total = combos.len();
     let width = total.saturating_sub(1).to_string().len().max(3);
     let mut runs = Vec::with_capacity(total);
     let mut scenes: Vec<Scene> = Vec::with_capacity(total);
     let mut cache: BTreeMap<PathBuf, Scene> = BTreeMap::new();
     let mut prepare_index = None;
-    for n in 0..total {
-        let mut values = vec![0; axes.len()];
-        let mut rest = n;
-        for (k, a) in axes.iter().enumerate().rev() {
-            values[k] = rest % a.values.len();
-            rest /= a.values.len();
-        }
+    for (n, (values, tag)) in combos.iter().enumerate() {
         let id = format!("r{n:0width$}");
-        let (run, scene, k) = resolve_run(&ctx, &axes, &values, &id, &mut cache)?;
+        let (run, scene, k) = resolve_run(&ctx, &axes, values, &id, tag.as_deref(), &mut cache)?;
         match prepare_index {
             None => prepare_index = Some(k),
             Some(p) if p != k => {
@@ -435,7 +474,9 @@ pub fn plan(file: &Path, out: Option<&Path>) -> Result<Sweep, SweepError> {
         runs.push(run);
         scenes.push(scene);
     }
-    let k = prepare_index.expect("at least one run");
+    let Some(k) = prepare_index else {
+        return fail(format!("{f}: no run: the table has no row"));
+    };
     // Groups: runs whose scenes agree in everything that shapes the state up to the
     // prepare stage share a sample.
     let mut groups: Vec<Group> = Vec::new();
@@ -466,11 +507,110 @@ pub fn plan(file: &Path, out: Option<&Path>) -> Result<Sweep, SweepError> {
         name,
         root,
         prepare: spec.prepare.clone(),
+        prepare_stage: k,
         threads,
         axes,
         runs,
         groups,
     })
+}
+
+/// One run's value index per axis, and its folder tag (table mode).
+type Combo = (Vec<usize>, Option<String>);
+
+/// Table mode: the axes are the parameter columns of a GrainLearning table (each an
+/// `[[axes]]` entry of that name without values, a shortcut, or a scene key), each row
+/// one run.
+fn table_axes(
+    file: &Path,
+    spec: &SweepFile,
+    path: &Path,
+) -> Result<(Vec<Axis>, Vec<Combo>), SweepError> {
+    let (f, t) = (file.display(), path.display());
+    let text = fs::read_to_string(path)
+        .map_err(|e| SweepError(format!("{f}: key `table`: cannot read {t}: {e}")))?;
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let head: Vec<&str> = lines
+        .next()
+        .map(|h| {
+            h.trim_start_matches(['!', '#'])
+                .split_whitespace()
+                .collect()
+        })
+        .unwrap_or_default();
+    if head.len() < 4 || head[..3] != ["OMP_NUM_THREADS", "description", "key"] {
+        return fail(format!("{t}: the first line must be `!OMP_NUM_THREADS description key NAME…` (GrainLearning's parameter table), one name per parameter"));
+    }
+    let names = &head[3..];
+    let mut columns: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
+    let mut tags = Vec::new();
+    for (n, line) in lines.enumerate() {
+        let cells: Vec<&str> = line.split_whitespace().collect();
+        if cells.len() != 3 + names.len() {
+            return fail(format!("{t}: row {n} has {} fields; the header gives {} (threads, description, key and {} parameters)", cells.len(), 3 + names.len(), names.len()));
+        }
+        for (c, x) in cells[3..].iter().enumerate() {
+            let v: f64 = x
+                .parse()
+                .ok()
+                .filter(|v: &f64| v.is_finite())
+                .ok_or_else(|| {
+                    SweepError(format!(
+                        "{t}: row {n}, parameter `{}` = {x}: a finite number",
+                        names[c]
+                    ))
+                })?;
+            columns[c].push(v);
+        }
+        tags.push(sanitize(cells[1]));
+    }
+    for (i, a) in spec.axes.iter().enumerate() {
+        if !names.contains(&a.name.as_str()) {
+            return fail(format!(
+                "{f}: key `axes.{i}`: axis `{}` is no column of the table {t} (columns: {})",
+                a.name,
+                names.join(", ")
+            ));
+        }
+        if !a.values.is_empty() || a.labels.is_some() {
+            return fail(format!("{f}: key `axes.{i}.values`: with a table the values of axis `{}` come from its column; leave values and labels out", a.name));
+        }
+    }
+    let mut axes = Vec::new();
+    for (name, col) in names.iter().zip(&columns) {
+        let declared = spec.axes.iter().find(|a| a.name == *name);
+        let kind = match (declared.and_then(|a| a.key.clone()), *name) {
+            (Some(k), _) => AxisKind::Key(k),
+            (None, "vacuum") => AxisKind::Vacuum,
+            (None, "rate") => AxisKind::Rate,
+            (None, "seed") => AxisKind::Seed,
+            (None, "scene") => return fail(format!("{t}: column `scene`: a table holds numbers; cross scene files in a sweep without a table")),
+            (None, key) => AxisKind::Key(key.to_string()),
+        };
+        let values: Vec<toml::Value> = col
+            .iter()
+            .map(|&v| match kind {
+                AxisKind::Seed if v.fract() == 0.0 && v >= 0.0 => toml::Value::Integer(v as i64),
+                _ => toml::Value::Float(v),
+            })
+            .collect();
+        if kind == AxisKind::Seed && values.iter().any(|v| !v.is_integer()) {
+            return fail(format!("{t}: column `seed`: whole numbers ≥ 0"));
+        }
+        let labels = values.iter().map(|v| label(&kind, v)).collect();
+        axes.push(Axis {
+            name: name.to_string(),
+            kind,
+            values,
+            labels,
+        });
+    }
+    let combos = tags
+        .into_iter()
+        .enumerate()
+        .map(|(j, tag)| (vec![j; axes.len()], Some(tag)))
+        .collect();
+    Ok((axes, combos))
 }
 
 /// What resolving a run needs from the sweep file.
@@ -479,6 +619,32 @@ struct Ctx<'a> {
     dir: &'a Path,
     spec: &'a SweepFile,
     base: &'a Path,
+}
+
+/// `p` relative to `dir` (unless absolute), with `a/../` folded away where `a` is a
+/// plain folder name (so that `calibration/../scenes/x.toml` reads `scenes/x.toml`).
+fn join(dir: &Path, p: &str) -> PathBuf {
+    use std::path::Component;
+    let full = if Path::new(p).is_absolute() {
+        PathBuf::from(p)
+    } else {
+        dir.join(p)
+    };
+    let mut out: Vec<Component> = Vec::new();
+    for c in full.components() {
+        match (c, out.last()) {
+            (Component::CurDir, _) if !out.is_empty() => {}
+            (Component::ParentDir, Some(Component::Normal(_))) => {
+                out.pop();
+            }
+            (c, _) => out.push(c),
+        }
+    }
+    if out.is_empty() {
+        PathBuf::from(".")
+    } else {
+        out.iter().collect()
+    }
 }
 
 fn shortcut_names() -> String {
@@ -495,18 +661,14 @@ fn resolve_run(
     axes: &[Axis],
     values: &[usize],
     id: &str,
+    tag: Option<&str>,
     cache: &mut BTreeMap<PathBuf, Scene>,
 ) -> Result<(PlannedRun, Scene, usize), SweepError> {
     let f = ctx.file.display();
     let mut scene_path = ctx.base.to_path_buf();
     for (a, &v) in axes.iter().zip(values) {
         if a.kind == AxisKind::Scene {
-            let p = a.values[v].as_str().expect("checked");
-            scene_path = if Path::new(p).is_absolute() {
-                PathBuf::from(p)
-            } else {
-                ctx.dir.join(p)
-            };
+            scene_path = join(ctx.dir, a.values[v].as_str().expect("checked"));
         }
     }
     if !cache.contains_key(&scene_path) {
@@ -584,8 +746,15 @@ fn resolve_run(
         return fail(format!("{f}: key `prepare` = \"{}\": it is the last stage of {}, so no run would be left to start from the sample", ctx.spec.prepare, scene_path.display()));
     }
     let mut folder = id.to_string();
-    for (a, &v) in axes.iter().zip(values) {
-        let _ = write!(folder, "_{}-{}", sanitize(&a.name), a.labels[v]);
+    match tag {
+        Some(t) => {
+            let _ = write!(folder, "_{t}");
+        }
+        None => {
+            for (a, &v) in axes.iter().zip(values) {
+                let _ = write!(folder, "_{}-{}", sanitize(&a.name), a.labels[v]);
+            }
+        }
     }
     let run = PlannedRun {
         id: id.to_string(),
@@ -1114,6 +1283,28 @@ fn pool<T: Sync>(tasks: &[T], jobs: usize, each: impl Fn(&T) + Sync) {
     });
 }
 
+/// Whether `dir` holds a finished preparation of group `g` (its saved sample, and a
+/// scene that agrees with the group's up to the prepare stage: a sweep file changed since
+/// gets a new one).
+fn prepared(sw: &Sweep, g: usize, dir: &Path) -> bool {
+    let grp = &sw.groups[g];
+    if !(dir.join(format!("state_{}.bin", sw.prepare)).is_file() && finished(dir)) {
+        return false;
+    }
+    let Ok(text) = fs::read_to_string(dir.join("scene.resolved.toml")) else {
+        return false;
+    };
+    match (
+        Scene::from_str(&text, &grp.scene, &[]),
+        Scene::load(&grp.scene, &grp.overrides),
+    ) {
+        (Ok(there), Ok(here)) => here
+            .differences(&there, Some(sw.prepare_stage + 1))
+            .is_empty(),
+        _ => false,
+    }
+}
+
 /// Whether a folder holds a finished run.
 fn finished(dir: &Path) -> bool {
     dir.join("summary.json").is_file()
@@ -1122,9 +1313,21 @@ fn finished(dir: &Path) -> bool {
 /// `jamdem sweep`: plan the sweep, then run it (or its shard), write the Slurm scripts,
 /// or collect the shards' indexes.
 pub fn sweep(opts: &SweepOptions) -> Result<SweepReport, SweepError> {
-    let sw = plan(&opts.file, opts.out.as_deref())?;
+    let sw = plan(&opts.file, opts.out.as_deref(), opts.table.as_deref())?;
     if opts.collect {
         return collect(&sw);
+    }
+    if opts.plan_only {
+        return Ok(SweepReport {
+            index: sw.root.join(index_name(opts.shard)),
+            runs: sw.runs.len(),
+            pending: sw.runs.len(),
+            notes: plan_text(&sw, opts.shard)
+                .lines()
+                .map(String::from)
+                .collect(),
+            ..Default::default()
+        });
     }
     if let Some(n) = opts.slurm {
         return write_slurm(&sw, opts, n);
@@ -1193,7 +1396,7 @@ pub fn sweep(opts: &SweepOptions) -> Result<SweepReport, SweepError> {
     let preps: Vec<usize> = groups
         .iter()
         .copied()
-        .filter(|&g| !(state(g).is_file() && finished(state(g).parent().unwrap())))
+        .filter(|&g| !prepared(&sw, g, state(g).parent().unwrap()))
         .collect();
     let prep_fail: Mutex<BTreeMap<usize, String>> = Mutex::new(BTreeMap::new());
     pool(&preps, jobs, |&g| {
@@ -1274,6 +1477,54 @@ pub fn sweep(opts: &SweepOptions) -> Result<SweepReport, SweepError> {
         pending: rows.iter().filter(|r| r.status == Status::Pending).count(),
         notes: Vec::new(),
     })
+}
+
+/// The plan as text: each preparation with its overrides, then each run (of the shard).
+pub fn plan_text(sw: &Sweep, shard: Option<Shard>) -> String {
+    let mine: Vec<usize> = match shard {
+        Some(s) => shard_runs(sw, s),
+        None => (0..sw.runs.len()).collect(),
+    };
+    let mut s = format!(
+        "sweep {}: {} runs, {} samples (prepared through stage `{}`), output root {}\n",
+        sw.name,
+        sw.runs.len(),
+        sw.groups.len(),
+        sw.prepare,
+        sw.root.display()
+    );
+    for (g, grp) in sw.groups.iter().enumerate() {
+        let ids: Vec<&str> = grp.runs.iter().map(|&r| sw.runs[r].id.as_str()).collect();
+        let sets: Vec<String> = grp.overrides[..grp.overrides.len() - 1].to_vec();
+        let _ = writeln!(
+            s,
+            "  {}: {} {} (+ the stages after `{}` cut) for {}",
+            prep_folder(sw, g, shard),
+            grp.scene.display(),
+            sets.iter()
+                .map(|x| format!("--set {x}"))
+                .collect::<Vec<_>>()
+                .join(" "),
+            sw.prepare,
+            ids.join(" ")
+        );
+    }
+    for &r in &mine {
+        let run = &sw.runs[r];
+        let _ = writeln!(
+            s,
+            "  {} {}: {} {}",
+            run.id,
+            run.folder,
+            run.scene.display(),
+            run.overrides
+                .iter()
+                .map(|x| format!("--set {x}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+    }
+    s
 }
 
 /// Write the GrainLearning table beside the index.
