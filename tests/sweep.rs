@@ -428,4 +428,77 @@ fn a_grainlearning_table_drives_the_runs() {
         .map(|x| x.parse().unwrap())
         .collect();
     assert_eq!(last, [1.0, 1.0, 0.45]);
+
+    // The same table with row 2's friction changed: rows 0 and 1 and their sample are
+    // kept; row 2 (same id and folder) runs again on a new sample.
+    let series = |r: usize| mtime(&out.join(&rows[r]["folder"]).join("series.csv"));
+    let state = |p: &str| mtime(&out.join(p).join("state_settle.bin"));
+    let (s0, s2) = (series(0), series(2));
+    let (p0, p2) = (state(&rows[0]["sample"]), state(&rows[2]["sample"]));
+    let text = fs::read_to_string(&table).unwrap();
+    fs::write(&table, text.replace("4.5000000000e-01", "5.0000000000e-01")).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    let r = jamdem(&[
+        "sweep",
+        file.to_str().unwrap(),
+        "--table",
+        table.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(stderr(&r).contains("3 runs: 2 skipped"), "{}", stderr(&r));
+    assert_eq!(series(0), s0);
+    assert_ne!(series(2), s2);
+    assert_eq!(state(&rows[0]["sample"]), p0);
+    assert_ne!(state(&rows[2]["sample"]), p2);
+    let again = read_index(&out.join("index.csv"));
+    assert_eq!(again[2]["materials.0.friction"], "0.5");
+    assert_eq!(again[2]["status"], "done");
+}
+
+#[test]
+fn scenes_that_differ_after_the_prepare_stage_share_one_sample() {
+    // A "direction" axis over two scenes that differ only in their load stage (and name):
+    // one preparation for both; a seed splits them.
+    let (tmp, file) = sweep_dir("scenes");
+    let tiny = fs::read_to_string(tmp.path().join("tiny.toml")).unwrap();
+    let lift = tiny
+        .replace(
+            "velocity = [0.0, 0.0, -0.03]",
+            "velocity = [0.0, 0.0, 0.03]",
+        )
+        .replace("name = \"sweep_tiny\"", "name = \"sweep_tiny_lift\"");
+    assert_ne!(lift, tiny);
+    fs::write(tmp.path().join("tiny_lift.toml"), lift).unwrap();
+    let text = fs::read_to_string(&file).unwrap();
+    let text = text.replace(
+        "[[axes]]\nname = \"seed\"\nvalues = [1, 2]\n",
+        "[[axes]]\nname = \"direction\"\nscenes = [\"tiny.toml\", \"tiny_lift.toml\"]\nlabels = [\"press\", \"lift\"]\n",
+    );
+    assert!(text.contains("direction"));
+    fs::write(&file, &text).unwrap();
+    let sweep = plan(&file, None, None).unwrap();
+    assert_eq!(sweep.runs.len(), 6);
+    assert_eq!(sweep.groups.len(), 1, "{:?}", sweep.groups);
+    assert_eq!(sweep.runs[3].folder, "runs/r003_direction-lift_rate-0.5");
+    assert!(sweep.runs[3].scene.ends_with("tiny_lift.toml"));
+    // The rate keeps each scene's direction.
+    assert!(
+        sweep.runs[3].overrides[0].ends_with("=[0.0, 0.0, 0.015]"),
+        "{:?}",
+        sweep.runs[3].overrides
+    );
+    assert!(
+        sweep.runs[0].overrides[0].ends_with("=[0.0, 0.0, -0.015]"),
+        "{:?}",
+        sweep.runs[0].overrides
+    );
+    let seeded = text.replacen(
+        "[[axes]]",
+        "[keys]\nseed = \"particles.0.seed\"\n\n[[axes]]\nname = \"seed\"\nvalues = [1, 2]\n\n[[axes]]",
+        1,
+    );
+    fs::write(&file, seeded).unwrap();
+    assert_eq!(plan(&file, None, None).unwrap().groups.len(), 2);
 }

@@ -89,13 +89,14 @@ struct Keys {
 }
 
 /// One `[[axes]]` entry.
-#[derive(Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct AxisSpec {
     name: String,
     key: Option<String>,
     #[serde(default)]
     values: Vec<toml::Value>,
+    scenes: Option<Vec<String>>,
     labels: Option<Vec<String>>,
 }
 
@@ -351,13 +352,23 @@ pub fn plan(file: &Path, out: Option<&Path>, table: Option<&Path>) -> Result<Swe
                 a.name
             ));
         }
+        let mut a = a.clone();
+        let scenes = a.scenes.take();
+        if let Some(sc) = &scenes {
+            if !a.values.is_empty() || a.key.is_some() {
+                return fail(format!("{f}: key `axes.{i}.scenes`: axis `{}` gives scene files, so it takes no `values` or `key`", a.name));
+            }
+            a.values = sc.iter().map(|p| toml::Value::String(p.clone())).collect();
+        }
         if a.values.is_empty() {
             return fail(format!(
-                "{f}: key `axes.{i}.values`: axis `{}` has no value; give at least one",
+                "{f}: key `axes.{i}.{}`: axis `{}` has no value; give at least one",
+                if scenes.is_some() { "scenes" } else { "values" },
                 a.name
             ));
         }
         let kind = match (&a.key, a.name.as_str()) {
+            _ if scenes.is_some() => AxisKind::Scene,
             (Some(k), _) => {
                 if k.is_empty() || k.split('.').any(str::is_empty) {
                     return fail(format!("{f}: key `axes.{i}.key` = \"{k}\": a dotted scene key such as materials.0.friction"));
@@ -369,7 +380,7 @@ pub fn plan(file: &Path, out: Option<&Path>, table: Option<&Path>) -> Result<Swe
             (None, "seed") => AxisKind::Seed,
             (None, "scene") => AxisKind::Scene,
             (None, other) => {
-                return fail(format!("{f}: key `axes.{i}`: axis `{other}` has no `key` and is no shortcut; give key = \"a.scene.key\" or name it one of {}", shortcut_names()))
+                return fail(format!("{f}: key `axes.{i}`: axis `{other}` has no `key` and is no shortcut; give key = \"a.scene.key\", scenes = [\"scene files\"], or name it one of {}", shortcut_names()))
             }
         };
         for (j, v) in a.values.iter().enumerate() {
@@ -572,8 +583,8 @@ fn table_axes(
                 names.join(", ")
             ));
         }
-        if !a.values.is_empty() || a.labels.is_some() {
-            return fail(format!("{f}: key `axes.{i}.values`: with a table the values of axis `{}` come from its column; leave values and labels out", a.name));
+        if !a.values.is_empty() || a.labels.is_some() || a.scenes.is_some() {
+            return fail(format!("{f}: key `axes.{i}.values`: with a table the values of axis `{}` come from its column (numbers); leave values, scenes and labels out", a.name));
         }
     }
     let mut axes = Vec::new();
@@ -1305,6 +1316,24 @@ fn prepared(sw: &Sweep, g: usize, dir: &Path) -> bool {
     }
 }
 
+/// Whether `dir` holds a finished run of `run` as planned now (its resolved scene the
+/// same in every key: a sweep file or scene changed since makes it run again).
+fn current(run: &PlannedRun, dir: &Path) -> bool {
+    if !finished(dir) {
+        return false;
+    }
+    let Ok(text) = fs::read_to_string(dir.join("scene.resolved.toml")) else {
+        return false;
+    };
+    match (
+        Scene::from_str(&text, &run.scene, &[]),
+        Scene::load(&run.scene, &run.overrides),
+    ) {
+        (Ok(there), Ok(here)) => here.differences(&there, None).is_empty(),
+        _ => false,
+    }
+}
+
 /// Whether a folder holds a finished run.
 fn finished(dir: &Path) -> bool {
     dir.join("summary.json").is_file()
@@ -1352,7 +1381,7 @@ pub fn sweep(opts: &SweepOptions) -> Result<SweepReport, SweepError> {
         let run = &sw.runs[r];
         let row = match before.get(&run.id) {
             Some((folder, Status::Done, wall, _))
-                if *folder == run.folder && finished(&sw.root.join(folder)) =>
+                if *folder == run.folder && current(run, &sw.root.join(folder)) =>
             {
                 skipped += 1;
                 Row {
@@ -1603,14 +1632,12 @@ pub fn collect(sw: &Sweep) -> Result<SweepReport, SweepError> {
     let mut text = header(sw).join(",");
     text.push('\n');
     for r in &rows {
-        let run = &sw.runs[r.run];
         let shard = (0..n)
             .map(|i| Shard { index: i, count: n })
             .find(|s| shard_runs(sw, *s).binary_search(&r.run).is_ok());
         let one = index_text(sw, std::slice::from_ref(r), shard);
         text.push_str(one.lines().nth(1).unwrap_or(""));
         text.push('\n');
-        let _ = run;
     }
     let index = sw.root.join("index.csv");
     write_atomic(&index, &text)?;
