@@ -20,11 +20,11 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
         s,
         "particles: {}  walls: {}  stages: {}",
         p.len(),
-        sim.walls.len(),
+        sim.model.walls.len(),
         scene.file.stages.len()
     );
     let _ = writeln!(s, "{}", memory(scene));
-    for (m, mat) in sim.materials.iter().enumerate() {
+    for (m, mat) in sim.model.materials.iter().enumerate() {
         let idx: Vec<usize> = (0..p.len())
             .filter(|&i| p.material[i].0 as usize == m)
             .collect();
@@ -58,11 +58,11 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
         let _ = writeln!(
             s,
             "  {0}–{0}: E* {1:.4e} Pa, G* {2:.4e} Pa, μ {3}; Hertz head-on at 1 m/s (mean sphere): δ_max {4:.4e} m, F_max {5:.4e} N, t_c {6:.4e} s = {7:.1} steps",
-            mat.name, c.e_star, c.g_star, c.friction, d, f, t, t / sim.dt
+            mat.name, c.e_star, c.g_star, c.friction, d, f, t, t / sim.settings.dt
         );
     }
     let _ = writeln!(s, "time step {:.6e} s: {}", choice.dt, choice.reason);
-    let _ = writeln!(s, "neighbour skin {:.4e} m", sim.lists.verlet.skin);
+    let _ = writeln!(s, "neighbour skin {:.4e} m", sim.contacts.lists.verlet.skin);
     if sim.radius_scale() != 1.0 {
         let _ = writeln!(
             s,
@@ -73,15 +73,15 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
     let _ = writeln!(s, "{}", initial_overlaps(sim));
     for (k, st) in scene.file.stages.iter().enumerate() {
         let end = if let Some(d) = st.duration {
-            format!("duration {d:e} s = {} steps", (d / sim.dt).round())
+            format!("duration {d:e} s = {} steps", (d / sim.settings.dt).round())
         } else if let Some(n) = st.steps {
-            format!("{n} steps = {:.4e} s", n as f64 * sim.dt)
+            format!("{n} steps = {:.4e} s", n as f64 * sim.settings.dt)
         } else {
             "until threshold".into()
         };
         let _ = writeln!(s, "stage {k} \"{}\": {end}", st.name);
     }
-    for m in &sim.membranes {
+    for m in &sim.model.membranes {
         let node = |i: u32| m.slots[i as usize] as usize;
         let mass: f64 = m
             .slots
@@ -163,7 +163,7 @@ pub fn initial_overlaps(sim: &Simulation) -> String {
         if sim.is_clamped(i) {
             continue; // rides on its platen, no wall contact
         }
-        for w in &sim.walls {
+        for w in &sim.model.walls {
             if let Some(t) = w.touch(&p.pos[i]) {
                 if t.dist < 0.0 {
                     behind += 1;

@@ -20,10 +20,10 @@ fn love_weber_equals_wall_force_over_area() {
     for s in &outcome.summary.stages {
         println!("stage {}: {} steps, {}", s.name, s.steps, s.end);
     }
-    let w = |name: &str| sim.walls.iter().position(|w| w.name == name).unwrap();
+    let w = |name: &str| sim.model.walls.iter().position(|w| w.name == name).unwrap();
     // Box: the inside of the six walls now (the top has moved by its offset).
     let (lx, ly) = (0.02, 0.02);
-    let top_z = 0.035 + sim.walls[w("top")].offset.z;
+    let top_z = 0.035 + sim.model.walls[w("top")].offset.z;
     let lo = Vec3::zeros();
     let hi = Vec3::new(lx, ly, top_z);
     let loads = sim.wall_loads();

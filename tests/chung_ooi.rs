@@ -40,10 +40,10 @@ fn impact(rel_path: &str, overrides: &[&str]) -> Impact {
         }
     };
     let mut log = ImpactLog::default();
-    log.push(sim.time, overlap(&sim), force(&sim));
-    for _ in 0..steps_for(duration, sim.dt) {
+    log.push(sim.clock.time, overlap(&sim), force(&sim));
+    for _ in 0..steps_for(duration, sim.settings.dt) {
         sim.step().unwrap_or_else(|e| panic!("{rel_path}: {e}"));
-        log.push(sim.time, overlap(&sim), force(&sim));
+        log.push(sim.clock.time, overlap(&sim), force(&sim));
     }
     Impact {
         log,

@@ -192,7 +192,7 @@ fn interrupted_then_resumed(halt: u64) {
     let out = dir.path().join("run");
     let h = go(&scene, &out, 2, Some(halt));
     assert!(h.halted, "the run did not halt");
-    assert_eq!(h.sim.step, halt);
+    assert_eq!(h.sim.clock.step, halt);
     assert!(
         !out.join("final.csv").exists(),
         "an interrupted run must not write final.csv"
@@ -245,6 +245,7 @@ fn big_reference() -> &'static (tempfile::TempDir, Vec<u8>, Vec<u8>) {
         assert!(touching > 5000, "only {touching} contacts at the end");
         let lid = o
             .sim
+            .model
             .walls
             .iter()
             .position(|w| w.name == "box_zhi")
@@ -289,7 +290,7 @@ fn big_bed_resume_inside_the_press_is_bitwise_identical() {
     let scene = big_scene_file(dir.path());
     let out = dir.path().join("run");
     let h = go(&scene, &out, 2, Some(2700));
-    assert!(h.halted && h.sim.step == 2700);
+    assert!(h.halted && h.sim.clock.step == 2700);
     resume(&out, 2);
     let fin = read(out.join("final.csv"));
     assert!(
@@ -343,13 +344,13 @@ fn step_and_step_many_are_bitwise_the_same() {
         for &b in batches {
             sim.step_many(b).unwrap_or_else(|e| panic!("{e}"));
         }
-        assert_eq!(sim.step, 300);
+        assert_eq!(sim.clock.step, 300);
         let p = &sim.particles;
         (
             p.pos.clone(),
             p.vel.clone(),
             p.omega.clone(),
-            sim.walls.iter().map(|w| w.offset).collect::<Vec<_>>(),
+            sim.model.walls.iter().map(|w| w.offset).collect::<Vec<_>>(),
         )
     };
     let singles = state(&[1; 300]);
@@ -459,7 +460,7 @@ fn membrane_runs_are_identical_on_one_and_two_threads_and_after_resume() {
     let dir = temp_dir("det_membrane");
     let scene = membrane_scene(dir.path());
     let a = go(&scene, &dir.path().join("t1"), 1, None);
-    assert!(a.sim.membranes.len() == 1 && a.sim.particles.len() > 1000);
+    assert!(a.sim.model.membranes.len() == 1 && a.sim.particles.len() > 1000);
     go(&scene, &dir.path().join("t2"), 2, None);
     // Interrupted mid-stage and resumed on the other thread count.
     go(&scene, &dir.path().join("r"), 1, Some(3500));

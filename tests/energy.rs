@@ -109,7 +109,7 @@ fn gas(overrides: &[&str], steps_factor: f64) -> GasResult {
     println!(
         "gas {overrides:?}: {} spheres, {steps} steps of {:.4e} s, E0 {e0:.6e} J; contact-free samples {}: worst drift {:.3e}, last {:+.3e}; all samples: worst {:.3e}; touching contacts summed over samples {}",
         sim.particles.len(),
-        sim.dt,
+        sim.settings.dt,
         r.free_samples,
         r.drift_free,
         r.last_free,

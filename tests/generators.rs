@@ -148,7 +148,7 @@ fn the_estimate_counts_the_particles_the_build_makes() {
     let vpp = Scene::load(&root.join("scenes/vpp_small.toml"), &[]).unwrap();
     let est = vpp.estimate().unwrap();
     let (sim, _) = vpp.build().unwrap_or_else(|e| panic!("{e}"));
-    let nodes: usize = sim.membranes.iter().map(|m| m.slots.len()).sum();
+    let nodes: usize = sim.model.membranes.iter().map(|m| m.slots.len()).sum();
     assert_eq!(est.nodes, nodes as f64);
     assert_eq!(est.grains + est.nodes, sim.particles.len() as f64);
     // The figures the estimate gives these scenes (module doc of scene/estimate.rs).
@@ -177,7 +177,7 @@ radius = { min = 0.0014, max = 0.0016 }
     let s = Scene::from_str(&text, Path::new("gen.toml"), &[]).unwrap_or_else(|e| panic!("{e}"));
     let est = s.estimate().unwrap();
     let (sim, _) = s.build().unwrap_or_else(|e| panic!("{e}"));
-    let nodes = sim.membranes[0].slots.len() as f64;
+    let nodes = sim.model.membranes[0].slots.len() as f64;
     assert!(
         est.grains == 30.0 && est.nodes >= nodes && est.nodes < 1.2 * nodes,
         "{est:?}: {nodes} nodes built"

@@ -45,7 +45,7 @@ fn incline(theta_deg: f64, mu: f64) -> Run {
     let o: Vec<&str> = o.iter().map(|s| s.as_str()).collect();
     let scene = load("scenes/incline.toml", &o);
     let mut sim = build(&scene);
-    let total = steps_for(scene.file.stages[0].duration.unwrap(), sim.dt);
+    let total = steps_for(scene.file.stages[0].duration.unwrap(), sim.settings.dt);
     let t1 = 0.01;
     let (mut v1, mut w1, mut tt1) = (f64::NAN, f64::NAN, f64::NAN);
     let mut max_slip: f64 = 0.0;
@@ -58,11 +58,11 @@ fn incline(theta_deg: f64, mu: f64) -> Run {
     };
     for _ in 0..total {
         sim.step().unwrap_or_else(|e| panic!("{e}"));
-        if sim.time >= t1 {
+        if sim.clock.time >= t1 {
             if v1.is_nan() {
                 v1 = sim.particles.vel[0].dot(&down);
                 w1 = sim.particles.omega[0].dot(&axis);
-                tt1 = sim.time;
+                tt1 = sim.clock.time;
             }
             max_slip = max_slip.max(slip_of(&sim));
         }
@@ -70,7 +70,7 @@ fn incline(theta_deg: f64, mu: f64) -> Run {
     let p = &sim.particles;
     let v2 = p.vel[0].dot(&down);
     let w2 = p.omega[0].dot(&axis);
-    let dt = sim.time - tt1;
+    let dt = sim.clock.time - tt1;
     // The sphere must stay on the plane (within 1 % of R) and not leave it.
     let gap = p.pos[0].dot(&n) - R;
     assert!(

@@ -11,8 +11,8 @@ fn inflated_cylinder_follows_thin_wall_theory() {
     let nu = 1.0 / 3.0; // the triangular spring lattice's Poisson ratio
     let scene = load("scenes/membrane_inflate.toml", &["stages.0.duration=0.04"]);
     let mut sim = build(&scene);
-    let dt = sim.dt;
-    let v0 = sim.membranes[0].volume(&sim.particles.pos);
+    let dt = sim.settings.dt;
+    let v0 = sim.model.membranes[0].volume(&sim.particles.pos);
     // The sudden pressure rings the sleeve's breathing mode (period ≈ 1.6 ms), which the
     // edge dashpots damp slowly: average the hoop strain over the last 10 ms (≈ 6 periods).
     let mid_ring = |sim: &jamdem::engine::simulation::Simulation| {
@@ -33,7 +33,7 @@ fn inflated_cylinder_follows_thin_wall_theory() {
     let ps = &sim.particles;
     // Ends held: no axial strain, so ε_θ = (1 − ν²) p R / (E t).
     let theory = (1.0 - nu * nu) * p * r / (young * t);
-    let v = sim.membranes[0].volume(&ps.pos);
+    let v = sim.model.membranes[0].volume(&ps.pos);
     println!(
         "hoop strain {hoop:.5e} (theory {theory:.5e}, {:+.2} %), volume strain {:.5e}",
         100.0 * (hoop / theory - 1.0),
@@ -47,7 +47,7 @@ fn inflated_cylinder_follows_thin_wall_theory() {
         "volume strain {vol}"
     );
     // The clamped end rings have not moved.
-    let m = &sim.membranes[0];
+    let m = &sim.model.membranes[0];
     for &c in &m.clamped {
         let i = m.slots[c as usize] as usize;
         let rr = ps.pos[i].x.hypot(ps.pos[i].y);
@@ -105,22 +105,22 @@ duration = 1e-3
     let scene = jamdem::scene::Scene::from_str(text, std::path::Path::new("inline.toml"), &[])
         .unwrap_or_else(|e| panic!("{e}"));
     let mut sim = build(&scene);
-    let dt = sim.dt;
+    let dt = sim.settings.dt;
     sim.begin_stage(scene.stage_motions(0));
     sim.begin_stage_membranes(&scene.stage_membranes(0));
     let half = steps_for(1e-3, dt);
     sim.step_many(half).unwrap();
-    let tau = sim.time - sim.stage.start_time;
-    let p_half = sim.membranes[0].pressure;
+    let tau = sim.clock.time - sim.clock.stage.start_time;
+    let p_half = sim.model.membranes[0].pressure;
     assert!(
         rel(p_half, 2000.0 * tau / 2e-3) < 1e-9,
         "pressure {p_half} at {tau} s"
     );
     sim.step_many(steps_for(4e-3, dt) - half).unwrap();
-    assert_eq!(sim.membranes[0].pressure, 2000.0);
+    assert_eq!(sim.model.membranes[0].pressure, 2000.0);
     // The top ring rose with the platen: 0.1 m/s × the stage's time.
-    let m = &sim.membranes[0];
-    let rise = 0.1 * (sim.time - sim.stage.start_time);
+    let m = &sim.model.membranes[0];
+    let rise = 0.1 * (sim.clock.time - sim.clock.stage.start_time);
     let n = m.clamped.len() / 2;
     for (q, &c) in m.clamped.iter().enumerate() {
         let z = sim.particles.pos[m.slots[c as usize] as usize].z;
@@ -135,7 +135,10 @@ duration = 1e-3
     sim.begin_stage(scene.stage_motions(1));
     sim.begin_stage_membranes(&scene.stage_membranes(1));
     sim.step_many(10).unwrap();
-    assert_eq!(sim.membranes[0].pressure, 2000.0, "held in the next stage");
+    assert_eq!(
+        sim.model.membranes[0].pressure, 2000.0,
+        "held in the next stage"
+    );
 }
 
 /// With `bending = true` the sleeve's forces derive from its energy: a small sleeve
@@ -160,7 +163,7 @@ fn bending_sleeve_conserves_its_energy() {
     );
     let mut sim = build(&scene);
     let hinge_energy = |sim: &jamdem::engine::simulation::Simulation| {
-        let m = &sim.membranes[0];
+        let m = &sim.model.membranes[0];
         (0..m.hinges.len())
             .map(|h| {
                 m.hinge(h, |i| sim.particles.pos[m.slots[i as usize] as usize])
@@ -168,12 +171,12 @@ fn bending_sleeve_conserves_its_energy() {
             })
             .sum::<f64>()
     };
-    assert!(!sim.membranes[0].hinges.is_empty());
+    assert!(!sim.model.membranes[0].hinges.is_empty());
     assert_eq!(hinge_energy(&sim), 0.0, "the built sleeve should rest");
-    let clamped: std::collections::HashSet<usize> = sim.membranes[0]
+    let clamped: std::collections::HashSet<usize> = sim.model.membranes[0]
         .clamped
         .iter()
-        .map(|&c| sim.membranes[0].slots[c as usize] as usize)
+        .map(|&c| sim.model.membranes[0].slots[c as usize] as usize)
         .collect();
     for i in 0..sim.particles.len() {
         if !clamped.contains(&i) {

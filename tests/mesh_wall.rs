@@ -61,7 +61,7 @@ fn rebound(dir: &Path, wall: &str) -> f64 {
     std::fs::write(&path, scene(wall)).unwrap();
     let scene = Scene::load(&path, &[]).unwrap();
     let (mut sim, _) = scene.build().unwrap();
-    let steps = (1e-4 / sim.dt).round() as u64;
+    let steps = (1e-4 / sim.settings.dt).round() as u64;
     sim.step_many(steps).unwrap();
     sim.particles.vel[0].z
 }
@@ -104,7 +104,7 @@ fn sphere_thrown_at_a_cylinder_from_inside_comes_back() {
     std::fs::write(&path, text).unwrap();
     let scene = Scene::load(&path, &[]).unwrap();
     let (mut sim, _) = scene.build().unwrap();
-    let steps = (1e-4 / sim.dt).round() as u64;
+    let steps = (1e-4 / sim.settings.dt).round() as u64;
     sim.step_many(steps).unwrap();
     let v = sim.particles.vel[0];
     assert!(v.x < -0.4 && v.x > -0.6, "rebound {v:?}");
@@ -122,7 +122,7 @@ fn peak_force(dir: &Path, material: &str) -> f64 {
     std::fs::write(&path, text).unwrap();
     let (mut sim, _) = Scene::load(&path, &[]).unwrap().build().unwrap();
     let mut peak = 0.0f64;
-    for _ in 0..(1e-4 / sim.dt).round() as u64 {
+    for _ in 0..(1e-4 / sim.settings.dt).round() as u64 {
         sim.step().unwrap();
         peak = peak.max(-sim.wall_loads()[0].0.z);
     }

@@ -43,8 +43,8 @@ duration = 0.05
 /// x-velocity at `t1` and at `t2` [s] of the sphere of `scene`.
 fn speeds_of(scene: &Scene, t1: f64, t2: f64) -> (f64, f64) {
     let (mut sim, _) = scene.build().unwrap();
-    let n1 = (t1 / sim.dt).round() as u64;
-    let n2 = (t2 / sim.dt).round() as u64;
+    let n1 = (t1 / sim.settings.dt).round() as u64;
+    let n2 = (t2 / sim.settings.dt).round() as u64;
     sim.step_many(n1).unwrap();
     let v1 = sim.particles.vel[0].x;
     sim.step_many(n2 - n1).unwrap();
@@ -141,7 +141,7 @@ fn the_pair_torque_follows_the_rolling_spring_then_its_cap() {
                 .build()
                 .unwrap();
             let slot = sim.particles.index_of_ids()[0];
-            let n_cap = cap / (k_r * 2.0 * w * sim.dt);
+            let n_cap = cap / (k_r * 2.0 * w * sim.settings.dt);
             let mut done = 0;
             // Samples on the spring, at the cap's onset and beyond.
             for n in [
@@ -154,7 +154,7 @@ fn the_pair_torque_follows_the_rolling_spring_then_its_cap() {
             ] {
                 sim.step_many(n - done).unwrap();
                 done = n;
-                let theta = 2.0 * w * n as f64 * sim.dt;
+                let theta = 2.0 * w * n as f64 * sim.settings.dt;
                 let want = -(k_r * theta).min(cap);
                 let got = sim.particles.torque[slot];
                 println!("{spring}, {history}: n {n}, θ {theta:.3e}: torque {:.6e}, closed form {want:.6e}", got.y);

@@ -28,15 +28,15 @@ fn impact(overrides: &[&str]) -> Outcome {
         let p = &sim.particles;
         p.radius[a] + p.radius[b] - (p.pos[a] - p.pos[b]).norm()
     };
-    log.push(sim.time, overlap(&sim), 0.0);
-    for _ in 0..steps_for(duration, sim.dt) {
+    log.push(sim.clock.time, overlap(&sim), 0.0);
+    for _ in 0..steps_for(duration, sim.settings.dt) {
         sim.step().unwrap_or_else(|e| panic!("{e}"));
         let f = sim
             .contacts()
             .iter()
             .map(|c| c.2.norm())
             .fold(0.0, f64::max);
-        log.push(sim.time, overlap(&sim), f);
+        log.push(sim.clock.time, overlap(&sim), f);
     }
     let p = &sim.particles;
     // sphere 0 starts at −x moving +x, sphere 1 at +x moving −x

@@ -20,6 +20,7 @@ impl Specimen {
     /// The specimen of `sim`: its first membrane clamped to walls, when both are planes.
     pub fn find(sim: &Simulation) -> Option<Specimen> {
         let (membrane, m) = sim
+            .model
             .membranes
             .iter()
             .enumerate()
@@ -27,7 +28,7 @@ impl Specimen {
         let platens = m.clamp_walls?;
         if !platens
             .iter()
-            .all(|&w| matches!(sim.walls[w].shape, Shape::Plane { .. }))
+            .all(|&w| matches!(sim.model.walls[w].shape, Shape::Plane { .. }))
         {
             return None;
         }
@@ -36,7 +37,7 @@ impl Specimen {
 
     /// Point \[m\] of platen `w` and its unit normal (towards the specimen).
     pub fn plane(sim: &Simulation, w: usize) -> (Vec3, Vec3) {
-        sim.walls[w]
+        sim.model.walls[w]
             .plane()
             .expect("platens are planes (checked by Specimen::find)")
     }
@@ -51,7 +52,7 @@ impl Specimen {
 
     /// Enclosed volume \[m³\]: sleeve plus the two end caps, through the node centres.
     pub fn volume(&self, sim: &Simulation) -> f64 {
-        sim.membranes[self.membrane].volume(&sim.particles.pos)
+        sim.model.membranes[self.membrane].volume(&sim.particles.pos)
     }
 
     /// Machine force \[N\]: the mean over the two platens of
@@ -64,7 +65,7 @@ impl Specimen {
     /// `gap` \[m\].
     pub fn axial_rate(&self, sim: &Simulation, gap: f64) -> f64 {
         let (_, n0) = Self::plane(sim, self.platens[0]);
-        (sim.walls[self.platens[0]].velocity - sim.walls[self.platens[1]].velocity)
+        (sim.model.walls[self.platens[0]].velocity - sim.model.walls[self.platens[1]].velocity)
             .dot(&n0)
             .abs()
             / gap
@@ -94,7 +95,7 @@ pub struct EnergyTerms {
 impl EnergyTerms {
     /// The terms of `sim` now.
     pub fn of(sim: &Simulation) -> EnergyTerms {
-        let l = sim.ledger;
+        let l = sim.totals.ledger;
         let (contacts, springs) = sim.elastic_energy();
         EnergyTerms {
             platen: l.platen,

@@ -197,7 +197,7 @@ pub struct Row {
 impl Sample {
     /// The sample made of `specimen` (its membrane and platens) in `sim`.
     pub fn of(sim: &Simulation, specimen: Specimen) -> Sample {
-        let m = &sim.membranes[specimen.membrane];
+        let m = &sim.model.membranes[specimen.membrane];
         // The sleeve's inner radius as built (the mould): from the scene, not from the
         // nodes, so a resumed run has the same A0.
         let r_nodes = m.radius;
@@ -235,7 +235,7 @@ impl Sample {
 
     /// Measure the row of the current state against `reference`.
     pub fn row(&self, sim: &Simulation, reference: Reference) -> Row {
-        let m = &sim.membranes[self.specimen.membrane];
+        let m = &sim.model.membranes[self.specimen.membrane];
         let p = &sim.particles;
         let gap = self.specimen.gap(sim);
         let volume = self.specimen.volume(sim);
@@ -289,7 +289,7 @@ impl Sample {
     /// `packing_fraction` it does not depend on how grains nest into the sleeve's
     /// lattice, so it compares the mould and the sleeve like for like.
     pub fn packing_core(&self, sim: &Simulation) -> f64 {
-        let m = &sim.membranes[self.specimen.membrane];
+        let m = &sim.model.membranes[self.specimen.membrane];
         let p = &sim.particles;
         let (x0, n0) = Specimen::plane(sim, self.specimen.platens[0]);
         let gap = self.specimen.gap(sim);
@@ -350,7 +350,7 @@ impl Sample {
     /// that bracket its height (the lattice keeps its ring order and its nodes' angular
     /// order).
     pub fn grains_outside(&self, sim: &Simulation) -> usize {
-        let m = &sim.membranes[self.specimen.membrane];
+        let m = &sim.model.membranes[self.specimen.membrane];
         let p = &sim.particles;
         let (x0, n0) = Specimen::plane(sim, self.specimen.platens[0]);
         let (x1, n1) = Specimen::plane(sim, self.specimen.platens[1]);
@@ -504,7 +504,7 @@ impl Output for VppTest {
 
     fn write(&mut self, sim: &Simulation, stage: Stage) -> std::io::Result<()> {
         let row = self.sample.row(sim, self.reference.0);
-        let line = row.csv(stage.name, sim.time, sim.step);
+        let line = row.csv(stage.name, sim.clock.time, sim.clock.step);
         write_row(&mut self.file, &line).map_err(failed(format!(
             "cannot write stress_strain.csv in {}",
             self.dir.display()

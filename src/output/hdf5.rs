@@ -65,7 +65,7 @@ impl Output for Snapshots {
         let p = self
             .dir
             .join("snapshots")
-            .join(format!("snap_{:08}.h5", sim.step));
+            .join(format!("snap_{:08}.h5", sim.clock.step));
         with_frame(sim, |f| write_snapshot(&p, f))
             .map_err(failed(format!("cannot write {}", p.display())))
     }

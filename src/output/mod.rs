@@ -97,8 +97,8 @@ pub fn with_frame<R>(sim: &Simulation, f: impl FnOnce(&Frame) -> R) -> R {
     let force: Vec<[f64; 3]> = contacts.iter().map(|c| [c.2.x, c.2.y, c.2.z]).collect();
     let point: Vec<[f64; 3]> = contacts.iter().map(|c| [c.3.x, c.3.y, c.3.z]).collect();
     f(&Frame {
-        step: sim.step,
-        time: sim.time,
+        step: sim.clock.step,
+        time: sim.clock.time,
         ids: &ids,
         pos: &pos,
         vel: &vel,

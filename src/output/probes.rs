@@ -149,14 +149,14 @@ impl Sampler {
 
     /// One row of values, in the header's order.
     pub fn row(&self, sim: &Simulation, stage: &str) -> String {
-        let mut r = format!("{},{:e},{stage}", sim.step, sim.time);
+        let mut r = format!("{},{:e},{stage}", sim.clock.step, sim.clock.time);
         let loads = sim.wall_loads();
         for p in &self.probes {
             let v = match p.target {
                 Target::Particle(id) => {
                     let i = self.slot[id];
                     let ps = &sim.particles;
-                    let contact = ps.force[i] - sim.gravity * ps.mass[i];
+                    let contact = ps.force[i] - sim.settings.gravity * ps.mass[i];
                     let vec = |c: char| match c {
                         'x' => 0,
                         'y' => 1,
@@ -181,7 +181,7 @@ impl Sampler {
                     match q[0] {
                         b'f' => loads[w].0[k],
                         b't' => loads[w].1[k],
-                        _ => sim.walls[w].offset[k],
+                        _ => sim.model.walls[w].offset[k],
                     }
                 }
             };
@@ -229,7 +229,7 @@ impl Output for ProbeFile {
     }
 
     fn stage_ends(&mut self, sim: &Simulation, stage: Stage) -> io::Result<()> {
-        if self.every > 0 && !sim.step.is_multiple_of(self.every) {
+        if self.every > 0 && !sim.clock.step.is_multiple_of(self.every) {
             self.write(sim, stage)?;
         }
         Ok(())

@@ -65,7 +65,7 @@ pub fn header(sim: &Simulation, with_stress: bool) -> String {
     let mut h = String::from(
         "step,time_s,stage,kinetic_j,contacts,coordination,sliding_fraction,unbalanced",
     );
-    for w in &sim.walls {
+    for w in &sim.model.walls {
         for c in ["fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm"] {
             h.push_str(&format!(",{}_{c}", w.name));
         }
@@ -73,7 +73,7 @@ pub fn header(sim: &Simulation, with_stress: bool) -> String {
     if with_stress {
         h.push_str(",sxx_pa,syy_pa,szz_pa,sxy_pa,sxz_pa,syz_pa");
     }
-    for m in &sim.membranes {
+    for m in &sim.model.membranes {
         h.push_str(&format!(",{}_volume_m3", m.name));
     }
     h
@@ -86,8 +86,8 @@ pub fn row(sim: &Simulation, stage: &str, stress_box: Option<(Vec3, Vec3)>) -> S
     let (nc, ns) = sim.contact_counts();
     let mut r = format!(
         "{},{:e},{},{:e},{},{:e},{:e},{:e}",
-        sim.step,
-        sim.time,
+        sim.clock.step,
+        sim.clock.time,
         stage,
         sim.particles.kinetic_energy(),
         nc,
@@ -106,7 +106,7 @@ pub fn row(sim: &Simulation, stage: &str, stress_box: Option<(Vec3, Vec3)>) -> S
             r.push_str(&format!(",{:e}", s[a][b]));
         }
     }
-    for m in &sim.membranes {
+    for m in &sim.model.membranes {
         r.push_str(&format!(",{:e}", m.volume(&sim.particles.pos)));
     }
     r
@@ -133,7 +133,7 @@ pub fn write_final(path: &Path, sim: &Simulation) -> io::Result<()> {
             o.y,
             o.z,
             p.radius[i],
-            sim.materials[p.material[i].0 as usize].name
+            sim.model.materials[p.material[i].0 as usize].name
         )
         .expect("formatting into a String cannot fail");
     }

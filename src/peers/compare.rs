@@ -301,7 +301,7 @@ fn impact_series(
                 .unzip()
         }
         (None, Some(w)) => {
-            let wall = &sim.walls[w];
+            let wall = &sim.model.walls[w];
             let n0 = wall
                 .touch(&xa[0])
                 .ok_or("the particle is beyond the wall's extent")?
@@ -457,7 +457,8 @@ fn impact(
     let mut panels = Vec::new();
     let w = match wall {
         Some(n) => Some(
-            sim.walls
+            sim.model
+                .walls
                 .iter()
                 .position(|x| &x.name == n)
                 .ok_or(format!("crosscheck: no wall named {n}"))?,
@@ -656,8 +657,8 @@ fn final_contacts(run: &PeerRun, name: &str, tolerance: &f64) -> Result<Vec<Row>
     let index = |m: &str| -> Result<usize, String> {
         m.parse::<usize>()
             .ok()
-            .or_else(|| sim.materials.iter().position(|x| x.name == m))
-            .filter(|&k| k < sim.materials.len())
+            .or_else(|| sim.model.materials.iter().position(|x| x.name == m))
+            .filter(|&k| k < sim.model.materials.len())
             .ok_or(format!("final state: unknown material {m:?}"))
     };
     let mu = |a: &str, b: &str| Ok(sim.pair(index(a)?, index(b)?).friction);

@@ -137,7 +137,7 @@ fn run_pair(job: &Job, peer: Peer, md: &mut String) -> Result<PeerRun, String> {
     let (sim, _) = scene.build().map_err(|e| e.to_string())?;
     // The final contacts come from an HDF5 snapshot at the run's last step.
     let last_step = job.contacts.then(|| {
-        peers::stage_steps(&scene, sim.dt, &mut Vec::new())
+        peers::stage_steps(&scene, sim.settings.dt, &mut Vec::new())
             .iter()
             .sum::<u64>()
     });

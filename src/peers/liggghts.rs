@@ -26,11 +26,11 @@ pub(super) fn domain(sim: &Simulation, total_time: f64) -> (Vec3, Vec3) {
         rmax = rmax.max(p.radius[i]);
         vmax = vmax.max(p.vel[i].norm());
     }
-    let g = sim.gravity.norm();
+    let g = sim.settings.gravity.norm();
     let travel = vmax * total_time + 0.5 * g * total_time * total_time;
     let m = Vec3::repeat(2.0 * rmax + travel);
     let (mut lo, mut hi) = (lo - m, hi + m);
-    for w in &sim.walls {
+    for w in &sim.model.walls {
         match &w.shape {
             Shape::Plane { point, normal } => {
                 if let Some(k) = axis_of(normal) {
@@ -63,14 +63,14 @@ pub(super) fn domain(sim: &Simulation, total_time: f64) -> (Vec3, Vec3) {
 
 /// Simulated time of the whole run at `sim`'s step \[s\].
 pub(super) fn total_time(sim: &Simulation, steps: &[u64]) -> f64 {
-    steps.iter().sum::<u64>() as f64 * sim.dt
+    steps.iter().sum::<u64>() as f64 * sim.settings.dt
 }
 
 /// The data file `particles.data`: the box, one atom per particle in id order (type,
 /// diameter, density, position) and their velocities and spins.
 pub(super) fn liggghts_data(scene: &Scene, sim: &Simulation, (lo, hi): (Vec3, Vec3)) -> String {
     let p = &sim.particles;
-    let n_types = sim.materials.len() + sim.walls.len();
+    let n_types = sim.model.materials.len() + sim.model.walls.len();
     let mut s = format!(
         "LIGGGHTS data file written by jamdem {} from {}\n\n{} atoms\n{} atom types\n\n{:e} {:e} xlo xhi\n{:e} {:e} ylo yhi\n{:e} {:e} zlo zhi\n\nAtoms\n\n",
         env!("CARGO_PKG_VERSION"),
@@ -87,7 +87,7 @@ pub(super) fn liggghts_data(scene: &Scene, sim: &Simulation, (lo, hi): (Vec3, Ve
     let ids = p.index_of_ids();
     for (id, &i) in ids.iter().enumerate() {
         let m = p.material[i].0 as usize;
-        let rho = sim.materials[m].density;
+        let rho = sim.model.materials[m].density;
         let x = p.pos[i];
         let _ = writeln!(
             s,
@@ -170,7 +170,7 @@ pub(super) fn liggghts_deck(
     notes: &mut Vec<String>,
 ) -> Result<Deck, ExportError> {
     let (lwalls, meshes) = lwalls(scene, sim, bounds, notes)?;
-    if sim.opts.rolling {
+    if sim.settings.opts.rolling {
         notes.push(ROLLING_NOTE.to_string());
     }
     if !sim.prescribed().is_empty() {
@@ -209,7 +209,7 @@ fn lwalls(
     notes: &mut Vec<String>,
 ) -> Result<(Vec<LWall>, Meshes), ExportError> {
     let peer = Peer::Liggghts;
-    let moving: Vec<bool> = (0..sim.walls.len())
+    let moving: Vec<bool> = (0..sim.model.walls.len())
         .map(|w| {
             (0..scene.file.stages.len())
                 .any(|k| !matches!(scene.stage_motions(k)[w], Motion::Fixed))
@@ -217,7 +217,7 @@ fn lwalls(
         .collect();
     let mut meshes = Vec::new();
     let mut lwalls = Vec::new();
-    for (w, wall) in sim.walls.iter().enumerate() {
+    for (w, wall) in sim.model.walls.iter().enumerate() {
         let lw = match &wall.shape {
             Shape::Plane { point, normal } => {
                 let Some(k) = axis_of(normal) else {
@@ -327,7 +327,7 @@ materials unless [[interactions]] sets it; a rigid wall takes the sphere's)";
 
 /// The `model …` keywords of the granular pair style and wall fixes.
 fn gran_model(sim: &Simulation) -> String {
-    let o = sim.opts;
+    let o = sim.settings.opts;
     let mut model = String::from("model hertz tangential history");
     if o.rolling {
         model.push_str(" rolling_friction epsd2");
@@ -348,14 +348,14 @@ fn settings(d: &mut String, sim: &Simulation, model: &str) {
     d.push_str(
         "atom_style      granular\natom_modify     map array\nboundary        f f f\nnewton          off\ncommunicate     single vel yes\nunits           si\nhard_particles  yes\n",
     );
-    if sim.materials.iter().any(|m| m.young < 5e6) {
+    if sim.model.materials.iter().any(|m| m.young < 5e6) {
         d.push_str("soft_particles  yes\n");
     }
     d.push_str("read_data       particles.data\n");
     let _ = writeln!(
         d,
         "neighbor        {:e} bin\nneigh_modify    delay 0",
-        sim.lists.verlet.skin
+        sim.contacts.lists.verlet.skin
     );
     materials(d, sim);
     // The final sphere–sphere contacts are dumped from this compute (defined before the
@@ -367,9 +367,9 @@ fn settings(d: &mut String, sim: &Simulation, model: &str) {
     let _ = writeln!(
         d,
         "variable        dt equal {:e}\ntimestep        ${{dt}}",
-        sim.dt
+        sim.settings.dt
     );
-    let g = sim.gravity;
+    let g = sim.settings.gravity;
     if g.norm() > 0.0 {
         let u = g / g.norm();
         let _ = writeln!(
@@ -403,22 +403,22 @@ fn settings(d: &mut String, sim: &Simulation, model: &str) {
 /// frictions (and rolling frictions with rolling resistance on): types 1..M are jamdem's
 /// materials, M+1.. one per wall.
 fn materials(d: &mut String, sim: &Simulation) {
-    let n_mat = sim.materials.len();
-    let n_types = n_mat + sim.walls.len();
+    let n_mat = sim.model.materials.len();
+    let n_types = n_mat + sim.model.walls.len();
     let mut young = Vec::new();
     let mut poisson = Vec::new();
-    for m in &sim.materials {
+    for m in &sim.model.materials {
         young.push(m.young);
         poisson.push(m.poisson);
     }
-    for w in &sim.walls {
+    for w in &sim.model.walls {
         match w.material {
             WallMaterial::Rigid => {
                 young.push(RIGID_YOUNG);
                 poisson.push(RIGID_POISSON);
             }
             WallMaterial::Material(id) => {
-                let m = &sim.materials[id.0 as usize];
+                let m = &sim.model.materials[id.0 as usize];
                 young.push(m.young);
                 poisson.push(m.poisson);
             }
@@ -455,7 +455,7 @@ fn materials(d: &mut String, sim: &Simulation) {
         list(&rest),
         list(&fric)
     );
-    if sim.opts.rolling {
+    if sim.settings.opts.rolling {
         let _ = writeln!(
             d,
             "fix mat5 all property/global coefficientRollingFriction peratomtypepair {n_types} {}",
@@ -467,7 +467,7 @@ fn materials(d: &mut String, sim: &Simulation) {
 /// One `wall/gran` fix per primitive wall, the `mesh/surface/stress` fixes and the one
 /// `wall/gran … mesh` fix over them.
 fn wall_fixes(d: &mut String, sim: &Simulation, lwalls: &[LWall], model: &str) {
-    let n_mat = sim.materials.len();
+    let n_mat = sim.model.materials.len();
     let axis_name = ['x', 'y', 'z'];
     let mut mesh_ids = Vec::new();
     for (w, lw) in lwalls.iter().enumerate() {
@@ -514,7 +514,7 @@ fn probe_variables(
     probes: &[Probe],
     lwalls: &[LWall],
 ) -> Vec<String> {
-    let g = sim.gravity;
+    let g = sim.settings.gravity;
     let mut cols = Vec::new();
     let mut computes = std::collections::BTreeSet::new();
     for pr in probes {
@@ -587,7 +587,7 @@ fn stage_runs(
 ) {
     let every = scene.file.output.probe_every.max(1);
     // Displacement variables of walls, per stage.
-    let mut offset = vec![Vec3::zeros(); sim.walls.len()];
+    let mut offset = vec![Vec3::zeros(); sim.model.walls.len()];
     let mut step0 = 0u64;
     let has_probes = !cols.is_empty();
     let line: String = std::iter::once("${st},${t},${stage}".to_string())
@@ -595,7 +595,7 @@ fn stage_runs(
         .collect::<Vec<_>>()
         .join(",");
     let moves = |v: &Vec3| v.norm() != 0.0;
-    for (g, seg) in segments(scene, sim.dt, steps).iter().enumerate() {
+    for (g, seg) in segments(scene, sim.settings.dt, steps).iter().enumerate() {
         let name = &scene.file.stages[seg.stage].name;
         let _ = writeln!(d, "\n# stage {}: {name} ({} steps)", seg.stage, seg.steps);
         let _ = writeln!(d, "variable        stage string {name}");
@@ -629,7 +629,7 @@ fn stage_runs(
             seg.steps
         );
         for (w, v) in seg.velocity.iter().enumerate() {
-            offset[w] += v * (seg.steps as f64 * sim.dt);
+            offset[w] += v * (seg.steps as f64 * sim.settings.dt);
             if matches!(lwalls[w], LWall::Mesh { .. }) && moves(v) {
                 let _ = writeln!(d, "unfix           mv{w}");
             }

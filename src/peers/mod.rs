@@ -275,7 +275,7 @@ pub fn export(scene: &Scene, peer: Peer, dir: &Path) -> Result<Export, ExportErr
         .map_err(|e| ExportError(format!("the scene does not build: {e}")))?;
     let mut notes = Vec::new();
     check_common(scene, &sim, peer)?;
-    let steps = stage_steps(scene, sim.dt, &mut notes);
+    let steps = stage_steps(scene, sim.settings.dt, &mut notes);
     let probes = scene
         .probes(sim.particles.len())
         .map_err(|e| ExportError(e.to_string()))?;
@@ -332,7 +332,7 @@ pub fn export(scene: &Scene, peer: Peer, dir: &Path) -> Result<Export, ExportErr
 
 /// Refusals shared by both peers.
 fn check_common(scene: &Scene, sim: &Simulation, peer: Peer) -> Result<(), ExportError> {
-    if sim.opts.rolling && peer == Peer::Yade {
+    if sim.settings.opts.rolling && peer == Peer::Yade {
         return refuse(peer, YADE_NO_ROLLING);
     }
     if sim.particles.kind.contains(&ParticleKind::MembraneNode) {
@@ -424,6 +424,7 @@ fn header(
     wall_kind: &str,
 ) -> String {
     if sim
+        .model
         .walls
         .iter()
         .any(|w| matches!(w.material, WallMaterial::Rigid))

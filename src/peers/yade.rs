@@ -33,7 +33,7 @@ pub(super) fn yade_script(
     probes: &[Probe],
     notes: &mut Vec<String>,
 ) -> Result<String, ExportError> {
-    let n_mat = sim.materials.len();
+    let n_mat = sim.model.materials.len();
     let walls = yade_walls(sim)?;
     if !sim.prescribed().is_empty() {
         notes.push(format!(
@@ -51,9 +51,9 @@ pub(super) fn yade_script(
         "material",
     );
     s.push_str("import math\n\n");
-    let _ = writeln!(s, "DT = {:e}", sim.dt);
-    let _ = writeln!(s, "SKIN = {:e}", sim.lists.verlet.skin);
-    let g = sim.gravity;
+    let _ = writeln!(s, "DT = {:e}", sim.settings.dt);
+    let _ = writeln!(s, "SKIN = {:e}", sim.contacts.lists.verlet.skin);
+    let g = sim.settings.gravity;
     let _ = writeln!(s, "GRAVITY = ({:e}, {:e}, {:e})", g.x, g.y, g.z);
     materials(&mut s, sim);
     s.push_str(
@@ -90,7 +90,7 @@ pub(super) fn yade_script(
         ),
     );
     s.push_str("\n# stages\n");
-    for seg in segments(scene, sim.dt, steps) {
+    for seg in segments(scene, sim.settings.dt, steps) {
         let _ = writeln!(s, "stage = '{}'", scene.file.stages[seg.stage].name);
         for (w, v) in seg.velocity.iter().enumerate() {
             let _ = writeln!(
@@ -112,7 +112,7 @@ pub(super) fn yade_script(
 fn yade_walls(sim: &Simulation) -> Result<Vec<(f64, usize)>, ExportError> {
     let peer = Peer::Yade;
     let mut walls = Vec::new();
-    for wall in &sim.walls {
+    for wall in &sim.model.walls {
         match &wall.shape {
             Shape::Plane { point, normal } => {
                 let Some(k) = axis_of(normal) else {
@@ -140,20 +140,20 @@ fn yade_walls(sim: &Simulation) -> Result<Vec<(f64, usize)>, ExportError> {
 /// The materials (jamdem's, then one per wall), every pair's restitution and friction in
 /// `MatchMaker`s, and the `Ip2` functor that uses them.
 fn materials(s: &mut String, sim: &Simulation) {
-    let n_mat = sim.materials.len();
+    let n_mat = sim.model.materials.len();
     s.push_str("# materials: jamdem's, then one per wall\nmats = []\n");
-    for m in &sim.materials {
+    for m in &sim.model.materials {
         let _ = writeln!(
             s,
             "mats.append(O.materials.append(FrictMat(young={:e}, poisson={:e}, density={:e}, frictionAngle=math.atan({:e}), label='{}')))",
             m.young, m.poisson, m.density, m.friction, m.name
         );
     }
-    for wall in &sim.walls {
+    for wall in &sim.model.walls {
         let (e, nu) = match wall.material {
             WallMaterial::Rigid => (RIGID_YOUNG, RIGID_POISSON),
             WallMaterial::Material(id) => {
-                let m = &sim.materials[id.0 as usize];
+                let m = &sim.model.materials[id.0 as usize];
                 (m.young, m.poisson)
             }
         };
@@ -175,7 +175,7 @@ fn materials(s: &mut String, sim: &Simulation) {
                 c.friction
             ));
         }
-        for w in 0..sim.walls.len() {
+        for w in 0..sim.model.walls.len() {
             let c = sim.wall_pair(w, a);
             en.push(format!(
                 "(mats[{a}], mats[{}], {:e})",
@@ -191,7 +191,7 @@ fn materials(s: &mut String, sim: &Simulation) {
     }
     let elastic = (0..n_mat).all(|a| {
         (0..n_mat).all(|b| sim.pair(a, b).restitution >= 1.0)
-            && (0..sim.walls.len()).all(|w| sim.wall_pair(w, a).restitution >= 1.0)
+            && (0..sim.model.walls.len()).all(|w| sim.wall_pair(w, a).restitution >= 1.0)
     });
     let _ = writeln!(s, "EN = MatchMaker(matches=[{}])", en.join(", "));
     let _ = writeln!(s, "MU = MatchMaker(matches=[{}])", mu.join(", "));

@@ -141,7 +141,7 @@ fn run_in_pool(cfg: &RunConfig, threads: usize) -> Result<RunOutcome, RunError> 
     for k in run.s.stage0..run.s.plan.stages.len() {
         run.enter_stage(k)?;
         let st = &run.s.plan.stages[k];
-        let schedule = Schedule::new(&st.end, run.s.sim.dt);
+        let schedule = Schedule::new(&st.end, run.s.sim.settings.dt);
         let bar = summary::progress_bar(cfg.progress, schedule.total(), &st.name);
         let clock = StageClock {
             t0: Instant::now(),
@@ -204,13 +204,16 @@ impl Run<'_> {
         }
         let stage = stage_of(st);
         if let Some(e) = self.out.experiment() {
-            if fresh && e.stage_begins(sim, stage.loading) && sim.step > 0 && spec.series_every > 0
+            if fresh
+                && e.stage_begins(sim, stage.loading)
+                && sim.clock.step > 0
+                && spec.series_every > 0
             {
                 // The reference row: the loading stage's first state.
                 self.out.emit(sim, stage, true)?;
             }
         }
-        if sim.step == 0 || (cfg.start_from.is_some() && k == s.stage0) {
+        if sim.clock.step == 0 || (cfg.start_from.is_some() && k == s.stage0) {
             self.out.emit(sim, stage, true)?;
         }
         Ok(())
@@ -240,7 +243,7 @@ impl Run<'_> {
                 None => {}
             }
             let every = self.out.every().chain([spec.checkpoint_every]);
-            let batch = schedule.next_batch(s.stage_steps, sim.step, every, cfg.halt_at_step);
+            let batch = schedule.next_batch(s.stage_steps, sim.clock.step, every, cfg.halt_at_step);
             if let Err(u) = sim.step_many(batch) {
                 bar.abandon();
                 return Err(RunError::Unstable(u, s.dir.to_path_buf()));
@@ -253,8 +256,10 @@ impl Run<'_> {
                 bar.set_message(format!("{rate:.3e} particle-steps/s"));
             }
             self.out.emit(sim, stage_of(st), false)?;
-            let halt = cfg.halt_at_step.is_some_and(|h| sim.step >= h);
-            if spec.checkpoint_every > 0 && sim.step.is_multiple_of(spec.checkpoint_every) || halt {
+            let halt = cfg.halt_at_step.is_some_and(|h| sim.clock.step >= h);
+            if spec.checkpoint_every > 0 && sim.clock.step.is_multiple_of(spec.checkpoint_every)
+                || halt
+            {
                 let r = s.reports.last_mut().unwrap();
                 r.steps = s.stage_steps;
                 r.wall_seconds = clock.secs_before + clock.t0.elapsed().as_secs_f64();
@@ -338,12 +343,12 @@ impl Run<'_> {
         let cfg = self.cfg;
         let s = &mut self.s;
         let (sim, dir) = (&s.sim, &s.dir);
-        let pt = sim.phase_times;
+        let pt = sim.totals.phase_times;
         let tot = pt.integrate + pt.neighbors + pt.pairs + pt.membranes + pt.gather;
         if tot > 0.0 {
             log(cfg, &format!(
                 "{} listed pairs, {} wall entries; phases: integrate {:.1} %, neighbours {:.1} %, pairs and walls {:.1} %, membranes {:.1} %, gather {:.1} % of {:.2} s in steps",
-                sim.lists.verlet.len(), sim.lists.wall_list.particle.len(), 100.0 * pt.integrate / tot, 100.0 * pt.neighbors / tot, 100.0 * pt.pairs / tot, 100.0 * pt.membranes / tot, 100.0 * pt.gather / tot, tot
+                sim.contacts.lists.verlet.len(), sim.contacts.lists.wall_list.particle.len(), 100.0 * pt.integrate / tot, 100.0 * pt.neighbors / tot, 100.0 * pt.pairs / tot, 100.0 * pt.membranes / tot, 100.0 * pt.gather / tot, tot
             ));
         }
         self.out.finish()?;
@@ -376,14 +381,14 @@ impl Run<'_> {
             scene: scene.path.display().to_string(),
             name: scene.name(),
             jamdem_version: env!("CARGO_PKG_VERSION").into(),
-            time_step: sim.dt,
+            time_step: sim.settings.dt,
             time_step_reason: choice.reason.clone(),
             rayleigh_time: choice.rayleigh,
             threads,
             particles: sim.particles.len(),
-            steps: sim.step,
-            time: sim.time,
-            neighbor_rebuilds: sim.lists.verlet.builds,
+            steps: sim.clock.step,
+            time: sim.clock.time,
+            neighbor_rebuilds: sim.contacts.lists.verlet.builds,
             stages: reports,
             mass_scale: scene.file.time.mass_scale,
         };

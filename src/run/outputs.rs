@@ -40,7 +40,7 @@ impl Outputs {
         };
         if let Some(smp) = &sampler {
             if resume {
-                truncate_series(&probes_path, sim.step)?;
+                truncate_series(&probes_path, sim.clock.step)?;
             } else {
                 fs::write(&probes_path, smp.header() + "\n")
                     .map_err(io_err("cannot write", &probes_path))?;
@@ -66,7 +66,7 @@ impl Outputs {
             None => None,
         };
         let frames = if spec.vtk_every > 0 && resume {
-            Some(Frames::resume(dir, spec.vtk_every, sim.step).map_err(io_msg)?)
+            Some(Frames::resume(dir, spec.vtk_every, sim.clock.step).map_err(io_msg)?)
         } else if spec.vtk_every > 0 {
             Some(Frames::new(dir, spec.vtk_every).map_err(io_msg)?)
         } else {
@@ -118,7 +118,7 @@ impl Outputs {
         stage: Stage,
         force: bool,
     ) -> Result<(), RunError> {
-        let due = |every: u64| every > 0 && (force || sim.step.is_multiple_of(every));
+        let due = |every: u64| every > 0 && (force || sim.clock.step.is_multiple_of(every));
         for o in self.all() {
             if due(o.every()) {
                 o.write(sim, stage).map_err(io_msg)?;
@@ -173,7 +173,7 @@ fn open_sample(s: &Start, smp: Sample) -> Result<Box<dyn Experiment>, RunError> 
     let (dir, sim) = (&s.dir, &s.sim);
     let ss_path = dir.join("stress_strain.csv");
     if s.resume {
-        truncate_series(&ss_path, sim.step)?;
+        truncate_series(&ss_path, sim.clock.step)?;
     } else {
         fs::write(&ss_path, vpp::header() + "\n").map_err(io_err("cannot write", &ss_path))?;
         let meta = dir.join("stress_strain.json");
@@ -202,7 +202,7 @@ fn open_sample(s: &Start, smp: Sample) -> Result<Box<dyn Experiment>, RunError> 
 
 /// `wall_<name>.vtu` for every mesh wall.
 fn write_wall_meshes(dir: &Path, sim: &Simulation) -> Result<(), RunError> {
-    for w in &sim.walls {
+    for w in &sim.model.walls {
         if let crate::engine::walls::Shape::Mesh {
             vertices,
             triangles,

@@ -62,7 +62,7 @@ pub(super) fn start(cfg: &RunConfig, threads: usize) -> Result<Start, RunError> 
             env!("CARGO_PKG_VERSION"),
             scene.path.display(),
             sim.particles.len(),
-            sim.walls.len(),
+            sim.model.walls.len(),
             threads
         ),
     );
@@ -271,9 +271,9 @@ fn fits(path: &Path, ck: &Checkpoint, s: &Start) -> Result<(), RunError> {
     ck.state
         .fits(
             sim.particles.len(),
-            sim.materials.len(),
-            sim.walls.len(),
-            sim.membranes.len(),
+            sim.model.materials.len(),
+            sim.model.walls.len(),
+            sim.model.membranes.len(),
         )
         .map_err(|e| unfit(path, e))?;
     if ck.stage > s.plan.stages.len() {

@@ -81,7 +81,7 @@ impl Simulation {
     /// Phase 1 alone: first half-kick and drift.
     pub(super) fn kick_drift(&mut self) -> Result<(), Unstable> {
         self.stale_packed();
-        let dt = self.dt;
+        let dt = self.settings.dt;
         let travel_lim2 =
             (self.guards.limits.max_step_travel_ratio * self.guards.r_min / dt).powi(2);
         let p = &mut self.particles;
@@ -116,7 +116,7 @@ impl Simulation {
             self.sync_soa();
             return Err(self.travel_error(bad as usize));
         }
-        self.status.travel += max_v2.sqrt() * self.dt;
+        self.status.travel += max_v2.sqrt() * self.settings.dt;
         Ok(())
     }
 
@@ -183,7 +183,7 @@ impl Simulation {
     /// Complete every particle's sums in a fixed order: row total, then the reactions of
     /// the pairs where it is second (ascending pair index), then its wall slots.
     pub(super) fn gather_pass(&mut self, kick: bool, drift: bool) -> (f64, u32) {
-        let dt = self.dt;
+        let dt = self.settings.dt;
         let n = self.particles.len();
         let Particles {
             pos,
@@ -199,7 +199,7 @@ impl Simulation {
             xp: &contacts.pairs.xcol_pair,
             po: &contacts.pairs.out,
             wo: &contacts.walls.out,
-            ws: &self.lists.wall_list.start,
+            ws: &self.contacts.lists.wall_list.start,
             rt: &passes.work.row_total,
             ext: &passes.work.ext_force,
             half_inv: &self.per_particle.half_inv,
@@ -209,7 +209,7 @@ impl Simulation {
                 .powi(2),
             kick,
             drift,
-            soa: !self.membranes.is_empty(),
+            soa: !self.model.membranes.is_empty(),
         };
         // A drift also writes the records the next pair pass reads.
         passes.records.packed.resize(n, Packed::default());

@@ -121,7 +121,7 @@ impl Simulation {
                 self.contacts.tables.pair[a * n + b].overlap_ratio =
                     self.overlap_limit(a, Some(b)).0;
             }
-            for w in 0..self.walls.len() {
+            for w in 0..self.model.walls.len() {
                 self.contacts.tables.wall[w * n + a].overlap_ratio = self.overlap_limit(a, None).0;
             }
         }
@@ -134,10 +134,10 @@ impl Simulation {
         let p = &self.particles;
         let speed = p.vel[i].norm();
         let x = p.pos[i];
-        let t_r = self.materials[p.material[i].0 as usize].rayleigh_time(p.radius[i]);
+        let t_r = self.model.materials[p.material[i].0 as usize].rayleigh_time(p.radius[i]);
         let bound = self.guards.limits.max_step_travel_ratio;
         Unstable {
-            step: self.step + 1,
+            step: self.clock.step + 1,
             particle: p.id[i].0,
             message: format!(
                 "speed {speed:.3e} m/s at ({:.4e}, {:.4e}, {:.4e}) m moves it {} of the smallest radius in one step \
@@ -147,9 +147,9 @@ impl Simulation {
                 x.x,
                 x.y,
                 x.z,
-                above(speed * self.dt / self.guards.r_min, bound),
-                self.dt,
-                self.dt / t_r
+                above(speed * self.settings.dt / self.guards.r_min, bound),
+                self.settings.dt,
+                self.settings.dt / t_r
             ),
         }
     }
@@ -177,12 +177,15 @@ impl Simulation {
             }
             Partner::Wall(w) => {
                 let key = self.overlap_limit(mat(i), None).1;
-                (format!("wall \"{}\"", self.walls[w as usize].name), key)
+                (
+                    format!("wall \"{}\"", self.model.walls[w as usize].name),
+                    key,
+                )
             }
         };
         let x = b.pos;
         Err(Unstable {
-            step: self.step,
+            step: self.clock.step,
             particle: p.id[i].0,
             message: format!(
                 "{} {}: overlap {} of the smaller radius with {with} at ({:.4e}, {:.4e}, {:.4e}) m exceeds {key} = {}; \

@@ -81,25 +81,62 @@ use std::sync::Arc;
 /// (and the result) do not depend on the thread count.
 const ROW_BLOCK: usize = 512;
 
-/// Everything needed to advance the system by one step.
+/// Everything needed to advance the system by one step, in eleven parts: the particles and
+/// what they meet (the model), what the run was set up with (settings), where it stands
+/// (clock), the contacts, the running totals, and the engine's own bookkeeping (guards,
+/// status, per-particle constants, growth, passes). Each part is a plain field, so the
+/// passes reach what they read by field access.
 pub struct Simulation {
     /// Particles.
     pub particles: Particles,
+    /// What the particles meet: the material table, the walls and the membranes.
+    pub model: Model,
+    /// What the run was set up with: the time step, gravity and the contact law options.
+    pub settings: Settings,
+    /// Where the run stands: the step count, the simulated time and the stage in progress.
+    pub clock: Clock,
+    /// The neighbour lists with their contact histories, the contact constants, and the
+    /// slots of the last force evaluation.
+    pub contacts: Contacts,
+    /// What the run has summed: the energy flows and the time spent in each phase.
+    pub totals: Totals,
+    /// The instability guards, their settings and their last finding.
+    guards: Guards,
+    /// What the next step must redo or write.
+    status: StepStatus,
+    /// What holds each particle: the prescribed ones, and what is derived per particle
+    /// for the kick and the wall list.
+    per_particle: PerParticle,
+    /// The grains' radius scale, its stage ramp and their full-size radii.
+    growth: Growth,
+    /// How the passes run: packed records, row blocks, work arrays and threads.
+    passes: Passes,
+}
+
+/// What the particles meet besides each other: the material table, the walls and the
+/// membranes (their stage state, a wall's offset and velocity or a membrane's pressure,
+/// included).
+pub struct Model {
     /// Material table.
     pub materials: Vec<Material>,
     /// Walls.
     pub walls: Vec<Wall>,
     /// Membranes (edge springs, dashpots and follower pressure on node particles).
     pub membranes: Vec<Sleeve>,
-    /// Gravity [m/s²].
-    pub gravity: Vec3,
+}
+
+/// What the run was set up with and keeps for its whole length.
+pub struct Settings {
     /// Time step \[s\].
     pub dt: f64,
+    /// Gravity [m/s²].
+    pub gravity: Vec3,
     /// Contact law options.
     pub opts: ContactOptions,
-    /// The neighbour lists: candidate pairs and sphere–wall entries, with their contact
-    /// histories.
-    pub lists: NeighborLists,
+}
+
+/// Where the run stands.
+pub struct Clock {
     /// Steps since the start of the run.
     pub step: u64,
     /// Simulated time \[s\].
@@ -107,29 +144,24 @@ pub struct Simulation {
     /// The stage in progress: the walls' motions, when it started and where the walls
     /// stood then.
     pub stage: CurrentStage,
-    /// Time spent in each phase since the simulation was built.
-    pub phase_times: PhaseTimes,
-    /// Energy flows since the run began.
-    pub ledger: Ledger,
-    /// The contact constants and the slots of the last force evaluation.
-    contacts: Contacts,
-    /// What is derived per particle for the kick and the wall list.
-    per_particle: PerParticle,
-    /// The instability guards, their settings and their last finding.
-    guards: Guards,
-    /// What the next step must redo or write.
-    status: StepStatus,
-    /// The grains' radius scale, its stage ramp and their full-size radii.
-    growth: Growth,
-    /// How the passes run: packed records, row blocks, work arrays and threads.
-    passes: Passes,
-    /// Particles whose motion is prescribed, by id ([`Simulation::prescribe`]).
-    prescribed: Vec<ParticleId>,
 }
 
-/// The contact constants and, one slot per entry of the neighbour lists, what the last
-/// force evaluation left (results, states, and for pairs the cross-block index).
-struct Contacts {
+/// What the run has summed since it began.
+#[derive(Default)]
+pub struct Totals {
+    /// Energy flows since the run began (checkpointed).
+    pub ledger: Ledger,
+    /// Wall-clock time spent in each phase since the simulation was built.
+    pub phase_times: PhaseTimes,
+}
+
+/// The neighbour lists and, one slot per entry of them, what the last force evaluation
+/// left (results, states, and for pairs the cross-block index), with the contact
+/// constants.
+pub struct Contacts {
+    /// The neighbour lists: candidate pairs and sphere–wall entries, with their contact
+    /// histories.
+    pub lists: NeighborLists,
     /// The contact constants of every material pair and wall entry.
     tables: ContactTables,
     /// The pair list's slots: owners, results, states and the cross-block index.
@@ -200,14 +232,17 @@ struct RowBlocks {
     walls: Vec<usize>,
 }
 
-/// What is derived per particle slot from the particle arrays and the membranes
-/// (after building, restoring or changing clamps).
+/// The particles whose motion is prescribed, and what is derived per particle slot from
+/// them, the particle arrays and the membranes (after building, restoring or changing
+/// clamps).
 #[derive(Default)]
 struct PerParticle {
     /// `½Δt/m` and `½Δt/I` of every particle (0 for what does not move or spin).
     half_inv: Vec<(f64, f64)>,
     /// Particles held by a membrane clamp (they move with their platen, touch no wall).
     clamped: Vec<bool>,
+    /// Particles whose motion is prescribed, by id ([`Simulation::prescribe`]).
+    prescribed: Vec<ParticleId>,
 }
 
 /// The slots of the pair list ([`NeighborLists::verlet`]), one per pair, and the
@@ -317,26 +352,27 @@ impl Simulation {
         let nw = walls.len();
         let mut sim = Simulation {
             particles,
-            materials,
-            stage: CurrentStage {
-                motions: vec![Motion::Fixed; nw],
-                start_time: 0.0,
-                origin: walls.iter().map(|w| w.offset).collect(),
+            clock: Clock {
+                step: 0,
+                time: 0.0,
+                stage: CurrentStage {
+                    motions: vec![Motion::Fixed; nw],
+                    start_time: 0.0,
+                    origin: walls.iter().map(|w| w.offset).collect(),
+                },
             },
-            walls,
-            gravity,
-            dt,
-            opts,
-            lists: NeighborLists {
-                verlet: VerletList::new(skin),
-                wall_list: WallList::default(),
+            model: Model {
+                materials,
+                walls,
+                membranes: Vec::new(),
             },
-            step: 0,
-            time: 0.0,
-            phase_times: PhaseTimes::default(),
-            membranes: Vec::new(),
-            ledger: Ledger::default(),
+            settings: Settings { dt, gravity, opts },
+            totals: Totals::default(),
             contacts: Contacts {
+                lists: NeighborLists {
+                    verlet: VerletList::new(skin),
+                    wall_list: WallList::default(),
+                },
                 tables: ContactTables {
                     pair: pair_consts,
                     wall: wall_consts,
@@ -369,7 +405,6 @@ impl Simulation {
                 work: Work::default(),
                 team: Arc::default(),
             },
-            prescribed: Vec::new(),
         };
         let tables = &mut sim.contacts.tables;
         tables.base_friction = tables
@@ -452,7 +487,7 @@ impl Simulation {
     /// [`Simulation::restore`] pass `rebuild = false`.
     pub fn set_membrane_holds(&mut self, holds: &[bool], rebuild: bool) {
         let mut changed = false;
-        for (m, &h) in self.membranes.iter_mut().zip(holds) {
+        for (m, &h) in self.model.membranes.iter_mut().zip(holds) {
             if m.held != h {
                 m.held = h;
                 changed = true;
@@ -461,7 +496,7 @@ impl Simulation {
         if !changed {
             return;
         }
-        for m in &self.membranes {
+        for m in &self.model.membranes {
             if m.held {
                 for &s in &m.slots {
                     self.particles.vel[s as usize] = Vec3::zeros();
@@ -480,7 +515,7 @@ impl Simulation {
     fn add_step_energy(&mut self) {
         let p = &self.particles;
         let mut clamp = 0.0;
-        for m in &self.membranes {
+        for m in &self.model.membranes {
             let Some(cw) = m.clamp_walls else { continue };
             if m.held {
                 continue;
@@ -488,7 +523,7 @@ impl Simulation {
             let half = m.clamped.len() / 2;
             for (q, &c) in m.clamped.iter().enumerate() {
                 let i = m.slots[c as usize] as usize;
-                let wall = &self.walls[cw[(q >= half) as usize]];
+                let wall = &self.model.walls[cw[(q >= half) as usize]];
                 // The ring moves with the wall (along its normal, for a radially free
                 // ring) at the time of the forces; the arrays hold later velocities.
                 let f = p.force[i];
@@ -496,11 +531,11 @@ impl Simulation {
                 clamp -= match wall.plane().filter(|_| m.radial_free) {
                     Some((_, n)) => f.dot(&n) * v.dot(&n),
                     None => f.dot(&v),
-                } * self.dt;
+                } * self.settings.dt;
             }
         }
         let s = self.passes.work.step_energy;
-        let l = &mut self.ledger;
+        let l = &mut self.totals.ledger;
         l.platen += s.platen + clamp;
         l.clamp += clamp;
         l.vacuum += s.vacuum;
@@ -510,7 +545,8 @@ impl Simulation {
 
     /// Whether any wall is force-controlled in the current stage.
     fn has_servo(&self) -> bool {
-        self.stage
+        self.clock
+            .stage
             .motions
             .iter()
             .any(|m| matches!(m, Motion::Servo { .. }))
@@ -518,19 +554,20 @@ impl Simulation {
 
     /// Set the speed of every force-controlled wall from its machine force (before a step).
     fn servo_update(&mut self) {
-        for w in 0..self.walls.len() {
+        for w in 0..self.model.walls.len() {
             if let Motion::Servo {
                 force,
                 gain,
                 max_speed,
-            } = self.stage.motions[w]
+            } = self.clock.stage.motions[w]
             {
-                let crate::engine::walls::Shape::Plane { normal, .. } = self.walls[w].shape else {
+                let crate::engine::walls::Shape::Plane { normal, .. } = self.model.walls[w].shape
+                else {
                     continue;
                 };
                 let err = self.machine_force(w) - force;
                 let speed = (gain * err).clamp(-max_speed, max_speed);
-                self.walls[w].velocity = -normal * speed;
+                self.model.walls[w].velocity = -normal * speed;
             }
         }
     }
@@ -547,7 +584,7 @@ impl Simulation {
                 .iter()
                 .enumerate()
                 .map(|(q, &c)| {
-                    let w = &self.walls[if q < half { wa } else { wb }];
+                    let w = &self.model.walls[if q < half { wa } else { wb }];
                     w.plane().map_or(0.0, |(x0, n)| {
                         (self.particles.pos[m.slots[c as usize] as usize] - x0).dot(&n)
                     })
@@ -557,7 +594,7 @@ impl Simulation {
         for &s in &m.slots {
             self.guards.membrane_material[self.particles.material[s as usize].0 as usize] = true;
         }
-        self.membranes.push(m);
+        self.model.membranes.push(m);
         self.apply_overlap_limits();
         self.passes.work.ext_force = vec![Vec3::zeros(); self.particles.len()];
         self.derive_particle_constants();
@@ -568,7 +605,7 @@ impl Simulation {
     /// Recompute what is derived from the particle arrays (after building or restoring).
     fn derive_particle_constants(&mut self) {
         let p = &self.particles;
-        let half = 0.5 * self.dt;
+        let half = 0.5 * self.settings.dt;
         self.per_particle.half_inv = (0..p.len())
             .map(|i| {
                 // A membrane node is a piece of sheet, not a ball: it does not spin.
@@ -580,14 +617,14 @@ impl Simulation {
                 (half / p.mass[i], rot)
             })
             .collect();
-        if !self.prescribed.is_empty() {
+        if !self.per_particle.prescribed.is_empty() {
             let slot = p.index_of_ids();
-            for id in &self.prescribed {
+            for id in &self.per_particle.prescribed {
                 self.per_particle.half_inv[slot[id.0 as usize]] = (0.0, 0.0);
             }
         }
         self.per_particle.clamped = vec![false; p.len()];
-        for m in &self.membranes {
+        for m in &self.model.membranes {
             let held = m.slots.iter().map(|&s| s as usize);
             let rings = m.clamped.iter().map(|&c| m.slots[c as usize] as usize);
             let fixed: Vec<usize> = if m.held {
@@ -619,7 +656,7 @@ impl Simulation {
 
     fn derive_pair_owners(&mut self) {
         let n = self.particles.len();
-        let v = &self.lists.verlet;
+        let v = &self.contacts.lists.verlet;
         let pairs = &mut self.contacts.pairs;
         pairs.first = vec![0; v.len()];
         pairs.xcol_start = vec![0; n + 1];
@@ -646,7 +683,10 @@ impl Simulation {
 
     /// Where the row blocks start in the pair and wall lists (after a rebuild or a restore).
     fn derive_block_bounds(&mut self) {
-        let (rs, ws) = (&self.lists.verlet.row_start, &self.lists.wall_list.start);
+        let (rs, ws) = (
+            &self.contacts.lists.verlet.row_start,
+            &self.contacts.lists.wall_list.start,
+        );
         if rs.len() == self.particles.len() + 1 && ws.len() == rs.len() {
             let blocks = &mut self.passes.blocks;
             blocks.pairs = blocks.rows.iter().map(|&b| rs[b] as usize).collect();
@@ -668,11 +708,11 @@ impl Simulation {
 
     /// Begin a stage: walls move by `motions` relative to where they are now.
     pub fn begin_stage(&mut self, motions: Vec<Motion>) {
-        assert_eq!(motions.len(), self.walls.len());
-        self.stage = CurrentStage {
+        assert_eq!(motions.len(), self.model.walls.len());
+        self.clock.stage = CurrentStage {
             motions,
-            start_time: self.time,
-            origin: self.walls.iter().map(|w| w.offset).collect(),
+            start_time: self.clock.time,
+            origin: self.model.walls.iter().map(|w| w.offset).collect(),
         };
     }
 
@@ -681,7 +721,7 @@ impl Simulation {
     /// restored lists were built with these flags.
     pub fn set_active_walls(&mut self, active: &[bool], rebuild: bool) {
         let mut changed = false;
-        for (w, &a) in self.walls.iter_mut().zip(active) {
+        for (w, &a) in self.model.walls.iter_mut().zip(active) {
             if w.active != a {
                 w.active = a;
                 changed = true;
@@ -695,7 +735,7 @@ impl Simulation {
     /// Set the membranes' pressure targets for the stage just begun: `(target, ramp)` per
     /// membrane, ramped from the current pressure; `None` keeps the current one.
     pub fn begin_stage_membranes(&mut self, targets: &[Option<(f64, f64)>]) {
-        for (m, t) in self.membranes.iter_mut().zip(targets) {
+        for (m, t) in self.model.membranes.iter_mut().zip(targets) {
             let (target, ramp) = t.unwrap_or((m.pressure, 0.0));
             m.ramp = Ramp {
                 from: m.pressure,
@@ -704,9 +744,9 @@ impl Simulation {
             };
         }
         // Clamped rings take their platen's velocity before the stage's first drift.
-        let motions = &self.stage.motions;
-        let walls = &self.walls;
-        carry_clamped_rings(&self.membranes, &mut self.particles, None, |w| {
+        let motions = &self.clock.stage.motions;
+        let walls = &self.model.walls;
+        carry_clamped_rings(&self.model.membranes, &mut self.particles, None, |w| {
             let v = match motions[w] {
                 Motion::Servo { .. } => walls[w].velocity,
                 _ => motions[w].at(0.0).1,
@@ -719,13 +759,13 @@ impl Simulation {
     /// now for the rest of the run. The forces and torques on them are still computed (and
     /// read by outputs), and their partners feel them as usual; they just do not move them.
     pub fn prescribe(&mut self, ids: Vec<ParticleId>) {
-        self.prescribed = ids;
+        self.per_particle.prescribed = ids;
         self.derive_particle_constants();
     }
 
     /// The particles whose motion is prescribed ([`Simulation::prescribe`]), by id.
     pub fn prescribed(&self) -> &[ParticleId] {
-        &self.prescribed
+        &self.per_particle.prescribed
     }
 
     /// Whether particle slot `i` is held by a membrane clamp.
@@ -738,30 +778,30 @@ impl Simulation {
         self.passes.team.dismiss();
         self.sync_soa();
         let p = &self.particles;
-        let verlet = &mut self.lists.verlet;
-        if self.membranes.is_empty() {
-            verlet.rebuild(&p.pos, &p.radius, self.opts.rolling);
+        let verlet = &mut self.contacts.lists.verlet;
+        if self.model.membranes.is_empty() {
+            verlet.rebuild(&p.pos, &p.radius, self.settings.opts.rolling);
         } else {
             let bonded: Vec<bool> = p
                 .kind
                 .iter()
                 .map(|k| *k == ParticleKind::MembraneNode)
                 .collect();
-            verlet.rebuild_excluding(&p.pos, &p.radius, self.opts.rolling, &bonded);
+            verlet.rebuild_excluding(&p.pos, &p.radius, self.settings.opts.rolling, &bonded);
         }
         self.derive_pair_owners();
-        self.contacts.pairs.out = vec![SlotOut::default(); self.lists.verlet.len()];
-        self.contacts.pairs.state = vec![0; self.lists.verlet.len()];
+        self.contacts.pairs.out = vec![SlotOut::default(); self.contacts.lists.verlet.len()];
+        self.contacts.pairs.state = vec![0; self.contacts.lists.verlet.len()];
         // Clamped membrane nodes ride on their platens: no wall contacts.
         let p = &self.particles;
-        let wl = &mut self.lists.wall_list;
+        let wl = &mut self.contacts.lists.wall_list;
         wl.rebuild(
             &p.pos,
             &p.radius,
-            &self.walls,
+            &self.model.walls,
             &self.per_particle.clamped,
-            self.lists.verlet.skin,
-            self.opts.rolling,
+            self.contacts.lists.verlet.skin,
+            self.settings.opts.rolling,
         );
         self.contacts.walls.out = vec![SlotOut::default(); wl.particle.len()];
         self.contacts.walls.state = vec![0; wl.particle.len()];
@@ -777,16 +817,17 @@ impl Simulation {
     }
 
     fn needs_rebuild(&self) -> bool {
-        if self.lists.verlet.row_start.len() != self.particles.len() + 1 {
+        if self.contacts.lists.verlet.row_start.len() != self.particles.len() + 1 {
             return true;
         }
-        let skin = self.lists.verlet.skin;
+        let skin = self.contacts.lists.verlet.skin;
         if self.status.travel > 0.5 * skin {
             return true;
         }
-        self.walls
+        self.model
+            .walls
             .iter()
-            .zip(&self.lists.wall_list.ref_offset)
+            .zip(&self.contacts.lists.wall_list.ref_offset)
             .any(|(w, r)| self.status.travel + (w.offset - r).norm() > skin)
     }
 
@@ -794,7 +835,7 @@ impl Simulation {
     /// grain growth ramp, the membranes' pressure ramps, and the clamped rings carried by
     /// their platens.
     fn advance_drives(&mut self) {
-        let tau = self.time - self.stage.start_time;
+        let tau = self.clock.time - self.clock.stage.start_time;
         self.move_walls(tau);
         self.grow_grains(tau);
         self.ramp_pressures(tau);
@@ -803,14 +844,14 @@ impl Simulation {
 
     /// Place the walls at `tau` into the stage \[s\].
     fn move_walls(&mut self, tau: f64) {
-        for (k, w) in self.walls.iter_mut().enumerate() {
-            if let Motion::Servo { .. } = self.stage.motions[k] {
+        for (k, w) in self.model.walls.iter_mut().enumerate() {
+            if let Motion::Servo { .. } = self.clock.stage.motions[k] {
                 // Speed set by `servo_update` before the step.
-                w.offset += w.velocity * self.dt;
+                w.offset += w.velocity * self.settings.dt;
                 continue;
             }
-            let (d, v) = self.stage.motions[k].at(tau);
-            w.offset = self.stage.origin[k] + d;
+            let (d, v) = self.clock.stage.motions[k].at(tau);
+            w.offset = self.clock.stage.origin[k] + d;
             w.velocity = v;
         }
     }
@@ -837,7 +878,7 @@ impl Simulation {
 
     /// Each membrane's pressure from its stage ramp at `tau` \[s\].
     fn ramp_pressures(&mut self, tau: f64) {
-        for m in &mut self.membranes {
+        for m in &mut self.model.membranes {
             m.pressure = m.ramp.at(tau);
         }
     }
@@ -845,11 +886,11 @@ impl Simulation {
     /// The clamped rings carried by their platens ([`carry_clamped_rings`]); the travel
     /// bound grows by the largest correction.
     fn carry_rings(&mut self) {
-        let walls = &self.walls;
+        let walls = &self.model.walls;
         // Fresh records follow the carried nodes (so a sleeve's rings do not cost a
         // refresh of every record each step).
         let pk = self.passes.records.fresh_mut();
-        let moved = carry_clamped_rings(&self.membranes, &mut self.particles, pk, |w| {
+        let moved = carry_clamped_rings(&self.model.membranes, &mut self.particles, pk, |w| {
             (walls[w].plane(), walls[w].velocity)
         });
         self.status.travel += moved;
@@ -867,8 +908,8 @@ impl Simulation {
             // held (zero for a fresh build), as in LIGGGHTS's setup, which computes the
             // forces with the step's trial increment but stores none. The first step then
             // adds the first increment, so the history at step n holds n of them.
-            let v = &self.lists.verlet;
-            let w = &self.lists.wall_list;
+            let v = &self.contacts.lists.verlet;
+            let w = &self.contacts.lists.wall_list;
             let kept = [
                 v.hist_t.clone(),
                 v.hist_r.clone(),
@@ -877,9 +918,9 @@ impl Simulation {
             ];
             self.compute_forces();
             let [vt, vr, wt, wr] = kept;
-            let v = &mut self.lists.verlet;
+            let v = &mut self.contacts.lists.verlet;
             (v.hist_t, v.hist_r) = (vt, vr);
-            let w = &mut self.lists.wall_list;
+            let w = &mut self.contacts.lists.wall_list;
             (w.hist_t, w.hist_r) = (wt, wr);
             self.gather_pass(false, false);
             self.status.forces_ready = true;
@@ -927,19 +968,19 @@ impl Simulation {
         let t0 = std::time::Instant::now();
         // 1. half-kick and drift of the first step
         self.kick_drift()?;
-        self.phase_times.integrate += t0.elapsed().as_secs_f64();
+        self.totals.phase_times.integrate += t0.elapsed().as_secs_f64();
         for s in 1..=count {
             let t1 = std::time::Instant::now();
             // 2. time and walls
-            self.step += 1;
-            self.time += self.dt;
+            self.clock.step += 1;
+            self.clock.time += self.settings.dt;
             self.advance_drives();
             // 3. neighbours
             if self.needs_rebuild() {
                 self.rebuild();
             }
             let t2 = std::time::Instant::now();
-            self.phase_times.neighbors += (t2 - t1).as_secs_f64();
+            self.totals.phase_times.neighbors += (t2 - t1).as_secs_f64();
             // 4.–5. pair, wall and membrane forces (every slot on the last step, which
             // outputs may read)
             let last = s == count;
@@ -949,7 +990,7 @@ impl Simulation {
             // 6. gather and second half-kick (fused with 1. of the next step)
             let fused = self.gather_kick(!last);
             self.add_step_energy();
-            self.phase_times.gather += t4.elapsed().as_secs_f64();
+            self.totals.phase_times.gather += t4.elapsed().as_secs_f64();
             self.check_overlap()?;
             if let Some((max_v2, bad)) = fused {
                 self.finish_drift(max_v2, bad)?;
@@ -965,19 +1006,19 @@ impl Simulation {
         self.compute_pairs();
         let t1 = std::time::Instant::now();
         self.compute_membranes();
-        self.phase_times.pairs += (t1 - t0).as_secs_f64();
-        self.phase_times.membranes += t1.elapsed().as_secs_f64();
+        self.totals.phase_times.pairs += (t1 - t0).as_secs_f64();
+        self.totals.phase_times.membranes += t1.elapsed().as_secs_f64();
     }
 
     /// Membrane forces ([`Sleeve::forces`]) into `ext_force`, and their energy flows.
     fn compute_membranes(&mut self) {
-        if self.membranes.is_empty() {
+        if self.model.membranes.is_empty() {
             return;
         }
-        for m in &self.membranes {
+        for m in &self.model.membranes {
             let (damping, vacuum) = m.forces(
                 &self.particles,
-                self.dt,
+                self.settings.dt,
                 &self.passes.team,
                 &mut self.passes.work.membrane,
                 &mut self.passes.work.ext_force,
@@ -993,29 +1034,30 @@ impl Simulation {
     pub fn dynamic_state(&self) -> DynamicState {
         DynamicState {
             particles: self.particles.clone(),
-            verlet: self.lists.verlet.clone(),
+            verlet: self.contacts.lists.verlet.clone(),
             pair_out: self.contacts.pairs.out.clone(),
             pair_state: self.contacts.pairs.state.clone(),
-            wall_list: self.lists.wall_list.clone(),
+            wall_list: self.contacts.lists.wall_list.clone(),
             wall_out: self.contacts.walls.out.clone(),
             wall_state: self.contacts.walls.state.clone(),
             travel: self.status.travel,
             walls: WallState {
-                offset: self.walls.iter().map(|w| w.offset).collect(),
-                velocity: self.walls.iter().map(|w| w.velocity).collect(),
-                stage_origin: self.stage.origin.clone(),
+                offset: self.model.walls.iter().map(|w| w.offset).collect(),
+                velocity: self.model.walls.iter().map(|w| w.velocity).collect(),
+                stage_origin: self.clock.stage.origin.clone(),
             },
-            step: self.step,
-            time: self.time,
-            stage_start_time: self.stage.start_time,
+            step: self.clock.step,
+            time: self.clock.time,
+            stage_start_time: self.clock.stage.start_time,
             forces_ready: self.status.forces_ready,
             membranes: self
+                .model
                 .membranes
                 .iter()
                 .map(|m| (m.pressure, m.ramp))
                 .collect(),
             growth: (self.growth.scale, self.growth.ramp),
-            ledger: self.ledger,
+            ledger: self.totals.ledger,
         }
     }
 
@@ -1025,35 +1067,35 @@ impl Simulation {
     pub fn restore(&mut self, s: DynamicState) -> Result<(), String> {
         s.fits(
             self.particles.len(),
-            self.materials.len(),
-            self.walls.len(),
-            self.membranes.len(),
+            self.model.materials.len(),
+            self.model.walls.len(),
+            self.model.membranes.len(),
         )?;
         self.particles = s.particles;
         // The restored arrays are the state; the records are refreshed from them.
         self.passes.records.arrays_replaced();
-        self.lists.verlet = s.verlet;
+        self.contacts.lists.verlet = s.verlet;
         self.contacts.pairs.out = s.pair_out;
         self.contacts.pairs.state = s.pair_state;
-        self.lists.wall_list = s.wall_list;
+        self.contacts.lists.wall_list = s.wall_list;
         self.contacts.walls.out = s.wall_out;
         self.contacts.walls.state = s.wall_state;
         self.status.travel = s.travel;
-        for (k, w) in self.walls.iter_mut().enumerate() {
+        for (k, w) in self.model.walls.iter_mut().enumerate() {
             w.offset = s.walls.offset[k];
             w.velocity = s.walls.velocity[k];
         }
-        self.stage.origin = s.walls.stage_origin;
-        self.step = s.step;
-        self.time = s.time;
-        self.stage.start_time = s.stage_start_time;
+        self.clock.stage.origin = s.walls.stage_origin;
+        self.clock.step = s.step;
+        self.clock.time = s.time;
+        self.clock.stage.start_time = s.stage_start_time;
         self.status.forces_ready = s.forces_ready;
-        for (m, (p, ramp)) in self.membranes.iter_mut().zip(s.membranes) {
+        for (m, (p, ramp)) in self.model.membranes.iter_mut().zip(s.membranes) {
             m.pressure = p;
             m.ramp = ramp;
         }
         (self.growth.scale, self.growth.ramp) = s.growth;
-        self.ledger = s.ledger;
+        self.totals.ledger = s.ledger;
         self.derive_particle_constants();
         self.derive_block_bounds();
         Ok(())

@@ -46,7 +46,7 @@ impl Simulation {
         touching.map(move |(k, _)| {
             let (i, j) = (
                 pairs.first[k] as usize,
-                self.lists.verlet.partner[k] as usize,
+                self.contacts.lists.verlet.partner[k] as usize,
             );
             let d = p.pos[i] - p.pos[j];
             let dist = d.norm();
@@ -65,7 +65,7 @@ impl Simulation {
     /// The sphere–wall entries in touch in the last force evaluation (state ≠ 0), by
     /// ascending entry.
     pub(super) fn touching_walls(&self) -> impl Iterator<Item = WallSlot> + '_ {
-        let wl = &self.lists.wall_list;
+        let wl = &self.contacts.lists.wall_list;
         let touching = self.contacts.walls.state.iter().enumerate();
         touching.filter(|(_, &s)| s != 0).map(|(k, _)| WallSlot {
             k,
@@ -81,7 +81,7 @@ impl Simulation {
     /// Read after a step whose forces were stored.
     pub fn elastic_energy(&self) -> (f64, f64) {
         let p = &self.particles;
-        let opts = &self.opts;
+        let opts = &self.settings.opts;
         let mut contacts = 0.0;
         for PairTouch {
             k, i, j, overlap, ..
@@ -92,22 +92,25 @@ impl Simulation {
             }
             let r_star = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j]);
             let c = self.pair(p.material[i].0 as usize, p.material[j].0 as usize);
-            let (ht, hr) = (self.lists.verlet.hist_t[k], self.lists.verlet.hist_r.get(k));
+            let (ht, hr) = (
+                self.contacts.lists.verlet.hist_t[k],
+                self.contacts.lists.verlet.hist_r.get(k),
+            );
             let e = stored_energy(c, r_star, overlap, opts, ht, hr);
             contacts += e.normal;
             contacts += e.tangential;
             contacts += e.rolling;
         }
-        let wl = &self.lists.wall_list;
+        let wl = &self.contacts.lists.wall_list;
         for WallSlot { k, i, w } in self.touching_walls() {
-            let Some(t) = self.walls[w].touch(&p.pos[i]) else {
+            let Some(t) = self.model.walls[w].touch(&p.pos[i]) else {
                 continue;
             };
             let overlap = p.radius[i] - t.dist;
             if overlap <= 0.0 {
                 continue;
             }
-            let r_star = match self.opts.wall_geometry {
+            let r_star = match self.settings.opts.wall_geometry {
                 WallGeometry::Yade => 0.5 * p.radius[i],
                 _ => p.radius[i],
             };
@@ -118,7 +121,7 @@ impl Simulation {
             contacts += e.rolling;
         }
         let mut springs = 0.0;
-        for m in &self.membranes {
+        for m in &self.model.membranes {
             for e in 0..m.edges.len() {
                 if let Some(s) = m.edge(e, &p.pos, &p.vel) {
                     springs += 0.5 * m.k * s.stretch * s.stretch;
@@ -136,7 +139,7 @@ impl Simulation {
         let p = &self.particles;
         (0..p.len())
             .filter(|&i| !self.is_clamped(i))
-            .map(|i| -p.mass[i] * self.gravity.dot(&p.pos[i]))
+            .map(|i| -p.mass[i] * self.settings.gravity.dot(&p.pos[i]))
             .sum()
     }
 
@@ -146,10 +149,10 @@ impl Simulation {
     /// vacuum on the sealed platen (cap area `A_cap`, normal `n` towards the sample).
     /// Read after a step whose forces were stored (outputs, servo steps).
     pub fn machine_force_vector(&self, w: usize) -> Vec3 {
-        let wall = &self.walls[w];
+        let wall = &self.model.walls[w];
         let mut f = -self.wall_load(w);
         let pos = &self.particles.pos;
-        for m in &self.membranes {
+        for m in &self.model.membranes {
             let Some(cw) = m.clamp_walls else { continue };
             let half = m.clamped.len() / 2;
             for (end, &wall_end) in cw.iter().enumerate() {
@@ -181,7 +184,7 @@ impl Simulation {
     /// Axial machine force on plane `w` \[N\], compression positive (along the plane's
     /// normal towards the particles); 0 for other shapes.
     pub fn machine_force(&self, w: usize) -> f64 {
-        match &self.walls[w].shape {
+        match &self.model.walls[w].shape {
             crate::engine::walls::Shape::Plane { normal, .. } => {
                 self.machine_force_vector(w).dot(normal)
             }
@@ -203,12 +206,12 @@ impl Simulation {
     /// none); 0 without servos.
     pub fn servo_error(&self) -> f64 {
         let mut worst = 0.0f64;
-        for w in 0..self.walls.len() {
-            let Motion::Servo { force, .. } = self.stage.motions[w] else {
+        for w in 0..self.model.walls.len() {
+            let Motion::Servo { force, .. } = self.clock.stage.motions[w] else {
                 continue;
             };
             let mut load = 0.0;
-            for m in &self.membranes {
+            for m in &self.model.membranes {
                 if let Some(cw) = m.clamp_walls {
                     for (end, &we) in cw.iter().enumerate() {
                         if we == w {
@@ -227,10 +230,10 @@ impl Simulation {
     /// Force exerted by the particles on each wall \[N\] and its torque about the wall's
     /// anchor [N·m], from the last force evaluation.
     pub fn wall_loads(&self) -> Vec<(Vec3, Vec3)> {
-        let mut loads = vec![(Vec3::zeros(), Vec3::zeros()); self.walls.len()];
+        let mut loads = vec![(Vec3::zeros(), Vec3::zeros()); self.model.walls.len()];
         for WallSlot { k, i, w } in self.touching_walls() {
             let f = self.contacts.walls.out[k].force;
-            let wall = &self.walls[w];
+            let wall = &self.model.walls[w];
             let x = self.particles.pos[i];
             let contact = wall.touch(&x).map_or(x, |t| x - t.n * t.dist);
             loads[w].0 -= f;
@@ -291,11 +294,11 @@ impl Simulation {
         let (mut touching, mut sliding) = (0usize, 0usize);
         // Every slot, pairs then wall entries: its state and the particles it joins (a
         // wall entry one).
-        let (slots, partner) = (&self.contacts.pairs, &self.lists.verlet.partner);
+        let (slots, partner) = (&self.contacts.pairs, &self.contacts.lists.verlet.partner);
         let pairs = slots.state.iter().enumerate();
         let pairs = pairs.map(|(k, &st)| (st, slots.first[k], Some(partner[k])));
         let walls = self.contacts.walls.state.iter().enumerate();
-        let walls = walls.map(|(k, &st)| (st, self.lists.wall_list.particle[k], None));
+        let walls = walls.map(|(k, &st)| (st, self.contacts.lists.wall_list.particle[k], None));
         for (st, a, b) in pairs.chain(walls) {
             if st == 0 {
                 continue;
@@ -367,7 +370,7 @@ impl Simulation {
     pub fn membrane_stress(&self, vol: f64) -> [[f64; 3]; 3] {
         let p = &self.particles;
         let mut s = nalgebra::Matrix3::<f64>::zeros();
-        for m in &self.membranes {
+        for m in &self.model.membranes {
             let slot = |i: u32| m.slots[i as usize] as usize;
             for e in 0..m.edges.len() {
                 if let Some(x) = m.edge(e, &p.pos, &p.vel) {
@@ -407,7 +410,7 @@ impl Simulation {
             if !inside(&p.pos[i]) {
                 continue;
             }
-            if let Some(t) = self.walls[w].touch(&p.pos[i]) {
+            if let Some(t) = self.model.walls[w].touch(&p.pos[i]) {
                 s += self.contacts.walls.out[k].force * (-t.n * t.dist).transpose();
             }
         }

@@ -20,7 +20,7 @@ const WINDOW: usize = 256;
 impl Simulation {
     /// Steps 4 and 5: pair and sphere–wall forces.
     pub(super) fn compute_pairs(&mut self) {
-        let breach = if self.opts.rolling {
+        let breach = if self.settings.opts.rolling {
             self.pair_pass::<true>()
         } else {
             self.pair_pass::<false>()
@@ -40,12 +40,12 @@ impl Simulation {
         let (contacts, passes) = (&mut self.contacts, &mut self.passes);
         let p = &self.particles;
         let n = p.len();
-        let dt = self.dt;
-        let opts = self.opts;
+        let dt = self.settings.dt;
+        let opts = self.settings.opts;
         let consts = &contacts.tables.pair;
         let n_mat = contacts.tables.n_mat;
-        let g = self.gravity;
-        let vl = &mut self.lists.verlet;
+        let g = self.settings.gravity;
+        let vl = &mut contacts.lists.verlet;
         let first = &contacts.pairs.first;
         let partner = &vl.partner;
         let blocks = &passes.blocks.rows;
@@ -59,7 +59,7 @@ impl Simulation {
         );
         let totals = split_blocks(&mut passes.work.row_total, blocks);
         // Wall entries are sorted by particle: split at the same particle blocks.
-        let wl = &mut self.lists.wall_list;
+        let wl = &mut contacts.lists.wall_list;
         let wb = &passes.blocks.walls;
         let wall_slots = split_slots(
             ROLLING,
@@ -75,7 +75,7 @@ impl Simulation {
         let wctx = WallCtx {
             p,
             pk: &passes.records.packed,
-            walls: &self.walls,
+            walls: &self.model.walls,
             owner: &wl.particle,
             which: &wl.wall,
             consts: &contacts.tables.wall,
@@ -94,7 +94,7 @@ impl Simulation {
             dt,
             gravity: g,
             record: self.status.record_slots,
-            energy: !self.membranes.is_empty(),
+            energy: !self.model.membranes.is_empty(),
         };
         let items: Vec<_> = pair_slots
             .into_iter()

@@ -66,7 +66,7 @@ impl Simulation {
                 self.begin_stage_growth(s.growth);
             }
             Entry::Restored => {
-                self.stage.motions = s.motions.clone();
+                self.clock.stage.motions = s.motions.clone();
                 self.set_active_walls(&s.active_walls, false);
                 self.set_membrane_holds(&s.membrane_holds, false);
             }
