@@ -2,13 +2,6 @@
 
 mod common;
 use common::*;
-use std::process::Command;
-
-fn jamdem() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_jamdem"));
-    c.current_dir(root());
-    c
-}
 
 /// The number that follows `label` in `text`.
 fn number_after(text: &str, label: &str) -> f64 {
@@ -179,11 +172,8 @@ fn probes_csv_samples_every_step_and_ends_at_the_final_state() {
         String::from_utf8_lossy(&out.stderr)
     );
     let probes = std::fs::read_to_string(dir.path().join("probes.csv")).unwrap();
-    let mut lines = probes.lines();
-    assert_eq!(lines.next().unwrap(), "step,time_s,stage,p1_x,p1_vx,p1_fx");
-    let rows: Vec<Vec<String>> = lines
-        .map(|l| l.split(',').map(String::from).collect())
-        .collect();
+    let (header, rows) = csv_rows(&probes);
+    assert_eq!(header.join(","), "step,time_s,stage,p1_x,p1_vx,p1_fx");
     let steps: Vec<u64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
     assert_eq!(steps[0], 0);
     // Every 5 steps, and the stage's last step (1038 = 5 × 207 + 3) closes the file.

@@ -15,9 +15,8 @@ use std::process::Command;
 /// report with its plots; return the report.
 fn crosscheck(scene: &str, with: &str, sets: &[&str]) -> String {
     let dir = temp_dir("crosscheck");
-    let mut c = Command::new(env!("CARGO_BIN_EXE_jamdem"));
-    c.current_dir(root())
-        .args(["crosscheck", scene, "--with", with, "--out"])
+    let mut c = jamdem();
+    c.args(["crosscheck", scene, "--with", with, "--out"])
         .arg(dir.path());
     for s in sets {
         c.args(["--set", s]);
@@ -128,8 +127,7 @@ fn rolling_resistance_goes_to_liggghts_as_epsd2_with_the_pair_table() {
     // Two materials of μ_r 0.2 and 0.6 and an [[interactions]] entry: LIGGGHTS gets
     // jamdem's pair table as its per-type-pair matrix, and its rolling law is named.
     let dir = temp_dir("export");
-    let out = Command::new(env!("CARGO_BIN_EXE_jamdem"))
-        .current_dir(root())
+    let out = jamdem()
         .args([
             "export",
             "--to",
@@ -198,9 +196,8 @@ fn features_a_peer_lacks_are_refused_by_name() {
     ];
     for (peer, scene, sets, word) in cases {
         let dir = temp_dir("export");
-        let mut c = Command::new(env!("CARGO_BIN_EXE_jamdem"));
-        c.current_dir(root())
-            .args(["export", "--to", peer, scene, "--out"])
+        let mut c = jamdem();
+        c.args(["export", "--to", peer, scene, "--out"])
             .arg(dir.path());
         for s in sets {
             c.args(["--set", s]);
@@ -219,8 +216,7 @@ fn features_a_peer_lacks_are_refused_by_name() {
 #[test]
 fn a_cylinder_goes_to_liggghts_as_a_primitive() {
     let dir = temp_dir("export");
-    let out = Command::new(env!("CARGO_BIN_EXE_jamdem"))
-        .current_dir(root())
+    let out = jamdem()
         .args([
             "export",
             "--to",

@@ -9,13 +9,7 @@
 mod common;
 use common::*;
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn jamdem() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_jamdem"));
-    c.current_dir(root());
-    c
-}
+use std::process::Output;
 
 /// Run `jamdem ARGS` to its end.
 fn call(args: &[&str]) -> Output {

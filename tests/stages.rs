@@ -43,7 +43,7 @@ remove_walls = ["plate"]
     let dir = temp_dir("stages");
     let scene_path = dir.path().join("plate.toml");
     std::fs::write(&scene_path, text).unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_jamdem"))
+    let out = jamdem()
         .args(["run", "-q", "--out"])
         .arg(dir.path().join("run"))
         .arg(&scene_path)
@@ -61,11 +61,7 @@ remove_walls = ["plate"]
         String::from_utf8_lossy(&out.stderr)
     );
     let probes = std::fs::read_to_string(dir.path().join("run/probes.csv")).unwrap();
-    let rows: Vec<Vec<String>> = probes
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(String::from).collect())
-        .collect();
+    let (_, rows) = csv_rows(&probes);
     let last_of = |stage: &str| rows.iter().rev().find(|r| r[2] == stage).unwrap().clone();
     let num = |s: &str| s.parse::<f64>().unwrap();
     let rest = last_of("rest");

@@ -46,15 +46,10 @@ fn run_vpp(name: &str, overrides: &[String], from: Option<&Path>, threads: usize
 /// `stress_strain.csv` as rows of column → text.
 fn rows(dir: &Path) -> Vec<HashMap<String, String>> {
     let text = std::fs::read_to_string(dir.join("stress_strain.csv")).unwrap();
-    let mut lines = text.lines();
-    let head: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    lines
-        .map(|l| {
-            head.iter()
-                .cloned()
-                .zip(l.split(',').map(String::from))
-                .collect()
-        })
+    let (head, rows) = csv_rows(&text);
+    assert!(!head.is_empty(), "stress_strain.csv is empty");
+    rows.into_iter()
+        .map(|r| head.iter().cloned().zip(r).collect())
         .collect()
 }
 

@@ -1,11 +1,15 @@
-//! Helpers shared by the integration tests: paths, closed forms written out from
-//! docs/PHYSICS.md (never computed with the code under test), and small run loops.
+//! Helpers shared by the integration tests: paths, the test scenes (the minimal scene here,
+//! the larger ones in tests/scenes/), closed forms written out from docs/PHYSICS.md (never
+//! computed with the code under test), small run loops, running the binary and the run
+//! driver, and reading what a run wrote.
 #![allow(dead_code)]
 
 use jamdem::engine::simulation::Simulation;
+use jamdem::run::{run, RunConfig, RunOutcome};
 use jamdem::scene::Scene;
 use jamdem::Vec3;
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 /// The crate root (scenes/ and tests/ live under it).
 pub fn root() -> PathBuf {
@@ -149,4 +153,64 @@ pub fn temp_dir(tag: &str) -> tempfile::TempDir {
 /// Whether a path exists (readable messages in asserts).
 pub fn exists(p: &Path) -> bool {
     p.exists()
+}
+
+/// A scene of tests/scenes/ by file name (`settle_small.toml`).
+pub fn test_scene(name: &str) -> PathBuf {
+    root().join("tests/scenes").join(name)
+}
+
+/// The `jamdem` binary, to run in the crate root.
+pub fn jamdem() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_jamdem"));
+    c.current_dir(root());
+    c
+}
+
+/// Run `scene` into `out` on `threads` threads through the run driver, halting at step
+/// `halt` if given; panics with the run error's text.
+pub fn run_scene(scene: &Path, out: &Path, threads: usize, halt: Option<u64>) -> RunOutcome {
+    run(&RunConfig {
+        scene: scene.to_path_buf(),
+        out: Some(out.to_path_buf()),
+        threads: Some(threads),
+        halt_at_step: halt,
+        ..Default::default()
+    })
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// `--resume` the run in `out` on `threads` threads; panics with the run error's text.
+pub fn resume_run(out: &Path, threads: usize) -> RunOutcome {
+    run(&RunConfig {
+        resume: Some(out.to_path_buf()),
+        threads: Some(threads),
+        ..Default::default()
+    })
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The bytes of a file a run wrote, panicking with its path.
+pub fn read_bytes(p: PathBuf) -> Vec<u8> {
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// First differing line of two files, for a failure message.
+pub fn first_difference(a: &[u8], b: &[u8]) -> String {
+    let (a, b) = (String::from_utf8_lossy(a), String::from_utf8_lossy(b));
+    for (n, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        if x != y {
+            return format!("line {}:\n  {x}\n  {y}", n + 1);
+        }
+    }
+    format!("lengths {} and {}", a.len(), b.len())
+}
+
+/// A CSV text as its header's column names and its rows of fields (split at commas, as
+/// the run writes them).
+pub fn csv_rows(text: &str) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut lines = text.lines();
+    let split = |l: &str| l.split(',').map(String::from).collect::<Vec<_>>();
+    let header = lines.next().map(split).unwrap_or_default();
+    (header, lines.map(split).collect())
 }
