@@ -76,11 +76,11 @@ pub fn crosscheck(
         ));
     };
     for p in peers {
-        if !spec.peers.iter().any(|s| s == p.name()) {
+        if !spec.peers.contains(p) {
+            let names: Vec<&str> = spec.peers.iter().map(|p| p.name()).collect();
             return Err(format!(
-                "{}: crosscheck.peers = {:?} does not include {}",
+                "{}: crosscheck.peers = {names:?} does not include {}",
                 path.display(),
-                spec.peers,
                 p.name()
             ));
         }

@@ -47,27 +47,10 @@ constant rolling stiffness krot, adds a twisting spring ktwist and caps the bend
 eta (R1 + R2)/2 |F_n|, so jamdem does not translate its rolling law there; cross-check \
 rolling with LIGGGHTS, or switch it off (contact.rolling = false)";
 
-/// A peer code.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Peer {
-    /// LIGGGHTS-PUBLIC 3.8 (Debian `liggghts`).
-    Liggghts,
-    /// YADE 2023.02a (Debian `yade`).
-    Yade,
-}
+/// The peers are the scene's [`Peer`] (`crosscheck.peers`); what is done with each lives here.
+pub use crate::scene::Peer;
 
 impl Peer {
-    /// Every peer, in the order the CLI lists them.
-    pub const ALL: [Peer; 2] = [Peer::Liggghts, Peer::Yade];
-
-    /// Lower-case name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Peer::Liggghts => "liggghts",
-            Peer::Yade => "yade",
-        }
-    }
-
     /// Parse `liggghts` or `yade` (exactly a [`Peer::name`]).
     pub fn parse(s: &str) -> Option<Peer> {
         Peer::ALL.into_iter().find(|p| p.name() == s)

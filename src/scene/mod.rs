@@ -23,7 +23,7 @@ pub use overrides::apply_override;
 pub use spec::{
     BoxSpec, CompareSpec, CrosscheckSpec, ExperimentKind, ExperimentSpec, InteractionSpec,
     MaterialSpec, MembraneSpec, MembraneStageSpec, MotionSpec, NeighborSpec, OutputSpec,
-    ParticleSpec, RadiusSpec, Role, SceneFile, ServoSpec, SphereSpec, StageSpec, StepSpec,
+    ParticleSpec, Peer, RadiusSpec, Role, SceneFile, ServoSpec, SphereSpec, StageSpec, StepSpec,
     TimeSpec, UntilSpec, WallSpec, BOX_FACES,
 };
 pub use stages::{End, PlannedStage, StagePlan};

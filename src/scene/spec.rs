@@ -704,15 +704,40 @@ fn default_true() -> bool {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CrosscheckSpec {
-    /// Peers the case is meant for (`liggghts`, `yade`); default both.
+    /// Peers the case is meant for (`liggghts`, `yade`); default both. The parser refuses
+    /// any other name, listing these.
     #[serde(default = "default_peers")]
-    pub peers: Vec<String>,
+    pub peers: Vec<Peer>,
     /// The comparisons, each with its tolerance.
     pub compare: Vec<CompareSpec>,
 }
 
-fn default_peers() -> Vec<String> {
-    vec!["liggghts".into(), "yade".into()]
+fn default_peers() -> Vec<Peer> {
+    Peer::ALL.to_vec()
+}
+
+/// A peer code that `jamdem export` writes for and `jamdem crosscheck` runs, as a scene's
+/// `crosscheck.peers` names it (lower case). What is done with it lives in `src/peers/`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Peer {
+    /// LIGGGHTS-PUBLIC 3.8 (Debian `liggghts`).
+    Liggghts,
+    /// YADE 2023.02a (Debian `yade`).
+    Yade,
+}
+
+impl Peer {
+    /// Every peer, in the order the CLI lists them.
+    pub const ALL: [Peer; 2] = [Peer::Liggghts, Peer::Yade];
+
+    /// Lower-case name (the scene's and the CLI's spelling).
+    pub fn name(self) -> &'static str {
+        match self {
+            Peer::Liggghts => "liggghts",
+            Peer::Yade => "yade",
+        }
+    }
 }
 
 /// One `[[crosscheck.compare]]` entry.

@@ -896,15 +896,6 @@ impl Scene {
         let Some(x) = &self.file.crosscheck else {
             return Ok(());
         };
-        for (k, p) in x.peers.iter().enumerate() {
-            if p != "liggghts" && p != "yade" {
-                return Err(self.e(
-                    format!("crosscheck.peers.{k}"),
-                    format!("\"{p}\""),
-                    "\"liggghts\" or \"yade\"",
-                ));
-            }
-        }
         if x.compare.is_empty() {
             return Err(self.e(
                 "crosscheck.compare",
