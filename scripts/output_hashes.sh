@@ -20,6 +20,10 @@ for t in ${THREADS:-2}; do
     echo "threads $t: bench8k final $(h "$OUT/b8k$t/final.csv")"
     if [ "${VPP:-1}" = 1 ]; then
         "$J" run scenes/vpp_small.toml --out "$OUT/vpp$t" --threads "$t" --quiet 2>/dev/null
-        echo "threads $t: vpp_small final $(h "$OUT/vpp$t/final.csv") stress_strain $(h "$OUT/vpp$t/stress_strain.csv") series $(h "$OUT/vpp$t/series.csv")"
+        # stress_strain.csv gained columns after its first 35 on 2026-12-17 (the sliding
+        # fraction by partner, the grain-scale diagnostics): `first35` hashes the columns
+        # the earlier references (34aa97b3) were taken over.
+        cut -d, -f1-35 "$OUT/vpp$t/stress_strain.csv" > "$OUT/vpp$t/first35.csv"
+        echo "threads $t: vpp_small final $(h "$OUT/vpp$t/final.csv") stress_strain $(h "$OUT/vpp$t/stress_strain.csv") first35 $(h "$OUT/vpp$t/first35.csv") series $(h "$OUT/vpp$t/series.csv")"
     fi
 done
