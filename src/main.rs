@@ -363,41 +363,17 @@ fn main() -> ExitCode {
             plan_only,
             table,
             out,
-        } => {
-            let opts = jamdem::calibration::sweep::SweepOptions {
-                file,
-                out,
-                jobs: jobs.map(|j| j as usize),
-                shard,
-                slurm,
-                collect,
-                plan_only,
-                table,
-                exe: None,
-            };
-            match jamdem::calibration::sweep::sweep(&opts) {
-                Ok(r) => {
-                    for n in &r.notes {
-                        eprintln!("{n}");
-                    }
-                    if slurm.is_none() && !plan_only {
-                        eprintln!(
-                            "{} runs: {} skipped (done before), {} done, {} failed, {} pending; {} samples prepared; index: {}",
-                            r.runs, r.skipped, r.done, r.failed, r.pending, r.prepared, r.index.display()
-                        );
-                    }
-                    if r.failed > 0 && !collect {
-                        ExitCode::from(1)
-                    } else {
-                        ExitCode::SUCCESS
-                    }
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(2)
-                }
-            }
-        }
+        } => sweep(jamdem::calibration::sweep::SweepOptions {
+            file,
+            out,
+            jobs: jobs.map(|j| j as usize),
+            shard,
+            slurm,
+            collect,
+            plan_only,
+            table,
+            exe: None,
+        }),
         Command::Check { scene, overrides } => match check(&scene, &overrides.set) {
             Ok(text) => {
                 print!("{text}");
@@ -421,6 +397,34 @@ enum FitBranch {
 
 /// `jamdem fit`: exit 0 with the reports written (a missing plot is a warning), 2 on an
 /// error.
+/// `jamdem sweep`: run (or plan, shard, collect, script) a sweep file; exit 1 when a
+/// run failed, 2 when the sweep itself was refused.
+fn sweep(opts: jamdem::calibration::sweep::SweepOptions) -> ExitCode {
+    let (slurm, plan_only, collect) = (opts.slurm, opts.plan_only, opts.collect);
+    match jamdem::calibration::sweep::sweep(&opts) {
+        Ok(r) => {
+            for n in &r.notes {
+                eprintln!("{n}");
+            }
+            if slurm.is_none() && !plan_only {
+                eprintln!(
+                    "{} runs: {} skipped (done before), {} done, {} failed, {} pending; {} samples prepared; index: {}",
+                    r.runs, r.skipped, r.done, r.failed, r.pending, r.prepared, r.index.display()
+                );
+            }
+            if r.failed > 0 && !collect {
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
 fn fit(
     inputs: Vec<PathBuf>,
     branch: Option<FitBranch>,

@@ -571,7 +571,7 @@ fn the_jcp_curve_beside_a_run_is_table1_at_its_vacuum_and_rate() {
     for l in lines {
         let (e, s) = l.split_once(',').unwrap();
         let (e, s): (f64, f64) = (e.parse().unwrap(), s.parse().unwrap());
-        assert!(e <= 0.0 && e >= -0.1 - 1e-15, "strain {e}");
+        assert!((-0.1 - 1e-15..=0.0).contains(&e), "strain {e}");
         let want = -k.sigma_pa(-e, 2.0, 7e4, 1.0).unwrap();
         assert!(
             (s - want).abs() <= 1e-12 * want.abs(),

@@ -341,94 +341,7 @@ pub fn plan(file: &Path, out: Option<&Path>, table: Option<&Path>) -> Result<Swe
         if axes.iter().any(|b: &Axis| b.name == a.name) {
             return fail(format!("{f}: key `axes.{i}.name` = \"{}\": two axes of one name; each axis names a column of index.csv", a.name));
         }
-        if a.name.is_empty()
-            || !a
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c))
-        {
-            return fail(format!(
-                "{f}: key `axes.{i}.name` = \"{}\": letters, digits, `_`, `-` and `.` only",
-                a.name
-            ));
-        }
-        let mut a = a.clone();
-        let scenes = a.scenes.take();
-        if let Some(sc) = &scenes {
-            if !a.values.is_empty() || a.key.is_some() {
-                return fail(format!("{f}: key `axes.{i}.scenes`: axis `{}` gives scene files, so it takes no `values` or `key`", a.name));
-            }
-            a.values = sc.iter().map(|p| toml::Value::String(p.clone())).collect();
-        }
-        if a.values.is_empty() {
-            return fail(format!(
-                "{f}: key `axes.{i}.{}`: axis `{}` has no value; give at least one",
-                if scenes.is_some() { "scenes" } else { "values" },
-                a.name
-            ));
-        }
-        let kind = match (&a.key, a.name.as_str()) {
-            _ if scenes.is_some() => AxisKind::Scene,
-            (Some(k), _) => {
-                if k.is_empty() || k.split('.').any(str::is_empty) {
-                    return fail(format!("{f}: key `axes.{i}.key` = \"{k}\": a dotted scene key such as materials.0.friction"));
-                }
-                AxisKind::Key(k.clone())
-            }
-            (None, "vacuum") => AxisKind::Vacuum,
-            (None, "rate") => AxisKind::Rate,
-            (None, "seed") => AxisKind::Seed,
-            (None, "scene") => AxisKind::Scene,
-            (None, other) => {
-                return fail(format!("{f}: key `axes.{i}`: axis `{other}` has no `key` and is no shortcut; give key = \"a.scene.key\", scenes = [\"scene files\"], or name it one of {}", shortcut_names()))
-            }
-        };
-        for (j, v) in a.values.iter().enumerate() {
-            let ok = match kind {
-                AxisKind::Scene => v.is_str(),
-                AxisKind::Vacuum | AxisKind::Rate => v
-                    .as_float()
-                    .or(v.as_integer().map(|x| x as f64))
-                    .is_some_and(f64::is_finite),
-                AxisKind::Seed => v.as_integer().is_some_and(|x| x >= 0),
-                AxisKind::Key(_) => true,
-            };
-            if !ok {
-                let want = match kind {
-                    AxisKind::Scene => "a scene file path (a string)",
-                    AxisKind::Vacuum => "a pressure in Pa (a number)",
-                    AxisKind::Rate => "a strain rate in 1/s (a number)",
-                    _ => "a whole number ≥ 0",
-                };
-                return fail(format!(
-                    "{f}: key `axes.{i}.values.{j}` = {v}: axis `{}` takes {want}",
-                    a.name
-                ));
-            }
-        }
-        let labels = match &a.labels {
-            Some(l) if l.len() != a.values.len() => {
-                return fail(format!(
-                    "{f}: key `axes.{i}.labels`: {} labels for {} values; give one per value",
-                    l.len(),
-                    a.values.len()
-                ))
-            }
-            Some(l) => l.iter().map(|s| sanitize(s)).collect(),
-            None => a.values.iter().map(|v| label(&kind, v)).collect::<Vec<_>>(),
-        };
-        let mut seen = labels.clone();
-        seen.sort();
-        seen.dedup();
-        if seen.len() != labels.len() {
-            return fail(format!("{f}: key `axes.{i}`: two values of axis `{}` give the same folder label ({labels:?}); give distinct `labels`", a.name));
-        }
-        axes.push(Axis {
-            name: a.name.clone(),
-            kind,
-            values: a.values.clone(),
-            labels,
-        });
+        axes.push(check_axis(&f.to_string(), i, a)?);
     }
     // The cross product, first axis slowest.
     let total: usize = axes.iter().map(|a| a.values.len()).product();
@@ -444,6 +357,100 @@ pub fn plan(file: &Path, out: Option<&Path>, table: Option<&Path>) -> Result<Swe
         })
         .collect();
     finish_plan(file, dir, &spec, name, root, threads, (axes, combos))
+}
+
+/// One `[[axes]]` entry (the `i`-th of sweep file `f`) checked and resolved: its name, its
+/// kind (a shortcut, a scene key or scene files), its values of that kind and their
+/// distinct folder labels.
+fn check_axis(f: &str, i: usize, a: &AxisSpec) -> Result<Axis, SweepError> {
+    if a.name.is_empty()
+        || !a
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c))
+    {
+        return fail(format!(
+            "{f}: key `axes.{i}.name` = \"{}\": letters, digits, `_`, `-` and `.` only",
+            a.name
+        ));
+    }
+    let mut a = a.clone();
+    let scenes = a.scenes.take();
+    if let Some(sc) = &scenes {
+        if !a.values.is_empty() || a.key.is_some() {
+            return fail(format!("{f}: key `axes.{i}.scenes`: axis `{}` gives scene files, so it takes no `values` or `key`", a.name));
+        }
+        a.values = sc.iter().map(|p| toml::Value::String(p.clone())).collect();
+    }
+    if a.values.is_empty() {
+        return fail(format!(
+            "{f}: key `axes.{i}.{}`: axis `{}` has no value; give at least one",
+            if scenes.is_some() { "scenes" } else { "values" },
+            a.name
+        ));
+    }
+    let kind = match (&a.key, a.name.as_str()) {
+        _ if scenes.is_some() => AxisKind::Scene,
+        (Some(k), _) => {
+            if k.is_empty() || k.split('.').any(str::is_empty) {
+                return fail(format!("{f}: key `axes.{i}.key` = \"{k}\": a dotted scene key such as materials.0.friction"));
+            }
+            AxisKind::Key(k.clone())
+        }
+        (None, "vacuum") => AxisKind::Vacuum,
+        (None, "rate") => AxisKind::Rate,
+        (None, "seed") => AxisKind::Seed,
+        (None, "scene") => AxisKind::Scene,
+        (None, other) => {
+            return fail(format!("{f}: key `axes.{i}`: axis `{other}` has no `key` and is no shortcut; give key = \"a.scene.key\", scenes = [\"scene files\"], or name it one of {}", shortcut_names()))
+        }
+    };
+    for (j, v) in a.values.iter().enumerate() {
+        let ok = match kind {
+            AxisKind::Scene => v.is_str(),
+            AxisKind::Vacuum | AxisKind::Rate => v
+                .as_float()
+                .or(v.as_integer().map(|x| x as f64))
+                .is_some_and(f64::is_finite),
+            AxisKind::Seed => v.as_integer().is_some_and(|x| x >= 0),
+            AxisKind::Key(_) => true,
+        };
+        if !ok {
+            let want = match kind {
+                AxisKind::Scene => "a scene file path (a string)",
+                AxisKind::Vacuum => "a pressure in Pa (a number)",
+                AxisKind::Rate => "a strain rate in 1/s (a number)",
+                _ => "a whole number ≥ 0",
+            };
+            return fail(format!(
+                "{f}: key `axes.{i}.values.{j}` = {v}: axis `{}` takes {want}",
+                a.name
+            ));
+        }
+    }
+    let labels = match &a.labels {
+        Some(l) if l.len() != a.values.len() => {
+            return fail(format!(
+                "{f}: key `axes.{i}.labels`: {} labels for {} values; give one per value",
+                l.len(),
+                a.values.len()
+            ))
+        }
+        Some(l) => l.iter().map(|s| sanitize(s)).collect(),
+        None => a.values.iter().map(|v| label(&kind, v)).collect::<Vec<_>>(),
+    };
+    let mut seen = labels.clone();
+    seen.sort();
+    seen.dedup();
+    if seen.len() != labels.len() {
+        return fail(format!("{f}: key `axes.{i}`: two values of axis `{}` give the same folder label ({labels:?}); give distinct `labels`", a.name));
+    }
+    Ok(Axis {
+        name: a.name.clone(),
+        kind,
+        values: a.values.clone(),
+        labels,
+    })
 }
 
 /// The runs: for each combination (value indices, and a folder tag in table mode) its
@@ -1135,7 +1142,7 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), SweepError> {
 }
 
 /// The rows of an earlier index, by run id: (folder, status, wall time, message).
-fn read_index(path: &Path) -> BTreeMap<String, (String, Status, f64, String)> {
+fn read_index(path: &Path) -> IndexRows {
     let mut out = BTreeMap::new();
     let Ok(text) = fs::read_to_string(path) else {
         return out;
@@ -1374,38 +1381,7 @@ pub fn sweep(opts: &SweepOptions) -> Result<SweepReport, SweepError> {
         None => (0..sw.runs.len()).collect(),
     };
     let index = sw.root.join(index_name(opts.shard));
-    let before = read_index(&index);
-    let mut rows = Vec::new();
-    let mut skipped = 0;
-    for &r in &mine {
-        let run = &sw.runs[r];
-        let row = match before.get(&run.id) {
-            Some((folder, Status::Done, wall, _))
-                if *folder == run.folder && current(run, &sw.root.join(folder)) =>
-            {
-                skipped += 1;
-                Row {
-                    run: r,
-                    status: Status::Done,
-                    wall_s: *wall,
-                    message: String::new(),
-                }
-            }
-            Some((folder, Status::Failed, wall, msg)) if *folder == run.folder => Row {
-                run: r,
-                status: Status::Failed,
-                wall_s: *wall,
-                message: msg.clone(),
-            },
-            _ => Row {
-                run: r,
-                status: Status::Pending,
-                wall_s: 0.0,
-                message: String::new(),
-            },
-        };
-        rows.push(row);
-    }
+    let (rows, skipped) = resume_rows(&sw, &mine, &read_index(&index));
     write_atomic(&index, &index_text(&sw, &rows, opts.shard))?;
     if opts.shard.is_none() {
         write_gl(&sw)?;
@@ -1506,6 +1482,48 @@ pub fn sweep(opts: &SweepOptions) -> Result<SweepReport, SweepError> {
         pending: rows.iter().filter(|r| r.status == Status::Pending).count(),
         notes: Vec::new(),
     })
+}
+
+/// An index read back: by run id, its folder, status, wall time \[s\] and message.
+type IndexRows = BTreeMap<String, (String, Status, f64, String)>;
+
+/// The rows of the runs `mine` as a rerun finds them in the index `before`: a run done
+/// into the same folder, whose scene there is still the planned one, stays done (and is
+/// counted as skipped); a failed one keeps its message until it is retried; any other is
+/// pending.
+fn resume_rows(sw: &Sweep, mine: &[usize], before: &IndexRows) -> (Vec<Row>, usize) {
+    let mut rows = Vec::new();
+    let mut skipped = 0;
+    for &r in mine {
+        let run = &sw.runs[r];
+        let row = match before.get(&run.id) {
+            Some((folder, Status::Done, wall, _))
+                if *folder == run.folder && current(run, &sw.root.join(folder)) =>
+            {
+                skipped += 1;
+                Row {
+                    run: r,
+                    status: Status::Done,
+                    wall_s: *wall,
+                    message: String::new(),
+                }
+            }
+            Some((folder, Status::Failed, wall, msg)) if *folder == run.folder => Row {
+                run: r,
+                status: Status::Failed,
+                wall_s: *wall,
+                message: msg.clone(),
+            },
+            _ => Row {
+                run: r,
+                status: Status::Pending,
+                wall_s: 0.0,
+                message: String::new(),
+            },
+        };
+        rows.push(row);
+    }
+    (rows, skipped)
 }
 
 /// The plan as text: each preparation with its overrides, then each run (of the shard).
