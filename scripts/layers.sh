@@ -10,8 +10,8 @@
 #                         so experiments may use output; output never uses experiments.
 #   (c) src/scene/        uses crate::engine, crate::output::probes, crate::scene (and
 #                         crate::Vec3) only.
-#   (d) src/calibration/  uses crate::output::table (or its re-export crate::output::Table)
-#                         and crate::calibration only; src/calibration/sweep.rs may also
+#   (d) src/calibration/  uses crate::output::table (or its re-export crate::output::Table),
+#                         crate::output::plot and crate::calibration only; src/calibration/sweep.rs may also
 #                         use crate::run and crate::scene.
 #   (e) no .rs file under src/engine, src/output, src/experiments, src/scene tests a name
 #       against a literal starting with "load" (starts_with("load…"), == "load…",
@@ -92,10 +92,11 @@ while IFS=$'\t' read -r file line path; do
       case "$path" in
         crate::calibration | crate::calibration::*) ;;
         crate::output::table | crate::output::table::* | crate::output::Table) ;;
+        crate::output::plot | crate::output::plot::*) ;;
         crate::run | crate::run::* | crate::scene | crate::scene::*)
           [ "$rel" = calibration/sweep.rs ] ||
             report "$where: rule (d) only calibration/sweep.rs may use run/ and scene/, not $rel ($path)" ;;
-        *) report "$where: rule (d) calibration/ uses only crate::output::table and crate::calibration (sweep.rs also run, scene), not $path" ;;
+        *) report "$where: rule (d) calibration/ uses only crate::output::table, crate::output::plot and crate::calibration (sweep.rs also run, scene), not $path" ;;
       esac ;;
   esac
 done <<< "$paths"

@@ -1181,30 +1181,7 @@ const FIT_PLOT_PY: &str = include_str!("fit_plot.py");
 /// Draw `dir/fit.png` from `dir/fit_curves.csv` with python3 and matplotlib; the error
 /// says what is missing and how to get it.
 pub fn plot(dir: &Path) -> Result<(), String> {
-    use std::io::Write;
-    use std::process::{Command, Stdio};
-    let mut child = Command::new("python3")
-        .arg("-")
-        .arg(dir)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("python3 not found ({e}); install python3 and matplotlib (`python3 -m pip install matplotlib`) and rerun, or plot fit_curves.csv yourself"))?;
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(FIT_PLOT_PY.as_bytes())
-        .map_err(|e| e.to_string())?;
-    let out = child.wait_with_output().map_err(|e| e.to_string())?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        let err = String::from_utf8_lossy(&out.stderr);
-        let last = err.lines().last().unwrap_or("").to_string();
-        Err(format!("the plot script failed ({last}); it needs matplotlib (`python3 -m pip install matplotlib`)"))
-    }
+    crate::output::plot::draw(FIT_PLOT_PY, dir, "plot fit_curves.csv yourself")
 }
 
 #[cfg(test)]

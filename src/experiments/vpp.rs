@@ -671,32 +671,7 @@ const SAMPLE_PLOT_PY: &str = include_str!("sample_plot.py");
 /// Draw `dir/stress_strain.png` with python3 and matplotlib; the error says what is
 /// missing.
 pub fn plot_stress_strain(dir: &std::path::Path) -> Result<(), String> {
-    use std::io::Write;
-    use std::process::{Command, Stdio};
-    let mut child = Command::new("python3")
-        .arg("-")
-        .arg(dir)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("python3 not found ({e}); install python3 and matplotlib (`pip install matplotlib`), or plot stress_strain.csv yourself"))?;
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(SAMPLE_PLOT_PY.as_bytes())
-        .map_err(|e| e.to_string())?;
-    let out = child.wait_with_output().map_err(|e| e.to_string())?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        let err = String::from_utf8_lossy(&out.stderr);
-        let last = err.lines().last().unwrap_or("").to_string();
-        Err(format!(
-            "the plot script failed ({last}); it needs matplotlib (`pip install matplotlib`)"
-        ))
-    }
+    crate::output::plot::draw(SAMPLE_PLOT_PY, dir, "plot stress_strain.csv yourself")
 }
 
 #[cfg(test)]

@@ -4,6 +4,7 @@
 //! output step, so writers never reach into the simulation's internals.
 
 pub mod hdf5;
+pub mod plot;
 pub mod probes;
 pub mod series;
 pub mod table;
