@@ -179,6 +179,53 @@ enum Command {
         #[arg(long, value_name = "EPS", default_value_t = jamdem::calibration::fit::STRAIN_MIN)]
         strain_min: f64,
     },
+    /// Write the JC-p model at one vacuum as an LS-DYNA keyword file:
+    /// *MAT_PLASTICITY_COMPRESSION_TENSION (MAT_124) with its *DEFINE_CURVEs, in mm, s,
+    /// tonne, N, MPa (README "Calibration").
+    Lsdyna {
+        /// A fit.toml of `jamdem fit` or a constants file like calibration/table1.toml.
+        #[arg(value_name = "FIT_OR_TABLE")]
+        input: PathBuf,
+        /// The vacuum p [MPa], 0 to 0.1 (0.05 for 50 kPa).
+        #[arg(long, value_name = "P", allow_negative_numbers = true)]
+        vacuum: f64,
+        /// Strain rates of the rate-scaling curves [1/s], comma-separated (default
+        /// 1e-3 to 1e3 times the reference rate, four a decade; rate 0 is added).
+        #[arg(long, value_name = "R1,R2,...", value_delimiter = ',', allow_negative_numbers = true)]
+        rates: Option<Vec<f64>>,
+        /// Total strains of the yield curves' points, comma-separated (default 0.2 % to 30 %).
+        #[arg(long, value_name = "E1,E2,...", value_delimiter = ',', allow_negative_numbers = true)]
+        strains: Option<Vec<f64>>,
+        /// Keyword file to write.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        /// Where a branch missing from a one-branch fit.toml comes from (default: refuse).
+        #[arg(long, value_enum, value_name = "FROM")]
+        other_branch: Option<OtherBranchArg>,
+        /// Bulk density [kg/m³] (default 0.57 × 1410 = 803.7: the packing fraction of
+        /// the paper's sample times POM's density).
+        #[arg(long, value_name = "KG_M3")]
+        density: Option<f64>,
+        /// Young's modulus E [MPa] (default: the compression curve's stress at
+        /// --yield-strain over that strain).
+        #[arg(long, value_name = "MPA", allow_negative_numbers = true)]
+        young: Option<f64>,
+        /// Elastic strain at first yield in compression that sets the default E (0.001).
+        #[arg(long, value_name = "EPS", conflicts_with = "young")]
+        yield_strain: Option<f64>,
+        /// Poisson ratio (default 0.3).
+        #[arg(long, value_name = "NU")]
+        poisson: Option<f64>,
+        /// Material id MID; the curves get 1000·MID + 1 … 4.
+        #[arg(long, value_name = "MID", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=999_999))]
+        mid: u32,
+        /// PC [MPa] (default: a third of the compression curve's first stress).
+        #[arg(long, value_name = "MPA")]
+        pc: Option<f64>,
+        /// PT [MPa] (default: a third of the tension curve's first stress).
+        #[arg(long, value_name = "MPA")]
+        pt: Option<f64>,
+    },
     /// Validate a scene and print derived quantities (masses, E*, Rayleigh step, contact time).
     Check {
         /// Scene file (TOML).
@@ -294,6 +341,53 @@ fn main() -> ExitCode {
             fix,
             strain_min,
         } => fit(inputs, branch, out, rate_ref, fix, strain_min),
+        Command::Lsdyna {
+            input,
+            vacuum,
+            rates,
+            strains,
+            out,
+            other_branch,
+            density,
+            young,
+            yield_strain,
+            poisson,
+            mid,
+            pc,
+            pt,
+        } => {
+            use jamdem::calibration::lsdyna::{self, OtherBranch, Request};
+            let mut req = Request::new(input, vacuum, out);
+            req.rates = rates;
+            req.strains = strains;
+            req.other_branch = match other_branch {
+                None => OtherBranch::Refuse,
+                Some(OtherBranchArg::Table1) => OtherBranch::Table1,
+            };
+            req.density_kg_m3 = density;
+            req.young_mpa = young;
+            req.yield_strain = yield_strain;
+            req.poisson = poisson;
+            req.mid = mid;
+            req.pc_mpa = pc;
+            req.pt_mpa = pt;
+            req.command = std::env::args()
+                .skip(1)
+                .collect::<Vec<_>>()
+                .join(" ");
+            req.command.insert_str(0, "jamdem ");
+            match lsdyna::run(&req) {
+                Ok(o) => {
+                    print!("{}", o.summary);
+                    eprintln!("wrote {}", o.out.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
         Command::Check { scene, overrides } => match check(&scene, &overrides.set) {
             Ok(text) => {
                 print!("{text}");
@@ -305,6 +399,13 @@ fn main() -> ExitCode {
             }
         },
     }
+}
+
+/// `lsdyna --other-branch`.
+#[derive(Clone, Copy, ValueEnum)]
+enum OtherBranchArg {
+    /// Take the missing branch from Table 1 (calibration/table1.toml, built in).
+    Table1,
 }
 
 /// `fit --branch`.

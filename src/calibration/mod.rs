@@ -1,7 +1,9 @@
 //! The continuum calibration pipeline (docs/PHYSICS.md §6): the paper's JC-p model
 //! ([`jcp`]) and its fit to the stress–strain curves of run folders and CSV files
-//! ([`fit`], `jamdem fit`). It reads run folders through [`crate::output::table`],
+//! ([`fit`], `jamdem fit`), and the model at one vacuum as an LS-DYNA MAT_124 card
+//! ([`lsdyna`], `jamdem lsdyna`). It reads run folders through [`crate::output::table`],
 //! never the engine's internals.
 
 pub mod fit;
 pub mod jcp;
+pub mod lsdyna;
