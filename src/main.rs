@@ -191,10 +191,20 @@ enum Command {
         vacuum: f64,
         /// Strain rates of the rate-scaling curves [1/s], comma-separated (default
         /// 1e-3 to 1e3 times the reference rate, four a decade; rate 0 is added).
-        #[arg(long, value_name = "R1,R2,...", value_delimiter = ',', allow_negative_numbers = true)]
+        #[arg(
+            long,
+            value_name = "R1,R2,...",
+            value_delimiter = ',',
+            allow_negative_numbers = true
+        )]
         rates: Option<Vec<f64>>,
         /// Total strains of the yield curves' points, comma-separated (default 0.2 % to 30 %).
-        #[arg(long, value_name = "E1,E2,...", value_delimiter = ',', allow_negative_numbers = true)]
+        #[arg(
+            long,
+            value_name = "E1,E2,...",
+            value_delimiter = ',',
+            allow_negative_numbers = true
+        )]
         strains: Option<Vec<f64>>,
         /// Keyword file to write.
         #[arg(long, value_name = "FILE")]
@@ -371,10 +381,7 @@ fn main() -> ExitCode {
             req.mid = mid;
             req.pc_mpa = pc;
             req.pt_mpa = pt;
-            req.command = std::env::args()
-                .skip(1)
-                .collect::<Vec<_>>()
-                .join(" ");
+            req.command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
             req.command.insert_str(0, "jamdem ");
             match lsdyna::run(&req) {
                 Ok(o) => {

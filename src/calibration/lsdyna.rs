@@ -48,8 +48,8 @@ pub const YIELD_STRAIN: f64 = 0.001;
 /// Default total strains of the yield curves' points (those at or below the strain where
 /// the elastic line meets the curve are left out): dense where `ε^n` bends, to 30 %.
 pub const STRAINS: [f64; 20] = [
-    0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09,
-    0.10, 0.12, 0.15, 0.20, 0.25, 0.30,
+    0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09, 0.10,
+    0.12, 0.15, 0.20, 0.25, 0.30,
 ];
 
 /// Default rates of the rate-scaling curves: `ε̇₀ · 10^(k/4)`, `k = −12 … 12` (10⁻³ to 10³
@@ -207,9 +207,7 @@ pub fn load_source(path: &Path, other: OtherBranch) -> Result<Source, String> {
         let list = t
             .get("constants")
             .and_then(|c| c.as_array())
-            .ok_or_else(|| {
-                key_err(&file, &format!("{b}.constants"), "missing or not an array")
-            })?;
+            .ok_or_else(|| key_err(&file, &format!("{b}.constants"), "missing or not an array"))?;
         let mut vals = [None; 8];
         for (i, c) in list.iter().enumerate() {
             let key = format!("{b}.constants[{i}]");
@@ -224,10 +222,9 @@ pub fn load_source(path: &Path, other: OtherBranch) -> Result<Source, String> {
                     &format!("unknown constant \"{name}\""),
                 )
             })?;
-            let value = c.get("value").and_then(|x| {
-                x.as_float()
-                    .or_else(|| x.as_integer().map(|i| i as f64))
-            });
+            let value = c
+                .get("value")
+                .and_then(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)));
             vals[k] = Some(value.ok_or_else(|| {
                 key_err(&file, &format!("{key}.value"), "missing or not a number")
             })?);
@@ -238,12 +235,16 @@ pub fn load_source(path: &Path, other: OtherBranch) -> Result<Source, String> {
                 key_err(
                     &file,
                     &format!("{b}.constants"),
-                    &format!("no constant named \"{}\"", crate::calibration::jcp::NAMES[k]),
+                    &format!(
+                        "no constant named \"{}\"",
+                        crate::calibration::jcp::NAMES[k]
+                    ),
                 )
             })?;
         }
         let c = Constants::from_array(a);
-        c.check().map_err(|e| key_err(&file, b.name(), &e.to_string()))?;
+        c.check()
+            .map_err(|e| key_err(&file, b.name(), &e.to_string()))?;
         Ok(Some(c))
     };
     let comp = branch(Branch::Compression)?;
@@ -265,7 +266,11 @@ pub fn load_source(path: &Path, other: OtherBranch) -> Result<Source, String> {
             } else {
                 Branch::Tension
             };
-            let have = if c.is_some() { "compression" } else { "tension" };
+            let have = if c.is_some() {
+                "compression"
+            } else {
+                "tension"
+            };
             if other == OtherBranch::Refuse {
                 return Err(format!(
                     "{file}: key `{missing}` missing: this fit has the {have} branch only and MAT_124 needs both; fit both branches (`jamdem fit --branch both` on compression and tension curves) or pass `--other-branch table1` to take {missing} from Table 1"
@@ -309,7 +314,11 @@ pub fn real(v: f64, width: usize) -> String {
         let s = format!("{v:.d$e}");
         let (m, e) = s.split_once('e').expect("Rust's {:e} has an exponent");
         let e: i32 = e.parse().expect("an integer exponent");
-        let m = if d == 0 { format!("{m}.") } else { m.to_string() };
+        let m = if d == 0 {
+            format!("{m}.")
+        } else {
+            m.to_string()
+        };
         let out = format!("{m}E{}{:02}", if e < 0 { '-' } else { '+' }, e.abs());
         if out.len() < width {
             return format!("{out:>width$}");
@@ -388,7 +397,9 @@ fn positive(what: &str, v: f64) -> Result<f64, String> {
 /// last bit.
 fn first_yield(c: &Constants, p: f64, rate_ref: f64, e: f64) -> Result<f64, String> {
     let g = |x: f64| -> Result<f64, String> {
-        Ok(e * x - c.sigma(x, rate_ref, p, rate_ref).map_err(|e| e.to_string())?)
+        Ok(e * x
+            - c.sigma(x, rate_ref, p, rate_ref)
+                .map_err(|e| e.to_string())?)
     };
     let mut lo = 0.0;
     let mut hi = None;
@@ -626,7 +637,11 @@ pub fn build(src: &Source, req: &Request) -> Result<Card, String> {
     line(format!("E = {e} MPa: {young_note}."));
     line(format!(
         "PR = {pr}{}: not given by JC-p; default 0.3, a dense granular packing's value.",
-        if req.poisson.is_some() { " (--poisson)" } else { "" }
+        if req.poisson.is_some() {
+            " (--poisson)"
+        } else {
+            ""
+        }
     ));
     line("Yield curves (LCIDC, LCIDT), at eps0_dot: a point at total strain eps has the abscissa eps_p = eps - sigma(eps)/E (JC-p's eps is total strain); the first point, eps_p = 0, is where E*eps meets sigma(eps), so a uniaxial test follows E*eps, then JC-p.".into());
     line(format!(
@@ -706,7 +721,9 @@ pub fn render(card: &Card) -> String {
     let [yc, yt, rc, rt] = &card.curves;
     let i = |v: u32| v.to_string();
     s.push_str("*MAT_PLASTICITY_COMPRESSION_TENSION\n");
-    s.push_str(&names10(&["MID", "RO", "E", "PR", "C", "P", "FAIL", "TDEL"]));
+    s.push_str(&names10(&[
+        "MID", "RO", "E", "PR", "C", "P", "FAIL", "TDEL",
+    ]));
     s.push('\n');
     s.push_str(&fields10(&[
         i(card.mid),
@@ -800,10 +817,19 @@ pub fn run(req: &Request) -> Result<Outcome, String> {
         card.mid, req.vacuum_mpa, card.e, card.ro, card.pr, card.pc, card.pt
     );
     for c in &card.curves {
-        let _ = writeln!(summary, "  curve {}: {} points, {}", c.lcid, c.a.len(), c.title);
+        let _ = writeln!(
+            summary,
+            "  curve {}: {} points, {}",
+            c.lcid,
+            c.a.len(),
+            c.title
+        );
     }
     if let Some(b) = src.borrowed {
-        let _ = writeln!(summary, "  {b} branch taken from Table 1 (--other-branch table1)");
+        let _ = writeln!(
+            summary,
+            "  {b} branch taken from Table 1 (--other-branch table1)"
+        );
     }
     Ok(Outcome {
         out: req.out.clone(),
