@@ -21,10 +21,12 @@ fi
 
 # h5py and numpy read the HDF5 snapshots in tests/outputs.rs (the writer is pure Rust,
 # so no system HDF5 library is needed); matplotlib draws the cross-check and fit plots;
-# scipy fits JC-p independently in tests/calibration.rs (tests/py/fit_scipy.py).
-if ! python3 -c 'import h5py, numpy, matplotlib, scipy' 2>/dev/null; then
-  echo "installing h5py, numpy, matplotlib and scipy for the output tests, plots and the fit check"
-  python3 -m pip install --quiet h5py numpy matplotlib scipy
+# scipy fits JC-p independently in tests/calibration.rs (tests/py/fit_scipy.py);
+# ansys-dyna-core's keyword deck reads the LS-DYNA card back in tests/lsdyna.rs
+# (tests/py/read_keyword.py).
+if ! python3 -c 'import h5py, numpy, matplotlib, scipy, ansys.dyna.core.lib.deck' 2>/dev/null; then
+  echo "installing h5py, numpy, matplotlib, scipy and ansys-dyna-core for the output tests, plots, the fit check and the keyword reader"
+  python3 -m pip install --quiet h5py numpy matplotlib scipy ansys-dyna-core
 fi
 
 cargo build --release --bins

@@ -109,11 +109,15 @@ fn int(f: &str) -> i64 {
         .unwrap_or_else(|e| panic!("{f:?} is not an integer: {e}"))
 }
 
+/// A curve as this test reads it: title, header reals (SFA, SFO, OFFA, OFFO at 1–4),
+/// points.
+type CurveRead = (String, [f64; 7], Vec<(f64, f64)>);
+
 /// The card as this test reads it: material fields by name, curves by LCID.
 #[derive(Debug)]
 struct Card {
     mat: BTreeMap<&'static str, f64>,
-    curves: BTreeMap<i64, (String, [f64; 7], Vec<(f64, f64)>)>,
+    curves: BTreeMap<i64, CurveRead>,
 }
 
 const MAT_CARDS: [&[&str]; 4] = [

@@ -428,6 +428,17 @@ fn first_yield(c: &Constants, p: f64, rate_ref: f64, e: f64) -> Result<f64, Stri
     Ok(hi)
 }
 
+/// Refuse constants whose yield stress at zero strain, `α + βp`, is not positive at `p`.
+fn initial_yield(branch: Branch, c: &Constants, p: f64) -> Result<f64, String> {
+    let s0 = c.alpha + c.beta * p;
+    if s0 <= 0.0 {
+        return Err(format!(
+            "{branch}: the yield stress at zero strain alpha + beta p = {s0} MPa at p = {p} MPa is not positive; MAT_124 needs a positive initial yield stress (these constants do not give one at this vacuum)"
+        ));
+    }
+    Ok(s0)
+}
+
 /// The yield curve of `branch` at vacuum `p`: `(ε_p, σ, ε)` per point, the first at
 /// `ε_p = 0`.
 #[allow(clippy::type_complexity)]
@@ -439,12 +450,7 @@ fn yield_curve(
     e: f64,
     strains: &[f64],
 ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>), String> {
-    let s0 = c.alpha + c.beta * p;
-    if s0 <= 0.0 {
-        return Err(format!(
-            "{branch}: the yield stress at zero strain alpha + beta p = {s0} MPa at p = {p} MPa is not positive; MAT_124 needs a positive initial yield stress (these constants do not give one at this vacuum)"
-        ));
-    }
+    initial_yield(branch, c, p)?;
     let eps0 = first_yield(c, p, rate_ref, e).map_err(|m| format!("{branch}: {m}"))?;
     let sig = |x: f64| c.sigma(x, rate_ref, p, rate_ref).map_err(|e| e.to_string());
     let (mut ep, mut s, mut tot) = (vec![0.0], vec![sig(eps0)?], vec![eps0]);
@@ -497,6 +503,7 @@ pub fn build(src: &Source, req: &Request) -> Result<Card, String> {
                 "{b}: the exponent upsilon - chi p = {n} at p = {p} MPa is not positive: JC-p has no hardening curve at this vacuum"
             ));
         }
+        initial_yield(b, c, p)?;
     }
     let mut rates = match &req.rates {
         Some(r) => r.clone(),
@@ -547,7 +554,10 @@ pub fn build(src: &Source, req: &Request) -> Result<Card, String> {
             young_note = format!(
                 "sigma_c(eps_y)/eps_y, eps_y = {ey}: the compression curve reached at {ey} elastic strain"
             );
-            positive("E = sigma_c(eps_y)/eps_y [MPa]", s / ey)?
+            positive(
+                "E = sigma_c(eps_y)/eps_y [MPa] (the compression curve falls below 0 there; give --young)",
+                s / ey,
+            )?
         }
     };
     let e = as_written10(e);
