@@ -30,9 +30,10 @@ $   conversion to true stress and logarithmic strain (about 5 % apart at 10 %
 $   strain).
 $ Rate curves (LCSRC, LCSRT): the factor 1 + (xi - mu p) ln(rate/eps0_dot)
 $   against the effective strain rate [1/s]; the point at rate 0 holds the
-$   lowest rate's factor. SRFLAG = 0: total strain rate (JC-p's rate is the
-$   test's total rate). C = P = 0: no Cowper-Symonds term, the rate effect is in
-$   LCSRC/LCSRT.
+$   lowest rate's factor. Linear interpolation between the tabulated rates
+$   (LS-DYNA's) departs from the formula by at most 3.01e-3. SRFLAG = 0: total
+$   strain rate (JC-p's rate is the test's total rate). C = P = 0: no
+$   Cowper-Symonds term, the rate effect is in LCSRC/LCSRT.
 $ PC = 0.01629, PT = 0.001421 MPa: by default the mean stress (pressure) of a
 $   uniaxial test at first yield, sigma/3, so uniaxial tests use one branch from
 $   first yield on, as JC-p picks the branch by the sign of I_sigma; between -PT

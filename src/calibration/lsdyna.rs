@@ -53,8 +53,9 @@ pub const STRAINS: [f64; 20] = [
 ];
 
 /// Default rates of the rate-scaling curves: `ε̇₀ · 10^(k/4)`, `k = −12 … 12` (10⁻³ to 10³
-/// times `ε̇₀`, four points a decade, so LS-DYNA's linear interpolation of the log
-/// factor stays within 0.3 % of it), after the point at rate 0.
+/// times `ε̇₀`, four points a decade: LS-DYNA's linear interpolation between them departs
+/// from the log by at most 0.041 `|Ξ − μp|`, 0.004 for Table 1; the header states it), after
+/// the point at rate 0.
 pub fn default_rates(rate_ref: f64) -> Vec<f64> {
     (-12..=12)
         .map(|k| rate_ref * 10f64.powf(k as f64 / 4.0))
@@ -584,7 +585,7 @@ pub fn build(src: &Source, req: &Request) -> Result<Card, String> {
         let mut a = vec![0.0];
         let mut o = vec![];
         for &r in &rates {
-            // The factor through jcp.rs: sigma at rate r over sigma at the reference rate.
+            // The factor of jcp.rs's eq. 3 (its `Terms`, the strain is immaterial).
             let t = c
                 .terms(0.05, r, p, rate_ref)
                 .map_err(|e| format!("{b} rate factor: {e}"))?;
@@ -602,6 +603,20 @@ pub fn build(src: &Source, req: &Request) -> Result<Card, String> {
             o,
             total_strain: vec![],
         });
+    }
+    // How far LS-DYNA's linear interpolation between the tabulated rates departs from
+    // the log (sampled at 64 points an interval; rates above the first).
+    let mut interp_err: f64 = 0.0;
+    for (b, rc) in Branch::ALL.into_iter().zip(&rate_curves) {
+        let k = m.branch(b).xi - m.branch(b).mu * p;
+        for i in 1..rc.a.len() - 1 {
+            let (r0, r1, f0, f1) = (rc.a[i], rc.a[i + 1], rc.o[i], rc.o[i + 1]);
+            for j in 1..64 {
+                let t = j as f64 / 64.0;
+                let exact = 1.0 + k * ((r0 + t * (r1 - r0)) / rate_ref).ln();
+                interp_err = interp_err.max((f0 + t * (f1 - f0) - exact).abs());
+            }
+        }
     }
     let pc = match req.pc_mpa {
         Some(v) => positive("--pc [MPa]", v)?,
@@ -659,7 +674,7 @@ pub fn build(src: &Source, req: &Request) -> Result<Card, String> {
         yc.total_strain[0], yt.total_strain[0]
     ));
     line("Stress and strain are JC-p's engineering measures, written as they are: no conversion to true stress and logarithmic strain (about 5 % apart at 10 % strain).".into());
-    line("Rate curves (LCSRC, LCSRT): the factor 1 + (xi - mu p) ln(rate/eps0_dot) against the effective strain rate [1/s]; the point at rate 0 holds the lowest rate's factor. SRFLAG = 0: total strain rate (JC-p's rate is the test's total rate). C = P = 0: no Cowper-Symonds term, the rate effect is in LCSRC/LCSRT.".into());
+    line(format!("Rate curves (LCSRC, LCSRT): the factor 1 + (xi - mu p) ln(rate/eps0_dot) against the effective strain rate [1/s]; the point at rate 0 holds the lowest rate's factor. Linear interpolation between the tabulated rates (LS-DYNA's) departs from the formula by at most {interp_err:.2e}. SRFLAG = 0: total strain rate (JC-p's rate is the test's total rate). C = P = 0: no Cowper-Symonds term, the rate effect is in LCSRC/LCSRT."));
     line(format!(
         "PC = {pc}, PT = {pt} MPa{}: by default the mean stress (pressure) of a uniaxial test at first yield, sigma/3, so uniaxial tests use one branch from first yield on, as JC-p picks the branch by the sign of I_sigma; between -PT and PC LS-DYNA interpolates the two curves.",
         if req.pc_mpa.is_some() || req.pt_mpa.is_some() {
@@ -914,6 +929,12 @@ mod tests {
         assert!((rc.o[at_ref] - 1.0).abs() < 1e-15);
         let f = 1.0 + (0.0896 - 0.33 * 0.05) * (1e3f64).ln();
         assert!((rc.o.last().unwrap() - f).abs() < 1e-12);
+        // The interpolation error the header states: for four rates a decade the chord of
+        // ln departs from it by at most 0.041232 (by hand: the maximum of
+        // ln(1 + t(q − 1)) − t ln q, q = 10^0.25, at t = (q − 1 − ln q)/((q − 1) ln q)),
+        // times the compression's 0.0731 = 3.014e-3.
+        let hdr = card.header.join(" ");
+        assert!(hdr.contains("by at most 3.01e-3"), "{hdr}");
     }
 
     #[test]
