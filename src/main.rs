@@ -20,6 +20,14 @@ Examples:
   jamdem export --to liggghts scenes/two_sphere.toml --out peers/two_sphere
   jamdem crosscheck scenes/crosscheck/two_sphere_e05.toml --with both";
 
+const SWEEP_EXAMPLES: &str = "\
+Examples:
+  jamdem sweep calibration/vacuum_sweep.toml --plan          # list the runs and samples, run nothing
+  jamdem sweep calibration/vacuum_sweep.toml --jobs 2        # all runs here, 2 at a time
+  jamdem sweep calibration/vacuum_sweep.toml --shard 0/3     # the first of 3 parts
+  jamdem sweep calibration/vacuum_sweep.toml --collect       # merge the parts' indexes
+  jamdem sweep calibration/vacuum_sweep.toml --slurm 3       # write a Slurm job array of 3 shards";
+
 #[derive(Parser)]
 #[command(name = "jamdem", version, about = "Discrete-element simulator of granular jamming", after_help = EXAMPLES)]
 struct Cli {
@@ -182,59 +190,35 @@ enum Command {
     /// Write the JC-p model at one vacuum as an LS-DYNA keyword file:
     /// *MAT_PLASTICITY_COMPRESSION_TENSION (MAT_124) with its *DEFINE_CURVEs, in mm, s,
     /// tonne, N, MPa (README "Calibration").
-    Lsdyna {
-        /// A fit.toml of `jamdem fit` or a constants file like calibration/table1.toml.
-        #[arg(value_name = "FIT_OR_TABLE")]
-        input: PathBuf,
-        /// The vacuum p [MPa], 0 to 0.1 (0.05 for 50 kPa).
-        #[arg(long, value_name = "P", allow_negative_numbers = true)]
-        vacuum: f64,
-        /// Strain rates of the rate-scaling curves [1/s], comma-separated (default
-        /// 1e-3 to 1e3 times the reference rate, four a decade; rate 0 is added).
-        #[arg(
-            long,
-            value_name = "R1,R2,...",
-            value_delimiter = ',',
-            allow_negative_numbers = true
-        )]
-        rates: Option<Vec<f64>>,
-        /// Total strains of the yield curves' points, comma-separated (default 0.2 % to 30 %).
-        #[arg(
-            long,
-            value_name = "E1,E2,...",
-            value_delimiter = ',',
-            allow_negative_numbers = true
-        )]
-        strains: Option<Vec<f64>>,
-        /// Keyword file to write.
+    Lsdyna(LsdynaArgs),
+    /// Run a sweep file: the cross product of its axes over a base scene, each sample
+    /// prepared once and every loading run started from it, recorded in index.csv.
+    #[command(after_help = SWEEP_EXAMPLES)]
+    Sweep {
+        /// Sweep file (TOML; see the README, "Sweeps").
+        file: PathBuf,
+        /// Runs at a time (default: the cores / the sweep's threads per run).
+        #[arg(long, value_parser = thread_count)]
+        jobs: Option<u64>,
+        /// Run only the I-th of N disjoint parts (0-based), with its own index file.
+        #[arg(long, value_name = "I/N", conflicts_with_all = ["slurm", "collect"])]
+        shard: Option<jamdem::calibration::sweep::Shard>,
+        /// Write sweep.sbatch (a job array of TASKS shards) and collect.sbatch instead of running.
+        #[arg(long, value_name = "TASKS", conflicts_with = "collect")]
+        slurm: Option<usize>,
+        /// Merge the shards' indexes into index.csv.
+        #[arg(long)]
+        collect: bool,
+        /// Run the rows of a GrainLearning parameter table (its columns name axes,
+        /// shortcuts or scene keys) instead of the cross product.
         #[arg(long, value_name = "FILE")]
-        out: PathBuf,
-        /// Where a branch missing from a one-branch fit.toml comes from (default: refuse).
-        #[arg(long, value_enum, value_name = "FROM")]
-        other_branch: Option<OtherBranchArg>,
-        /// Bulk density [kg/m³] (default 0.57 × 1410 = 803.7: the packing fraction of
-        /// the paper's sample times POM's density).
-        #[arg(long, value_name = "KG_M3")]
-        density: Option<f64>,
-        /// Young's modulus E [MPa] (default: the compression curve's stress at
-        /// --yield-strain over that strain).
-        #[arg(long, value_name = "MPA", allow_negative_numbers = true)]
-        young: Option<f64>,
-        /// Elastic strain at first yield in compression that sets the default E (0.001).
-        #[arg(long, value_name = "EPS", conflicts_with = "young")]
-        yield_strain: Option<f64>,
-        /// Poisson ratio (default 0.3).
-        #[arg(long, value_name = "NU")]
-        poisson: Option<f64>,
-        /// Material id MID; the curves get 1000·MID + 1 … 4.
-        #[arg(long, value_name = "MID", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=999_999))]
-        mid: u32,
-        /// PC [MPa] (default: a third of the compression curve's first stress).
-        #[arg(long, value_name = "MPA")]
-        pc: Option<f64>,
-        /// PT [MPa] (default: a third of the tension curve's first stress).
-        #[arg(long, value_name = "MPA")]
-        pt: Option<f64>,
+        table: Option<PathBuf>,
+        /// Print the runs and their preparations, and run nothing.
+        #[arg(long = "plan", conflicts_with_all = ["slurm", "collect"])]
+        plan_only: bool,
+        /// Output root instead of the sweep file's `out`.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Validate a scene and print derived quantities (masses, E*, Rayleigh step, contact time).
     Check {
@@ -243,6 +227,26 @@ enum Command {
         #[command(flatten)]
         overrides: Overrides,
     },
+}
+
+/// After a VPP run: the JC-p curve of Table 1 at the run's vacuum and rate beside it
+/// (`jcp_table1.csv`), and `stress_strain.png` drawn again with it. A failure is a
+/// warning: the run's own outputs are complete.
+fn jcp_overlay(dir: &std::path::Path, quiet: bool) {
+    use jamdem::calibration::{jcp::Table1, overlay};
+    match overlay::write(dir, &Table1::shipped().model(), "Table 1") {
+        Ok(path) => {
+            if let Err(e) = jamdem::experiments::vpp::plot_stress_strain(dir) {
+                eprintln!("warning: stress_strain.png without the JC-p curve: {e}");
+            } else if !quiet {
+                eprintln!(
+                    "JC-p (Table 1) at the run's vacuum and rate: {} (drawn in stress_strain.png)",
+                    path.display()
+                );
+            }
+        }
+        Err(e) => eprintln!("warning: no JC-p curve beside the run: {e}"),
+    }
 }
 
 fn main() -> ExitCode {
@@ -271,6 +275,9 @@ fn main() -> ExitCode {
             };
             match run(&cfg) {
                 Ok(o) => {
+                    if !o.halted && o.dir.join("stress_strain.csv").is_file() {
+                        jcp_overlay(&o.dir, quiet);
+                    }
                     if !quiet {
                         let s = &o.summary;
                         eprintln!(
@@ -351,50 +358,27 @@ fn main() -> ExitCode {
             fix,
             strain_min,
         } => fit(inputs, branch, out, rate_ref, fix, strain_min),
-        Command::Lsdyna {
-            input,
-            vacuum,
-            rates,
-            strains,
+        Command::Lsdyna(args) => lsdyna(args),
+        Command::Sweep {
+            file,
+            jobs,
+            shard,
+            slurm,
+            collect,
+            plan_only,
+            table,
             out,
-            other_branch,
-            density,
-            young,
-            yield_strain,
-            poisson,
-            mid,
-            pc,
-            pt,
-        } => {
-            use jamdem::calibration::lsdyna::{self, OtherBranch, Request};
-            let mut req = Request::new(input, vacuum, out);
-            req.rates = rates;
-            req.strains = strains;
-            req.other_branch = match other_branch {
-                None => OtherBranch::Refuse,
-                Some(OtherBranchArg::Table1) => OtherBranch::Table1,
-            };
-            req.density_kg_m3 = density;
-            req.young_mpa = young;
-            req.yield_strain = yield_strain;
-            req.poisson = poisson;
-            req.mid = mid;
-            req.pc_mpa = pc;
-            req.pt_mpa = pt;
-            req.command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
-            req.command.insert_str(0, "jamdem ");
-            match lsdyna::run(&req) {
-                Ok(o) => {
-                    print!("{}", o.summary);
-                    eprintln!("wrote {}", o.out.display());
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(2)
-                }
-            }
-        }
+        } => sweep(jamdem::calibration::sweep::SweepOptions {
+            file,
+            out,
+            jobs: jobs.map(|j| j as usize),
+            shard,
+            slurm,
+            collect,
+            plan_only,
+            table,
+            exe: None,
+        }),
         Command::Check { scene, overrides } => match check(&scene, &overrides.set) {
             Ok(text) => {
                 print!("{text}");
@@ -405,6 +389,110 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+    }
+}
+
+/// `jamdem lsdyna`'s arguments.
+#[derive(Args)]
+struct LsdynaArgs {
+    /// A fit.toml of `jamdem fit` or a constants file like calibration/table1.toml.
+    #[arg(value_name = "FIT_OR_TABLE")]
+    input: PathBuf,
+    /// The vacuum p [MPa], 0 to 0.1 (0.05 for 50 kPa).
+    #[arg(long, value_name = "P", allow_negative_numbers = true)]
+    vacuum: f64,
+    /// Strain rates of the rate-scaling curves [1/s], comma-separated (default
+    /// 1e-3 to 1e3 times the reference rate, four a decade; rate 0 is added).
+    #[arg(
+        long,
+        value_name = "R1,R2,...",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    rates: Option<Vec<f64>>,
+    /// Total strains of the yield curves' points, comma-separated (default 0.2 % to 30 %).
+    #[arg(
+        long,
+        value_name = "E1,E2,...",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    strains: Option<Vec<f64>>,
+    /// Keyword file to write.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Where a branch missing from a one-branch fit.toml comes from (default: refuse).
+    #[arg(long, value_enum, value_name = "FROM")]
+    other_branch: Option<OtherBranchArg>,
+    /// Bulk density [kg/m³] (default 0.57 × 1410 = 803.7: the packing fraction of
+    /// the paper's sample times POM's density).
+    #[arg(long, value_name = "KG_M3")]
+    density: Option<f64>,
+    /// Young's modulus E [MPa] (default: the compression curve's stress at
+    /// --yield-strain over that strain).
+    #[arg(long, value_name = "MPA", allow_negative_numbers = true)]
+    young: Option<f64>,
+    /// Elastic strain at first yield in compression that sets the default E (0.001).
+    #[arg(long, value_name = "EPS", conflicts_with = "young")]
+    yield_strain: Option<f64>,
+    /// Poisson ratio (default 0.3).
+    #[arg(long, value_name = "NU")]
+    poisson: Option<f64>,
+    /// Material id MID; the curves get 1000·MID + 1 … 4.
+    #[arg(long, value_name = "MID", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=999_999))]
+    mid: u32,
+    /// PC [MPa] (default: a third of the compression curve's first stress).
+    #[arg(long, value_name = "MPA")]
+    pc: Option<f64>,
+    /// PT [MPa] (default: a third of the tension curve's first stress).
+    #[arg(long, value_name = "MPA")]
+    pt: Option<f64>,
+}
+
+/// `jamdem lsdyna`: exit 0 with the file written, 2 on an error.
+fn lsdyna(a: LsdynaArgs) -> ExitCode {
+    use jamdem::calibration::lsdyna::{self, OtherBranch, Request};
+    let LsdynaArgs {
+        input,
+        vacuum,
+        rates,
+        strains,
+        out,
+        other_branch,
+        density,
+        young,
+        yield_strain,
+        poisson,
+        mid,
+        pc,
+        pt,
+    } = a;
+    let mut req = Request::new(input, vacuum, out);
+    req.rates = rates;
+    req.strains = strains;
+    req.other_branch = match other_branch {
+        None => OtherBranch::Refuse,
+        Some(OtherBranchArg::Table1) => OtherBranch::Table1,
+    };
+    req.density_kg_m3 = density;
+    req.young_mpa = young;
+    req.yield_strain = yield_strain;
+    req.poisson = poisson;
+    req.mid = mid;
+    req.pc_mpa = pc;
+    req.pt_mpa = pt;
+    req.command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
+    req.command.insert_str(0, "jamdem ");
+    match lsdyna::run(&req) {
+        Ok(o) => {
+            print!("{}", o.summary);
+            eprintln!("wrote {}", o.out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
     }
 }
 
@@ -425,6 +513,34 @@ enum FitBranch {
 
 /// `jamdem fit`: exit 0 with the reports written (a missing plot is a warning), 2 on an
 /// error.
+/// `jamdem sweep`: run (or plan, shard, collect, script) a sweep file; exit 1 when a
+/// run failed, 2 when the sweep itself was refused.
+fn sweep(opts: jamdem::calibration::sweep::SweepOptions) -> ExitCode {
+    let (slurm, plan_only, collect) = (opts.slurm, opts.plan_only, opts.collect);
+    match jamdem::calibration::sweep::sweep(&opts) {
+        Ok(r) => {
+            for n in &r.notes {
+                eprintln!("{n}");
+            }
+            if slurm.is_none() && !plan_only {
+                eprintln!(
+                    "{} runs: {} skipped (done before), {} done, {} failed, {} pending; {} samples prepared; index: {}",
+                    r.runs, r.skipped, r.done, r.failed, r.pending, r.prepared, r.index.display()
+                );
+            }
+            if r.failed > 0 && !collect {
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
 fn fit(
     inputs: Vec<PathBuf>,
     branch: Option<FitBranch>,

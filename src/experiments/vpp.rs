@@ -222,7 +222,7 @@ pub struct Row {
 impl Sample {
     /// The sample made of `specimen` (its membrane and platens) in `sim`.
     pub fn of(sim: &Simulation, specimen: Specimen) -> Sample {
-        let m = &sim.membranes[specimen.membrane];
+        let m = &sim.model.membranes[specimen.membrane];
         // The sleeve's inner radius as built (the mould): from the scene, not from the
         // nodes, so a resumed run has the same A0.
         let r_nodes = m.radius;
@@ -266,7 +266,7 @@ impl Sample {
         reference: Reference,
         positions: &[(u32, [f64; 3])],
     ) -> Row {
-        let m = &sim.membranes[self.specimen.membrane];
+        let m = &sim.model.membranes[self.specimen.membrane];
         let p = &sim.particles;
         let gap = self.specimen.gap(sim);
         let volume = self.specimen.volume(sim);
@@ -300,7 +300,7 @@ impl Sample {
             .filter(|&i| p.kind[i] == ParticleKind::Grain)
             .map(|i| p.mass[i])
             .sum::<f64>()
-            * sim.gravity.dot(&n).abs()
+            * sim.settings.gravity.dot(&n).abs()
             / self.area0;
         let rate = self.specimen.axial_rate(sim, gap);
         let confining = if m.pressure > 0.0 { m.pressure } else { p_mean };
@@ -343,7 +343,7 @@ impl Sample {
     /// distance from the axis through that centre along the bottom platen's normal, less
     /// a node radius \[m\].
     fn sleeve_axis(&self, sim: &Simulation) -> (Vec3, f64) {
-        let m = &sim.membranes[self.specimen.membrane];
+        let m = &sim.model.membranes[self.specimen.membrane];
         let p = &sim.particles;
         let (_, n0) = Specimen::plane(sim, self.specimen.platens[0]);
         let ring = &m.caps[0];
@@ -432,7 +432,7 @@ impl Sample {
     /// that bracket its height (the lattice keeps its ring order and its nodes' angular
     /// order).
     pub fn grains_outside(&self, sim: &Simulation) -> usize {
-        let m = &sim.membranes[self.specimen.membrane];
+        let m = &sim.model.membranes[self.specimen.membrane];
         let p = &sim.particles;
         let (x0, n0) = Specimen::plane(sim, self.specimen.platens[0]);
         let (x1, n1) = Specimen::plane(sim, self.specimen.platens[1]);
@@ -589,7 +589,7 @@ impl Output for VppTest {
 
     fn write(&mut self, sim: &Simulation, stage: Stage) -> std::io::Result<()> {
         let row = self.sample.row(sim, self.reference.0, &self.positions);
-        let line = row.csv(stage.name, sim.time, sim.step);
+        let line = row.csv(stage.name, sim.clock.time, sim.clock.step);
         write_row(&mut self.file, &line).map_err(failed(format!(
             "cannot write stress_strain.csv in {}",
             self.dir.display()
@@ -671,32 +671,7 @@ const SAMPLE_PLOT_PY: &str = include_str!("sample_plot.py");
 /// Draw `dir/stress_strain.png` with python3 and matplotlib; the error says what is
 /// missing.
 pub fn plot_stress_strain(dir: &std::path::Path) -> Result<(), String> {
-    use std::io::Write;
-    use std::process::{Command, Stdio};
-    let mut child = Command::new("python3")
-        .arg("-")
-        .arg(dir)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("python3 not found ({e}); install python3 and matplotlib (`pip install matplotlib`), or plot stress_strain.csv yourself"))?;
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(SAMPLE_PLOT_PY.as_bytes())
-        .map_err(|e| e.to_string())?;
-    let out = child.wait_with_output().map_err(|e| e.to_string())?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        let err = String::from_utf8_lossy(&out.stderr);
-        let last = err.lines().last().unwrap_or("").to_string();
-        Err(format!(
-            "the plot script failed ({last}); it needs matplotlib (`pip install matplotlib`)"
-        ))
-    }
+    crate::output::plot::draw(SAMPLE_PLOT_PY, dir, "plot stress_strain.csv yourself")
 }
 
 #[cfg(test)]

@@ -47,27 +47,10 @@ constant rolling stiffness krot, adds a twisting spring ktwist and caps the bend
 eta (R1 + R2)/2 |F_n|, so jamdem does not translate its rolling law there; cross-check \
 rolling with LIGGGHTS, or switch it off (contact.rolling = false)";
 
-/// A peer code.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Peer {
-    /// LIGGGHTS-PUBLIC 3.8 (Debian `liggghts`).
-    Liggghts,
-    /// YADE 2023.02a (Debian `yade`).
-    Yade,
-}
+/// The peers are the scene's [`Peer`] (`crosscheck.peers`); what is done with each lives here.
+pub use crate::scene::Peer;
 
 impl Peer {
-    /// Every peer, in the order the CLI lists them.
-    pub const ALL: [Peer; 2] = [Peer::Liggghts, Peer::Yade];
-
-    /// Lower-case name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Peer::Liggghts => "liggghts",
-            Peer::Yade => "yade",
-        }
-    }
-
     /// Parse `liggghts` or `yade` (exactly a [`Peer::name`]).
     pub fn parse(s: &str) -> Option<Peer> {
         Peer::ALL.into_iter().find(|p| p.name() == s)
@@ -275,7 +258,7 @@ pub fn export(scene: &Scene, peer: Peer, dir: &Path) -> Result<Export, ExportErr
         .map_err(|e| ExportError(format!("the scene does not build: {e}")))?;
     let mut notes = Vec::new();
     check_common(scene, &sim, peer)?;
-    let steps = stage_steps(scene, sim.dt, &mut notes);
+    let steps = stage_steps(scene, sim.settings.dt, &mut notes);
     let probes = scene
         .probes(sim.particles.len())
         .map_err(|e| ExportError(e.to_string()))?;
@@ -332,7 +315,7 @@ pub fn export(scene: &Scene, peer: Peer, dir: &Path) -> Result<Export, ExportErr
 
 /// Refusals shared by both peers.
 fn check_common(scene: &Scene, sim: &Simulation, peer: Peer) -> Result<(), ExportError> {
-    if sim.opts.rolling && peer == Peer::Yade {
+    if sim.settings.opts.rolling && peer == Peer::Yade {
         return refuse(peer, YADE_NO_ROLLING);
     }
     if sim.particles.kind.contains(&ParticleKind::MembraneNode) {
@@ -424,6 +407,7 @@ fn header(
     wall_kind: &str,
 ) -> String {
     if sim
+        .model
         .walls
         .iter()
         .any(|w| matches!(w.material, WallMaterial::Rigid))
