@@ -486,26 +486,9 @@ fn title(t: String) -> String {
     t.replace(',', ";").chars().take(80).collect()
 }
 
-/// Build the card from `src` as `req` asks.
-pub fn build(src: &Source, req: &Request) -> Result<Card, String> {
-    let p = req.vacuum_mpa;
-    if !(p.is_finite() && (0.0..=VACUUM_MAX_MPA).contains(&p)) {
-        return Err(format!(
-            "--vacuum {p} MPa: allowed 0 to {VACUUM_MAX_MPA} MPa (the vacuum, in MPa: 0.05 for 50 kPa)"
-        ));
-    }
-    let m = &src.model;
-    let rate_ref = m.settings.rate_ref_per_s;
-    for b in Branch::ALL {
-        let c = m.branch(b);
-        let n = c.upsilon - c.chi * p;
-        if n <= 0.0 {
-            return Err(format!(
-                "{b}: the exponent upsilon - chi p = {n} at p = {p} MPa is not positive: JC-p has no hardening curve at this vacuum"
-            ));
-        }
-        initial_yield(b, c, p)?;
-    }
+/// The rates of the rate curves and the total strains of the yield curves, checked,
+/// sorted and without repeats (the defaults where `req` gives none).
+fn rates_and_strains(req: &Request, rate_ref: f64) -> Result<(Vec<f64>, Vec<f64>), String> {
     let mut rates = match &req.rates {
         Some(r) => r.clone(),
         None => default_rates(rate_ref),
@@ -532,6 +515,82 @@ pub fn build(src: &Source, req: &Request) -> Result<Card, String> {
     }
     strains.sort_by(f64::total_cmp);
     strains.dedup();
+    Ok((rates, strains))
+}
+
+/// The two rate-scaling curves (compression, tension) at vacuum `p` [MPa] over `rates`,
+/// ids `base + 3` and `base + 4`, and how far LS-DYNA's linear interpolation between
+/// the tabulated rates departs from the logarithm.
+fn rate_curves(
+    m: &Model,
+    p: f64,
+    rates: &[f64],
+    base: u32,
+) -> Result<(Vec<CurveOut>, f64), String> {
+    let rate_ref = m.settings.rate_ref_per_s;
+    let mut rate_curves = Vec::new();
+    for (i, b) in Branch::ALL.into_iter().enumerate() {
+        let c = m.branch(b);
+        let mut a = vec![0.0];
+        let mut o = vec![];
+        for &r in rates {
+            // The factor of jcp.rs's eq. 3 (its `Terms`, the strain is immaterial).
+            let t = c
+                .terms(0.05, r, p, rate_ref)
+                .map_err(|e| format!("{b} rate factor: {e}"))?;
+            o.push(t.rate_factor);
+            a.push(r);
+        }
+        o.insert(0, o[0]);
+        rate_curves.push(CurveOut {
+            lcid: base + 3 + i as u32,
+            title: title(format!(
+                "jamdem JC-p {b} yield scale factor vs strain rate [1/s] at p {p} MPa"
+            )),
+            axes: ("strain rate [1/s]", "yield stress factor [-]"),
+            a,
+            o,
+            total_strain: vec![],
+        });
+    }
+    // How far LS-DYNA's linear interpolation between the tabulated rates departs from
+    // the log (sampled at 64 points an interval; rates above the first).
+    let mut interp_err: f64 = 0.0;
+    for (b, rc) in Branch::ALL.into_iter().zip(&rate_curves) {
+        let k = m.branch(b).xi - m.branch(b).mu * p;
+        for i in 1..rc.a.len() - 1 {
+            let (r0, r1, f0, f1) = (rc.a[i], rc.a[i + 1], rc.o[i], rc.o[i + 1]);
+            for j in 1..64 {
+                let t = j as f64 / 64.0;
+                let exact = 1.0 + k * ((r0 + t * (r1 - r0)) / rate_ref).ln();
+                interp_err = interp_err.max((f0 + t * (f1 - f0) - exact).abs());
+            }
+        }
+    }
+    Ok((rate_curves, interp_err))
+}
+
+/// Build the card from `src` as `req` asks.
+pub fn build(src: &Source, req: &Request) -> Result<Card, String> {
+    let p = req.vacuum_mpa;
+    if !(p.is_finite() && (0.0..=VACUUM_MAX_MPA).contains(&p)) {
+        return Err(format!(
+            "--vacuum {p} MPa: allowed 0 to {VACUUM_MAX_MPA} MPa (the vacuum, in MPa: 0.05 for 50 kPa)"
+        ));
+    }
+    let m = &src.model;
+    let rate_ref = m.settings.rate_ref_per_s;
+    for b in Branch::ALL {
+        let c = m.branch(b);
+        let n = c.upsilon - c.chi * p;
+        if n <= 0.0 {
+            return Err(format!(
+                "{b}: the exponent upsilon - chi p = {n} at p = {p} MPa is not positive: JC-p has no hardening curve at this vacuum"
+            ));
+        }
+        initial_yield(b, c, p)?;
+    }
+    let (rates, strains) = rates_and_strains(req, rate_ref)?;
     let density = positive(
         "--density [kg/m^3]",
         req.density_kg_m3.unwrap_or(DENSITY_KG_M3),
@@ -579,45 +638,7 @@ pub fn build(src: &Source, req: &Request) -> Result<Card, String> {
             total_strain: tot,
         });
     }
-    let mut rate_curves = Vec::new();
-    for (i, b) in Branch::ALL.into_iter().enumerate() {
-        let c = m.branch(b);
-        let mut a = vec![0.0];
-        let mut o = vec![];
-        for &r in &rates {
-            // The factor of jcp.rs's eq. 3 (its `Terms`, the strain is immaterial).
-            let t = c
-                .terms(0.05, r, p, rate_ref)
-                .map_err(|e| format!("{b} rate factor: {e}"))?;
-            o.push(t.rate_factor);
-            a.push(r);
-        }
-        o.insert(0, o[0]);
-        rate_curves.push(CurveOut {
-            lcid: base + 3 + i as u32,
-            title: title(format!(
-                "jamdem JC-p {b} yield scale factor vs strain rate [1/s] at p {p} MPa"
-            )),
-            axes: ("strain rate [1/s]", "yield stress factor [-]"),
-            a,
-            o,
-            total_strain: vec![],
-        });
-    }
-    // How far LS-DYNA's linear interpolation between the tabulated rates departs from
-    // the log (sampled at 64 points an interval; rates above the first).
-    let mut interp_err: f64 = 0.0;
-    for (b, rc) in Branch::ALL.into_iter().zip(&rate_curves) {
-        let k = m.branch(b).xi - m.branch(b).mu * p;
-        for i in 1..rc.a.len() - 1 {
-            let (r0, r1, f0, f1) = (rc.a[i], rc.a[i + 1], rc.o[i], rc.o[i + 1]);
-            for j in 1..64 {
-                let t = j as f64 / 64.0;
-                let exact = 1.0 + k * ((r0 + t * (r1 - r0)) / rate_ref).ln();
-                interp_err = interp_err.max((f0 + t * (f1 - f0) - exact).abs());
-            }
-        }
-    }
+    let (rate_curves, interp_err) = rate_curves(m, p, &rates, base)?;
     let pc = match req.pc_mpa {
         Some(v) => positive("--pc [MPa]", v)?,
         None => yield_curves[0].o[0] / 3.0,
