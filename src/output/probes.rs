@@ -113,7 +113,7 @@ pub fn parse_axis(s: &str, walls: &[String], particles: usize) -> Result<Option<
 }
 
 /// The `probes.csv` column of a curve axis: `time_s` for [`TIME_AXIS`], else the
-/// probe's [`column`].
+/// probe's [`column()`].
 pub fn axis_column(s: &str) -> String {
     if s == TIME_AXIS {
         "time_s".into()
