@@ -21,8 +21,8 @@ impl Scene {
     /// its default agree.
     ///
     /// With `stages_run = Some(k)`, only what determines the state after stages `0..k`
-    /// counts: not the run-level keys (name, output, limits, crosscheck, experiment), the stages from `k` on, nor a stage's
-    /// `save_state`. With `None`, every key counts.
+    /// counts: not the run-level keys (name, output, limits, crosscheck, experiment),
+    /// the stages from `k` on, nor a stage's `save_state`. With `None`, every key counts.
     pub fn differences(&self, other: &Scene, stages_run: Option<usize>) -> Vec<String> {
         let (mut a, mut b) = (canonical(other), canonical(self));
         if let Some(k) = stages_run {
