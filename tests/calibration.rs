@@ -2,11 +2,14 @@
 //! refitted from a perturbed start, with and without noise; SciPy's `least_squares`
 //! fits the same noisy data (tests/py/fit_scipy.py); the CLI end to end and its errors.
 
+mod common;
+use common::{jamdem_output as jamdem, root};
+
 use jamdem::calibration::fit::{self, Curve, Held, STRAIN_MIN};
 use jamdem::calibration::jcp::{Branch, Constants, Settings, Table1, NAMES};
 use jamdem::engine::rng::Rng;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 /// The design: four vacuums, three rates a decade apart around ε̇₀, ε from 0.5 % to 10 %
@@ -14,10 +17,6 @@ use std::process::Command;
 /// constants; three and four give the standard errors some redundancy.
 const VACUUMS_PA: [f64; 4] = [3e4, 5e4, 7e4, 9e4];
 const RATES: [f64; 3] = [0.1, 1.0, 10.0];
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// Curves of `branch` from Table 1, each stress × (1 + `noise` z), z standard normal
 /// from a fixed-seed generator (Box–Muller on SplitMix64).
@@ -223,14 +222,6 @@ fn scipy_least_squares_finds_the_same_constants() {
         );
         eprintln!("{b}: jamdem and SciPy agree to {worst:.2e} relative (objective {:.6e} vs {cost:.6e}; {} vs {} evaluations)", f.objective, f.evaluations, v["nfev"]);
     }
-}
-
-fn jamdem(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_jamdem"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .unwrap()
 }
 
 fn constants_of(fit_toml: &toml::Value, branch: &str) -> Vec<(String, f64, bool)> {

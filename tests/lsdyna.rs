@@ -7,23 +7,14 @@
 //! they agree with jcp.rs to 1e-12 relative; the material card's 10-character fields
 //! hold 4 significant digits, and the curves are made with E as written.
 
+mod common;
+use common::{jamdem_output as jamdem, root};
+
 use jamdem::calibration::jcp::{Branch, Constants, Table1};
 use jamdem::calibration::lsdyna::{default_rates, STRAINS};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn jamdem(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_jamdem"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .unwrap()
-}
 
 /// Write the card of `input` at `p` MPa to `out` (plus `extra` arguments); panics with
 /// stderr on failure.

@@ -167,6 +167,14 @@ pub fn jamdem() -> Command {
     c
 }
 
+/// Run `jamdem ARGS` in the crate root to its end: status, stdout and stderr.
+pub fn jamdem_output(args: &[&str]) -> std::process::Output {
+    jamdem()
+        .args(args)
+        .output()
+        .expect("the jamdem binary runs")
+}
+
 /// Run `scene` into `out` on `threads` threads through the run driver, halting at step
 /// `halt` if given; panics with the run error's text.
 pub fn run_scene(scene: &Path, out: &Path, threads: usize, halt: Option<u64>) -> RunOutcome {
