@@ -28,6 +28,11 @@ Examples:
   jamdem sweep calibration/vacuum_sweep.toml --collect       # merge the parts' indexes
   jamdem sweep calibration/vacuum_sweep.toml --slurm 3       # write a Slurm job array of 3 shards";
 
+const CALIBRATE_EXAMPLES: &str = "\
+Examples:
+  jamdem calibrate calibration/paper.toml --plan     # the first round's points, run nothing
+  jamdem calibrate calibration/paper.toml --jobs 2   # the search; a rerun skips finished runs";
+
 #[derive(Parser)]
 #[command(name = "jamdem", version, about = "Discrete-element simulator of granular jamming", after_help = EXAMPLES)]
 struct Cli {
@@ -220,6 +225,22 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Search grain micro-parameters for the set whose DEM curves come closest to a JC-p
+    /// target (calibration/paper.toml: Table 1 at 0.03-0.09 MPa); each point a sweep.
+    #[command(after_help = CALIBRATE_EXAMPLES)]
+    Calibrate {
+        /// Calibration file (TOML; see calibration/README.md).
+        file: PathBuf,
+        /// Runs at a time within a point (default: one per core).
+        #[arg(long, value_parser = thread_count)]
+        jobs: Option<u64>,
+        /// Print the first round's points, and run nothing.
+        #[arg(long = "plan")]
+        plan_only: bool,
+        /// Output folder instead of the calibration file's `out`.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Validate a scene and print derived quantities (masses, E*, Rayleigh step, contact time).
     Check {
         /// Scene file (TOML).
@@ -379,6 +400,18 @@ fn main() -> ExitCode {
             table,
             exe: None,
         }),
+        Command::Calibrate {
+            file,
+            jobs,
+            plan_only,
+            out,
+        } => calibrate(jamdem::calibration::calibrate::Options {
+            file,
+            out,
+            jobs: jobs.map(|j| j as usize),
+            plan_only,
+            exe: None,
+        }),
         Command::Check { scene, overrides } => match check(&scene, &overrides.set) {
             Ok(text) => {
                 print!("{text}");
@@ -532,6 +565,33 @@ fn sweep(opts: jamdem::calibration::sweep::SweepOptions) -> ExitCode {
                 ExitCode::from(1)
             } else {
                 ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// `jamdem calibrate`: exit 0 with the reports written (a missing plot is a warning), 1
+/// when no point could be evaluated, 2 when the calibration file was refused.
+fn calibrate(opts: jamdem::calibration::calibrate::Options) -> ExitCode {
+    let plan_only = opts.plan_only;
+    match jamdem::calibration::calibrate::calibrate(&opts) {
+        Ok(r) => {
+            print!("{}", r.summary);
+            if plan_only {
+                return ExitCode::SUCCESS;
+            }
+            if let Some(e) = &r.plot_error {
+                eprintln!("warning: no calibrate.png: {e}");
+            }
+            if r.best.is_some() {
+                ExitCode::SUCCESS
+            } else {
+                eprintln!("calibrate: no point has all its runs finished (see points.csv)");
+                ExitCode::from(1)
             }
         }
         Err(e) => {

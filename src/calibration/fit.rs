@@ -38,6 +38,9 @@ use std::path::{Path, PathBuf};
 /// The default strain floor: points with `|ε|` below 0.5 % are left out of the fit.
 pub const STRAIN_MIN: f64 = 0.005;
 
+/// The relative residual per point of a trial step outside the model's domain.
+const OUTSIDE: f64 = 1e3;
+
 /// Condition number (Jacobian columns scaled to unit length) above which the fit is
 /// refused as unable to determine its free constants.
 pub const MAX_CONDITION: f64 = 1e10;
@@ -322,13 +325,20 @@ pub enum Held {
     Data(&'static str),
 }
 
-/// Distinct values (relative tolerance 1e-9).
-fn distinct(v: impl Iterator<Item = f64>) -> Vec<f64> {
+/// Rates within this relative distance of each other count as one rate when deciding what
+/// the data determine. DEM runs loaded at the same platen speed measure rates that differ
+/// by a few per mille (each sample's height after the vacuum differs), and that spread
+/// cannot determine Ξ and μ: fitted, they wander off along a flat valley (seen on the
+/// three-vacuum sweep before this tolerance). Experiments' rates are decades apart.
+const SAME_RATE: f64 = 0.05;
+
+/// Distinct values, within relative tolerance `tol`.
+fn distinct(v: impl Iterator<Item = f64>, tol: f64) -> Vec<f64> {
     let mut out: Vec<f64> = Vec::new();
     for x in v {
         if !out
             .iter()
-            .any(|y| (x - y).abs() <= 1e-9 * x.abs().max(y.abs()))
+            .any(|y| (x - y).abs() <= tol * x.abs().max(y.abs()))
         {
             out.push(x);
         }
@@ -339,8 +349,8 @@ fn distinct(v: impl Iterator<Item = f64>) -> Vec<f64> {
 
 /// Which constants the data determine: [`Held`] for each of [`NAMES`].
 pub fn held(curves: &[&Curve], user: &[Option<f64>; 8]) -> [Held; 8] {
-    let rates = distinct(curves.iter().map(|c| c.rate_per_s)).len();
-    let vacuums = distinct(curves.iter().map(|c| c.vacuum_pa)).len();
+    let rates = distinct(curves.iter().map(|c| c.rate_per_s), SAME_RATE).len();
+    let vacuums = distinct(curves.iter().map(|c| c.vacuum_pa), 1e-9).len();
     let mut h: [Held; 8] = std::array::from_fn(|_| Held::Free);
     if rates < 2 {
         for k in [6, 7] {
@@ -578,9 +588,16 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem {
         self.theta.clone()
     }
 
+    /// Outside the model's domain (an exponent or rate factor at or below zero, an
+    /// overflowing constant) a trial step gets a residual of [`OUTSIDE`] per point, so that
+    /// LM rejects it and shortens its step instead of stopping.
     fn residuals(&self) -> Option<DVector<f64>> {
         let (c, _) = self.map.constants(&self.theta);
-        self.eval(&c).map(|(r, _)| r)
+        Some(
+            self.eval(&c)
+                .map(|(r, _)| r)
+                .unwrap_or_else(|| DVector::from_element(self.points.len(), OUTSIDE)),
+        )
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
@@ -1203,6 +1220,20 @@ mod tests {
             strain,
             stress_pa,
         }
+    }
+
+    #[test]
+    fn rates_a_few_per_mille_apart_are_one_rate() {
+        // As DEM runs at one platen speed measure them (1.0012, 1.0025, 1.0033 /s on the
+        // vacuum sweep): Ξ and μ stay fixed; a decade apart they are fitted.
+        let a = curve(Branch::Compression, 1e4, 1.0012);
+        let b = curve(Branch::Compression, 9e4, 1.0033);
+        let h = held(&[&a, &b], &[None; 8]);
+        assert_eq!(h[6], Held::Data("one distinct strain rate"));
+        assert_eq!(h[7], Held::Data("one distinct strain rate"));
+        let c = curve(Branch::Compression, 9e4, 10.0);
+        let h = held(&[&a, &b, &c], &[None; 8]);
+        assert_eq!(h.iter().filter(|h| **h == Held::Free).count(), 8, "{h:?}");
     }
 
     #[test]

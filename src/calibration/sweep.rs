@@ -1141,6 +1141,19 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), SweepError> {
     fs::rename(&tmp, path).map_err(|e| io(e, path))
 }
 
+/// Each run's status and failure message as the sweep's `index.csv` records them, in run
+/// order (pending where the index has no row for it).
+pub fn run_statuses(sw: &Sweep) -> Vec<(Status, String)> {
+    let rows = read_index(&sw.root.join(index_name(None)));
+    sw.runs
+        .iter()
+        .map(|r| match rows.get(&r.id) {
+            Some((_, s, _, m)) => (*s, m.clone()),
+            None => (Status::Pending, String::new()),
+        })
+        .collect()
+}
+
 /// The rows of an earlier index, by run id: (folder, status, wall time, message).
 fn read_index(path: &Path) -> IndexRows {
     let mut out = BTreeMap::new();
