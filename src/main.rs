@@ -241,6 +241,39 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Where JC-p fails: read a finished sweep of compression runs over vacuum x seed,
+    /// fit JC-p at the higher vacuums, and measure p_c by three criteria (limit.md).
+    Limit {
+        /// The sweep's output root (holding index.csv), e.g. runs/low_vacuum.
+        sweep: PathBuf,
+        /// Fit JC-p to the vacuums at or above this [Pa].
+        #[arg(
+            long,
+            value_name = "PA",
+            default_value_t = 3.0e4,
+            allow_negative_numbers = true
+        )]
+        fit_from: f64,
+        /// The sample's diameter [m]; a quarter of it bounds the representative volume.
+        #[arg(
+            long,
+            value_name = "M",
+            default_value_t = 0.051,
+            allow_negative_numbers = true
+        )]
+        diameter: f64,
+        /// The grain diameter [m].
+        #[arg(
+            long,
+            value_name = "M",
+            default_value_t = 0.003,
+            allow_negative_numbers = true
+        )]
+        grain: f64,
+        /// Output folder (default: limit/ in the sweep root).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Validate a scene and print derived quantities (masses, E*, Rayleigh step, contact time).
     Check {
         /// Scene file (TOML).
@@ -399,6 +432,19 @@ fn main() -> ExitCode {
             plan_only,
             table,
             exe: None,
+        }),
+        Command::Limit {
+            sweep,
+            fit_from,
+            diameter,
+            grain,
+            out,
+        } => limit(jamdem::calibration::limit::Options {
+            sweep,
+            fit_from,
+            diameter,
+            grain,
+            out,
         }),
         Command::Calibrate {
             file,
@@ -566,6 +612,45 @@ fn sweep(opts: jamdem::calibration::sweep::SweepOptions) -> ExitCode {
             } else {
                 ExitCode::SUCCESS
             }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// `jamdem limit`: exit 0 with limit.csv, limit.md and limit.png written, 2 on an error.
+fn limit(opts: jamdem::calibration::limit::Options) -> ExitCode {
+    for (name, v) in [
+        ("--fit-from", opts.fit_from),
+        ("--diameter", opts.diameter),
+        ("--grain", opts.grain),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            eprintln!("error: {name} {v}: allowed a finite value > 0");
+            return ExitCode::from(2);
+        }
+    }
+    match jamdem::calibration::limit::run(&opts) {
+        Ok(found) => {
+            if let Some(e) = &found.plot_error {
+                eprintln!("warning: no limit.png: {e}");
+            }
+            eprintln!("reports in {}", found.dir.display());
+            for s in &found.studies {
+                let kpa =
+                    |v: Option<f64>| v.map_or("none".into(), |v| format!("{:.0} kPa", v / 1e3));
+                println!(
+                    "{}: {} vacuums; p_c (a) fit within 10 %: {}, (b) seed scatter below 10 %: {}, (c) representative volume within a quarter of the diameter: {}",
+                    if s.label.is_empty() { "all runs" } else { &s.label },
+                    s.levels.len(),
+                    kpa(s.pc[0]),
+                    kpa(s.pc[1]),
+                    kpa(s.pc[2])
+                );
+            }
+            ExitCode::SUCCESS
         }
         Err(e) => {
             eprintln!("error: {e}");

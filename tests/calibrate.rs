@@ -2,7 +2,8 @@
 //! the key and the allowed range; `--plan` lists the shipped point and a Latin hypercube
 //! inside the ranges; and (ignored: about 5 minutes on 2 cores) a small calibration run
 //! to the end whose objective this test recomputes from the run folders and eq. 3 of the
-//! paper written out here, and whose rerun runs nothing again.
+//! paper written out here, and whose rerun runs nothing again; `jamdem limit`'s refusals,
+//! and (in the ignored test) its report on the small calibration's first point.
 
 mod common;
 use common::*;
@@ -240,8 +241,42 @@ fn a_small_calibration_runs_to_the_end_and_its_objective_is_eq4() {
     for f in ["calibrate.md", "best_curves.csv", "calibrate.png"] {
         assert!(out.join(f).is_file(), "{f}");
     }
+    // `jamdem limit` reads a point's sweep: one vacuum, one seed.
+    let p00 = out.join("points/p00");
+    let o = jamdem_output(&["limit", p00.to_str().unwrap(), "--fit-from", "5e4"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = fs::read_to_string(p00.join("limit/limit.md")).unwrap();
+    assert!(md.contains("(b) not measured"), "one seed: {md}");
+    let (h, rows) = csv_rows(&fs::read_to_string(p00.join("limit/limit.csv")).unwrap());
+    assert_eq!(rows.len(), 1);
+    let fit_error: f64 = rows[0][h.iter().position(|c| c == "fit_error").unwrap()]
+        .parse()
+        .unwrap();
+    assert!(
+        fit_error < 0.2,
+        "JC-p fitted to this one curve misses it by {fit_error}"
+    );
     // A rerun finds every run done and writes the same points.
     let again = run();
     assert!(again.contains("0 done now"), "{again}");
     assert_eq!(fs::read_to_string(out.join("points.csv")).unwrap(), points);
+}
+
+#[test]
+fn limit_refuses_a_folder_that_is_no_sweep() {
+    let tmp = temp_dir("limit-bad");
+    let o = jamdem_output(&["limit", tmp.path().to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("index.csv"), "{}", stderr(&o));
+    fs::write(
+        tmp.path().join("index.csv"),
+        "id,seed,status,wall_s,folder\n",
+    )
+    .unwrap();
+    let o = jamdem_output(&["limit", tmp.path().to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no `vacuum` column"), "{}", stderr(&o));
+    let o = jamdem_output(&["limit", tmp.path().to_str().unwrap(), "--grain", "-1"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--grain"), "{}", stderr(&o));
 }

@@ -728,6 +728,77 @@ pub fn pressure_split(ev: &Evaluated) -> Option<((f64, f64), (f64, f64))> {
     Some((line(&p, &dem), line(&p, &jcp)))
 }
 
+/// The least error any strength proportional to the vacuum can reach against `k`: at each
+/// strain of a grid of `n` from `from` to `to`, the best `σ = p·g(ε)` over the vacuums
+/// `ps` \[Pa\] (least squares in relative error: `g = Σx/Σx²`, `x = p/σ_model`). Returns the
+/// RMS relative error per vacuum over the grid, and over all of them (as the objective
+/// weighs curves). A cohesionless packing's strength scales with its confinement, so this
+/// is the floor such a packing meets without a term that does not scale with p.
+pub fn proportional_floor(
+    k: &Constants,
+    ps: &[f64],
+    from: f64,
+    to: f64,
+    rate: f64,
+    rate_ref: f64,
+    n: usize,
+) -> Option<(Vec<f64>, f64)> {
+    if ps.is_empty() || n < 2 || to.partial_cmp(&from) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    let mut sq = vec![0.0; ps.len()];
+    for i in 0..n {
+        let eps = from + (to - from) * i as f64 / (n - 1) as f64;
+        let x: Vec<f64> = ps
+            .iter()
+            .map(|&p| Some(p / k.sigma_pa(eps, rate, p, rate_ref).ok()?))
+            .collect::<Option<_>>()?;
+        let g = x.iter().sum::<f64>() / x.iter().map(|v| v * v).sum::<f64>();
+        for (s, xv) in sq.iter_mut().zip(&x) {
+            *s += (xv * g - 1.0).powi(2);
+        }
+    }
+    let per: Vec<f64> = sq.iter().map(|s| (s / n as f64).sqrt()).collect();
+    let all = (per.iter().map(|v| v * v).sum::<f64>() / per.len() as f64).sqrt();
+    Some((per, all))
+}
+
+/// The floor of [`proportional_floor`] for each branch of a point's curves, over the
+/// strains they reach: (branch, per-vacuum RMS, overall RMS, strain range).
+fn floors(cal: &Calibration, ev: &Evaluated) -> Vec<(Branch, Vec<f64>, f64, f64)> {
+    let mut out = Vec::new();
+    for b in Branch::ALL {
+        let c: Vec<&CurveError> = ev.curves.iter().filter(|c| c.branch == b).collect();
+        if c.is_empty() {
+            continue;
+        }
+        let to = c.iter().map(|c| c.end.0).fold(f64::INFINITY, f64::min);
+        let ps: Vec<f64> = c.iter().map(|c| c.vacuum_pa).collect();
+        let r = cal.table.settings.rate_ref_per_s;
+        if let Some((per, all)) = proportional_floor(
+            cal.table.model().branch(b),
+            &ps,
+            cal.error_from,
+            to,
+            r,
+            r,
+            50,
+        ) {
+            out.push((b, per, all, to));
+        }
+    }
+    out
+}
+
+/// A parameter value for a table: four significant digits.
+fn short(v: f64) -> String {
+    if v != 0.0 && !(1e-3..1e4).contains(&v.abs()) {
+        format!("{v:.3e}")
+    } else {
+        format!("{:.4}", v)
+    }
+}
+
 fn pct(v: Option<f64>) -> String {
     v.map_or("–".into(), |e| format!("{:+.1} %", 100.0 * e))
 }
@@ -858,7 +929,7 @@ fn markdown(cal: &Calibration, done: &[Evaluated], best: Option<usize>) -> Strin
     for e in done {
         let _ = write!(s, "| {} | {} |", e.id, e.round);
         for v in &e.values {
-            let _ = write!(s, " {v:.4} |");
+            let _ = write!(s, " {} |", short(*v));
         }
         let _ = write!(
             s,
@@ -902,6 +973,24 @@ fn markdown(cal: &Calibration, done: &[Evaluated], best: Option<usize>) -> Strin
                 100.0 * c.max
             );
         }
+        s.push_str("\nThe least error a strength proportional to p can reach against the target, at each strain the best `σ = p·g(ε)` over these vacuums (no DEM involved):\n\n| branch | strains | rms per vacuum | rms |\n|---|---|---|---|\n");
+        for (b, per, all, to) in floors(cal, e) {
+            let per: Vec<String> = e
+                .curves
+                .iter()
+                .filter(|c| c.branch == b)
+                .zip(&per)
+                .map(|(c, v)| format!("{:.0} kPa: {:.1} %", c.vacuum_pa / 1e3, 100.0 * v))
+                .collect();
+            let _ = writeln!(
+                s,
+                "| {} | {:.3}–{to:.3} | {} | {:.1} % |",
+                b.name(),
+                cal.error_from,
+                per.join(", "),
+                100.0 * all
+            );
+        }
         s.push_str("\n`calibrate.png`: the best point's DEM curves (solid) over JC-p (dotted), and σ(5 %) against p for every point; data in `best_curves.csv` and `points.csv`.\n");
     }
     s
@@ -923,6 +1012,13 @@ fn summary_text(cal: &Calibration, done: &[Evaluated], best: Option<usize>) -> S
             100.0 * e.objective.unwrap(),
             show(cal, &e.values)
         );
+        for (b, _, all, _) in floors(cal, e) {
+            let _ = writeln!(
+                s,
+                "  the least rms any strength proportional to p reaches in {b}: {:.1} %",
+                100.0 * all
+            );
+        }
         for c in &e.curves {
             let _ = writeln!(
                 s,
@@ -996,6 +1092,23 @@ mod tests {
         let ((a, b), (ja, jb)) = pressure_split(&ev).unwrap();
         assert!((a - 4e3).abs() < 1e-6 && (b - 2.5).abs() < 1e-12);
         assert!((ja - 1.5e5).abs() < 1e-6 && (jb - 1.4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_proportional_floor_is_zero_for_a_proportional_target_and_exact_for_a_flat_one() {
+        // A target σ = 4 p ε^0.5 (α = β = Ψ = 0): some g(ε) matches it exactly.
+        let prop = Constants::from_array([0.0, 0.0, 0.0, 4.0, 0.5, 0.0, 0.0, 0.0]);
+        let (per, all) = proportional_floor(&prop, &[3e4, 9e4], 0.03, 0.1, 1.0, 1.0, 20).unwrap();
+        assert!(all < 1e-12 && per.iter().all(|v| *v < 1e-12), "{per:?}");
+        // A pressure-free target (σ = α): at p and 3p the best g leaves relative errors
+        // 4/10 − 1 and 12/10 − 1 at every strain (x = p/α, g = Σx/Σx²).
+        let flat = Constants::from_array([0.2, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+        let (per, all) = proportional_floor(&flat, &[3e4, 9e4], 0.03, 0.1, 1.0, 1.0, 20).unwrap();
+        assert!(
+            (per[0] - 0.6).abs() < 1e-12 && (per[1] - 0.2).abs() < 1e-12,
+            "{per:?}"
+        );
+        assert!((all - (0.2f64).sqrt()).abs() < 1e-12);
     }
 
     #[test]

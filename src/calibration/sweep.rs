@@ -1057,7 +1057,7 @@ fn csv_field(s: &str) -> String {
 }
 
 /// Split one CSV line (quoted fields with doubled quotes).
-fn csv_split(line: &str) -> Vec<String> {
+pub(crate) fn csv_split(line: &str) -> Vec<String> {
     let mut out = Vec::new();
     let mut cur = String::new();
     let mut quoted = false;
