@@ -454,6 +454,28 @@ pub struct CurveError {
     pub dem_5: Option<f64>,
     /// JC-p stress at 5 % \[Pa\].
     pub jcp_5: f64,
+    /// The packing fraction at the start of loading (`packing_fraction` of the first
+    /// loading row), where the run folder has it.
+    pub packing: Option<f64>,
+}
+
+/// The packing fraction of a run folder's first loading row.
+fn packing_at_load(dir: &Path) -> Option<f64> {
+    let t = crate::output::table::Table::read(&dir.join("stress_strain.csv")).ok()?;
+    let json: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(dir.join("stress_strain.json")).ok()?).ok()?;
+    let stages = json.get("loading_stages")?.as_array()?.clone();
+    let stage = t.text("stage").ok()?;
+    let i = stage
+        .iter()
+        .position(|s| stages.iter().any(|v| v.as_str() == Some(s.as_str())))?;
+    t.col("packing_fraction").ok()?.get(i).copied()
+}
+
+/// The mean packing fraction at the start of loading over a point's runs.
+fn mean_packing(ev: &Evaluated) -> Option<f64> {
+    let v: Vec<f64> = ev.curves.iter().filter_map(|c| c.packing).collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 /// A point evaluated.
@@ -507,6 +529,7 @@ fn curve_error(cal: &Calibration, c: &Curve) -> CurveError {
         jcp_5: k
             .sigma_pa(0.05, c.rate_per_s, c.vacuum_pa, r)
             .unwrap_or(f64::NAN),
+        packing: None,
     }
 }
 
@@ -538,7 +561,9 @@ fn evaluate(
         }
         match fit::read_run_folder(&folder) {
             Ok(c) => {
-                ev.curves.push(curve_error(cal, &c));
+                let mut e = curve_error(cal, &c);
+                e.packing = packing_at_load(&folder);
+                ev.curves.push(e);
                 ev.folders.push(folder);
             }
             Err(e) => failed.push(format!("{}: {e}", run.id)),
@@ -616,6 +641,7 @@ pub fn calibrate(opts: &Options) -> Result<Report, String> {
     fs::create_dir_all(cal.root.join("points"))
         .map_err(|e| format!("cannot create {}: {e}", cal.root.display()))?;
     let mut done: Vec<Evaluated> = Vec::new();
+    let mut plot_error = None;
     let mut next_id = 0usize;
     for round in 0..cal.search.rounds {
         let mut pts = Vec::new();
@@ -661,11 +687,11 @@ pub fn calibrate(opts: &Options) -> Result<Report, String> {
             }
             done.push(ev);
             write_reports(&cal, &done)?;
+            plot_error =
+                crate::output::plot::draw(PLOT, &cal.root, "plot best_curves.csv yourself").err();
         }
     }
     let best = best_of(&done);
-    let plot_error =
-        crate::output::plot::draw(PLOT, &cal.root, "plot best_curves.csv yourself").err();
     let summary = summary_text(&cal, &done, best);
     Ok(Report {
         points: done,
@@ -824,7 +850,7 @@ fn write_reports(cal: &Calibration, done: &[Evaluated]) -> Result<(), String> {
         }
     }
     s.push_str(
-        ",dem_intercept_5pct_pa,dem_slope_5pct,jcp_intercept_5pct_pa,jcp_slope_5pct,message\n",
+        ",packing_loaded,dem_intercept_5pct_pa,dem_slope_5pct,jcp_intercept_5pct_pa,jcp_slope_5pct,message\n",
     );
     for e in done {
         let _ = write!(s, "{},{}", e.id, e.round);
@@ -849,6 +875,11 @@ fn write_reports(cal: &Calibration, done: &[Evaluated]) -> Result<(), String> {
                 );
             }
         }
+        let _ = write!(
+            s,
+            ",{}",
+            mean_packing(e).map_or(String::new(), |v| format!("{v:e}"))
+        );
         match pressure_split(e) {
             Some(((a, b), (ja, jb))) => {
                 let _ = write!(s, ",{a:e},{b:e},{ja:e},{jb:e}");
@@ -921,16 +952,21 @@ fn markdown(cal: &Calibration, done: &[Evaluated], best: Option<usize>) -> Strin
     for p in &cal.parameters {
         let _ = write!(s, " {} |", p.name);
     }
-    s.push_str(" rms eq. 4 | σ(5 %) = a + b·p, DEM: a [kPa], b | JC-p: a [kPa], b |\n|---|---|");
+    s.push_str(" packing when loaded | rms eq. 4 | σ(5 %) = a + b·p, DEM: a [kPa], b | JC-p: a [kPa], b |\n|---|---|");
     for _ in &cal.parameters {
         s.push_str("---|");
     }
-    s.push_str("---|---|---|\n");
+    s.push_str("---|---|---|---|\n");
     for e in done {
         let _ = write!(s, "| {} | {} |", e.id, e.round);
         for v in &e.values {
             let _ = write!(s, " {} |", short(*v));
         }
+        let _ = write!(
+            s,
+            " {} |",
+            mean_packing(e).map_or("–".into(), |v| format!("{v:.3}"))
+        );
         let _ = write!(
             s,
             " {} |",
@@ -1079,6 +1115,7 @@ mod tests {
             max: 0.0,
             dem_5: Some(4e3 + 2.5 * p),
             jcp_5: 1.5e5 + 1.4 * p,
+            packing: None,
         };
         let ev = Evaluated {
             id: "p00".into(),

@@ -37,7 +37,7 @@ if os.path.exists(path):
     ax.set_title("best point: DEM (solid), JC-p (dotted)")
     ax.legend(fontsize=8)
 pts = list(csv.DictReader(open(os.path.join(d, "points.csv"))))
-p = [30e3, 90e3]
+p = [0.0, 100e3]
 jcp_drawn = False
 for r in pts:
     if not r["dem_intercept_5pct_pa"]:
@@ -52,7 +52,7 @@ bx.set_xlim(0, 100)
 bx.set_ylim(bottom=0)
 bx.set_xlabel("vacuum p [kPa]")
 bx.set_ylabel("compressive stress at 5 % [kPa]")
-bx.set_title("σ(5 %) = a + b·p, line through each point's four vacuums")
+bx.set_title("σ(5 %) = a + b·p through each point's vacuums, drawn to p = 0")
 bx.legend(fontsize=7, ncol=2)
 fig.tight_layout()
 fig.savefig(os.path.join(d, "calibrate.png"), dpi=120)
