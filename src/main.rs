@@ -237,6 +237,10 @@ enum Command {
         /// Print the first round's points, and run nothing.
         #[arg(long = "plan")]
         plan_only: bool,
+        /// Run nothing: rewrite the reports from the points already run (up to the first
+        /// point not finished), e.g. while or after a search was stopped.
+        #[arg(long = "report", conflicts_with = "plan_only")]
+        report_only: bool,
         /// Output folder instead of the calibration file's `out`.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -450,12 +454,14 @@ fn main() -> ExitCode {
             file,
             jobs,
             plan_only,
+            report_only,
             out,
         } => calibrate(jamdem::calibration::calibrate::Options {
             file,
             out,
             jobs: jobs.map(|j| j as usize),
             plan_only,
+            report_only,
             exe: None,
         }),
         Command::Check { scene, overrides } => match check(&scene, &overrides.set) {

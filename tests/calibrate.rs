@@ -280,3 +280,14 @@ fn limit_refuses_a_folder_that_is_no_sweep() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--grain"), "{}", stderr(&o));
 }
+
+#[test]
+fn report_only_runs_nothing() {
+    // Nothing has run in a fresh output folder: --report evaluates no point, starts no
+    // run, and says so with exit status 1.
+    let (tmp, file) = small("cal-report", |t| t);
+    let o = jamdem_output(&["calibrate", file.to_str().unwrap(), "--report"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no point"), "{}", stderr(&o));
+    assert!(!tmp.path().join("out/points/p00/index.csv").exists());
+}

@@ -493,6 +493,8 @@ pub struct Evaluated {
     pub curves: Vec<CurveError>,
     /// Why the objective is missing.
     pub message: String,
+    /// The ids of the runs that did not finish.
+    pub failed: Vec<String>,
     /// The runs' folders (absolute), as `curves`.
     pub folders: Vec<PathBuf>,
 }
@@ -550,6 +552,7 @@ fn evaluate(
         objective: None,
         curves: Vec::new(),
         message: String::new(),
+        failed: Vec::new(),
         folders: Vec::new(),
     };
     let mut failed = Vec::new();
@@ -557,6 +560,7 @@ fn evaluate(
         let folder = sw.root.join(&run.folder);
         if *status != Status::Done {
             failed.push(format!("{} {}: {msg}", run.id, status.name()));
+            ev.failed.push(run.id.clone());
             continue;
         }
         match fit::read_run_folder(&folder) {
@@ -566,7 +570,10 @@ fn evaluate(
                 ev.curves.push(e);
                 ev.folders.push(folder);
             }
-            Err(e) => failed.push(format!("{}: {e}", run.id)),
+            Err(e) => {
+                failed.push(format!("{}: {e}", run.id));
+                ev.failed.push(run.id.clone());
+            }
         }
     }
     if failed.is_empty() {
@@ -589,6 +596,9 @@ pub struct Options {
     pub jobs: Option<usize>,
     /// Print the first round's points and write nothing.
     pub plan_only: bool,
+    /// Run nothing: rewrite the reports from the points whose runs have all been tried,
+    /// in search order, up to the first that has not.
+    pub report_only: bool,
     /// The jamdem binary the runs use (default: this process's).
     pub exe: Option<PathBuf>,
 }
@@ -643,7 +653,7 @@ pub fn calibrate(opts: &Options) -> Result<Report, String> {
     let mut done: Vec<Evaluated> = Vec::new();
     let mut plot_error = None;
     let mut next_id = 0usize;
-    for round in 0..cal.search.rounds {
+    'rounds: for round in 0..cal.search.rounds {
         let mut pts = Vec::new();
         if round == 0 && cal.search.base {
             pts.push(base_values(&cal));
@@ -660,6 +670,19 @@ pub fn calibrate(opts: &Options) -> Result<Report, String> {
             let id = format!("p{next_id:02}");
             next_id += 1;
             let dir = cal.root.join("points").join(&id);
+            if opts.report_only {
+                // Only the points whose runs have all been tried, as their index says.
+                let ran = fs::read_to_string(dir.join("index.csv"))
+                    .map(|t| !t.contains(",pending,"))
+                    .unwrap_or(false);
+                if !ran {
+                    break 'rounds;
+                }
+                let ev = evaluate(&cal, &id, round, &values, &dir)?;
+                done.push(ev);
+                write_reports(&cal, &done)?;
+                continue;
+            }
             fs::create_dir_all(&dir)
                 .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
             let file = dir.join("sweep.toml");
@@ -690,6 +713,10 @@ pub fn calibrate(opts: &Options) -> Result<Report, String> {
             plot_error =
                 crate::output::plot::draw(PLOT, &cal.root, "plot best_curves.csv yourself").err();
         }
+    }
+    if opts.report_only && !done.is_empty() {
+        plot_error =
+            crate::output::plot::draw(PLOT, &cal.root, "plot best_curves.csv yourself").err();
     }
     let best = best_of(&done);
     let summary = summary_text(&cal, &done, best);
@@ -967,15 +994,25 @@ fn markdown(cal: &Calibration, done: &[Evaluated], best: Option<usize>) -> Strin
             " {} |",
             mean_packing(e).map_or("–".into(), |v| format!("{v:.3}"))
         );
-        let _ = write!(
-            s,
-            " {} |",
-            e.objective
-                .map_or(format!("failed: {}", e.message), |o| format!(
-                    "{:.1} %",
-                    100.0 * o
-                ))
-        );
+        let cell = match e.objective {
+            Some(o) => format!("{:.1} %", 100.0 * o),
+            None => {
+                // The runs that did not finish, by id; the finished curves' rms beside.
+                let n = e.curves.len();
+                let part = (n > 0).then(|| {
+                    (e.curves.iter().map(|c| c.rms * c.rms).sum::<f64>() / n as f64).sqrt()
+                });
+                format!(
+                    "no objective: {} did not finish (points.csv says why){}",
+                    e.failed.join(", "),
+                    part.map_or(String::new(), |v| format!(
+                        "; {:.1} % over the {n} finished curves",
+                        100.0 * v
+                    ))
+                )
+            }
+        };
+        let _ = write!(s, " {cell} |");
         match pressure_split(e) {
             Some(((a, b), (ja, jb))) => {
                 let _ = writeln!(s, " {:.1}, {b:.2} | {:.1}, {jb:.2} |", a / 1e3, ja / 1e3);
@@ -1124,6 +1161,7 @@ mod tests {
             objective: None,
             curves: [3e4, 5e4, 9e4].map(mk).to_vec(),
             message: String::new(),
+            failed: vec![],
             folders: vec![],
         };
         let ((a, b), (ja, jb)) = pressure_split(&ev).unwrap();
