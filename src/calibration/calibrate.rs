@@ -461,15 +461,7 @@ pub struct CurveError {
 
 /// The packing fraction of a run folder's first loading row.
 fn packing_at_load(dir: &Path) -> Option<f64> {
-    let t = crate::output::table::Table::read(&dir.join("stress_strain.csv")).ok()?;
-    let json: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(dir.join("stress_strain.json")).ok()?).ok()?;
-    let stages = json.get("loading_stages")?.as_array()?.clone();
-    let stage = t.text("stage").ok()?;
-    let i = stage
-        .iter()
-        .position(|s| stages.iter().any(|v| v.as_str() == Some(s.as_str())))?;
-    t.col("packing_fraction").ok()?.get(i).copied()
+    super::limit::LoadingRows::read(dir)?.first("packing_fraction")
 }
 
 /// The mean packing fraction at the start of loading over a point's runs.

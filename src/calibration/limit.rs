@@ -103,31 +103,50 @@ const DIAGNOSTICS: &[&str] = &[
     "packing_fraction",
 ];
 
-/// The value of column `name` at strain `eps` of a run folder's loading rows (linear
-/// between rows; `None` outside).
-fn column_at(dir: &Path, name: &str, eps: f64) -> Option<f64> {
-    let t = Table::read(&dir.join("stress_strain.csv")).ok()?;
-    let stage = t.text("stage").ok()?;
-    let json: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(dir.join("stress_strain.json")).ok()?).ok()?;
-    let stages: Vec<&str> = json
-        .get("loading_stages")?
-        .as_array()?
-        .iter()
-        .filter_map(|v| v.as_str())
-        .collect();
-    let e = t.col("strain_axial").ok()?;
-    let v = t.col(name).ok()?;
-    let rows: Vec<usize> = (0..e.len())
-        .filter(|&i| stages.contains(&stage[i].as_str()))
-        .collect();
-    rows.windows(2).find_map(|w| {
-        let (a, b) = (e[w[0]], e[w[1]]);
-        (a <= eps && eps <= b && b > a).then(|| {
-            let f = (eps - a) / (b - a);
-            v[w[0]] * (1.0 - f) + v[w[1]] * f
+/// A run folder's `stress_strain.csv`, read once, with the indices of its rows in the
+/// loading stages that `stress_strain.json` names.
+pub struct LoadingRows {
+    table: Table,
+    rows: Vec<usize>,
+}
+
+impl LoadingRows {
+    /// Read a run folder (`None` where either file is missing or malformed).
+    pub fn read(dir: &Path) -> Option<LoadingRows> {
+        let table = Table::read(&dir.join("stress_strain.csv")).ok()?;
+        let json: serde_json::Value =
+            serde_json::from_str(&fs::read_to_string(dir.join("stress_strain.json")).ok()?).ok()?;
+        let stages: Vec<&str> = json
+            .get("loading_stages")?
+            .as_array()?
+            .iter()
+            .filter_map(|v| v.as_str())
+            .collect();
+        let stage = table.text("stage").ok()?;
+        let rows = (0..stage.len())
+            .filter(|&i| stages.contains(&stage[i].as_str()))
+            .collect();
+        Some(LoadingRows { table, rows })
+    }
+
+    /// Column `name` at the first loading row.
+    pub fn first(&self, name: &str) -> Option<f64> {
+        self.table.col(name).ok()?.get(*self.rows.first()?).copied()
+    }
+
+    /// Column `name` at strain `eps` of the loading rows (linear between rows; `None`
+    /// outside).
+    pub fn at(&self, name: &str, eps: f64) -> Option<f64> {
+        let e = self.table.col("strain_axial").ok()?;
+        let v = self.table.col(name).ok()?;
+        self.rows.windows(2).find_map(|w| {
+            let (a, b) = (e[w[0]], e[w[1]]);
+            (a <= eps && eps <= b && b > a).then(|| {
+                let f = (eps - a) / (b - a);
+                v[w[0]] * (1.0 - f) + v[w[1]] * f
+            })
         })
-    })
+    }
 }
 
 /// The size (in the units of `sizes`) where `cv` falls to `limit`, by log-log
@@ -293,10 +312,13 @@ pub fn run(opts: &Options) -> Result<Limits, String> {
                     }
                 }
             }
+            // Each run's table read once for all the diagnostics.
+            let tables: Vec<Option<LoadingRows>> =
+                mine.iter().map(|c| LoadingRows::read(&c.2)).collect();
             let seed_mean = |name: &str| -> Option<f64> {
-                let v: Vec<f64> = mine
+                let v: Vec<f64> = tables
                     .iter()
-                    .filter_map(|c| column_at(&c.2, name, RVE_STRAIN))
+                    .filter_map(|t| t.as_ref()?.at(name, RVE_STRAIN))
                     .collect();
                 (v.len() == mine.len()).then(|| v.iter().sum::<f64>() / v.len() as f64)
             };
