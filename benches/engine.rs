@@ -6,12 +6,17 @@
 //! - `settled8k/step`: `Simulation::step_many(100)` of `scenes/bench_settle8k.toml` started
 //!   from the settled bed; throughput in particle-steps/s (8,000 × 100 elements per iteration).
 //! - `random_fill8k/fill`: seeded random insertion of 8,000 spheres (kiddo kd-tree).
+//! - `vpp_load/step`: `Simulation::step_many(100)` of the full VPP sample
+//!   (`scenes/vpp_compression.toml`: 8,233 grains, 8,580 sleeve nodes) in its loading stage,
+//!   after the setup runs its fill, settle and vacuum stages and 1,000 steps of its
+//!   equilibrate stage (about 40,000 steps: a minute or two before the first sample).
 //!
 //! Everything runs inside a rayon pool of `JAMDEM_BENCH_THREADS` threads (default 1, the
 //! setting of the LIGGGHTS comparison). Run: `cargo bench --bench engine [-- FILTER]`.
 
 use criterion::{criterion_group, criterion_main, Criterion, SamplingMode, Throughput};
-use jamdem::scene::{random_fill, read_xyzr, RadiusSpec, Region, Scene};
+use jamdem::engine::simulation::Entry;
+use jamdem::scene::{random_fill, read_xyzr, End, RadiusSpec, Region, Scene};
 use jamdem::Vec3;
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -128,5 +133,44 @@ fn fill(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, neighbor, step, fill);
+fn vpp_load(c: &mut Criterion) {
+    let pool = pool();
+    let scene = Scene::load(&root().join("scenes/vpp_compression.toml"), &[]).expect("scene");
+    let (mut sim, choice) = scene.build().expect("build");
+    let plan = scene.stage_plan();
+    let load = plan
+        .stages
+        .iter()
+        .position(|s| s.name == "load")
+        .expect("a stage named load");
+    let n = sim.particles.len() as u64;
+    pool.install(|| {
+        // The stages before loading, as a run steps them (the equilibrate stage's
+        // threshold is the run driver's: 1,000 steps here).
+        for st in &plan.stages[..load] {
+            sim.enter_stage(&st.settings, Entry::Fresh);
+            let steps = match &st.end {
+                End::Until(_) => 1000,
+                end => end.max_steps(choice.dt),
+            };
+            sim.step_many(steps).expect("preparation");
+        }
+        sim.enter_stage(&plan.stages[load].settings, Entry::Fresh);
+        sim.prepare()
+    })
+    .expect("prepare");
+
+    let mut g = c.benchmark_group("vpp_load");
+    g.sample_size(10)
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(5));
+    g.throughput(Throughput::Elements(n * STEPS_PER_ITER));
+    g.bench_function("step", |b| {
+        pool.install(|| b.iter(|| sim.step_many(STEPS_PER_ITER).unwrap()))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, neighbor, step, fill, vpp_load);
 criterion_main!(benches);

@@ -68,6 +68,20 @@ struct GasResult {
     last_free: f64,
     free_samples: usize,
     contact_samples: usize,
+    /// Samples where the pair list's touching pairs differ from the brute-force count.
+    list_misses: usize,
+    /// Neighbour-list rebuilds during the run.
+    rebuilds: u64,
+}
+
+/// Touching sphere–sphere pairs, brute force over all pairs.
+fn touching_pairs(sim: &Simulation) -> usize {
+    let p = &sim.particles;
+    let n = p.len();
+    (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .filter(|&(i, j)| (p.pos[i] - p.pos[j]).norm() < p.radius[i] + p.radius[j])
+        .count()
 }
 
 fn gas(overrides: &[&str], steps_factor: f64) -> GasResult {
@@ -91,7 +105,10 @@ fn gas(overrides: &[&str], steps_factor: f64) -> GasResult {
         last_free: 0.0,
         free_samples: 0,
         contact_samples: 0,
+        list_misses: 0,
+        rebuilds: 0,
     };
+    let builds0 = sim.contacts.lists.verlet.builds;
     for s in 1..=steps {
         sim.step().unwrap_or_else(|e| panic!("{e}"));
         if s % every == 0 {
@@ -105,16 +122,24 @@ fn gas(overrides: &[&str], steps_factor: f64) -> GasResult {
             }
             r.contact_samples += c;
         }
+        // The Verlet list is rebuilt only when a sphere has moved half the skin from
+        // where the last rebuild saw it: every touching pair must be in it.
+        if s % 5 == 0 && sim.contact_counts().0 != touching_pairs(&sim) {
+            r.list_misses += 1;
+        }
     }
+    r.rebuilds = sim.contacts.lists.verlet.builds - builds0;
     println!(
-        "gas {overrides:?}: {} spheres, {steps} steps of {:.4e} s, E0 {e0:.6e} J; contact-free samples {}: worst drift {:.3e}, last {:+.3e}; all samples: worst {:.3e}; touching contacts summed over samples {}",
+        "gas {overrides:?}: {} spheres, {steps} steps of {:.4e} s, E0 {e0:.6e} J; contact-free samples {}: worst drift {:.3e}, last {:+.3e}; all samples: worst {:.3e}; touching contacts summed over samples {}; {} rebuilds, {} samples where the list missed a touching pair",
         sim.particles.len(),
         sim.settings.dt,
         r.free_samples,
         r.drift_free,
         r.last_free,
         r.worst_all,
-        r.contact_samples
+        r.contact_samples,
+        r.rebuilds,
+        r.list_misses
     );
     r
 }
@@ -133,6 +158,16 @@ fn elastic_gas_conserves_energy() {
         r.free_samples > 100,
         "too few contact-free samples: {}",
         r.free_samples
+    );
+    // The lists were rebuilt many times, and never missed a touching pair.
+    assert!(
+        r.rebuilds > 20,
+        "too few rebuilds to test the lists: {}",
+        r.rebuilds
+    );
+    assert_eq!(
+        r.list_misses, 0,
+        "samples where the pair list missed a touching pair"
     );
     // Drift: at moments when nothing touches, the energy is all kinetic and velocity
     // Verlet's in-contact (shadow-energy) error is absent; it must stay within 1e-4.
@@ -165,6 +200,16 @@ fn elastic_gas_at_the_default_step() {
         r.free_samples > 100,
         "too few contact-free samples: {}",
         r.free_samples
+    );
+    // The lists were rebuilt many times, and never missed a touching pair.
+    assert!(
+        r.rebuilds > 20,
+        "too few rebuilds to test the lists: {}",
+        r.rebuilds
+    );
+    assert_eq!(
+        r.list_misses, 0,
+        "samples where the pair list missed a touching pair"
     );
     assert!(
         r.drift_free < 5e-4,

@@ -144,6 +144,12 @@ impl Particles {
 
     /// Sort storage along a Morton (Z-order) curve of cells one mean diameter wide, so
     /// that particles close in space are close in memory. Deterministic in the positions.
+    ///
+    /// Membrane nodes go after every other particle, in the order they were generated
+    /// (their lattice's order, itself close in space): the membrane passes then read and
+    /// write their nodes as one contiguous run of slots. Interleaved among the grains,
+    /// the full VPP sample's 8,580 nodes cost about 85 µs a step to gather from their
+    /// slots (README, "Speed").
     pub fn sort_spatially(&mut self) {
         let n = self.len();
         if n < 2 {
@@ -167,7 +173,10 @@ impl Particles {
             spread(c.x as u64) | spread(c.y as u64) << 1 | spread(c.z as u64) << 2
         };
         let mut order: Vec<usize> = (0..n).collect();
-        order.sort_by_key(|&k| (key(&self.pos[k]), k));
+        order.sort_by_key(|&k| match self.kind[k] {
+            ParticleKind::MembraneNode => (1, 0, k),
+            _ => (0, key(&self.pos[k]), k),
+        });
         self.permute(&order);
     }
 

@@ -339,6 +339,47 @@ impl Team {
         // SAFETY: every index below `n` was written by its block (run ran them all).
         unsafe { out.set_len(n) };
     }
+    /// `collect` that also folds: `f(i)` gives `(out[i], s)`, and `sums[b]` is the fold
+    /// of block `b`'s `s` values in index order, from `zero`. Blocks are `chunk` indices
+    /// whatever the thread count, so summing `sums` in order gives the same number on
+    /// any number of threads.
+    #[allow(clippy::too_many_arguments)]
+    pub fn collect_folded<R: Send, S: Send + Copy + Sync>(
+        self: &Arc<Self>,
+        n: usize,
+        chunk: usize,
+        zero: S,
+        f: impl Fn(usize) -> (R, S) + Sync,
+        fold: impl Fn(S, S) -> S + Sync,
+        out: &mut Vec<R>,
+        sums: &mut Vec<S>,
+    ) {
+        let chunk = chunk.max(1);
+        let blocks = n.div_ceil(chunk);
+        out.clear();
+        out.reserve(n);
+        sums.clear();
+        sums.reserve(blocks);
+        let dst = Slots(out.as_mut_ptr());
+        let sum_dst = Slots(sums.as_mut_ptr());
+        let ran = self.run(blocks, None, &|b| {
+            let mut acc = zero;
+            for i in b * chunk..((b + 1) * chunk).min(n) {
+                let (r, s) = f(i);
+                acc = fold(acc, s);
+                // SAFETY: within capacity; each index belongs to one block.
+                unsafe { dst.ptr(i).write(r) };
+            }
+            // SAFETY: within capacity; block `b` runs once.
+            unsafe { sum_dst.ptr(b).write(acc) };
+        });
+        assert_eq!(ran, blocks, "every block of a pass runs");
+        // SAFETY: every index below `n` and every block below `blocks` was written.
+        unsafe {
+            out.set_len(n);
+            sums.set_len(blocks);
+        }
+    }
 }
 
 #[cfg(test)]

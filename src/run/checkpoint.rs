@@ -14,8 +14,10 @@ use std::path::Path;
 /// - 5: the VPP sample's strain reference stored by the driver;
 /// - 6: the experiment's state as opaque bytes that the experiment encodes itself;
 /// - 7: a header (magic, version, scene hash, length, checksum) before the bincode body,
-///   and the resolved scene of the run that wrote it inside.
-const CHECKPOINT_VERSION: u32 = 7;
+///   and the resolved scene of the run that wrote it inside;
+/// - 8: the neighbour lists' travel reference (each particle's position at the last
+///   rebuild) and the growth since then.
+const CHECKPOINT_VERSION: u32 = 8;
 
 /// First bytes of a checkpoint or state file.
 const MAGIC: &[u8; 8] = b"JAMDEMCK";
@@ -132,7 +134,7 @@ pub(super) fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, RunError> 
     let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
     if version != CHECKPOINT_VERSION {
         return Err(bad(format!(
-            "it has checkpoint version {version}, this jamdem reads {CHECKPOINT_VERSION}"
+            "it has checkpoint version {version}, this jamdem reads {CHECKPOINT_VERSION}: rerun the stage that wrote it (a sweep: delete its prep/ folder)"
         )));
     }
     let (len, sum) = (u64_at(20), u64_at(28));

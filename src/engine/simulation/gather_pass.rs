@@ -86,6 +86,7 @@ impl Simulation {
             (self.guards.limits.max_step_travel_ratio * self.guards.r_min / dt).powi(2);
         let p = &mut self.particles;
         let half_inv = &self.per_particle.half_inv;
+        let x_ref = &self.status.travel_ref;
         let (force, torque) = (&p.force, &p.torque);
         let items = motion_chunks((&mut p.pos, &mut p.vel, &mut p.omega), PARTICLE_CHUNK);
         let mut parts = Vec::new();
@@ -100,23 +101,35 @@ impl Simulation {
                     *v += force[i] * hm;
                     *w += torque[i] * hi;
                     *x += *v * dt;
-                    acc = max_speed_first_bad(acc, travel_check(i, v.norm_squared(), travel_lim2));
+                    let d2 = moved2(x_ref, i, x);
+                    acc =
+                        farthest_first_bad(acc, travel_check(i, v.norm_squared(), travel_lim2, d2));
                 }
                 acc
             },
             &mut parts,
         );
-        let (max_v2, bad) = parts.into_iter().fold((0.0, u32::MAX), max_speed_first_bad);
-        self.finish_drift(max_v2, bad)
+        let (max_d2, bad) = parts.into_iter().fold((0.0, u32::MAX), farthest_first_bad);
+        self.finish_drift(max_d2, bad)
     }
 
-    /// After a drift: stop on the travel guard, else extend the travel bound.
-    pub(super) fn finish_drift(&mut self, max_v2: f64, bad: u32) -> Result<(), Unstable> {
+    /// After a drift: stop on the travel guard, else set the travel bound from the
+    /// largest squared distance `max_d2` of a particle from its position at the last
+    /// rebuild, plus the growth since then.
+    ///
+    /// The bound used to be the sum over steps of the largest speed times the step. The
+    /// VPP sample's sleeve nodes vibrate at up to 0.8 m/s with amplitudes far below the
+    /// skin, and that sum rebuilt the lists every 33 steps during loading; measured
+    /// distances rebuild them when a particle has really moved half the skin (as LAMMPS's
+    /// `neigh_modify check yes` does). README, "Speed".
+    pub(super) fn finish_drift(&mut self, max_d2: f64, bad: u32) -> Result<(), Unstable> {
         if bad != u32::MAX {
             self.sync_soa();
             return Err(self.travel_error(bad as usize));
         }
-        self.status.travel += max_v2.sqrt() * self.settings.dt;
+        if self.status.travel.is_finite() {
+            self.status.travel = max_d2.sqrt() + self.status.grown;
+        }
         Ok(())
     }
 
@@ -201,6 +214,7 @@ impl Simulation {
             wo: &contacts.walls.out,
             ws: &self.contacts.lists.wall_list.start,
             rt: &passes.work.row_total,
+            x_ref: &self.status.travel_ref,
             ext: &passes.work.ext_force,
             half_inv: &self.per_particle.half_inv,
             clamped: &self.per_particle.clamped,
@@ -238,7 +252,7 @@ impl Simulation {
         let r = parts
             .iter()
             .copied()
-            .fold((0.0, u32::MAX), max_speed_first_bad);
+            .fold((0.0, u32::MAX), farthest_first_bad);
         passes.work.gather_parts = parts;
         if kick {
             // A drift leaves the records current (and the arrays too where membranes
@@ -257,6 +271,8 @@ pub(super) struct GatherCtx<'a> {
     wo: &'a [SlotOut],
     ws: &'a [u32],
     rt: &'a [Sums],
+    /// Positions at the last rebuild (the travel bound's reference).
+    x_ref: &'a [Vec3],
     ext: &'a [Vec3],
     half_inv: &'a [(f64, f64)],
     clamped: &'a [bool],
@@ -313,6 +329,7 @@ pub(super) fn gather_block_impl(ctx: &GatherCtx, i0: usize, blk: GatherBlock) ->
         wo,
         ws,
         rt,
+        x_ref,
         ext,
         half_inv,
         clamped,
@@ -370,7 +387,8 @@ pub(super) fn gather_block_impl(ctx: &GatherCtx, i0: usize, blk: GatherBlock) ->
         if soa {
             (*x, *vel, *w) = (xi, vi, wi);
         }
-        acc = max_speed_first_bad(acc, travel_check(i, vi.norm_squared(), travel_lim2));
+        let d2 = moved2(x_ref, i, &xi);
+        acc = farthest_first_bad(acc, travel_check(i, vi.norm_squared(), travel_lim2, d2));
     }
     acc
 }
@@ -390,18 +408,29 @@ fn motion_chunks<'a>(
         .collect()
 }
 
-/// Travel guard of one particle: its squared speed, and its index if it is NaN or beyond the limit.
+/// Travel guard of one particle from its squared speed `v2`: its squared distance `d2`
+/// from its position at the last rebuild, and its index if it is NaN or beyond the limit.
 #[inline(always)]
-pub(super) fn travel_check(i: usize, v2: f64, lim2: f64) -> (f64, u32) {
+pub(super) fn travel_check(i: usize, v2: f64, lim2: f64, d2: f64) -> (f64, u32) {
     let bad = if v2.is_nan() || v2 > lim2 {
         i as u32
     } else {
         u32::MAX
     };
-    (v2, bad)
+    (d2, bad)
 }
 
-/// Reduction of travel checks: the largest speed and the lowest offender (deterministic).
-pub(super) fn max_speed_first_bad(a: (f64, u32), b: (f64, u32)) -> (f64, u32) {
+/// Squared distance of particle `i` at `x` from its position at the last rebuild
+/// (infinite without a reference: the lists are rebuilt).
+#[inline(always)]
+fn moved2(x_ref: &[Vec3], i: usize, x: &Vec3) -> f64 {
+    match x_ref.get(i) {
+        Some(r) => (x - r).norm_squared(),
+        None => f64::INFINITY,
+    }
+}
+
+/// Reduction of travel checks: the largest distance and the lowest offender (deterministic).
+pub(super) fn farthest_first_bad(a: (f64, u32), b: (f64, u32)) -> (f64, u32) {
     (a.0.max(b.0), a.1.min(b.1))
 }

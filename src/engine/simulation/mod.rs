@@ -6,8 +6,8 @@
 //! 0. servo: with a force-controlled wall in the stage, its speed is set from the machine
 //!    force of the previous step (such stages run one step at a time);
 //! 1. first half-kick `v += ½Δt F/m`, `ω += ½Δt T/I`, then drift `x += Δt v`; the travel
-//!    guard stops on NaN or a too fast particle, and the largest speed extends the travel
-//!    bound since the last rebuild;
+//!    guard stops on NaN or a too fast particle, and the travel bound becomes the largest
+//!    distance of a particle from where the last rebuild saw it (plus grain growth);
 //! 2. time advances by `Δt`; each wall is put on its motion (a servo moves at its speed),
 //!    grain radii and membrane pressures follow their stage ramps, and clamped rings ride
 //!    with their platens;
@@ -26,7 +26,8 @@
 //!
 //! Between steps the run driver (`src/run/`) checks the stage's end condition, writes the
 //! outputs whose schedule fires, and checkpoints. Every sum in 4–6 has an order fixed by the
-//! particle storage order (a Morton sort of the initial positions, fixed at build), so
+//! particle storage order (a Morton sort of the initial positions with the membrane
+//! nodes after the grains in lattice order, fixed at build), so
 //! results are bitwise identical for any number of threads.
 //!
 //! How the passes are made fast without changing a bit of the result (packed records,
@@ -289,9 +290,15 @@ struct Guards {
 
 /// What the next step must redo or write.
 struct StepStatus {
-    /// Conservative bound on the travel of any particle since the last rebuild \[m\]
-    /// (infinite: the next step rebuilds).
+    /// Bound on the travel of any particle since the last rebuild \[m\] (infinite: the
+    /// next step rebuilds): the largest distance of a particle from its position at the
+    /// rebuild, measured at each drift, plus the grain growth since the rebuild and any
+    /// clamped-ring correction since the drift.
     travel: f64,
+    /// Each particle's position at the last rebuild (the reference of `travel`).
+    travel_ref: Vec<Vec3>,
+    /// The largest radius change summed over the steps since the last rebuild \[m\].
+    grown: f64,
     /// Whether the forces of the current state have been computed.
     forces_ready: bool,
     /// Write every touching pair's force to its slot in the next pair pass (outputs read
@@ -392,6 +399,8 @@ impl Simulation {
             },
             status: StepStatus {
                 travel: f64::INFINITY, // no lists yet: the first step builds them
+                travel_ref: Vec::new(),
+                grown: 0.0,
                 forces_ready: false,
                 record_slots: true,
             },
@@ -807,6 +816,8 @@ impl Simulation {
         self.contacts.walls.out = vec![SlotOut::default(); wl.particle.len()];
         self.contacts.walls.state = vec![0; wl.particle.len()];
         self.status.travel = 0.0;
+        self.status.grown = 0.0;
+        self.status.travel_ref.clone_from(&self.particles.pos);
         self.derive_block_bounds();
     }
 
@@ -874,6 +885,7 @@ impl Simulation {
             }
             self.growth.scale = s;
             self.status.travel += grow;
+            self.status.grown += grow;
         }
     }
 
@@ -993,8 +1005,8 @@ impl Simulation {
             self.add_step_energy();
             self.totals.phase_times.gather += t4.elapsed().as_secs_f64();
             self.check_overlap()?;
-            if let Some((max_v2, bad)) = fused {
-                self.finish_drift(max_v2, bad)?;
+            if let Some((max_d2, bad)) = fused {
+                self.finish_drift(max_d2, bad)?;
             }
         }
         Ok(())
@@ -1042,6 +1054,8 @@ impl Simulation {
             wall_out: self.contacts.walls.out.clone(),
             wall_state: self.contacts.walls.state.clone(),
             travel: self.status.travel,
+            travel_ref: self.status.travel_ref.clone(),
+            grown: self.status.grown,
             walls: WallState {
                 offset: self.model.walls.iter().map(|w| w.offset).collect(),
                 velocity: self.model.walls.iter().map(|w| w.velocity).collect(),
@@ -1072,6 +1086,11 @@ impl Simulation {
             self.model.walls.len(),
             self.model.membranes.len(),
         )?;
+        // Slot-indexed parts built from the scene (membrane slots, clamps) hold only if the
+        // state keeps its particles in this build's storage order.
+        if s.particles.id != self.particles.id {
+            return Err("particles in another storage order than this build's (the state was written by a jamdem whose spatial sort differs)".into());
+        }
         self.particles = s.particles;
         // The restored arrays are the state; the records are refreshed from them.
         self.passes.records.arrays_replaced();
@@ -1082,6 +1101,8 @@ impl Simulation {
         self.contacts.walls.out = s.wall_out;
         self.contacts.walls.state = s.wall_state;
         self.status.travel = s.travel;
+        self.status.travel_ref = s.travel_ref;
+        self.status.grown = s.grown;
         for (k, w) in self.model.walls.iter_mut().enumerate() {
             w.offset = s.walls.offset[k];
             w.velocity = s.walls.velocity[k];

@@ -132,8 +132,13 @@ pub struct DynamicState {
     pub wall_out: Vec<SlotOut>,
     /// Wall contact states of the last evaluation.
     pub wall_state: Vec<SlotState>,
-    /// Conservative bound on the travel of any particle since the last rebuild \[m\].
+    /// Bound on the travel of any particle since the last rebuild \[m\].
     pub travel: f64,
+    /// Each particle's position at the last rebuild, the reference of `travel` (empty
+    /// before the first rebuild).
+    pub travel_ref: Vec<Vec3>,
+    /// The grain growth summed since the last rebuild \[m\] (part of `travel`).
+    pub grown: f64,
     /// Wall positions and velocities.
     pub walls: WallState,
     /// Steps since the run started.
@@ -181,6 +186,12 @@ impl DynamicState {
         ];
         if let Some((what, len)) = lens.iter().find(|(_, l)| *l != n) {
             return Err(format!("{len} particle {what} values for {n} particles"));
+        }
+        if !self.travel_ref.is_empty() && self.travel_ref.len() != n {
+            return Err(format!(
+                "{} travel reference positions for {n} particles",
+                self.travel_ref.len()
+            ));
         }
         if let Some(m) = p.material.iter().find(|m| m.0 as usize >= materials) {
             return Err(format!("material {} of {materials}", m.0));
