@@ -645,15 +645,13 @@ fn limit(opts: jamdem::calibration::limit::Options) -> ExitCode {
             }
             eprintln!("reports in {}", found.dir.display());
             for s in &found.studies {
-                let kpa =
-                    |v: Option<f64>| v.map_or("none".into(), |v| format!("{:.0} kPa", v / 1e3));
                 println!(
                     "{}: {} vacuums; p_c (a) fit within 10 %: {}, (b) seed scatter below 10 %: {}, (c) representative volume within a quarter of the diameter: {}",
                     if s.label.is_empty() { "all runs" } else { &s.label },
                     s.levels.len(),
-                    kpa(s.pc[0]),
-                    kpa(s.pc[1]),
-                    kpa(s.pc[2])
+                    s.pc_text(0),
+                    s.pc_text(1),
+                    s.pc_text(2)
                 );
             }
             ExitCode::SUCCESS

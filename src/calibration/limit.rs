@@ -20,6 +20,7 @@
 
 use super::fit::{self, Curve, STRAIN_MIN};
 use super::jcp::{Branch, Constants, Settings, Table1};
+use super::sweep::{csv_field, csv_split};
 use crate::output::table::Table;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -90,6 +91,27 @@ pub struct Study {
     /// `p_c` \[Pa\] of (a), (b), (c): the lowest vacuum from which the criterion holds at
     /// every higher vacuum (`None` where it fails at the highest).
     pub pc: [Option<f64>; 3],
+}
+
+impl Study {
+    /// `p_c` of criterion `i` (0: the fit, 1: the seed scatter, 2: the sub-volume) as
+    /// the reports give it: a vacuum, "none" where it fails at the highest vacuum, or "not
+    /// measured" where no vacuum has the measure.
+    pub fn pc_text(&self, i: usize) -> String {
+        let measured = match i {
+            0 => self.levels.iter().any(|l| l.fit_error.is_some()),
+            1 => self.levels.iter().any(|l| l.seed_cv.is_some()),
+            _ => self
+                .levels
+                .iter()
+                .any(|l| l.diagnostics.contains_key("cv_axial_8d")),
+        };
+        match (measured, self.pc[i]) {
+            (false, _) => "not measured (one seed, no fit or no cv_axial columns)".to_string(),
+            (true, None) => "none (it fails at the highest vacuum)".to_string(),
+            (true, Some(v)) => format!("{:.0} kPa", v / 1e3),
+        }
+    }
 }
 
 /// The diagnostics averaged at 5 %.
@@ -190,7 +212,7 @@ fn index(root: &Path) -> Result<Vec<IndexRun>, String> {
         )
     })?;
     let mut lines = text.lines();
-    let head = super::sweep::csv_split(lines.next().unwrap_or(""));
+    let head = csv_split(lines.next().unwrap_or(""));
     let col = |n: &str| head.iter().position(|h| h == n);
     let (Some(status), Some(folder)) = (col("status"), col("folder")) else {
         return Err(format!(
@@ -206,7 +228,7 @@ fn index(root: &Path) -> Result<Vec<IndexRun>, String> {
     }
     let axes: Vec<usize> = (1..status).collect();
     Ok(lines
-        .map(super::sweep::csv_split)
+        .map(csv_split)
         .filter(|r| r.get(status).map(String::as_str) == Some("done"))
         .map(|r| {
             let values = axes
@@ -397,11 +419,12 @@ fn csv(studies: &[Study], rve_bound: f64) -> String {
             let _ = write!(
                 s,
                 "{},{},{},{},{},{},{rve_bound:e},{:e}",
-                if st.label.is_empty() {
+                // A vector-valued axis (gravity) puts commas in the label.
+                csv_field(if st.label.is_empty() {
                     "all"
                 } else {
                     &st.label
-                },
+                }),
                 l.vacuum_pa,
                 l.seeds,
                 opt(l.fit_error),
@@ -469,18 +492,7 @@ fn markdown(opts: &Options, studies: &[Study], rve_bound: f64) -> String {
                 d("weight_pa", &|v| format!("{:.3}", v / l.vacuum_pa)),
             );
         }
-        let measured = [
-            st.levels.iter().any(|l| l.fit_error.is_some()),
-            st.levels.iter().any(|l| l.seed_cv.is_some()),
-            st.levels
-                .iter()
-                .any(|l| l.diagnostics.contains_key("cv_axial_8d")),
-        ];
-        let kpa = |i: usize| match (measured[i], st.pc[i]) {
-            (false, _) => "not measured (one seed, no fit or no cv_axial columns)".to_string(),
-            (true, None) => "none (it fails at the highest vacuum)".to_string(),
-            (true, Some(v)) => format!("{:.0} kPa", v / 1e3),
-        };
+        let kpa = |i: usize| st.pc_text(i);
         let _ = writeln!(
             s,
             "\np_c: (a) {}, (b) {}, (c) {}.\n",
@@ -513,6 +525,27 @@ mod tests {
         assert!((got / want - 1.0).abs() < 1e-12, "{got} against {want}");
         assert_eq!(size_at(&sizes, &[0.05, 0.02, 0.01], 0.1), Some(2.0));
         assert_eq!(size_at(&sizes, &[0.5, 0.3, 0.2], 0.1), None);
+    }
+
+    #[test]
+    fn a_study_label_with_commas_stays_one_csv_field() {
+        let study = Study {
+            label: "gravity=[0.0, 0.0, -9.81]".into(),
+            fit: Err("none".into()),
+            levels: vec![Level {
+                vacuum_pa: 5e3,
+                seeds: 1,
+                ..Level::default()
+            }],
+            pc: [None; 3],
+        };
+        let text = csv(&[study], 4.25);
+        let mut lines = text.lines();
+        let head = csv_split(lines.next().unwrap());
+        let row = csv_split(lines.next().unwrap());
+        assert_eq!(row.len(), head.len(), "{text}");
+        assert_eq!(row[0], "gravity=[0.0, 0.0, -9.81]");
+        assert_eq!(row[1], "5000");
     }
 
     #[test]

@@ -1047,7 +1047,7 @@ pub struct Row {
 }
 
 /// One CSV field, quoted where needed.
-fn csv_field(s: &str) -> String {
+pub(crate) fn csv_field(s: &str) -> String {
     let s = s.replace(['\n', '\r'], " | ");
     if s.contains([',', '"']) {
         format!("\"{}\"", s.replace('"', "\"\""))
