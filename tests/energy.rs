@@ -144,6 +144,19 @@ fn gas(overrides: &[&str], steps_factor: f64) -> GasResult {
     r
 }
 
+/// The lists were rebuilt many times, and never missed a touching pair.
+fn assert_lists_held(r: &GasResult) {
+    assert!(
+        r.rebuilds > 20,
+        "too few rebuilds to test the lists: {}",
+        r.rebuilds
+    );
+    assert_eq!(
+        r.list_misses, 0,
+        "samples where the pair list missed a touching pair"
+    );
+}
+
 #[test]
 fn elastic_gas_conserves_energy() {
     let r = gas(&[], 1.0);
@@ -159,16 +172,7 @@ fn elastic_gas_conserves_energy() {
         "too few contact-free samples: {}",
         r.free_samples
     );
-    // The lists were rebuilt many times, and never missed a touching pair.
-    assert!(
-        r.rebuilds > 20,
-        "too few rebuilds to test the lists: {}",
-        r.rebuilds
-    );
-    assert_eq!(
-        r.list_misses, 0,
-        "samples where the pair list missed a touching pair"
-    );
+    assert_lists_held(&r);
     // Drift: at moments when nothing touches, the energy is all kinetic and velocity
     // Verlet's in-contact (shadow-energy) error is absent; it must stay within 1e-4.
     assert!(
@@ -201,16 +205,7 @@ fn elastic_gas_at_the_default_step() {
         "too few contact-free samples: {}",
         r.free_samples
     );
-    // The lists were rebuilt many times, and never missed a touching pair.
-    assert!(
-        r.rebuilds > 20,
-        "too few rebuilds to test the lists: {}",
-        r.rebuilds
-    );
-    assert_eq!(
-        r.list_misses, 0,
-        "samples where the pair list missed a touching pair"
-    );
+    assert_lists_held(&r);
     assert!(
         r.drift_free < 5e-4,
         "energy drift reached {:e} (limit 5e-4)",

@@ -173,18 +173,20 @@ impl Sleeve {
     }
 
     /// The sleeve's forces on its nodes this step, written to `ext` by particle slot.
-    /// Two passes on `team`: each edge's spring and dashpot force on its first node (and
-    /// each hinge's forces, with bending), then each node sums its edges, its triangles'
-    /// follower pressure load `−p A n / 3` (found there: a cross product is cheaper than
-    /// storing and reloading it) and its hinges, in the fixed order of its incidence
-    /// lists, so the result does not depend on the thread count. Returns the edge
-    /// dashpots' loss and (with a pressure) the pressure's work this step \[J\]: each
-    /// edge's loss is counted at its first node and each triangle's work at its first
-    /// corner, summed over fixed blocks of nodes, then over the blocks in order.
+    /// Passes on `team`: each edge's spring and dashpot force on its first node, each
+    /// hinge's forces (with bending), each triangle's follower pressure load `−p A n / 3`
+    /// on each of its nodes (with a pressure); then each node sums its own in the fixed
+    /// order of its incidence lists, so the result does not depend on the thread count.
+    /// Returns the edge dashpots' loss and (with a pressure) the pressure's work this step
+    /// \[J\]: each edge's loss is counted at its first node and each triangle's work at its
+    /// first corner, summed over fixed blocks of nodes in the node pass, then over the
+    /// blocks in order.
     ///
     /// Measured on the full VPP sample (8,580 nodes, 25,700 edges, 17,100 triangles, no
-    /// hinges) on 2 threads: four passes with the triangles stored and the energy sums
-    /// run on the calling thread took about 550 µs a step; see the README, "Speed".
+    /// hinges), one thread: the node pass with each triangle's load recomputed at each
+    /// corner (no stored triangles) took 390 µs a step, against 270 µs for the triangle
+    /// pass and the node pass here; before the energy sums went into the node pass, they
+    /// and the copy into `ext` took 75 µs a step on the calling thread.
     pub(crate) fn forces(
         &self,
         p: &Particles,
