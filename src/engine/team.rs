@@ -324,21 +324,11 @@ impl Team {
         f: impl Fn(usize) -> R + Sync,
         out: &mut Vec<R>,
     ) {
-        let chunk = chunk.max(1);
-        out.clear();
-        out.reserve(n);
-        let dst = Slots(out.as_mut_ptr());
-        let blocks = n.div_ceil(chunk);
-        let ran = self.run(blocks, None, &|b| {
-            for i in b * chunk..((b + 1) * chunk).min(n) {
-                // SAFETY: within capacity; each index belongs to one block.
-                unsafe { dst.ptr(i).write(f(i)) };
-            }
-        });
-        assert_eq!(ran, blocks, "every block of a pass runs");
-        // SAFETY: every index below `n` was written by its block (run ran them all).
-        unsafe { out.set_len(n) };
+        // Nothing to fold: the block sums are zero-sized (no allocation, no writes).
+        let mut none = Vec::new();
+        self.collect_folded(n, chunk, (), |i| (f(i), ()), |_, _| (), out, &mut none);
     }
+
     /// `collect` that also folds: `f(i)` gives `(out[i], s)`, and `sums[b]` is the fold
     /// of block `b`'s `s` values in index order, from `zero`. Blocks are `chunk` indices
     /// whatever the thread count, so summing `sums` in order gives the same number on
@@ -413,6 +403,23 @@ mod tests {
                     team.collect(n * 100 + 3, 7, |i| i * i, &mut sq);
                     assert!(sq.iter().enumerate().all(|(i, &x)| x == i * i));
                     assert_eq!(sq.len(), n * 100 + 3);
+                    // Each block of 7 folds its own items in order; the block sums are
+                    // those of the items, whatever thread ran the block.
+                    let (mut cubes, mut sums) = (Vec::new(), Vec::new());
+                    team.collect_folded(
+                        n * 100 + 3,
+                        7,
+                        0usize,
+                        |i| (i * i * i, i),
+                        |a, b| a + b,
+                        &mut cubes,
+                        &mut sums,
+                    );
+                    assert!(cubes.iter().enumerate().all(|(i, &x)| x == i * i * i));
+                    let want: Vec<usize> = (0..(n * 100 + 3).div_ceil(7))
+                        .map(|b| (7 * b..(7 * b + 7).min(n * 100 + 3)).sum())
+                        .collect();
+                    assert_eq!(sums, want, "{threads} threads, {n}");
                 }
             });
         }
