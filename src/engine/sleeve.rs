@@ -3,7 +3,7 @@
 //! and clamped end rings. [`SleeveParams`] is what it is built from; the scene converts
 //! its `[[membranes]]` entries into them, so the engine never reads a scene type.
 
-use crate::engine::contact::lanes::Packed;
+use crate::engine::contact::lanes::{has_avx2, Lane, Lx, Packed, LANES};
 use crate::engine::membrane::{self, Lattice};
 use crate::engine::neighbor::csr_by_key;
 use crate::engine::particles::Particles;
@@ -172,24 +172,30 @@ impl Sleeve {
         (0.5 * self.kb * d * d, g.map(|q| q * (-self.kb * d)))
     }
 
-    /// The sleeve's forces on its nodes this step, written to `ext` by particle slot.
-    /// Passes on `team`: each edge's spring and dashpot force on its first node, each
-    /// hinge's forces (with bending), each triangle's follower pressure load `−p A n / 3`
-    /// on each of its nodes (with a pressure); then each node sums its own in the fixed
-    /// order of its incidence lists, so the result does not depend on the thread count.
-    /// Returns the edge dashpots' loss and (with a pressure) the pressure's work this step
-    /// \[J\]: each edge's loss is counted at its first node and each triangle's work at its
-    /// first corner, summed over fixed blocks of nodes in the node pass, then over the
-    /// blocks in order.
+    /// The sleeve's forces on its nodes this step, written to `ext` by particle slot, from
+    /// the particles' packed records `pk` (current at this point of the step: the pair
+    /// pass has just read them). Passes on `team`: each edge's spring and dashpot force on
+    /// its first node, four edges at a time ([`edge_rows`]), each hinge's forces (with
+    /// bending), each triangle's follower pressure load `−p A n / 3` on each of its nodes
+    /// (with a pressure); then each node sums its own in the fixed order of its incidence
+    /// lists, so the result does not depend on the thread count. Returns the edge
+    /// dashpots' loss and (with a pressure) the pressure's work this step \[J\]: each edge's
+    /// loss is counted at its first node and each triangle's work at its first corner,
+    /// summed over fixed blocks of nodes in the node pass, then over the blocks in order.
     ///
-    /// Measured on the full VPP sample (8,580 nodes, 25,700 edges, 17,100 triangles, no
+    /// Measured on the full VPP sample (8,580 nodes, 25,520 edges, 16,940 triangles, no
     /// hinges), one thread: the node pass with each triangle's load recomputed at each
     /// corner (no stored triangles) took 390 µs a step, against 270 µs for the triangle
     /// pass and the node pass here; before the energy sums went into the node pass, they
-    /// and the copy into `ext` took 75 µs a step on the calling thread.
+    /// and the copy into `ext` took 75 µs a step on the calling thread. One edge or
+    /// triangle at a time, from the position and velocity arrays, the edge pass took
+    /// 9.4 % and the triangle pass 5.0 % of a loading run's profile; four at a time in
+    /// AVX registers from the 32-byte records, 6.7 % and 3.1 % (the sleeve's share of the
+    /// step went from 27.6 % to 23.8 %). The edge pass is then bound by its square root
+    /// and three divisions; one reciprocal would save two, but not bit for bit.
     pub(crate) fn forces(
         &self,
-        p: &Particles,
+        pk: &[Packed],
         dt: f64,
         team: &Arc<Team>,
         scratch: &mut MembraneScratch,
@@ -201,17 +207,17 @@ impl Sleeve {
         // lattice order (`Particles::sort_spatially`), so neighbouring nodes sit in
         // neighbouring slots.
         let node = |i: u32| {
-            let s = m.slots[i as usize] as usize;
-            (p.pos[s], p.vel[s])
+            let (x, v, _) = pk[m.slots[i as usize] as usize].motion();
+            (x, v)
         };
-        team.collect(
-            m.edges.len(),
-            1024,
-            |e| match m.edge_with(e, node) {
-                Some(s) => (s.u * s.force, m.c * s.rate * s.rate * dt),
-                None => (Vec3::zeros(), 0.0),
-            },
-            edge_f,
+        // Rows `[fx, fy, fz, loss]` by edge, padded to whole groups of four.
+        edge_f.resize(m.edges.len().div_ceil(LANES) * LANES, [0.0; 4]);
+        let items: Vec<_> = edge_f.chunks_mut(LANE_BLOCK).collect();
+        team.map(
+            items,
+            None,
+            |b, rows| lane_block::<false>(m, pk, dt, b * LANE_BLOCK, rows),
+            &mut Vec::new(),
         );
         if m.hinges.is_empty() {
             hinge_f.clear();
@@ -225,17 +231,14 @@ impl Sleeve {
         }
         let pressure = m.pressure;
         if pressure != 0.0 {
-            team.collect(
-                m.triangles.len(),
-                1024,
-                |t| {
-                    let tri = m.triangles[t];
-                    let [a, b, c] = tri.map(node);
-                    // −p A n / 3 on each node, A n = area2 / 2.
-                    let f = membrane::area2(a.0, b.0, c.0) * (-pressure / 6.0);
-                    (f, f.dot(&(a.1 + b.1 + c.1)) * dt)
-                },
-                tri_f,
+            // Rows `[fx, fy, fz, work]` by triangle, padded to whole groups of four.
+            tri_f.resize(m.triangles.len().div_ceil(LANES) * LANES, [0.0; 4]);
+            let items: Vec<_> = tri_f.chunks_mut(LANE_BLOCK).collect();
+            team.map(
+                items,
+                None,
+                |b, rows| lane_block::<true>(m, pk, dt, b * LANE_BLOCK, rows),
+                &mut Vec::new(),
             );
         } else {
             tri_f.clear();
@@ -251,7 +254,8 @@ impl Sleeve {
                 let mut work = 0.0;
                 let ne = &m.node_edges;
                 for &e in &ne.1[ne.0[q] as usize..ne.0[q + 1] as usize] {
-                    let (fe, l) = edge_f[(e >> 1) as usize];
+                    let [fx, fy, fz, l] = edge_f[(e >> 1) as usize];
+                    let fe = Vec3::new(fx, fy, fz);
                     if e & 1 == 0 {
                         f += fe;
                         loss += l;
@@ -262,8 +266,8 @@ impl Sleeve {
                 if pressure != 0.0 {
                     let nt = &m.node_tris;
                     for &t in &nt.1[nt.0[q] as usize..nt.0[q + 1] as usize] {
-                        let (ft, w) = tri_f[t as usize];
-                        f += ft;
+                        let [fx, fy, fz, w] = tri_f[t as usize];
+                        f += Vec3::new(fx, fy, fz);
                         if m.triangles[t as usize][0] as usize == q {
                             work += w;
                         }
@@ -391,12 +395,14 @@ impl Sleeve {
     }
 }
 
-/// Work arrays of the membrane forces: each edge's force on its first node and its
-/// dashpot loss this step, each triangle's load on each of its nodes and its work, each hinge's forces on its four nodes, node totals, and each
+/// Work arrays of the membrane forces: rows `[fx, fy, fz, loss]` of each edge's force on
+/// its first node and its dashpot loss this step, rows `[fx, fy, fz, work]` of each
+/// triangle's load on each of its nodes and its pressure work (both padded to whole
+/// groups of [`LANES`]), each hinge's forces on its four nodes, node totals, and each
 /// block of nodes' dashpot loss and pressure work.
 pub(crate) type MembraneScratch = (
-    Vec<(Vec3, f64)>,
-    Vec<(Vec3, f64)>,
+    Vec<[f64; 4]>,
+    Vec<[f64; 4]>,
     Vec<[Vec3; 4]>,
     Vec<Vec3>,
     Vec<(f64, f64)>,
@@ -442,4 +448,243 @@ pub(crate) fn carry_clamped_rings(
         }
     }
     moved
+}
+
+/// Edges or triangles in one block of the lane passes (a multiple of [`LANES`]).
+const LANE_BLOCK: usize = 1024;
+
+/// One block of the edge pass (`TRI` false: [`edge_rows`]) or of the triangle pass
+/// (`TRI` true: [`tri_rows`]) from element `e0`, four at a time; the AVX2 build where the
+/// CPU has it (the same numbers).
+fn lane_block<const TRI: bool>(
+    m: &Sleeve,
+    pk: &[Packed],
+    dt: f64,
+    e0: usize,
+    rows: &mut [[f64; 4]],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { lane_block_avx2::<TRI>(m, pk, dt, e0, rows) };
+    }
+    lane_block_impl::<TRI, Lx>(m, pk, dt, e0, rows);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn lane_block_avx2<const TRI: bool>(
+    m: &Sleeve,
+    pk: &[Packed],
+    dt: f64,
+    e0: usize,
+    rows: &mut [[f64; 4]],
+) {
+    lane_block_impl::<TRI, crate::engine::contact::lanes::Ly>(m, pk, dt, e0, rows);
+}
+
+#[inline(always)]
+fn lane_block_impl<const TRI: bool, L: Lane>(
+    m: &Sleeve,
+    pk: &[Packed],
+    dt: f64,
+    e0: usize,
+    rows: &mut [[f64; 4]],
+) {
+    for (g, out) in rows.chunks_exact_mut(LANES).enumerate() {
+        let e = e0 + g * LANES;
+        out.copy_from_slice(&if TRI {
+            tri_rows::<L>(m, pk, dt, e)
+        } else {
+            edge_rows::<L>(m, pk, dt, e)
+        });
+    }
+}
+
+/// Edges `e0 .. e0 + LANES` at once (past the last edge, the last edge again): each one's
+/// spring and dashpot force on its first node and its dashpot loss `c ṡ² Δt` this step,
+/// as rows `[fx, fy, fz, loss]`, zero for a slack tension-only edge. The operations are
+/// those of [`Sleeve::edge_with`] in the same order, so each row is bitwise the edge's
+/// scalar result (the test below).
+#[inline(always)]
+fn edge_rows<L: Lane>(m: &Sleeve, pk: &[Packed], dt: f64, e0: usize) -> [[f64; 4]; LANES] {
+    let last = m.edges.len() - 1;
+    let edge = each([0, 1, 2, 3], |l| &m.edges[(e0 + l).min(last)]);
+    let rec = |end: usize| each(edge, |e| &pk[m.slots[e.0[end] as usize] as usize]);
+    let (a, b) = (rec(0), rec(1));
+    let [xa, ya, za, _] = L::columns4(each(a, |r| &r.xr));
+    let [xb, yb, zb, _] = L::columns4(each(b, |r| &r.xr));
+    let [vxa, vya, vza, _] = L::columns4(each(a, |r| &r.vm));
+    let [vxb, vyb, vzb, _] = L::columns4(each(b, |r| &r.vm));
+    let rest = L::load(&each(edge, |e| e.1));
+    let (dx, dy, dz) = (xb - xa, yb - ya, zb - za);
+    let len = (dx * dx + dy * dy + dz * dz).sqrt();
+    let (ux, uy, uz) = (dx / len, dy / len, dz / len);
+    let rate = (vxb - vxa) * ux + (vyb - vya) * uy + (vzb - vza) * uz;
+    let (k, c) = (L::splat(m.k), L::splat(m.c));
+    let force = k * (len - rest) + c * rate;
+    let loss = c * rate * rate * L::splat(dt);
+    let rows = L::rows4(ux * force, uy * force, uz * force, loss);
+    if !m.tension_only {
+        return rows;
+    }
+    // Slack (at or below the rest length, as `len <= rest`: a NaN length stays taut and
+    // its NaN force reaches the guards): no force, no loss.
+    let slack = L::bits(len.lt(rest)) | L::bits(len.eq(rest));
+    let mut rows = rows;
+    for (l, r) in rows.iter_mut().enumerate() {
+        if slack >> l & 1 == 1 {
+            *r = [0.0; 4];
+        }
+    }
+    rows
+}
+
+/// Triangles `t0 .. t0 + LANES` at once (past the last, the last again): each one's
+/// follower pressure load `−p A n / 3` on each of its corners and the pressure's work
+/// this step `f · (v_a + v_b + v_c) Δt`, as rows `[fx, fy, fz, work]`. The operations
+/// are those of [`membrane::area2`] and the scalar load in the same order, so each row
+/// is bitwise the triangle's scalar result (the test below).
+#[inline(always)]
+fn tri_rows<L: Lane>(m: &Sleeve, pk: &[Packed], dt: f64, t0: usize) -> [[f64; 4]; LANES] {
+    let last = m.triangles.len() - 1;
+    let tri = each([0, 1, 2, 3], |l| &m.triangles[(t0 + l).min(last)]);
+    let rec = |c: usize| each(tri, |t| &pk[m.slots[t[c] as usize] as usize]);
+    let (a, b, c) = (rec(0), rec(1), rec(2));
+    let [xa, ya, za, _] = L::columns4(each(a, |r| &r.xr));
+    let [xb, yb, zb, _] = L::columns4(each(b, |r| &r.xr));
+    let [xc, yc, zc, _] = L::columns4(each(c, |r| &r.xr));
+    let [vxa, vya, vza, _] = L::columns4(each(a, |r| &r.vm));
+    let [vxb, vyb, vzb, _] = L::columns4(each(b, |r| &r.vm));
+    let [vxc, vyc, vzc, _] = L::columns4(each(c, |r| &r.vm));
+    // (b − a) × (c − a), as nalgebra's cross product.
+    let (px, py, pz) = (xb - xa, yb - ya, zb - za);
+    let (qx, qy, qz) = (xc - xa, yc - ya, zc - za);
+    let s = L::splat(-m.pressure / 6.0);
+    let fx = (py * qz - pz * qy) * s;
+    let fy = (pz * qx - px * qz) * s;
+    let fz = (px * qy - py * qx) * s;
+    let (sx, sy, sz) = (vxa + vxb + vxc, vya + vyb + vyc, vza + vzb + vzc);
+    let work = (fx * sx + fy * sy + fz * sz) * L::splat(dt);
+    L::rows4(fx, fy, fz, work)
+}
+
+/// `a.map(f)` for the four lanes, written out: `array::map` is not inlined into the AVX2
+/// build and its call cost a quarter of the edge pass.
+#[inline(always)]
+fn each<T, U>(a: [T; LANES], f: impl Fn(T) -> U) -> [U; LANES] {
+    let [a0, a1, a2, a3] = a;
+    [f(a0), f(a1), f(a2), f(a3)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::rng::Rng;
+
+    /// A small sleeve on a perturbed lattice (about half its edges stretched, half slack)
+    /// with random node velocities, and its records, for the lane passes.
+    fn jiggled(springs: SpringLaw) -> (Sleeve, Vec<Packed>) {
+        let lat = Lattice::cylinder(Vec3::zeros(), 0.01, 0.02, 0.002);
+        let spec = SleeveParams {
+            name: "s".into(),
+            radius: 0.01,
+            thickness: 1.5e-4,
+            young: 1.0e7,
+            density: 950.0,
+            pressure: 5.0e4,
+            damping: 0.1,
+            clamp_ends: false,
+            springs,
+            clamp_radial: ClampRadial::Fixed,
+            bending: false,
+        };
+        // Slots in reverse, so the lanes read records through the slot indirection.
+        let n = lat.nodes.len();
+        let slots: Vec<u32> = (0..n as u32).rev().collect();
+        let m = Sleeve::new(&spec, &lat, slots);
+        let mut rng = Rng::new(7);
+        let mut u = || rng.uniform() - 0.5;
+        let mut pk = vec![Packed::default(); n];
+        for (i, x) in lat.nodes.iter().enumerate() {
+            let x = x + Vec3::new(u(), u(), u()) * 4.0e-4;
+            let v = Vec3::new(u(), u(), u());
+            pk[m.slots[i] as usize] = Packed::new(&x, 5.0e-4, &v, 1.0e-6, &Vec3::zeros());
+        }
+        (m, pk)
+    }
+
+    /// The scalar edge pass of before, one edge at a time through [`Sleeve::edge_with`].
+    fn edge_scalar(m: &Sleeve, pk: &[Packed], dt: f64, e: usize) -> [f64; 4] {
+        let node = |i: u32| {
+            let (x, v, _) = pk[m.slots[i as usize] as usize].motion();
+            (x, v)
+        };
+        match m.edge_with(e, node) {
+            Some(s) => {
+                let f = s.u * s.force;
+                [f.x, f.y, f.z, m.c * s.rate * s.rate * dt]
+            }
+            None => [0.0; 4],
+        }
+    }
+
+    /// The scalar triangle load of before.
+    fn tri_scalar(m: &Sleeve, pk: &[Packed], dt: f64, t: usize) -> [f64; 4] {
+        let [a, b, c] = m.triangles[t].map(|i| pk[m.slots[i as usize] as usize].motion());
+        let f = membrane::area2(a.0, b.0, c.0) * (-m.pressure / 6.0);
+        [f.x, f.y, f.z, f.dot(&(a.1 + b.1 + c.1)) * dt]
+    }
+
+    /// Every lane of the edge and triangle passes, on both builds, is bitwise the scalar
+    /// result, slack edges included (and the padded lanes past the end repeat the last).
+    #[test]
+    fn lane_passes_equal_the_scalar_ones() {
+        let dt = 1.0e-6;
+        for springs in [SpringLaw::TensionOnly, SpringLaw::Linear] {
+            let (m, pk) = jiggled(springs);
+            let slack = (0..m.edges.len())
+                .filter(|&e| edge_scalar(&m, &pk, dt, e) == [0.0; 4])
+                .count();
+            if springs == SpringLaw::TensionOnly {
+                assert!(
+                    slack > m.edges.len() / 5 && slack < m.edges.len() * 4 / 5,
+                    "{slack} of {} edges slack: the test needs both kinds",
+                    m.edges.len()
+                );
+            } else {
+                assert_eq!(slack, 0);
+            }
+            let ne = m.edges.len().div_ceil(LANES) * LANES;
+            let nt = m.triangles.len().div_ceil(LANES) * LANES;
+            let mut portable = (vec![[0.0; 4]; ne], vec![[0.0; 4]; nt]);
+            lane_block_impl::<false, Lx>(&m, &pk, dt, 0, &mut portable.0);
+            lane_block_impl::<true, Lx>(&m, &pk, dt, 0, &mut portable.1);
+            let mut dispatched = (vec![[0.0; 4]; ne], vec![[0.0; 4]; nt]);
+            lane_block::<false>(&m, &pk, dt, 0, &mut dispatched.0);
+            lane_block::<true>(&m, &pk, dt, 0, &mut dispatched.1);
+            let builds = [
+                ("portable", portable),
+                ("dispatched (AVX2 where the CPU has it)", dispatched),
+            ];
+            for (name, (er, tr)) in &builds {
+                for (e, row) in er.iter().enumerate() {
+                    let want = edge_scalar(&m, &pk, dt, e.min(m.edges.len() - 1));
+                    assert_eq!(
+                        row.map(f64::to_bits),
+                        want.map(f64::to_bits),
+                        "{name}: edge {e}"
+                    );
+                }
+                for (t, row) in tr.iter().enumerate() {
+                    let want = tri_scalar(&m, &pk, dt, t.min(m.triangles.len() - 1));
+                    assert_eq!(
+                        row.map(f64::to_bits),
+                        want.map(f64::to_bits),
+                        "{name}: triangle {t}"
+                    );
+                }
+            }
+        }
+    }
 }

@@ -4,12 +4,15 @@
 
 use super::state::{SlotOut, Unstable};
 use super::{Simulation, ROW_BLOCK};
-use crate::engine::contact::lanes::{unpad, Packed, Sums};
+use crate::engine::contact::lanes::{prefetch, unpad, Packed, Sums};
 use crate::engine::particles::Particles;
 use crate::engine::Vec3;
 
 /// Particles in one block of the first half-kick pass (run on the team).
 const PARTICLE_CHUNK: usize = 1024;
+
+/// How many particles ahead the gather asks the cache for the reactions it will collect.
+const GATHER_AHEAD: usize = 8;
 
 /// The particles' numbers packed for the pair loop, and which copy of the motion is
 /// current: the records, the particle arrays, or both. Each method below is one rule of
@@ -223,7 +226,7 @@ impl Simulation {
                 .powi(2),
             kick,
             drift,
-            soa: !self.model.membranes.is_empty(),
+            soa_from: self.per_particle.soa_from,
         };
         // A drift also writes the records the next pair pass reads.
         passes.records.packed.resize(n, Packed::default());
@@ -242,7 +245,7 @@ impl Simulation {
         let pb = &passes.blocks.pairs;
         let weight = (pb.len() == items.len() + 1).then_some(&pb[..]);
         let mut parts = std::mem::take(&mut passes.work.gather_parts);
-        let ctx_soa = ctx.soa;
+        let all_written = ctx.soa_from == 0;
         passes.team.map(
             items,
             weight,
@@ -257,7 +260,7 @@ impl Simulation {
         if kick {
             // A drift leaves the records current (and the arrays too where membranes
             // read them); a kick alone writes the arrays.
-            passes.records.after_kick(drift, ctx_soa);
+            passes.records.after_kick(drift, all_written);
         }
         r
     }
@@ -280,8 +283,9 @@ pub(super) struct GatherCtx<'a> {
     travel_lim2: f64,
     kick: bool,
     drift: bool,
-    /// Write the drifted motion to the particle arrays too (membrane scenes read them).
-    soa: bool,
+    /// First particle slot whose drifted motion is also written to the particle arrays
+    /// (the membrane nodes, which the sleeve's passes read there); the length for none.
+    soa_from: usize,
 }
 
 /// One block's particle arrays for the gather pass: forces, torques, velocities, spins,
@@ -337,13 +341,21 @@ pub(super) fn gather_block_impl(ctx: &GatherCtx, i0: usize, blk: GatherBlock) ->
         travel_lim2,
         kick,
         drift,
-        soa,
+        soa_from,
     } = *ctx;
     let has_ext = !ext.is_empty();
     let mut acc = (0.0, u32::MAX);
     let chunk = fb.iter_mut().zip(tb).zip(vb).zip(wb).zip(xb);
     for (q, ((((f, t), vel), w), x)) in chunk.enumerate() {
         let i = i0 + q;
+        // The reactions a particle collects sit in other particles' rows (a sleeve
+        // node's, in the rows of grains anywhere in the sample): ask for those of the
+        // particle `GATHER_AHEAD` places on, so they are in cache when it comes.
+        if let Some(w) = xs.get(i + GATHER_AHEAD..i + GATHER_AHEAD + 2) {
+            for &c in &xp[w[0] as usize..w[1] as usize] {
+                prefetch(&po[c as usize]);
+            }
+        }
         let (mut fs, mut ts) = (unpad(&rt[i].f), unpad(&rt[i].t));
         for c in xs[i]..xs[i + 1] {
             let o = &po[xp[c as usize] as usize];
@@ -384,7 +396,7 @@ pub(super) fn gather_block_impl(ctx: &GatherCtx, i0: usize, blk: GatherBlock) ->
         // Radius and mass stay as the last refresh wrote them (both are fixed within a
         // batch; growing radii mark the records stale).
         pk[q].set_motion(&xi, &vi, &wi);
-        if soa {
+        if i >= soa_from {
             (*x, *vel, *w) = (xi, vi, wi);
         }
         let d2 = moved2(x_ref, i, &xi);

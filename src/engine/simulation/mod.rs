@@ -243,6 +243,10 @@ struct PerParticle {
     half_inv: Vec<(f64, f64)>,
     /// Particles held by a membrane clamp (they move with their platen, touch no wall).
     clamped: Vec<bool>,
+    /// The first particle slot whose motion a fused drift also writes to the particle
+    /// arrays ([`Simulation::gather_pass`]): the lowest membrane node, or the particle
+    /// count without membranes.
+    soa_from: usize,
     /// Particles whose motion is prescribed, by id ([`Simulation::prescribe`]).
     prescribed: Vec<ParticleId>,
 }
@@ -651,6 +655,17 @@ impl Simulation {
                 self.per_particle.clamped[i] = true;
             }
         }
+        // The sleeve's passes, the carried rings and the ledger read membrane nodes in the
+        // particle arrays within a batch of steps; the grains stay in the packed records
+        // alone until it ends (nodes are stored after the grains, so the grains' 72 bytes
+        // of motion a step are not written twice).
+        self.per_particle.soa_from = self
+            .model
+            .membranes
+            .iter()
+            .filter_map(|m| m.slots.iter().min())
+            .min()
+            .map_or(p.len(), |&s| s as usize);
         self.guards.r_min = p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         let n = p.len();
         let blocks = &mut self.passes.blocks;
@@ -1030,7 +1045,7 @@ impl Simulation {
         }
         for m in &self.model.membranes {
             let (damping, vacuum) = m.forces(
-                &self.particles,
+                &self.passes.records.packed,
                 self.settings.dt,
                 &self.passes.team,
                 &mut self.passes.work.membrane,

@@ -29,8 +29,9 @@ use super::hertz_mindlin::PairConstants;
 use super::{ContactOptions, RollingHistory, RollingStiffness, TangentialHistory};
 use crate::engine::Vec3;
 #[cfg(target_arch = "x86_64")]
-use simd::Ly;
-use simd::{select, Lane, Lx, V3};
+pub(crate) use simd::Ly;
+use simd::{select, V3};
+pub(crate) use simd::{Lane, Lx};
 
 /// Contacts evaluated together.
 pub const LANES: usize = 4;

@@ -12,7 +12,7 @@ use crate::engine::Vec3;
 /// auto-vectorized arrays left the AVX2 kernel at about 130 instructions a contact, a
 /// third of them register moves and spills. Every operation is the IEEE operation of the
 /// scalar law on each lane (no fused multiply–add), so both give the same bits.
-pub(super) trait Lane:
+pub(crate) trait Lane:
     Copy
     + std::ops::Add<Output = Self>
     + std::ops::Sub<Output = Self>
@@ -31,6 +31,8 @@ pub(super) trait Lane:
     fn columns3(v: [&Vec3; LANES]) -> [Self; 3];
     /// Three lane columns as four rows `[x, y, z, 0]`.
     fn rows3(x: Self, y: Self, z: Self) -> [[f64; 4]; LANES];
+    /// Four lane columns as four rows `[x, y, z, w]`.
+    fn rows4(x: Self, y: Self, z: Self, w: Self) -> [[f64; 4]; LANES];
     fn sqrt(self) -> Self;
     fn abs(self) -> Self;
     /// Lane-wise `f64::min` for numbers that are not NaN (radii).
@@ -52,7 +54,7 @@ pub(super) trait Lane:
 /// `LANES` numbers as a plain array (the portable build of [`Lane`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(align(32))]
-pub(super) struct Lx([f64; LANES]);
+pub(crate) struct Lx([f64; LANES]);
 
 macro_rules! lane_op {
     ($trait:ident, $f:ident, $op:tt) => {
@@ -109,6 +111,10 @@ impl Lane for Lx {
         std::array::from_fn(|l| [x.0[l], y.0[l], z.0[l], 0.0])
     }
     #[inline(always)]
+    fn rows4(x: Lx, y: Lx, z: Lx, w: Lx) -> [[f64; 4]; LANES] {
+        std::array::from_fn(|l| [x.0[l], y.0[l], z.0[l], w.0[l]])
+    }
+    #[inline(always)]
     fn sqrt(self) -> Lx {
         Lx(self.0.map(f64::sqrt))
     }
@@ -163,16 +169,16 @@ impl Lane for Lx {
 }
 
 /// `LANES` numbers in one AVX register (the x86_64 build of [`Lane`]). Values of this
-/// type exist only inside [`contact_group`](super::contact_group)'s AVX2 build, which runs
-/// only on a CPU that has AVX2 (checked by the caller): that is what makes the intrinsics
-/// below sound. The operations map one to one onto the scalar ones: add, sub, mul, div
+/// type exist only inside the AVX2 builds of [`contact_group`](super::contact_group) and
+/// of the sleeve's edge pass, which run only on a CPU that has AVX2 (checked by the
+/// caller): that is what makes the intrinsics below sound. The operations map one to one onto the scalar ones: add, sub, mul, div
 /// and sqrt are IEEE-exact; `-x` and `|x|` flip or clear the sign bit as the scalar ones
 /// do; the compares are ordered (false on NaN), as Rust's `>` and `==`. (The same code built with
 /// AVX-512VL, for its 32 registers, ran a third slower here: 10.9 against 8.2 ns a
 /// contact in isolation.)
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
-pub(super) struct Ly(std::arch::x86_64::__m256d);
+pub(crate) struct Ly(std::arch::x86_64::__m256d);
 
 #[cfg(target_arch = "x86_64")]
 macro_rules! ly_op {
@@ -236,7 +242,11 @@ impl Lane for Ly {
     }
     #[inline(always)]
     fn rows3(x: Ly, y: Ly, z: Ly) -> [[f64; 4]; LANES] {
-        unsafe { rows3(x.0, y.0, z.0) }
+        unsafe { rows4(x.0, y.0, z.0, std::arch::x86_64::_mm256_setzero_pd()) }
+    }
+    #[inline(always)]
+    fn rows4(x: Ly, y: Ly, z: Ly, w: Ly) -> [[f64; 4]; LANES] {
+        unsafe { rows4(x.0, y.0, z.0, w.0) }
     }
     #[inline(always)]
     fn sqrt(self) -> Ly {
@@ -441,26 +451,27 @@ unsafe fn columns3(v: [&Vec3; LANES]) -> [std::arch::x86_64::__m256d; 3] {
     ]
 }
 
-/// Three lane columns as four rows `[x, y, z, 0]`.
+/// Four lane columns as four rows `[x, y, z, w]` (the 4 × 4 transpose back; `w` zero
+/// for a 3-vector's rows).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn rows3(
+unsafe fn rows4(
     x: std::arch::x86_64::__m256d,
     y: std::arch::x86_64::__m256d,
     z: std::arch::x86_64::__m256d,
+    w: std::arch::x86_64::__m256d,
 ) -> [[f64; 4]; LANES] {
     use std::arch::x86_64::*;
-    let zero = _mm256_setzero_pd();
     let xy_lo = _mm256_unpacklo_pd(x, y); // x0 y0 x2 y2
     let xy_hi = _mm256_unpackhi_pd(x, y); // x1 y1 x3 y3
-    let z0_lo = _mm256_unpacklo_pd(z, zero); // z0 0 z2 0
-    let z0_hi = _mm256_unpackhi_pd(z, zero); // z1 0 z3 0
+    let zw_lo = _mm256_unpacklo_pd(z, w); // z0 w0 z2 w2
+    let zw_hi = _mm256_unpackhi_pd(z, w); // z1 w1 z3 w3
     let rows = [
-        _mm256_permute2f128_pd(xy_lo, z0_lo, 0x20),
-        _mm256_permute2f128_pd(xy_hi, z0_hi, 0x20),
-        _mm256_permute2f128_pd(xy_lo, z0_lo, 0x31),
-        _mm256_permute2f128_pd(xy_hi, z0_hi, 0x31),
+        _mm256_permute2f128_pd(xy_lo, zw_lo, 0x20),
+        _mm256_permute2f128_pd(xy_hi, zw_hi, 0x20),
+        _mm256_permute2f128_pd(xy_lo, zw_lo, 0x31),
+        _mm256_permute2f128_pd(xy_hi, zw_hi, 0x31),
     ];
     // SAFETY: `__m256d` is four `f64`s, of the same size as `[f64; 4]`.
     std::mem::transmute::<[__m256d; LANES], [[f64; 4]; LANES]>(rows)
