@@ -210,15 +210,8 @@ impl Sleeve {
             let (x, v, _) = pk[m.slots[i as usize] as usize].motion();
             (x, v)
         };
-        // Rows `[fx, fy, fz, loss]` by edge, padded to whole groups of four.
-        edge_f.resize(m.edges.len().div_ceil(LANES) * LANES, [0.0; 4]);
-        let items: Vec<_> = edge_f.chunks_mut(LANE_BLOCK).collect();
-        team.map(
-            items,
-            None,
-            |b, rows| lane_block::<false>(m, pk, dt, b * LANE_BLOCK, rows),
-            &mut Vec::new(),
-        );
+        // Rows `[fx, fy, fz, loss]` by edge.
+        lane_pass::<false>(m, pk, dt, team, m.edges.len(), edge_f);
         if m.hinges.is_empty() {
             hinge_f.clear();
         } else {
@@ -231,15 +224,8 @@ impl Sleeve {
         }
         let pressure = m.pressure;
         if pressure != 0.0 {
-            // Rows `[fx, fy, fz, work]` by triangle, padded to whole groups of four.
-            tri_f.resize(m.triangles.len().div_ceil(LANES) * LANES, [0.0; 4]);
-            let items: Vec<_> = tri_f.chunks_mut(LANE_BLOCK).collect();
-            team.map(
-                items,
-                None,
-                |b, rows| lane_block::<true>(m, pk, dt, b * LANE_BLOCK, rows),
-                &mut Vec::new(),
-            );
+            // Rows `[fx, fy, fz, work]` by triangle.
+            lane_pass::<true>(m, pk, dt, team, m.triangles.len(), tri_f);
         } else {
             tri_f.clear();
         }
@@ -452,6 +438,26 @@ pub(crate) fn carry_clamped_rings(
 
 /// Edges or triangles in one block of the lane passes (a multiple of [`LANES`]).
 const LANE_BLOCK: usize = 1024;
+
+/// The edge pass (`TRI` false) or the triangle pass (`TRI` true) over its `count`
+/// elements on `team`, into `rows` padded to whole groups of [`LANES`].
+fn lane_pass<const TRI: bool>(
+    m: &Sleeve,
+    pk: &[Packed],
+    dt: f64,
+    team: &Arc<Team>,
+    count: usize,
+    rows: &mut Vec<[f64; 4]>,
+) {
+    rows.resize(count.div_ceil(LANES) * LANES, [0.0; 4]);
+    let items: Vec<_> = rows.chunks_mut(LANE_BLOCK).collect();
+    team.map(
+        items,
+        None,
+        |b, block| lane_block::<TRI>(m, pk, dt, b * LANE_BLOCK, block),
+        &mut Vec::new(),
+    );
+}
 
 /// One block of the edge pass (`TRI` false: [`edge_rows`]) or of the triangle pass
 /// (`TRI` true: [`tri_rows`]) from element `e0`, four at a time; the AVX2 build where the
@@ -667,23 +673,28 @@ mod tests {
                 ("portable", portable),
                 ("dispatched (AVX2 where the CPU has it)", dispatched),
             ];
+            // Each row against the scalar result of its element (the padded lanes past
+            // the end repeat the last element).
+            let same =
+                |name: &str, what: &str, rows: &[[f64; 4]], want: &dyn Fn(usize) -> [f64; 4]| {
+                    for (k, row) in rows.iter().enumerate() {
+                        let w = want(k);
+                        assert_eq!(
+                            row.map(f64::to_bits),
+                            w.map(f64::to_bits),
+                            "{name}: {what} {k}"
+                        );
+                    }
+                };
             for (name, (er, tr)) in &builds {
-                for (e, row) in er.iter().enumerate() {
-                    let want = edge_scalar(&m, &pk, dt, e.min(m.edges.len() - 1));
-                    assert_eq!(
-                        row.map(f64::to_bits),
-                        want.map(f64::to_bits),
-                        "{name}: edge {e}"
-                    );
-                }
-                for (t, row) in tr.iter().enumerate() {
-                    let want = tri_scalar(&m, &pk, dt, t.min(m.triangles.len() - 1));
-                    assert_eq!(
-                        row.map(f64::to_bits),
-                        want.map(f64::to_bits),
-                        "{name}: triangle {t}"
-                    );
-                }
+                let last_e = m.edges.len() - 1;
+                same(name, "edge", er, &|e| {
+                    edge_scalar(&m, &pk, dt, e.min(last_e))
+                });
+                let last_t = m.triangles.len() - 1;
+                same(name, "triangle", tr, &|t| {
+                    tri_scalar(&m, &pk, dt, t.min(last_t))
+                });
             }
         }
     }
