@@ -3,7 +3,7 @@
 //! and clamped end rings. [`SleeveParams`] is what it is built from; the scene converts
 //! its `[[membranes]]` entries into them, so the engine never reads a scene type.
 
-use crate::engine::contact::lanes::{has_avx2, Lane, Lx, Packed, LANES};
+use crate::engine::contact::lanes::{Lane, Lx, Packed, LANES};
 use crate::engine::membrane::{self, Lattice};
 use crate::engine::neighbor::csr_by_key;
 use crate::engine::particles::Particles;
@@ -470,7 +470,7 @@ fn lane_block<const TRI: bool>(
     rows: &mut [[f64; 4]],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if has_avx2() {
+    if crate::engine::contact::lanes::has_avx2() {
         // SAFETY: the CPU has AVX2 (checked just above).
         return unsafe { lane_block_avx2::<TRI>(m, pk, dt, e0, rows) };
     }

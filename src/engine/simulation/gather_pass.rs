@@ -258,8 +258,8 @@ impl Simulation {
             .fold((0.0, u32::MAX), farthest_first_bad);
         passes.work.gather_parts = parts;
         if kick {
-            // A drift leaves the records current (and the arrays too where membranes
-            // read them); a kick alone writes the arrays.
+            // A drift leaves the records current (and the arrays too from `soa_from`
+            // on: all of them only when that is 0); a kick alone writes the arrays.
             passes.records.after_kick(drift, all_written);
         }
         r
@@ -284,7 +284,8 @@ pub(super) struct GatherCtx<'a> {
     kick: bool,
     drift: bool,
     /// First particle slot whose drifted motion is also written to the particle arrays
-    /// (the membrane nodes, which the sleeve's passes read there); the length for none.
+    /// (the membrane nodes, whose clamped rings the ring carrier reads there); the
+    /// particle count for none.
     soa_from: usize,
 }
 

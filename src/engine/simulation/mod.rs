@@ -655,10 +655,11 @@ impl Simulation {
                 self.per_particle.clamped[i] = true;
             }
         }
-        // The sleeve's passes, the carried rings and the ledger read membrane nodes in the
-        // particle arrays within a batch of steps; the grains stay in the packed records
-        // alone until it ends (nodes are stored after the grains, so the grains' 72 bytes
-        // of motion a step are not written twice).
+        // Within a batch of steps the ring carrier reads the clamped nodes' motion in the
+        // particle arrays (the sleeve's force passes read the records); the grains stay
+        // in the packed records alone until the batch ends. Nodes are stored after the
+        // grains, so one bound covers them, and the grains' 72 bytes of motion a step
+        // are not written twice.
         self.per_particle.soa_from = self
             .model
             .membranes

@@ -170,9 +170,10 @@ impl Lane for Lx {
 
 /// `LANES` numbers in one AVX register (the x86_64 build of [`Lane`]). Values of this
 /// type exist only inside the AVX2 builds of [`contact_group`](super::contact_group) and
-/// of the sleeve's edge pass, which run only on a CPU that has AVX2 (checked by the
-/// caller): that is what makes the intrinsics below sound. The operations map one to one onto the scalar ones: add, sub, mul, div
-/// and sqrt are IEEE-exact; `-x` and `|x|` flip or clear the sign bit as the scalar ones
+/// of the sleeve's edge and triangle passes, which run only on a CPU that has AVX2
+/// (checked by the caller): that is what makes the intrinsics below sound. The
+/// operations map one to one onto the scalar ones: add, sub, mul, div and sqrt are
+/// IEEE-exact; `-x` and `|x|` flip or clear the sign bit as the scalar ones
 /// do; the compares are ordered (false on NaN), as Rust's `>` and `==`. (The same code built with
 /// AVX-512VL, for its 32 registers, ran a third slower here: 10.9 against 8.2 ns a
 /// contact in isolation.)
