@@ -189,7 +189,7 @@ impl Sleeve {
     /// pass and the node pass here; before the energy sums went into the node pass, they
     /// and the copy into `ext` took 75 µs a step on the calling thread. One edge or
     /// triangle at a time, from the position and velocity arrays, the edge pass took
-    /// 9.4 % and the triangle pass 5.0 % of a loading run's profile; four at a time in
+    /// 9.4 % and the triangle pass 4.0 % of a loading run's profile; four at a time in
     /// AVX registers from the 32-byte records, 6.7 % and 3.1 % (the sleeve's share of the
     /// step went from 27.6 % to 23.8 %). The edge pass is then bound by its square root
     /// and three divisions; one reciprocal would save two, but not bit for bit.
