@@ -35,8 +35,9 @@ impl Records {
         self.fresh
     }
 
-    /// Whether the particle arrays are behind the records: only a fused drift in a scene
-    /// without membranes writes the records alone; a sync of the arrays ends it.
+    /// Whether the particle arrays are behind the records: only a fused drift writes the
+    /// records alone (for the particles before `soa_from`: in a scene with no membrane,
+    /// all of them); a sync of the arrays ends it.
     pub(super) fn arrays_behind(&self) -> bool {
         self.arrays_behind
     }

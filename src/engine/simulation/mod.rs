@@ -176,9 +176,9 @@ pub struct Contacts {
 /// blocks, the work arrays and the team of threads.
 struct Passes {
     /// The particles' numbers packed for the pair loop and which copy of the motion is
-    /// current ([`Records`]): in a scene without membranes the fused drift writes only
-    /// the records, and the last step of a batch (or a rebuild, or an error) copies them
-    /// back ([`Simulation::sync_soa`]).
+    /// current ([`Records`]): the fused drift writes the grains' motion to the records
+    /// only (membrane nodes' to the arrays too), and the last step of a batch (or a
+    /// rebuild, or an error) copies them back ([`Simulation::sync_soa`]).
     records: Records,
     /// Where the fixed row blocks start in the particles, pairs and wall entries.
     blocks: RowBlocks,

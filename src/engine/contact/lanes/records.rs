@@ -10,8 +10,9 @@ use crate::engine::Vec3;
 /// One particle's numbers as the pair loop reads them: three 32-byte records, so a
 /// partner costs one or two cache lines and four partners are turned into lane columns by
 /// a few shuffles ([`contact_group`](super::contact_group)). Written by the fused drift
-/// (where, in scenes without membranes, they are the only copy of the motion until the
-/// batch of steps ends), else copied from the particle arrays at the start of a pair pass.
+/// (where, for every particle but membrane nodes, they are the only copy of the motion
+/// until the batch of steps ends), else copied from the particle arrays at the start of a
+/// pair pass.
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(32))]
 pub struct Packed {
