@@ -1,11 +1,12 @@
 //! The physics: particles, materials, neighbour search, walls, the contact law and its
-//! lane kernel, the thread team, the sleeve and the simulation with its one step order.
+//! lane kernel, the thread team, the sleeve, the rigid bodies and the simulation with its one step order.
 //!
 //! Nothing here reads a scene file, writes an output or knows an experiment: the engine
 //! takes its own parameter types and is driven by the run driver (`src/run/`) through
 //! [`simulation::Simulation`]. It imports nothing from outside `engine/` (checked by
 //! `scripts/layers.sh` in CI).
 
+pub mod bodies;
 pub mod contact;
 pub mod material;
 pub mod membrane;

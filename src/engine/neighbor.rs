@@ -54,6 +54,21 @@ pub struct WallList {
     pub hist_r: Vec<Vec3>,
     /// Wall offsets at the last rebuild \[m\].
     pub ref_offset: Vec<Vec3>,
+    /// Of each turned wall ([`Wall::rotation`]) at the last rebuild: its rotation, its
+    /// anchor and the largest distance of a particle from that anchor \[m\]; `None`
+    /// for walls that do not turn.
+    pub ref_turn: Vec<Option<TurnRef>>,
+}
+
+/// Where a turned wall stood at the last rebuild ([`WallList::moved`]).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct TurnRef {
+    /// Rotation then.
+    pub rotation: nalgebra::UnitQuaternion<f64>,
+    /// Anchor then \[m\].
+    pub anchor: Vec3,
+    /// Largest distance of a particle centre from the anchor then \[m\].
+    pub reach: f64,
 }
 
 /// A counting sort as compressed rows: the indices `0..keys.len()` grouped by key
@@ -322,6 +337,25 @@ impl VerletList {
 }
 
 impl WallList {
+    /// How far the surface of wall `w` may have moved since the last rebuild, near any
+    /// particle that has travelled at most `travel` since then \[m\]: its offset's
+    /// change, or for a turned wall its anchor's change plus the angle turned times the
+    /// reach.
+    pub fn moved(&self, w: usize, wall: &Wall, travel: f64) -> f64 {
+        match (self.ref_turn.get(w).copied().flatten(), &wall.rotation) {
+            (Some(t), Some(r)) => {
+                let angle = (r * t.rotation.inverse()).angle();
+                (wall.anchor() - t.anchor).norm() + angle * (t.reach + travel)
+            }
+            // A wall that has begun to turn since the rebuild: no bound, rebuild.
+            (None, Some(_)) => f64::INFINITY,
+            _ => self
+                .ref_offset
+                .get(w)
+                .map_or(0.0, |r| (wall.offset - r).norm()),
+        }
+    }
+
     /// Rebuild the sphere–wall candidates from the current positions: for each particle
     /// in order (none where `skip` is set), each active wall in order whose surface is
     /// nearer than `radius + skin` \[m\]. Entries that stay listed keep their tangential
@@ -341,6 +375,20 @@ impl WallList {
         let mut wl = WallList {
             start: vec![0; n + 1],
             ref_offset: walls.iter().map(|w| w.offset).collect(),
+            ref_turn: walls
+                .iter()
+                .map(|w| {
+                    w.rotation.map(|rotation| {
+                        let anchor = w.anchor();
+                        let reach = pos.iter().map(|x| (x - anchor).norm()).fold(0.0, f64::max);
+                        TurnRef {
+                            rotation,
+                            anchor,
+                            reach,
+                        }
+                    })
+                })
+                .collect(),
             ..Default::default()
         };
         let mut o = 0usize;

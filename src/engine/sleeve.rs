@@ -9,6 +9,7 @@ use crate::engine::neighbor::csr_by_key;
 use crate::engine::particles::Particles;
 use crate::engine::ramp::Ramp;
 use crate::engine::team::Team;
+use crate::engine::walls::Wall;
 use crate::engine::Vec3;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -350,6 +351,13 @@ impl Sleeve {
     /// Area vector of end cap `end` (0 bottom, 1 top), pointing out of the enclosed
     /// volume \[m²\].
     pub fn cap_area(&self, pos: &[Vec3], end: usize) -> Vec3 {
+        self.cap(pos, end).0
+    }
+
+    /// The sealed end `end`'s outward area vector (as [`Sleeve::cap_area`]) and the mean
+    /// of its ring nodes \[m\] (on a regular ring, the centroid, where the outside
+    /// pressure's resultant acts on a flat cap).
+    pub fn cap(&self, pos: &[Vec3], end: usize) -> (Vec3, Vec3) {
         let ring = &self.caps[end];
         let x = |k: usize| pos[self.slots[ring[k] as usize] as usize];
         let c = (0..ring.len()).map(x).sum::<Vec3>() / ring.len() as f64;
@@ -365,9 +373,9 @@ impl Sleeve {
             .sum::<Vec3>()
             / other.len() as f64;
         if a.dot(&(c - co)) < 0.0 {
-            -a
+            (-a, c)
         } else {
-            a
+            (a, c)
         }
     }
 
@@ -395,15 +403,16 @@ pub(crate) type MembraneScratch = (
 );
 
 /// Carry every clamped ring with the wall it rides on. Held rings (no inverse mass) get
-/// the wall's velocity, so the drift moves them with it; radially free rings on a plane
+/// the wall's velocity at the node (its spin's part included, for a wall on a turning
+/// body), so the drift moves them with it; radially free rings on a plane
 /// keep their in-plane motion and are put back at their distance from the plane, with
 /// the plane's normal velocity; with `pk`, the nodes' packed records follow. Returns the
 /// largest such correction \[m\] (it adds to the travel bound of the neighbour lists).
-pub(crate) fn carry_clamped_rings(
+pub(crate) fn carry_clamped_rings<'w>(
     membranes: &[Sleeve],
     p: &mut Particles,
     mut pk: Option<&mut [Packed]>,
-    wall: impl Fn(usize) -> (Option<(Vec3, Vec3)>, Vec3),
+    wall: impl Fn(usize) -> &'w Wall,
 ) -> f64 {
     let mut moved = 0.0f64;
     for m in membranes {
@@ -417,16 +426,18 @@ pub(crate) fn carry_clamped_rings(
         let radial = m.radial_free && m.ring_offset.len() == m.clamped.len();
         for (q, &c) in m.clamped.iter().enumerate() {
             let i = m.slots[c as usize] as usize;
-            let (plane, v) = wall(if q < half { wa } else { wb });
+            let w = wall(if q < half { wa } else { wb });
+            let plane = w.plane();
             match plane.filter(|_| radial) {
                 Some((x0, n)) => {
                     let err = (p.pos[i] - x0).dot(&n) - m.ring_offset[q];
                     p.pos[i] -= n * err;
                     moved = moved.max(err.abs());
                     let vi = p.vel[i];
+                    let v = w.velocity_at(&p.pos[i]);
                     p.vel[i] = vi - n * vi.dot(&n) + n * v.dot(&n);
                 }
-                None => p.vel[i] = v,
+                None => p.vel[i] = w.velocity_at(&p.pos[i]),
             }
             if let Some(pk) = pk.as_deref_mut() {
                 pk[i].set_motion(&p.pos[i], &p.vel[i], &p.omega[i]);

@@ -1,8 +1,10 @@
 //! Walls: infinite planes, finite cylinders and triangle meshes (parry3d), each moved by
-//! a prescribed translation, either rigid or made of a material.
+//! a prescribed translation or carried by a rigid body (`engine/bodies.rs`: translation
+//! and rotation), either rigid or made of a material.
 
 use crate::engine::particles::MaterialId;
 use crate::engine::Vec3;
+use nalgebra::UnitQuaternion;
 use parry3d_f64::math::{Isometry, Point};
 use parry3d_f64::query::PointQuery;
 use parry3d_f64::shape::TriMesh;
@@ -100,6 +102,10 @@ pub enum Motion {
         /// Largest speed \[m/s\].
         max_speed: f64,
     },
+    /// Carried by rigid body `b` of the simulation's `Bodies` (its index): each step the
+    /// wall takes the body's pose (translation and rotation since the body was built) and
+    /// the body feels what the sample pushes on the wall.
+    Body(usize),
 }
 
 impl Motion {
@@ -108,8 +114,9 @@ impl Motion {
         match self {
             Motion::Fixed => (Vec3::zeros(), Vec3::zeros()),
             Motion::Velocity(v) => (v * tau, *v),
-            // The servo's displacement is integrated by the simulation, not prescribed.
-            Motion::Servo { .. } => (Vec3::zeros(), Vec3::zeros()),
+            // The servo's displacement is integrated by the simulation, a body's by the
+            // bodies; neither is prescribed.
+            Motion::Servo { .. } | Motion::Body(_) => (Vec3::zeros(), Vec3::zeros()),
             Motion::Program {
                 times,
                 displacements,
@@ -149,10 +156,17 @@ pub struct Wall {
     pub friction: Option<f64>,
     /// Restitution override for contacts with this wall (else the particle's material) [-].
     pub restitution: Option<f64>,
-    /// Current displacement from the reference geometry \[m\].
+    /// Current displacement from the reference geometry \[m\]: a reference point `x`
+    /// is now at `R x + offset` (`R` the rotation, identity where `None`).
     pub offset: Vec3,
-    /// Current velocity [m/s].
+    /// Current velocity of the anchor ([`Wall::anchor`]) [m/s].
     pub velocity: Vec3,
+    /// Current rotation `R` from the reference geometry; `None` for a wall that has never
+    /// turned (every wall but one carried by a rigid body), so the plane pass stays as
+    /// cheap as it was.
+    pub rotation: Option<UnitQuaternion<f64>>,
+    /// Angular velocity about the anchor \[rad/s\] (zero unless carried by a body).
+    pub spin: Vec3,
     /// Takes part in contacts (false once a stage has removed it, e.g. a mould).
     pub active: bool,
 }
@@ -162,9 +176,22 @@ impl Wall {
     /// other shapes.
     pub fn plane(&self) -> Option<(Vec3, Vec3)> {
         match self.shape {
-            Shape::Plane { point, normal } => Some((point + self.offset, normal)),
+            Shape::Plane { point, normal } => Some(match &self.rotation {
+                None => (point + self.offset, normal),
+                Some(r) => (r * point + self.offset, r * normal),
+            }),
             _ => None,
         }
+    }
+
+    /// Velocity of the wall's surface at the point `x` [m/s]: the anchor's velocity plus
+    /// the spin's part.
+    #[inline(always)]
+    pub fn velocity_at(&self, x: &Vec3) -> Vec3 {
+        if self.rotation.is_none() {
+            return self.velocity;
+        }
+        self.velocity + self.spin.cross(&(x - self.anchor()))
     }
 
     /// Reference point about which the wall's torque is reported (moves with the wall) \[m\].
@@ -174,7 +201,10 @@ impl Wall {
             Shape::Cylinder { base, .. } => *base,
             Shape::Mesh { .. } => Vec3::zeros(),
         };
-        p + self.offset
+        match &self.rotation {
+            None => p + self.offset,
+            Some(r) => r * p + self.offset,
+        }
     }
 
     /// Distance from `x` to the wall surface and the unit normal towards `x`, or `None`
@@ -182,21 +212,36 @@ impl Wall {
     #[inline(always)]
     pub fn touch(&self, x: &Vec3) -> Option<WallTouch> {
         // Planes, the common case, inline into the wall pass; the rest is a call.
-        match &self.shape {
-            Shape::Plane { point, normal } => Some(WallTouch {
+        match (&self.shape, &self.rotation) {
+            (Shape::Plane { point, normal }, None) => Some(WallTouch {
                 n: *normal,
                 dist: ((x - self.offset) - point).dot(normal),
             }),
-            _ => self.touch_curved(x),
+            (_, None) => self.touch_local(&(x - self.offset)),
+            (_, Some(r)) => self.touch_turned(x, r),
         }
     }
 
-    /// [`Wall::touch`] for cylinders and meshes.
+    /// [`Wall::touch`] of a turned wall: `x` taken back to the reference geometry, the
+    /// normal turned forward.
     #[inline(never)]
-    fn touch_curved(&self, x: &Vec3) -> Option<WallTouch> {
-        let x = x - self.offset;
+    fn touch_turned(&self, x: &Vec3, r: &UnitQuaternion<f64>) -> Option<WallTouch> {
+        let local = r.inverse_transform_vector(&(x - self.offset));
+        self.touch_local(&local).map(|t| WallTouch {
+            n: r * t.n,
+            dist: t.dist,
+        })
+    }
+
+    /// Touch in the reference geometry, `x` relative to the wall's offset.
+    #[inline(never)]
+    fn touch_local(&self, x: &Vec3) -> Option<WallTouch> {
+        let x = *x;
         match &self.shape {
-            Shape::Plane { .. } => unreachable!("planes are handled by Wall::touch"),
+            Shape::Plane { point, normal } => Some(WallTouch {
+                n: *normal,
+                dist: (x - point).dot(normal),
+            }),
             Shape::Cylinder {
                 base,
                 axis,
@@ -384,6 +429,8 @@ mod tests {
             restitution: None,
             offset: Vec3::zeros(),
             velocity: Vec3::zeros(),
+            rotation: None,
+            spin: Vec3::zeros(),
             active: true,
         };
         let t = w.touch(&Vec3::new(0.015, 0.0, 0.05)).unwrap();
@@ -409,6 +456,8 @@ mod tests {
             restitution: None,
             offset: Vec3::new(0.0, 0.0, 0.5),
             velocity: Vec3::zeros(),
+            rotation: None,
+            spin: Vec3::zeros(),
             active: true,
         };
         let t = w.touch(&Vec3::new(0.2, 0.3, 0.75)).unwrap();

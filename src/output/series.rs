@@ -60,7 +60,9 @@ impl Output for Series {
 
 /// The header line of `series.csv` (no newline): step, time, stage and contact figures,
 /// then force \[N\] and torque \[N·m\] of every wall, the Love–Weber stress \[Pa\] when
-/// `with_stress`, and the enclosed volume \[m³\] of every membrane.
+/// `with_stress`, the enclosed volume \[m³\] of every membrane, and of every rigid body
+/// its centre of mass \[m\], its rotation vector since the start (axis times angle,
+/// \[rad\]) and its tilt (the angle) \[rad\].
 pub fn header(sim: &Simulation, with_stress: bool) -> String {
     let mut h = String::from(
         "step,time_s,stage,kinetic_j,contacts,coordination,sliding_fraction,unbalanced",
@@ -75,6 +77,15 @@ pub fn header(sim: &Simulation, with_stress: bool) -> String {
     }
     for m in &sim.model.membranes {
         h.push_str(&format!(",{}_volume_m3", m.name));
+    }
+    if let Some(b) = &sim.model.bodies {
+        for s in &b.specs {
+            for c in [
+                "x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad", "tilt_rad",
+            ] {
+                h.push_str(&format!(",{}_{c}", s.name));
+            }
+        }
     }
     h
 }
@@ -108,6 +119,23 @@ pub fn row(sim: &Simulation, stage: &str, stress_box: Option<(Vec3, Vec3)>) -> S
     }
     for m in &sim.model.membranes {
         r.push_str(&format!(",{:e}", m.volume(&sim.particles.pos)));
+    }
+    if let Some(b) = &sim.model.bodies {
+        for k in 0..b.len() {
+            let f = b.frame(k);
+            let rv = f.rotation.scaled_axis();
+            for v in [
+                f.centre.x,
+                f.centre.y,
+                f.centre.z,
+                rv.x,
+                rv.y,
+                rv.z,
+                f.rotation.angle(),
+            ] {
+                r.push_str(&format!(",{v:e}"));
+            }
+        }
     }
     r
 }

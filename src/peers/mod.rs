@@ -324,6 +324,12 @@ fn check_common(scene: &Scene, sim: &Simulation, peer: Peer) -> Result<(), Expor
             "the scene has membrane nodes: LIGGGHTS-PUBLIC has no membrane, and the YADE export writes spheres only",
         );
     }
+    if !scene.file.bodies.is_empty() {
+        return refuse(
+            peer,
+            "the scene has rigid bodies ([[bodies]], rapier): their walls move under the sample's loads, which the exported decks do not couple",
+        );
+    }
     if scene.file.time.mass_scale != 1.0 {
         return refuse(
             peer,

@@ -16,8 +16,10 @@ use std::path::Path;
 /// - 7: a header (magic, version, scene hash, length, checksum) before the bincode body,
 ///   and the resolved scene of the run that wrote it inside;
 /// - 8: the neighbour lists' travel reference (each particle's position at the last
-///   rebuild) and the growth since then.
-const CHECKPOINT_VERSION: u32 = 8;
+///   rebuild) and the growth since then;
+/// - 9: each wall's rotation and spin, the turned walls' references in the wall list,
+///   and the rigid bodies' world.
+const CHECKPOINT_VERSION: u32 = 9;
 
 /// First bytes of a checkpoint or state file.
 const MAGIC: &[u8; 8] = b"JAMDEMCK";

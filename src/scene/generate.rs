@@ -197,6 +197,8 @@ impl Scene {
                     restitution: surface.restitution,
                     offset: Vec3::zeros(),
                     velocity: Vec3::zeros(),
+                    rotation: None,
+                    spin: Vec3::zeros(),
                     active: true,
                 })
             };

@@ -21,10 +21,11 @@ pub use estimate::{format_bytes, Estimate, Memory, Part, MAX_PARTICLES};
 pub use generate::{random_fill, read_xyzr, Region};
 pub use overrides::apply_override;
 pub use spec::{
-    BoxSpec, CompareSpec, CrosscheckSpec, ExperimentKind, ExperimentSpec, InteractionSpec,
-    MaterialSpec, MembraneSpec, MembraneStageSpec, MotionSpec, NeighborSpec, OutputSpec,
-    ParticleSpec, Peer, RadiusSpec, Role, SceneFile, ServoSpec, SphereSpec, StageSpec, StepSpec,
-    TimeSpec, UntilSpec, WallSpec, BOX_FACES,
+    BodyDrive, BodyStageSpec, BoxSpec, CompareSpec, CrosscheckSpec, ExperimentKind, ExperimentSpec,
+    InteractionSpec, JointKindName, JointSpecToml, MaterialSpec, MembraneSpec, MembraneStageSpec,
+    MotionSpec, NeighborSpec, OutputSpec, ParticleSpec, Peer, RadiusSpec, RigidBodySpec, Role,
+    SceneFile, ServoSpec, SphereSpec, StageSpec, StepSpec, TimeSpec, UntilSpec, WallSpec,
+    BOX_FACES,
 };
 pub use stages::{End, PlannedStage, StagePlan};
 
@@ -332,12 +333,88 @@ impl Scene {
             sim.add_membrane(ms);
             first += n;
         }
+        if !self.file.bodies.is_empty() {
+            let bodies = crate::engine::bodies::Bodies::new(
+                self.body_specs(),
+                self.joint_specs(),
+                choice.dt,
+                Vec3::from(self.file.gravity),
+            )
+            .map_err(|e| self.e("bodies", "", e))?;
+            sim.add_bodies(bodies);
+        }
         let scale = self.insert_scale();
         if scale != 1.0 {
             let full = sim.particles.radius.clone();
             sim.set_full_radii(full, scale);
         }
         Ok((sim, choice))
+    }
+}
+
+impl Scene {
+    /// The `[[bodies]]` as the engine's [`crate::engine::bodies::BodySpec`]s.
+    fn body_specs(&self) -> Vec<crate::engine::bodies::BodySpec> {
+        use crate::engine::bodies::{BodySpec, Drive};
+        self.file
+            .bodies
+            .iter()
+            .map(|b| BodySpec {
+                name: b.name.clone(),
+                mass: b.mass,
+                inertia: b.inertia.into(),
+                centre: b.centre.into(),
+                drive: match b.drive {
+                    BodyDrive::Free => Drive::Free,
+                    BodyDrive::Fixed => Drive::Fixed,
+                },
+            })
+            .collect()
+    }
+
+    /// The `[[joints]]` as the engine's [`crate::engine::bodies::JointSpec`]s
+    /// (validated: bodies named, anchors and axes given where the kind needs them).
+    fn joint_specs(&self) -> Vec<crate::engine::bodies::JointSpec> {
+        use crate::engine::bodies::{JointKind, JointSpec, JointSpring};
+        let body = |n: &String| {
+            self.file
+                .bodies
+                .iter()
+                .position(|b| &b.name == n)
+                .expect("validated")
+        };
+        self.file
+            .joints
+            .iter()
+            .map(|j| {
+                let axis = || Vec3::from(j.axis.expect("validated")).normalize();
+                let [a, b] = match (j.anchor, j.anchors) {
+                    (_, Some([a, b])) => [Vec3::from(a), Vec3::from(b)],
+                    (Some(a), None) => [Vec3::from(a); 2],
+                    (None, None) => unreachable!("validated"),
+                };
+                JointSpec {
+                    name: j.name.clone(),
+                    a: body(&j.bodies[0]),
+                    b: body(&j.bodies[1]),
+                    kind: match j.kind {
+                        JointKindName::Fixed => JointKind::Fixed,
+                        JointKindName::Spherical => JointKind::Spherical,
+                        JointKindName::Revolute => JointKind::Revolute { axis: axis() },
+                        JointKindName::Prismatic => JointKind::Prismatic { axis: axis() },
+                        JointKindName::Spring => JointKind::Spring {
+                            rest: j.rest.unwrap_or((a - b).norm()),
+                        },
+                    },
+                    anchor_a: a,
+                    anchor_b: b,
+                    spring: j.stiffness.map(|stiffness| JointSpring {
+                        stiffness,
+                        damping: j.damping,
+                    }),
+                }
+            })
+            .collect()
     }
 }
 

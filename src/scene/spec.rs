@@ -449,6 +449,9 @@ pub struct StageSpec {
     /// Pressure of named membranes during the stage (others keep theirs).
     #[serde(default)]
     pub membranes: BTreeMap<String, MembraneStageSpec>,
+    /// How named rigid bodies move from this stage on (others keep their drive).
+    #[serde(default)]
+    pub bodies: BTreeMap<String, BodyStageSpec>,
     /// Walls removed from this stage on (e.g. the mould once the vacuum holds the sample).
     #[serde(default)]
     pub remove_walls: Vec<String>,
@@ -603,6 +606,13 @@ pub struct SceneFile {
     /// Membranes (sleeves of spring-connected node particles).
     #[serde(default)]
     pub membranes: Vec<MembraneSpec>,
+    /// Rigid bodies (rapier) that carry walls and move under what the sample pushes on
+    /// them.
+    #[serde(default)]
+    pub bodies: Vec<RigidBodySpec>,
+    /// Joints between rigid bodies, with their springs.
+    #[serde(default)]
+    pub joints: Vec<JointSpecToml>,
     /// Stages, run in order.
     pub stages: Vec<StageSpec>,
     /// Outputs.
@@ -613,6 +623,99 @@ pub struct SceneFile {
     /// The test run on the specimen; default: a VPP test on the first membrane clamped to
     /// two plane walls, when there is one (as before the table existed).
     pub experiment: Option<ExperimentSpec>,
+}
+
+/// A `[[bodies]]` entry: a rigid body of rapier (`engine/bodies.rs`), with the walls it
+/// carries. The body's mass sits at `centre`; its walls keep their scene geometry as
+/// the body's pose at the start.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigidBodySpec {
+    /// Name (joints, stage entries, outputs).
+    pub name: String,
+    /// Mass \[kg\].
+    pub mass: f64,
+    /// Principal moments of inertia about the centre of mass, along x, y, z \[kg·m²\].
+    pub inertia: [f64; 3],
+    /// Centre of mass at the start \[m\].
+    pub centre: [f64; 3],
+    /// `"free"` (default: under its loads, gravity and joints) or `"fixed"` (held) at
+    /// the start; a stage's `bodies` table changes it.
+    #[serde(default)]
+    pub drive: BodyDrive,
+    /// The walls it carries (each then moves with it in every stage).
+    #[serde(default)]
+    pub walls: Vec<String>,
+}
+
+/// How a body moves, by name.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BodyDrive {
+    /// Under its loads, gravity and joints.
+    #[default]
+    Free,
+    /// Held where it is.
+    Fixed,
+}
+
+/// What a joint leaves free.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointKindName {
+    /// No relative motion.
+    Fixed,
+    /// Ball joint: rotations free.
+    Spherical,
+    /// Hinge about `axis`.
+    Revolute,
+    /// Slider along `axis`.
+    Prismatic,
+    /// A spring between two anchor points (`anchors`), rest length `rest`.
+    Spring,
+}
+
+/// A `[[joints]]` entry: two bodies held together at a point, with an optional spring
+/// on what the joint leaves free (a torsion spring on a ball joint or a hinge, a
+/// linear one on a slider).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointSpecToml {
+    /// Name (outputs).
+    pub name: String,
+    /// The two bodies, by name.
+    pub bodies: [String; 2],
+    /// `fixed`, `spherical`, `revolute`, `prismatic` or `spring`.
+    pub kind: JointKindName,
+    /// The joint's point at the start \[m\] (all kinds but `spring`).
+    pub anchor: Option<[f64; 3]>,
+    /// A spring's two end points at the start, on the first and the second body \[m\].
+    pub anchors: Option<[[f64; 3]; 2]>,
+    /// Hinge or slide axis (`revolute`, `prismatic`; normalised on load).
+    pub axis: Option<[f64; 3]>,
+    /// A spring joint's rest length \[m\]; default: the anchors' distance at the start.
+    pub rest: Option<f64>,
+    /// Spring stiffness on the free axes \[N/m or N·m/rad\]; default none (no spring;
+    /// required for `spring`).
+    pub stiffness: Option<f64>,
+    /// Spring damping \[N·s/m or N·m·s/rad\]. Default 0.
+    #[serde(default)]
+    pub damping: f64,
+}
+
+/// A body's drive in a stage: `drive = "free"` or `"fixed"`, or a prescribed path of its
+/// centre (`velocity`, or `times` and `displacements`, from where the stage finds it).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodyStageSpec {
+    /// `"free"` or `"fixed"`.
+    pub drive: Option<BodyDrive>,
+    /// Constant velocity of the centre [m/s].
+    pub velocity: Option<[f64; 3]>,
+    /// Program times from the stage start \[s\].
+    pub times: Option<Vec<f64>>,
+    /// Program displacements of the centre at those times \[m\].
+    pub displacements: Option<Vec<[f64; 3]>>,
 }
 
 /// A `[[membranes]]` entry: a sleeve on the lateral surface of a cylinder along +z

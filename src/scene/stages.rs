@@ -2,7 +2,9 @@
 //! pressures and holds, grain growth; and the [`StagePlan`]: every stage resolved once,
 //! with its [`End`] and [`Role`].
 
+use super::spec::BodyDrive;
 use super::{Role, Scene, UntilSpec};
+use crate::engine::bodies::Drive;
 use crate::engine::simulation::StageSettings;
 use crate::engine::walls::Motion;
 use crate::Vec3;
@@ -14,6 +16,8 @@ impl Scene {
         self.wall_names()
             .iter()
             .map(|w| match stage.walls.get(w) {
+                // A wall carried by a rigid body moves with it in every stage.
+                _ if self.carrier(w).is_some() => Motion::Body(self.carrier(w).unwrap()),
                 None => Motion::Fixed,
                 Some(m) => match (&m.velocity, &m.times, &m.displacements) {
                     _ if m.servo.is_some() => {
@@ -31,6 +35,35 @@ impl Scene {
                     },
                     _ => Motion::Fixed,
                 },
+            })
+            .collect()
+    }
+
+    /// The rigid body (its index) that carries wall `name`, if any.
+    pub fn carrier(&self, name: &str) -> Option<usize> {
+        self.file
+            .bodies
+            .iter()
+            .position(|b| b.walls.iter().any(|w| w == name))
+    }
+
+    /// Each rigid body's drive from stage `k` on (`None`: it keeps its drive).
+    pub fn stage_bodies(&self, k: usize) -> Vec<Option<Drive>> {
+        let stage = &self.file.stages[k];
+        self.file
+            .bodies
+            .iter()
+            .map(|b| {
+                let s = stage.bodies.get(&b.name)?;
+                Some(match (&s.velocity, &s.times, &s.displacements, s.drive) {
+                    (Some(v), _, _, _) => Drive::Driven(Motion::Velocity((*v).into())),
+                    (None, Some(t), Some(d), _) => Drive::Driven(Motion::Program {
+                        times: t.clone(),
+                        displacements: d.iter().map(|x| Vec3::from(*x)).collect(),
+                    }),
+                    (_, _, _, Some(BodyDrive::Fixed)) => Drive::Fixed,
+                    _ => Drive::Free,
+                })
             })
             .collect()
     }
@@ -182,6 +215,7 @@ impl Scene {
             growth: self.stage_growth(k),
             friction: st.friction,
             rolling_friction: st.rolling_friction,
+            bodies: self.stage_bodies(k),
         }
     }
 

@@ -6,7 +6,7 @@ use super::{
     CompareSpec, MotionSpec, ParticleSpec, RadiusSpec, Scene, SceneError, StageSpec, StepSpec,
     WallSpec,
 };
-use super::{End, BOX_FACES, SCENE_VERSION};
+use super::{End, JointKindName, BOX_FACES, SCENE_VERSION};
 use crate::Vec3;
 
 impl Scene {
@@ -231,6 +231,7 @@ impl Scene {
         self.check_stages()?;
         self.check_insert_scales()?;
         self.check_membranes()?;
+        self.check_bodies()?;
         self.check_stage_refs()?;
         self.check_probes()?;
         self.check_crosscheck()?;
@@ -737,7 +738,19 @@ impl Scene {
             }
             return Ok(());
         }
-        match (&m.velocity, &m.times, &m.displacements) {
+        self.check_path(&wkey, &m.velocity, &m.times, &m.displacements)
+    }
+
+    /// A prescribed path under `key`: a `velocity`, or `times` with as many
+    /// `displacements`.
+    fn check_path(
+        &self,
+        wkey: &str,
+        velocity: &Option<[f64; 3]>,
+        times: &Option<Vec<f64>>,
+        displacements: &Option<Vec<[f64; 3]>>,
+    ) -> Result<(), SceneError> {
+        match (velocity, times, displacements) {
             (Some(v), None, None) => {
                 self.finite3(format!("{wkey}.velocity"), v, "a velocity in m/s")?;
             }
@@ -776,6 +789,151 @@ impl Scene {
                     "",
                     "give either `velocity = [vx, vy, vz]` or both `times` and `displacements`",
                 ))
+            }
+        }
+        Ok(())
+    }
+
+    /// `[[bodies]]` and `[[joints]]`: positive mass and inertias, finite positions,
+    /// unique names, carried walls that exist (planes, cylinders or meshes, one body
+    /// each, with no stage motion of their own), joints between two named bodies with the
+    /// anchor and axis their kind needs, and stage drives of named bodies.
+    fn check_bodies(&self) -> Result<(), SceneError> {
+        let f = &self.file;
+        let names = self.wall_names();
+        for (k, b) in f.bodies.iter().enumerate() {
+            let key = |s: &str| format!("bodies.{k}.{s}");
+            self.plain_name(key("name"), &b.name)?;
+            self.unique(
+                key("name"),
+                &b.name,
+                f.bodies[..k].iter().map(|o| o.name.as_str()),
+                "body names must be unique (joints and stages name them)",
+            )?;
+            self.positive(key("mass"), b.mass)?;
+            for (q, &i) in b.inertia.iter().enumerate() {
+                self.positive(format!("bodies.{k}.inertia.{q}"), i)?;
+            }
+            self.finite3(key("centre"), &b.centre, "a position in m")?;
+            for (q, w) in b.walls.iter().enumerate() {
+                let wkey = format!("bodies.{k}.walls.{q}");
+                if !names.iter().any(|n| n == w) {
+                    return Err(self.e(wkey, w, format!("no wall of that name; walls: {names:?}")));
+                }
+                if f.bodies[..k].iter().any(|o| o.walls.contains(w)) {
+                    return Err(self.e(wkey, w, "a wall rides on one body only"));
+                }
+                for (s, st) in f.stages.iter().enumerate() {
+                    if st.walls.contains_key(w) {
+                        return Err(self.e(
+                            format!("stages.{s}.walls.{w}"),
+                            "",
+                            format!("wall \"{w}\" rides on body \"{}\": move the body instead (stages.{s}.bodies.{})", b.name, b.name),
+                        ));
+                    }
+                }
+            }
+        }
+        for (k, j) in f.joints.iter().enumerate() {
+            let key = |s: &str| format!("joints.{k}.{s}");
+            self.plain_name(key("name"), &j.name)?;
+            for (q, n) in j.bodies.iter().enumerate() {
+                if !f.bodies.iter().any(|b| &b.name == n) {
+                    let known: Vec<&str> = f.bodies.iter().map(|b| b.name.as_str()).collect();
+                    return Err(self.e(
+                        format!("joints.{k}.bodies.{q}"),
+                        n,
+                        format!("no body of that name; bodies: {known:?}"),
+                    ));
+                }
+            }
+            if j.bodies[0] == j.bodies[1] {
+                return Err(self.e(
+                    key("bodies"),
+                    format!("{:?}", j.bodies),
+                    "two different bodies",
+                ));
+            }
+            let spring = j.kind == JointKindName::Spring;
+            match (spring, j.anchor, j.anchors) {
+                (false, Some(a), None) => self.finite3(key("anchor"), &a, "a position in m")?,
+                (true, None, Some([a, b])) => {
+                    self.finite3(key("anchors.0"), &a, "a position in m")?;
+                    self.finite3(key("anchors.1"), &b, "a position in m")?;
+                }
+                (false, ..) => {
+                    return Err(self.e(key("anchor"), "", "give the joint's point `anchor = [x, y, z]` (m), and no `anchors`"))
+                }
+                (true, ..) => {
+                    return Err(self.e(key("anchors"), "", "a spring joint links two points: give `anchors = [[x, y, z], [x, y, z]]` (m), and no `anchor`"))
+                }
+            }
+            let axial = matches!(j.kind, JointKindName::Revolute | JointKindName::Prismatic);
+            match (axial, &j.axis) {
+                (true, Some(a)) => self.direction(key("axis"), a)?,
+                (true, None) => {
+                    return Err(self.e(
+                        key("axis"),
+                        "",
+                        "a hinge or a slider needs its `axis = [x, y, z]`",
+                    ))
+                }
+                (false, Some(_)) => {
+                    return Err(self.e(
+                        key("axis"),
+                        "",
+                        "only `revolute` and `prismatic` joints take an axis",
+                    ))
+                }
+                (false, None) => {}
+            }
+            if let Some(st) = j.stiffness {
+                self.positive(key("stiffness"), st)?;
+            } else if spring {
+                return Err(self.e(
+                    key("stiffness"),
+                    "",
+                    "a spring joint needs its `stiffness` (N/m)",
+                ));
+            }
+            if !(j.damping.is_finite() && j.damping >= 0.0) {
+                return Err(self.e(
+                    key("damping"),
+                    j.damping,
+                    "a damping ≥ 0 (N·s/m or N·m·s/rad)",
+                ));
+            }
+            if let Some(r) = j.rest {
+                if !spring {
+                    return Err(self.e(key("rest"), r, "only a `spring` joint has a rest length"));
+                }
+                if !(r.is_finite() && r >= 0.0) {
+                    return Err(self.e(key("rest"), r, "a rest length ≥ 0 in m"));
+                }
+            }
+        }
+        for (s, st) in f.stages.iter().enumerate() {
+            for (name, d) in &st.bodies {
+                let bkey = format!("stages.{s}.bodies.{name}");
+                if !f.bodies.iter().any(|b| &b.name == name) {
+                    let known: Vec<&str> = f.bodies.iter().map(|b| b.name.as_str()).collect();
+                    return Err(self.e(
+                        bkey,
+                        "",
+                        format!("no body of that name; bodies: {known:?}"),
+                    ));
+                }
+                let path = d.velocity.is_some() || d.times.is_some() || d.displacements.is_some();
+                match (d.drive, path) {
+                    (Some(_), true) => {
+                        return Err(self.e(bkey, "", "give either `drive` (\"free\" or \"fixed\") or a path (`velocity`, or `times` and `displacements`), not both"))
+                    }
+                    (None, false) => {
+                        return Err(self.e(bkey, "", "give `drive = \"free\"` or `\"fixed\"`, or a path (`velocity`, or `times` and `displacements`)"))
+                    }
+                    (_, true) => self.check_path(&bkey, &d.velocity, &d.times, &d.displacements)?,
+                    _ => {}
+                }
             }
         }
         Ok(())

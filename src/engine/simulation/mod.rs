@@ -4,11 +4,15 @@
 //! `step_many(n)` runs n with the same arithmetic):
 //!
 //! 0. servo: with a force-controlled wall in the stage, its speed is set from the machine
-//!    force of the previous step (such stages run one step at a time);
+//!    force of the previous step; bodies: with rigid bodies in the model, each takes the
+//!    load of the stored forces on the walls it carries (contacts, clamped rings, vacuum on
+//!    sealed ends; `Simulation::body_loads`, summed in a fixed order) and rapier advances
+//!    them one step, serially (`engine/bodies.rs`); such runs go one step at a time;
 //! 1. first half-kick `v += ½Δt F/m`, `ω += ½Δt T/I`, then drift `x += Δt v`; the travel
 //!    guard stops on NaN or a too fast particle, and the travel bound becomes the largest
 //!    distance of a particle from where the last rebuild saw it (plus grain growth);
-//! 2. time advances by `Δt`; each wall is put on its motion (a servo moves at its speed),
+//! 2. time advances by `Δt`; each wall is put on its motion (a servo moves at its speed,
+//!    a wall carried by a body takes the body's new pose, rotation included),
 //!    grain radii and membrane pressures follow their stage ramps, and clamped rings ride
 //!    with their platens;
 //! 3. the neighbour lists are rebuilt when the travel bound exceeds half the skin (or a
@@ -64,6 +68,7 @@ pub use state::{
     DynamicState, Ledger, Limits, PhaseTimes, SlotOut, SlotState, Unstable, WallState,
 };
 
+use crate::engine::bodies::Bodies;
 pub use crate::engine::contact::hertz_mindlin::PairOverride;
 use crate::engine::contact::hertz_mindlin::{pair_table, PairConstants};
 use crate::engine::contact::lanes::Sums;
@@ -125,6 +130,8 @@ pub struct Model {
     pub walls: Vec<Wall>,
     /// Membranes (edge springs, dashpots and follower pressure on node particles).
     pub membranes: Vec<Sleeve>,
+    /// Rigid bodies and their joints (rapier), empty unless a device has them.
+    pub bodies: Option<Bodies>,
 }
 
 /// What the run was set up with and keeps for its whole length.
@@ -377,6 +384,7 @@ impl Simulation {
                 materials,
                 walls,
                 membranes: Vec::new(),
+                bodies: None,
             },
             settings: Settings { dt, gravity, opts },
             totals: Totals::default(),
@@ -541,7 +549,7 @@ impl Simulation {
                 // The ring moves with the wall (along its normal, for a radially free
                 // ring) at the time of the forces; the arrays hold later velocities.
                 let f = p.force[i];
-                let v = wall.velocity;
+                let v = wall.velocity_at(&p.pos[i]);
                 clamp -= match wall.plane().filter(|_| m.radial_free) {
                     Some((_, n)) => f.dot(&n) * v.dot(&n),
                     None => f.dot(&v),
@@ -584,6 +592,25 @@ impl Simulation {
                 self.model.walls[w].velocity = -normal * speed;
             }
         }
+    }
+
+    /// Advance the rigid bodies one step under the sample's loads of the stored forces
+    /// (step 0; serial, in body order).
+    fn advance_bodies(&mut self) {
+        if self.model.bodies.is_none() {
+            return;
+        }
+        let loads = self.body_loads();
+        if let Some(b) = self.model.bodies.as_mut() {
+            b.advance(&loads);
+        }
+    }
+
+    /// Add the rigid bodies (after the walls they carry; a stage binds a wall to a body
+    /// with [`Motion::Body`]).
+    pub fn add_bodies(&mut self, bodies: Bodies) {
+        self.model.bodies = Some(bodies);
+        self.status.forces_ready = false;
     }
 
     /// Add a membrane: its nodes stop spinning, its clamped nodes stop moving, and its
@@ -772,12 +799,19 @@ impl Simulation {
         // Clamped rings take their platen's velocity before the stage's first drift.
         let motions = &self.clock.stage.motions;
         let walls = &self.model.walls;
+        let moving: Vec<Wall> = walls
+            .iter()
+            .zip(motions)
+            .map(|(w, m)| {
+                let mut w = w.clone();
+                if !matches!(m, Motion::Servo { .. } | Motion::Body(_)) {
+                    (w.velocity, w.spin) = (m.at(0.0).1, Vec3::zeros());
+                }
+                w
+            })
+            .collect();
         carry_clamped_rings(&self.model.membranes, &mut self.particles, None, |w| {
-            let v = match motions[w] {
-                Motion::Servo { .. } => walls[w].velocity,
-                _ => motions[w].at(0.0).1,
-            };
-            (walls[w].plane(), v)
+            &moving[w]
         });
     }
 
@@ -852,11 +886,13 @@ impl Simulation {
         if self.status.travel > 0.5 * skin {
             return true;
         }
+        let wl = &self.contacts.lists.wall_list;
+        let t = self.status.travel;
         self.model
             .walls
             .iter()
-            .zip(&self.contacts.lists.wall_list.ref_offset)
-            .any(|(w, r)| self.status.travel + (w.offset - r).norm() > skin)
+            .enumerate()
+            .any(|(k, w)| t + wl.moved(k, w, t) > skin)
     }
 
     /// Step 2's drives at the current time, in this order: the walls on their paths, the
@@ -873,10 +909,27 @@ impl Simulation {
     /// Place the walls at `tau` into the stage \[s\].
     fn move_walls(&mut self, tau: f64) {
         for (k, w) in self.model.walls.iter_mut().enumerate() {
-            if let Motion::Servo { .. } = self.clock.stage.motions[k] {
-                // Speed set by `servo_update` before the step.
-                w.offset += w.velocity * self.settings.dt;
-                continue;
+            match self.clock.stage.motions[k] {
+                Motion::Servo { .. } => {
+                    // Speed set by `servo_update` before the step.
+                    w.offset += w.velocity * self.settings.dt;
+                    continue;
+                }
+                Motion::Body(b) => {
+                    // Advanced by `advance_bodies` before the step.
+                    let bodies = self
+                        .model
+                        .bodies
+                        .as_ref()
+                        .expect("a wall carried by a body");
+                    let f = bodies.frame(b);
+                    w.rotation = Some(f.rotation);
+                    w.offset = f.translation;
+                    w.spin = f.spin;
+                    w.velocity = f.velocity_at(&w.anchor());
+                    continue;
+                }
+                _ => {}
             }
             let (d, v) = self.clock.stage.motions[k].at(tau);
             w.offset = self.clock.stage.origin[k] + d;
@@ -920,7 +973,7 @@ impl Simulation {
         // refresh of every record each step).
         let pk = self.passes.records.fresh_mut();
         let moved = carry_clamped_rings(&self.model.membranes, &mut self.particles, pk, |w| {
-            (walls[w].plane(), walls[w].velocity)
+            &walls[w]
         });
         self.status.travel += moved;
     }
@@ -968,11 +1021,13 @@ impl Simulation {
     /// pass over the particles; the arithmetic is exactly that of `count` calls to
     /// [`Simulation::step`], so results do not depend on how a run is cut into calls.
     pub fn step_many(&mut self, count: u64) -> Result<(), Unstable> {
-        if self.has_servo() {
-            // A servo reads the stored forces of the previous step: no fusion.
+        if self.has_servo() || self.model.bodies.is_some() {
+            // A servo and the bodies read the stored forces of the previous step: no
+            // fusion.
             for _ in 0..count {
                 self.prepare()?;
                 self.servo_update();
+                self.advance_bodies();
                 self.step_block(1)?;
             }
             return Ok(());
@@ -1075,8 +1130,11 @@ impl Simulation {
             walls: WallState {
                 offset: self.model.walls.iter().map(|w| w.offset).collect(),
                 velocity: self.model.walls.iter().map(|w| w.velocity).collect(),
+                rotation: self.model.walls.iter().map(|w| w.rotation).collect(),
+                spin: self.model.walls.iter().map(|w| w.spin).collect(),
                 stage_origin: self.clock.stage.origin.clone(),
             },
+            bodies: self.model.bodies.as_ref().map(|b| b.save()),
             step: self.clock.step,
             time: self.clock.time,
             stage_start_time: self.clock.stage.start_time,
@@ -1102,6 +1160,16 @@ impl Simulation {
             self.model.walls.len(),
             self.model.membranes.len(),
         )?;
+        match (&mut self.model.bodies, &s.bodies) {
+            (Some(b), Some(bytes)) => b.restore(bytes)?,
+            (None, None) => {}
+            (Some(_), None) => {
+                return Err("the state holds no rigid bodies, the scene has some".into())
+            }
+            (None, Some(_)) => {
+                return Err("the state holds rigid bodies, the scene has none".into())
+            }
+        }
         // Slot-indexed parts built from the scene (membrane slots, clamps) hold only if the
         // state keeps its particles in this build's storage order.
         if s.particles.id != self.particles.id {
@@ -1122,6 +1190,8 @@ impl Simulation {
         for (k, w) in self.model.walls.iter_mut().enumerate() {
             w.offset = s.walls.offset[k];
             w.velocity = s.walls.velocity[k];
+            w.rotation = s.walls.rotation[k];
+            w.spin = s.walls.spin[k];
         }
         self.clock.stage.origin = s.walls.stage_origin;
         self.clock.step = s.step;

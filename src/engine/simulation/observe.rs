@@ -2,6 +2,7 @@
 //! statistics, the contact list and the Love–Weber and membrane stresses.
 
 use super::Simulation;
+use crate::engine::bodies::Load;
 use crate::engine::contact::hertz_mindlin::stored_energy;
 use crate::engine::contact::WallGeometry;
 use crate::engine::particles::ParticleKind;
@@ -225,12 +226,71 @@ impl Simulation {
         f
     }
 
+    /// What the sample pushes on each rigid body through the walls it carries in the
+    /// current stage, from the last force evaluation: the contact forces and torques of
+    /// the particles touching those walls, what the clamped rings riding on them push
+    /// (along the normal only, for a radially free ring), and the outside pressure on
+    /// the sealed ends (`−p A_cap` at the ring's centre); torques about each body's
+    /// centre of mass. Summed in a fixed order (walls, then entries ascending), so the
+    /// bodies move alike on any thread count. Empty without bodies.
+    pub fn body_loads(&self) -> Vec<Load> {
+        let Some(bodies) = &self.model.bodies else {
+            return Vec::new();
+        };
+        let mut loads = vec![Load::default(); bodies.len()];
+        let carrier = |w: usize| match self.clock.stage.motions[w] {
+            Motion::Body(b) => Some(b),
+            _ => None,
+        };
+        let centre: Vec<Vec3> = (0..bodies.len()).map(|b| bodies.frame(b).centre).collect();
+        let p = &self.particles;
+        for WallSlot { k, i, w } in self.touching_walls() {
+            let Some(b) = carrier(w) else { continue };
+            let out = &self.contacts.walls.out[k];
+            // The reaction of the contact's force and torque on the particle.
+            loads[b].force -= out.force;
+            loads[b].torque -= (p.pos[i] - centre[b]).cross(&out.force) + out.torque;
+        }
+        for m in &self.model.membranes {
+            let Some(cw) = m.clamp_walls else { continue };
+            if m.held {
+                continue;
+            }
+            let half = m.clamped.len() / 2;
+            for (end, &w) in cw.iter().enumerate() {
+                let Some(b) = carrier(w) else { continue };
+                let ring = if end == 0 {
+                    &m.clamped[..half]
+                } else {
+                    &m.clamped[half..]
+                };
+                let n = self.model.walls[w].plane().map(|(_, n)| n);
+                for &c in ring {
+                    let i = m.slots[c as usize] as usize;
+                    let fc = p.force[i];
+                    let f = match n.filter(|_| m.radial_free) {
+                        Some(n) => n * fc.dot(&n),
+                        None => fc,
+                    };
+                    loads[b].force += f;
+                    loads[b].torque += (p.pos[i] - centre[b]).cross(&f);
+                }
+                let (area, at) = m.cap(&p.pos, end);
+                let f = -m.pressure * area;
+                loads[b].force += f;
+                loads[b].torque += (at - centre[b]).cross(&f);
+            }
+        }
+        loads
+    }
+
     /// Axial machine force on plane `w` \[N\], compression positive (along the plane's
     /// normal towards the particles); 0 for other shapes.
     pub fn machine_force(&self, w: usize) -> f64 {
         match &self.model.walls[w].shape {
-            crate::engine::walls::Shape::Plane { normal, .. } => {
-                self.machine_force_vector(w).dot(normal)
+            crate::engine::walls::Shape::Plane { .. } => {
+                let (_, normal) = self.model.walls[w].plane().expect("a plane");
+                self.machine_force_vector(w).dot(&normal)
             }
             _ => 0.0,
         }

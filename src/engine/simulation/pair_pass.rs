@@ -533,7 +533,9 @@ pub(super) fn wall_slot<const ROLLING: bool>(
         WallGeometry::Liggghts => (r, r - 0.5 * overlap),
         WallGeometry::Yade => (0.5 * r, touch.dist),
     };
-    let v_rel = v - wall.velocity - (spin * lever).cross(&n);
+    // The wall's velocity where the sphere touches it (its anchor's, unless it turns).
+    let v_wall = wall.velocity_at(&(x - n * touch.dist));
+    let v_rel = v - v_wall - (spin * lever).cross(&n);
     let vn = v_rel.dot(&n);
     let kin = Kinematics {
         n,
@@ -557,7 +559,7 @@ pub(super) fn wall_slot<const ROLLING: bool>(
     };
     *state = 1 + res.sliding as u8;
     let energy = ContactEnergy {
-        work: res.force.dot(&wall.velocity) * c.dt,
+        work: res.force.dot(&v_wall) * c.dt,
         damping: res.dissipated[0],
         friction: res.dissipated[1],
     };

@@ -4,6 +4,7 @@
 //! in progress.
 
 use super::Simulation;
+use crate::engine::bodies::Drive;
 use crate::engine::walls::Motion;
 use crate::engine::Vec3;
 
@@ -38,6 +39,8 @@ pub struct StageSettings {
     pub friction: Option<f64>,
     /// Rolling friction coefficient of every contact; `None`: the materials'.
     pub rolling_friction: Option<f64>,
+    /// Drive of each rigid body in the stage; `None` (or no entry) keeps its drive.
+    pub bodies: Vec<Option<Drive>>,
 }
 
 /// How a stage is entered.
@@ -64,6 +67,9 @@ impl Simulation {
                 self.set_membrane_holds(&s.membrane_holds, true);
                 self.begin_stage_membranes(&s.pressures);
                 self.begin_stage_growth(s.growth);
+                if let Some(b) = self.model.bodies.as_mut() {
+                    b.begin_stage(&s.bodies);
+                }
             }
             Entry::Restored => {
                 self.clock.stage.motions = s.motions.clone();

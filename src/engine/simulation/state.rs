@@ -90,6 +90,10 @@ pub struct WallState {
     pub offset: Vec<Vec3>,
     /// Velocity of each wall [m/s].
     pub velocity: Vec<Vec3>,
+    /// Rotation of each wall (`None`: never turned).
+    pub rotation: Vec<Option<nalgebra::UnitQuaternion<f64>>>,
+    /// Angular velocity of each wall \[rad/s\].
+    pub spin: Vec<Vec3>,
     /// Offset of each wall when the current stage began \[m\].
     pub stage_origin: Vec<Vec3>,
 }
@@ -155,6 +159,8 @@ pub struct DynamicState {
     pub growth: (f64, Ramp),
     /// Energy flows since the run began.
     pub ledger: Ledger,
+    /// The rigid bodies' world (rapier's sets, drives and stage time), if any.
+    pub bodies: Option<Vec<u8>>,
 }
 
 impl DynamicState {
@@ -271,6 +277,8 @@ impl DynamicState {
             ),
             ("wall offsets", self.walls.offset.len(), walls),
             ("wall velocities", self.walls.velocity.len(), walls),
+            ("wall rotations", self.walls.rotation.len(), walls),
+            ("wall spins", self.walls.spin.len(), walls),
             ("wall stage origins", self.walls.stage_origin.len(), walls),
             ("membrane pressures", self.membranes.len(), membranes),
         ];

@@ -1,0 +1,517 @@
+//! Rigid bodies and joints (rapier3d, the `f64` build): plates, bars and loading elements
+//! that carry walls and move under what the sample pushes on those walls.
+//!
+//! The coupling enters the step in one place (docs: `engine/simulation/mod.rs`, step 0):
+//! before a step, each body takes the load of the stored forces on the walls it carries
+//! (grain and sleeve contacts, the clamped rings, the vacuum on the sealed ends), summed in
+//! a fixed order, and rapier advances every body one DEM step with its joints; step 2 then
+//! places those walls at the new poses. Rapier runs serially on one thread, so the result
+//! does not depend on the thread count, and its whole world is kept in checkpoints (bincode
+//! of rapier's own serde forms), so a resumed run continues bit for bit.
+//!
+//! Rapier integrates a body by symplectic Euler (`v += Δt F/m`, then `x += Δt v`), which
+//! with its velocity read at the half step is the leapfrog form of the grains' velocity
+//! Verlet: both take the force of the same evaluation, so momentum passes between grains
+//! and bodies exactly (the test of a sphere striking a free plate checks this).
+//!
+//! Springs are rapier's own: a joint's free axes can carry a force-based motor with a
+//! stiffness and a damping (a torsion spring about a spherical joint, a linear one along a
+//! prismatic joint), and a spring joint links two anchor points with a rest length.
+
+use crate::engine::walls::Motion;
+use crate::engine::Vec3;
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use rapier3d_f64::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// A rigid body as built: its mass properties and where it starts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BodySpec {
+    /// Name used in the scene and in outputs.
+    pub name: String,
+    /// Mass \[kg\].
+    pub mass: f64,
+    /// Principal moments of inertia about the centre of mass, along the world axes at
+    /// the start \[kg·m²\].
+    pub inertia: Vec3,
+    /// Centre of mass at the start \[m\].
+    pub centre: Vec3,
+    /// How the body moves.
+    pub drive: Drive,
+}
+
+/// How a body moves.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Drive {
+    /// Under its loads, gravity and joints.
+    Free,
+    /// Held where it is (a base bolted to the test stand).
+    Fixed,
+    /// On a prescribed translation of its centre, `Motion::Program` or `Motion::Velocity`
+    /// relative to the start (an actuator's loading element); it pushes on what it is
+    /// jointed or sprung to whatever that costs.
+    Driven(Motion),
+}
+
+/// What a joint leaves free, with an optional spring on the free axes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum JointKind {
+    /// No relative motion.
+    Fixed,
+    /// A ball joint: the anchor points coincide, every rotation is free.
+    Spherical,
+    /// A hinge about `axis` (world, at the start).
+    Revolute {
+        /// Hinge axis (unit).
+        axis: Vec3,
+    },
+    /// A slider along `axis` (world, at the start), no rotation.
+    Prismatic {
+        /// Slide axis (unit).
+        axis: Vec3,
+    },
+    /// A spring between the two anchor points (no other constraint), rest length
+    /// `rest` \[m\].
+    Spring {
+        /// Rest length \[m\].
+        rest: f64,
+    },
+}
+
+/// A spring on a joint's free axes: force `−k x − c ẋ` (or torque `−k θ − c θ̇`) from
+/// the joint's starting configuration.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointSpring {
+    /// Stiffness \[N/m\] or \[N·m/rad\].
+    pub stiffness: f64,
+    /// Damping \[N·s/m\] or \[N·m·s/rad\].
+    pub damping: f64,
+}
+
+/// A joint between two bodies, at a world point at the start.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointSpec {
+    /// Name used in the scene and in outputs.
+    pub name: String,
+    /// First body (index into the body list).
+    pub a: usize,
+    /// Second body.
+    pub b: usize,
+    /// What it leaves free.
+    pub kind: JointKind,
+    /// Anchor on body `a` at the start \[m\] (world).
+    pub anchor_a: Vec3,
+    /// Anchor on body `b` at the start \[m\] (world); the same point as `anchor_a` for
+    /// all kinds but `Spring`.
+    pub anchor_b: Vec3,
+    /// Spring on the free axes, if any (required for `Spring`).
+    pub spring: Option<JointSpring>,
+}
+
+/// The load on one body for one step: force \[N\] and torque about its centre of mass
+/// \[N·m\].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Load {
+    /// Force \[N\].
+    pub force: Vec3,
+    /// Torque about the centre of mass \[N·m\].
+    pub torque: Vec3,
+}
+
+/// Where a body is now, relative to where it was built.
+#[derive(Clone, Copy, Debug)]
+pub struct Frame {
+    /// Rotation since the start.
+    pub rotation: UnitQuaternion<f64>,
+    /// Translation such that a point `x₀` of the body at the start is now at
+    /// `rotation · x₀ + translation` \[m\].
+    pub translation: Vec3,
+    /// Centre of mass now \[m\].
+    pub centre: Vec3,
+    /// Velocity of the centre of mass \[m/s\].
+    pub velocity: Vec3,
+    /// Angular velocity \[rad/s\].
+    pub spin: Vec3,
+}
+
+impl Frame {
+    /// Velocity of the body's material point now at `x` \[m/s\].
+    pub fn velocity_at(&self, x: &Vec3) -> Vec3 {
+        self.velocity + self.spin.cross(&(x - self.centre))
+    }
+}
+
+/// Rapier's world, as a checkpoint keeps it.
+#[derive(Serialize, Deserialize)]
+struct World {
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    joints: ImpulseJointSet,
+    multibody: MultibodyJointSet,
+    islands: IslandManager,
+    broad: DefaultBroadPhase,
+    narrow: NarrowPhase,
+    ccd: CCDSolver,
+    params: IntegrationParameters,
+    /// Drive of each body in the current stage (a stage may hold or release a body).
+    drives: Vec<Drive>,
+    /// Each driven body's centre when its drive began \[m\].
+    drive_origin: Vec<Vec3>,
+    /// Time since the current stage began \[s\].
+    time: f64,
+}
+
+/// The rigid bodies of a simulation, their joints and rapier's world.
+pub struct Bodies {
+    /// What each body was built from (index = body id).
+    pub specs: Vec<BodySpec>,
+    /// What each joint was built from.
+    pub joint_specs: Vec<JointSpec>,
+    world: World,
+    pipeline: PhysicsPipeline,
+    handles: Vec<RigidBodyHandle>,
+    joint_handles: Vec<ImpulseJointHandle>,
+    /// Pose of each body at the start.
+    start: Vec<Isometry3<f64>>,
+    /// Gravity on the bodies \[m/s²\].
+    gravity: Vec3,
+}
+
+impl std::fmt::Debug for Bodies {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "Bodies({} bodies, {} joints)",
+            self.specs.len(),
+            self.joint_specs.len()
+        )
+    }
+}
+
+fn point(v: &Vec3) -> Point3<f64> {
+    Point3::new(v.x, v.y, v.z)
+}
+
+fn body_type(d: &Drive) -> RigidBodyType {
+    match d {
+        Drive::Free => RigidBodyType::Dynamic,
+        Drive::Fixed => RigidBodyType::Fixed,
+        Drive::Driven(_) => RigidBodyType::KinematicPositionBased,
+    }
+}
+
+impl Bodies {
+    /// Build the bodies and joints; `dt` is the DEM step \[s\], `gravity` acts on the free
+    /// bodies \[m/s²\]. Errors name the body or joint.
+    pub fn new(
+        specs: Vec<BodySpec>,
+        joint_specs: Vec<JointSpec>,
+        dt: f64,
+        gravity: Vec3,
+    ) -> Result<Bodies, String> {
+        let mut bodies = RigidBodySet::new();
+        let mut handles = Vec::new();
+        let mut start = Vec::new();
+        for s in &specs {
+            if !(s.mass > 0.0 && s.mass.is_finite()) {
+                return Err(format!("body \"{}\": mass {} must be > 0", s.name, s.mass));
+            }
+            if s.inertia.iter().any(|&i| !(i > 0.0 && i.is_finite())) {
+                return Err(format!(
+                    "body \"{}\": every principal inertia must be > 0, got {:?}",
+                    s.name,
+                    s.inertia.as_slice()
+                ));
+            }
+            let pose = Isometry3::translation(s.centre.x, s.centre.y, s.centre.z);
+            // The mass sits at the body's origin (its centre of mass); no collider adds
+            // any. A body never sleeps: a sleeping body would skip its loads.
+            let rb = RigidBodyBuilder::new(body_type(&s.drive))
+                .position(pose)
+                .additional_mass_properties(MassProperties::new(
+                    Point3::origin(),
+                    s.mass,
+                    s.inertia,
+                ))
+                .can_sleep(false)
+                .build();
+            handles.push(bodies.insert(rb));
+            start.push(pose);
+        }
+        let mut joints = ImpulseJointSet::new();
+        let mut joint_handles = Vec::new();
+        for j in &joint_specs {
+            let n = specs.len();
+            if j.a >= n || j.b >= n || j.a == j.b {
+                return Err(format!(
+                    "joint \"{}\": bodies {} and {} must be two different bodies of {n}",
+                    j.name, j.a, j.b
+                ));
+            }
+            let la = start[j.a].inverse_transform_point(&point(&j.anchor_a));
+            let lb = start[j.b].inverse_transform_point(&point(&j.anchor_b));
+            let sp = j.spring;
+            let motor = |g: &mut GenericJoint, axes: &[JointAxis]| {
+                if let Some(s) = sp {
+                    for &ax in axes {
+                        g.set_motor_model(ax, MotorModel::ForceBased);
+                        g.set_motor_position(ax, 0.0, s.stiffness, s.damping);
+                    }
+                }
+            };
+            let joint: GenericJoint = match &j.kind {
+                JointKind::Fixed => FixedJointBuilder::new()
+                    .local_anchor1(la)
+                    .local_anchor2(lb)
+                    .build()
+                    .into(),
+                JointKind::Spherical => {
+                    let mut g: GenericJoint = SphericalJointBuilder::new()
+                        .local_anchor1(la)
+                        .local_anchor2(lb)
+                        .build()
+                        .into();
+                    motor(&mut g, &[JointAxis::AngX, JointAxis::AngY, JointAxis::AngZ]);
+                    g
+                }
+                JointKind::Revolute { axis } => {
+                    let ax = UnitVector::try_new(*axis, 1e-12)
+                        .ok_or(format!("joint \"{}\": the axis is zero", j.name))?;
+                    let mut g: GenericJoint = RevoluteJointBuilder::new(ax)
+                        .local_anchor1(la)
+                        .local_anchor2(lb)
+                        .build()
+                        .into();
+                    motor(&mut g, &[JointAxis::AngX]);
+                    g
+                }
+                JointKind::Prismatic { axis } => {
+                    let ax = UnitVector::try_new(*axis, 1e-12)
+                        .ok_or(format!("joint \"{}\": the axis is zero", j.name))?;
+                    let mut g: GenericJoint = PrismaticJointBuilder::new(ax)
+                        .local_anchor1(la)
+                        .local_anchor2(lb)
+                        .build()
+                        .into();
+                    motor(&mut g, &[JointAxis::LinX]);
+                    g
+                }
+                JointKind::Spring { rest } => {
+                    let s = sp.ok_or(format!(
+                        "joint \"{}\": a spring joint needs a stiffness",
+                        j.name
+                    ))?;
+                    SpringJointBuilder::new(*rest, s.stiffness, s.damping)
+                        .local_anchor1(la)
+                        .local_anchor2(lb)
+                        .spring_model(MotorModel::ForceBased)
+                        .build()
+                        .into()
+                }
+            };
+            joint_handles.push(joints.insert(handles[j.a], handles[j.b], joint, true));
+        }
+        let params = IntegrationParameters {
+            dt,
+            ..IntegrationParameters::default()
+        };
+        let drives: Vec<Drive> = specs.iter().map(|s| s.drive.clone()).collect();
+        let drive_origin = specs.iter().map(|s| s.centre).collect();
+        Ok(Bodies {
+            specs,
+            joint_specs,
+            world: World {
+                bodies,
+                colliders: ColliderSet::new(),
+                joints,
+                multibody: MultibodyJointSet::new(),
+                islands: IslandManager::new(),
+                broad: DefaultBroadPhase::new(),
+                narrow: NarrowPhase::new(),
+                ccd: CCDSolver::new(),
+                params,
+                drives,
+                drive_origin,
+                time: 0.0,
+            },
+            pipeline: PhysicsPipeline::new(),
+            handles,
+            joint_handles,
+            start,
+            gravity,
+        })
+    }
+
+    /// Number of bodies.
+    pub fn len(&self) -> usize {
+        self.specs.len()
+    }
+
+    /// Whether there is no body.
+    pub fn is_empty(&self) -> bool {
+        self.specs.is_empty()
+    }
+
+    /// Set the drive of every body for the stage just begun (`None`, or no entry, keeps
+    /// the body's current drive); driven bodies start their program from where they are.
+    pub fn begin_stage(&mut self, drives: &[Option<Drive>]) {
+        let w = &mut self.world;
+        for b in 0..self.handles.len() {
+            if let Some(Some(d)) = drives.get(b) {
+                w.drives[b] = d.clone();
+            }
+            let rb = &mut w.bodies[self.handles[b]];
+            let t = body_type(&w.drives[b]);
+            if rb.body_type() != t {
+                rb.set_body_type(t, true);
+            }
+            if t != RigidBodyType::Dynamic {
+                rb.set_linvel(Vector3::zeros(), true);
+                rb.set_angvel(Vector3::zeros(), true);
+            }
+            w.drive_origin[b] = *rb.translation();
+        }
+        w.time = 0.0;
+    }
+
+    /// Advance every body by one DEM step under `loads` (one per body; fixed and driven
+    /// bodies ignore theirs), gravity and the joints.
+    pub fn advance(&mut self, loads: &[Load]) {
+        assert_eq!(loads.len(), self.handles.len());
+        let w = &mut self.world;
+        let dt = w.params.dt;
+        let tau = w.time + dt;
+        for (b, load) in loads.iter().enumerate() {
+            let rb = &mut w.bodies[self.handles[b]];
+            // Rapier keeps applied loads until reset, forces and torques apart (a torque
+            // left in place spun the plate up in the off-centre strike test).
+            rb.reset_forces(false);
+            rb.reset_torques(false);
+            match &w.drives[b] {
+                Drive::Free => {
+                    rb.add_force(load.force, false);
+                    rb.add_torque(load.torque, false);
+                }
+                Drive::Fixed => {}
+                Drive::Driven(m) => {
+                    let (d, _) = m.at(tau);
+                    rb.set_next_kinematic_translation(w.drive_origin[b] + d);
+                }
+            }
+        }
+        self.pipeline.step(
+            &self.gravity,
+            &w.params,
+            &mut w.islands,
+            &mut w.broad,
+            &mut w.narrow,
+            &mut w.bodies,
+            &mut w.colliders,
+            &mut w.joints,
+            &mut w.multibody,
+            &mut w.ccd,
+            None,
+            &(),
+            &(),
+        );
+        w.time = tau;
+    }
+
+    /// Where body `b` is now relative to its start.
+    pub fn frame(&self, b: usize) -> Frame {
+        let rb = &self.world.bodies[self.handles[b]];
+        let now = rb.position();
+        let rel = now * self.start[b].inverse();
+        Frame {
+            rotation: rel.rotation,
+            translation: rel.translation.vector,
+            // The mass sits at the body's origin; rapier updates `center_of_mass` for
+            // dynamic bodies only, the pose for all.
+            centre: now.translation.vector,
+            velocity: *rb.linvel(),
+            spin: *rb.angvel(),
+        }
+    }
+
+    /// Set the velocity of the centre of mass \[m/s\] and the angular velocity \[rad/s\]
+    /// of body `b` (an initial condition).
+    pub fn set_velocity(&mut self, b: usize, velocity: Vec3, spin: Vec3) {
+        let rb = &mut self.world.bodies[self.handles[b]];
+        rb.set_linvel(velocity, true);
+        rb.set_angvel(spin, true);
+    }
+
+    /// Linear momentum \[kg·m/s\] and angular momentum about the world origin
+    /// \[kg·m²/s\] of body `b`.
+    pub fn momentum(&self, b: usize) -> (Vec3, Vec3) {
+        let f = self.frame(b);
+        let s = &self.specs[b];
+        let r = f.rotation.to_rotation_matrix();
+        let inertia =
+            r.matrix() * nalgebra::Matrix3::from_diagonal(&s.inertia) * r.matrix().transpose();
+        let p = f.velocity * s.mass;
+        (p, inertia * f.spin + f.centre.cross(&p))
+    }
+
+    /// Distance between joint `j`'s two anchor points now \[m\] (0 for a joint that
+    /// holds; the stretched length for a spring joint).
+    pub fn joint_gap(&self, j: usize) -> f64 {
+        let js = &self.joint_specs[j];
+        let at = |b: usize, x: &Vec3| {
+            let f = self.frame(b);
+            f.rotation * x + f.translation
+        };
+        (at(js.a, &js.anchor_a) - at(js.b, &js.anchor_b)).norm()
+    }
+
+    /// Tilt of body `b` from its start: the angle of its rotation \[rad\].
+    pub fn tilt(&self, b: usize) -> f64 {
+        self.frame(b).rotation.angle()
+    }
+
+    /// Kinetic energy of the free bodies \[J\].
+    pub fn kinetic_energy(&self) -> f64 {
+        self.handles
+            .iter()
+            .map(|&h| self.world.bodies[h].kinetic_energy())
+            .sum()
+    }
+
+    /// Force the joint `j` exerted on its second body over the last step \[N\] (rapier's
+    /// constraint impulse over the step; the spring of a motor included).
+    pub fn joint_force(&self, j: usize) -> Vec3 {
+        let jt = self
+            .world
+            .joints
+            .get(self.joint_handles[j])
+            .expect("a built joint");
+        let imp = jt.impulses;
+        // The impulses are in the joint's frame on the first body.
+        let rb = &self.world.bodies[jt.body1];
+        let frame = rb.position() * jt.data.local_frame1;
+        frame.rotation * Vector3::new(imp[0], imp[1], imp[2]) / self.world.params.dt
+    }
+
+    /// Rapier's world as bytes for a checkpoint.
+    pub fn save(&self) -> Vec<u8> {
+        bincode::serialize(&self.world).expect("rapier's world serializes")
+    }
+
+    /// Restore what [`Bodies::save`] wrote (drives and stage time included).
+    pub fn restore(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let w: World = bincode::deserialize(bytes)
+            .map_err(|e| format!("the rigid bodies' state does not decode: {e}"))?;
+        if w.bodies.len() != self.handles.len() || w.joints.len() != self.joint_handles.len() {
+            return Err(format!(
+                "the checkpoint holds {} bodies and {} joints, the scene {} and {}",
+                w.bodies.len(),
+                w.joints.len(),
+                self.handles.len(),
+                self.joint_handles.len()
+            ));
+        }
+        self.world = w;
+        self.pipeline = PhysicsPipeline::new();
+        Ok(())
+    }
+}

@@ -1,0 +1,524 @@
+//! Rigid bodies on rapier3d (`engine/bodies.rs`) and their coupling to the DEM, against
+//! closed forms: a plate on a spring oscillates at `√(k/m)`, a torsion spring on a ball
+//! joint at `√(k/I)`; a free plate struck by a sphere takes the momentum of a 1-D elastic
+//! collision, and takes each step's contact force as `Δv = F Δt / M`; an off-centre
+//! strike keeps the angular momentum; a joint holds its anchors together; a bed on a
+//! sprung plate deflects it by its weight over `k`; the same state gives the same bits
+//! on 1 and 2 threads and after a restore, and through the run driver after `--resume`.
+
+mod common;
+use common::{first_difference, read_bytes, resume_run, run_scene, temp_dir, test_scene};
+use jamdem::engine::bodies::{Bodies, BodySpec, Drive, JointKind, JointSpec, JointSpring};
+use jamdem::engine::contact::ContactOptions;
+use jamdem::engine::material::Material;
+use jamdem::engine::particles::{MaterialId, Particles};
+use jamdem::engine::simulation::Simulation;
+use jamdem::engine::walls::{Motion, Shape, Wall, WallMaterial};
+use jamdem::Vec3;
+use std::f64::consts::PI;
+
+fn body(name: &str, mass: f64, inertia: f64, centre: Vec3, drive: Drive) -> BodySpec {
+    BodySpec {
+        name: name.into(),
+        mass,
+        inertia: Vec3::repeat(inertia),
+        centre,
+        drive,
+    }
+}
+
+fn joint(kind: JointKind, anchor: Vec3, spring: Option<JointSpring>) -> JointSpec {
+    JointSpec {
+        name: "j".into(),
+        a: 0,
+        b: 1,
+        kind,
+        anchor_a: anchor,
+        anchor_b: anchor,
+        spring,
+    }
+}
+
+/// Times at which `x` crosses zero upwards, interpolated between steps.
+fn upward_crossings(xs: &[f64], dt: f64) -> Vec<f64> {
+    let mut t = Vec::new();
+    for k in 1..xs.len() {
+        if xs[k - 1] < 0.0 && xs[k] >= 0.0 {
+            let f = -xs[k - 1] / (xs[k] - xs[k - 1]);
+            t.push((k as f64 - 1.0 + f) * dt);
+        }
+    }
+    t
+}
+
+fn mean_period(xs: &[f64], dt: f64) -> f64 {
+    let c = upward_crossings(xs, dt);
+    assert!(c.len() >= 3, "fewer than three periods");
+    (c[c.len() - 1] - c[0]) / (c.len() - 1) as f64
+}
+
+#[test]
+fn plate_on_a_linear_spring_oscillates_at_sqrt_k_over_m() {
+    // A 2 kg plate on a 5 kN/m slider spring: T = 2π √(m/k) = 0.1257 s.
+    let (m, k, dt) = (2.0, 5.0e3, 1.0e-5);
+    let mut b = Bodies::new(
+        vec![
+            body("base", 1.0, 1.0, Vec3::zeros(), Drive::Fixed),
+            body("plate", m, 0.01, Vec3::new(0.0, 0.0, 0.1), Drive::Free),
+        ],
+        vec![joint(
+            JointKind::Prismatic { axis: Vec3::z() },
+            Vec3::new(0.0, 0.0, 0.05),
+            Some(JointSpring {
+                stiffness: k,
+                damping: 0.0,
+            }),
+        )],
+        dt,
+        Vec3::zeros(),
+    )
+    .unwrap();
+    b.set_velocity(1, Vec3::new(0.0, 0.0, 0.1), Vec3::zeros());
+    let loads = vec![Default::default(); 2];
+    let xs: Vec<f64> = (0..60_000)
+        .map(|_| {
+            b.advance(&loads);
+            b.frame(1).translation.z
+        })
+        .collect();
+    let expected = 2.0 * PI * (m / k).sqrt();
+    let got = mean_period(&xs, dt);
+    assert!(
+        (got / expected - 1.0).abs() < 0.01,
+        "period {got} s, closed form {expected} s"
+    );
+    // Undamped: the amplitude stays v/ω within 1 %.
+    let amp = xs.iter().cloned().fold(0.0, f64::max);
+    let closed = 0.1 / (k / m).sqrt();
+    assert!(
+        (amp / closed - 1.0).abs() < 0.01,
+        "amplitude {amp}, {closed}"
+    );
+}
+
+#[test]
+fn torsion_spring_on_a_ball_joint_oscillates_at_sqrt_k_over_i() {
+    // A post of inertia I = 0.02 kg m² about its centre of mass, on a ball joint at that
+    // centre, with a torsion spring of 40 N m/rad: T = 2π √(I/k).
+    let (inertia, k, dt) = (0.02, 40.0, 1.0e-5);
+    let c = Vec3::new(0.0, 0.0, 0.2);
+    let mut b = Bodies::new(
+        vec![
+            body("base", 1.0, 1.0, Vec3::zeros(), Drive::Fixed),
+            body("post", 3.0, inertia, c, Drive::Free),
+        ],
+        vec![joint(
+            JointKind::Spherical,
+            c,
+            Some(JointSpring {
+                stiffness: k,
+                damping: 0.0,
+            }),
+        )],
+        dt,
+        Vec3::zeros(),
+    )
+    .unwrap();
+    b.set_velocity(1, Vec3::zeros(), Vec3::new(0.5, 0.0, 0.0));
+    let loads = vec![Default::default(); 2];
+    let xs: Vec<f64> = (0..80_000)
+        .map(|_| {
+            b.advance(&loads);
+            b.frame(1).rotation.scaled_axis().x
+        })
+        .collect();
+    let expected = 2.0 * PI * (inertia / k).sqrt();
+    let got = mean_period(&xs, dt);
+    assert!(
+        (got / expected - 1.0).abs() < 0.01,
+        "period {got} s, closed form {expected} s"
+    );
+    // The ball joint keeps its anchors together (the bound: a micrometre, against
+    // a post 0.2 m long).
+    assert!(
+        b.joint_gap(0) < 1e-6,
+        "joint opened by {} m",
+        b.joint_gap(0)
+    );
+}
+
+#[test]
+fn a_ball_joint_holds_a_swinging_pendulum() {
+    // A 1 kg bob 0.3 m below a ball joint, under gravity, swinging at 1 rad/s: rapier
+    // keeps the anchors within a micrometre over 2 s (2e5 steps).
+    let anchor = Vec3::new(0.0, 0.0, 0.3);
+    let mut b = Bodies::new(
+        vec![
+            body("base", 1.0, 1.0, Vec3::zeros(), Drive::Fixed),
+            body("bob", 1.0, 1e-3, Vec3::zeros(), Drive::Free),
+        ],
+        vec![JointSpec {
+            anchor_a: anchor,
+            anchor_b: anchor,
+            ..joint(JointKind::Spherical, anchor, None)
+        }],
+        1.0e-5,
+        Vec3::new(0.0, 0.0, -9.81),
+    )
+    .unwrap();
+    b.set_velocity(1, Vec3::new(0.3, 0.0, 0.0), Vec3::new(0.0, -1.0, 0.0));
+    let loads = vec![Default::default(); 2];
+    let mut worst = 0.0f64;
+    for _ in 0..200_000 {
+        b.advance(&loads);
+        worst = worst.max(b.joint_gap(0));
+    }
+    assert!(worst < 1e-6, "the joint opened by {worst} m");
+    // The small-swing period of a compound pendulum would need the swing's amplitude;
+    // the bob must still hang at 0.3 m from the anchor (the joint's job).
+    let f = b.frame(1);
+    assert!(((f.centre - anchor).norm() - 0.3).abs() < 1e-6);
+}
+
+const POM: fn() -> Material = || Material {
+    name: "pom".into(),
+    young: 2.9e9,
+    poisson: 0.35,
+    density: 1410.0,
+    friction: 0.3,
+    restitution: 1.0,
+    rolling_friction: 0.0,
+};
+
+fn plane(name: &str, point: Vec3, normal: Vec3) -> Wall {
+    Wall {
+        name: name.into(),
+        shape: Shape::Plane { point, normal },
+        material: WallMaterial::Rigid,
+        friction: None,
+        restitution: None,
+        offset: Vec3::zeros(),
+        velocity: Vec3::zeros(),
+        rotation: None,
+        spin: Vec3::zeros(),
+        active: true,
+    }
+}
+
+/// A 3 mm POM sphere at `x` moving at `v` towards a free plate of mass `plate_mass` (the
+/// plane z = 0, facing +z, carried by body 0, centre of mass 5 mm below at `c`).
+fn strike(x: Vec3, v: Vec3, plate_mass: f64, plate_inertia: f64) -> (Simulation, f64) {
+    let mut p = Particles::default();
+    p.push_sphere(x, v, Vec3::zeros(), 1.5e-3, 1410.0, MaterialId(0));
+    let m = p.mass[0];
+    let walls = vec![plane("plate", Vec3::zeros(), Vec3::z())];
+    let dt = 2.0e-8;
+    let mut sim = Simulation::new(
+        p,
+        vec![POM()],
+        &[],
+        walls,
+        Vec3::zeros(),
+        dt,
+        ContactOptions::default(),
+        2.0e-4,
+    );
+    let bodies = Bodies::new(
+        vec![body(
+            "plate",
+            plate_mass,
+            plate_inertia,
+            Vec3::new(0.0, 0.0, -5.0e-3),
+            Drive::Free,
+        )],
+        vec![],
+        dt,
+        Vec3::zeros(),
+    )
+    .unwrap();
+    sim.add_bodies(bodies);
+    sim.begin_stage(vec![Motion::Body(0)]);
+    (sim, m)
+}
+
+#[test]
+fn a_free_plate_struck_by_a_sphere_takes_the_elastic_collision_momentum() {
+    // Head-on, no damping (e = 1): v_sphere' = (m − M)/(m + M) v, v_plate' = 2m/(m + M) v.
+    let v = 0.5;
+    let (mut sim, m) = strike(
+        Vec3::new(0.0, 0.0, 1.6e-3),
+        Vec3::new(0.0, 0.0, -v),
+        4.0e-5,
+        1e-8,
+    );
+    let big_m = 4.0e-5;
+    sim.prepare().unwrap();
+    // Step by step while in contact: the plate takes each step's force as F Δt / M.
+    let mut checked = 0;
+    for _ in 0..20_000 {
+        let load = sim.body_loads()[0].force.z;
+        let v0 = sim.model.bodies.as_ref().unwrap().frame(0).velocity.z;
+        sim.step().unwrap();
+        let v1 = sim.model.bodies.as_ref().unwrap().frame(0).velocity.z;
+        if load.abs() > 1e-3 {
+            let expected = load * sim.settings.dt / big_m;
+            assert!(
+                ((v1 - v0) - expected).abs() <= 1e-9 * expected.abs(),
+                "Δv {} for F Δt / M {}",
+                v1 - v0,
+                expected
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 10, "only {checked} steps in contact");
+    let vs = sim.particles.vel[0].z;
+    let vp = sim.model.bodies.as_ref().unwrap().frame(0).velocity.z;
+    let (s_exp, p_exp) = (-v * (m - big_m) / (m + big_m), -v * 2.0 * m / (m + big_m));
+    assert!(
+        (vs / s_exp - 1.0).abs() < 0.01,
+        "sphere {vs} m/s, closed form {s_exp}"
+    );
+    assert!(
+        (vp / p_exp - 1.0).abs() < 0.01,
+        "plate {vp} m/s, closed form {p_exp}"
+    );
+    // Momentum passes exactly (round-off).
+    let total = m * vs + big_m * vp;
+    assert!((total + m * v).abs() < 1e-12 * m * v, "momentum {total}");
+}
+
+#[test]
+fn an_off_centre_strike_turns_the_plate_and_keeps_the_angular_momentum() {
+    // The sphere strikes 20 mm off the plate's centre line: the plate turns, and its
+    // wall turns with it (the turned-wall contact and the torque on the body).
+    let v = 0.5;
+    let x = Vec3::new(0.02, 0.0, 1.6e-3);
+    let (big_m, inertia) = (4.0e-5, 1.0e-7);
+    let (mut sim, m) = strike(x, Vec3::new(0.0, 0.0, -v), big_m, inertia);
+    let angular = |sim: &Simulation| {
+        let p = &sim.particles;
+        let spin = p.omega[0] * p.inertia[0];
+        let sphere = p.pos[0].cross(&(p.vel[0] * p.mass[0])) + spin;
+        sphere + sim.model.bodies.as_ref().unwrap().momentum(0).1
+    };
+    let l0 = angular(&sim);
+    sim.prepare().unwrap();
+    sim.step_many(20_000).unwrap();
+    let bodies = sim.model.bodies.as_ref().unwrap();
+    let spin = bodies.frame(0).spin;
+    assert!(spin.y.abs() > 1.0, "the plate did not turn: {spin:?}");
+    assert!(sim.model.walls[0].rotation.is_some());
+    let l1 = angular(&sim);
+    let scale = (x.cross(&Vec3::new(0.0, 0.0, -v * m))).norm();
+    assert!(
+        (l1 - l0).norm() < 1e-6 * scale,
+        "angular momentum {l0:?} → {l1:?}"
+    );
+    // The plate meets the sphere with the effective mass 1 / (1/M + r²/I) of its point
+    // at r = 20 mm from the centre line; a 1-D elastic collision with that mass gives the
+    // rebound (within 2 %: the plate turns by a few milliradians during the contact).
+    let m_eff = 1.0 / (1.0 / big_m + x.x * x.x / inertia);
+    let rebound = v * (m_eff - m) / (m_eff + m);
+    let vs = sim.particles.vel[0].z;
+    assert!(
+        (vs / rebound - 1.0).abs() < 0.02,
+        "sphere rebounds at {vs} m/s, closed form {rebound}"
+    );
+}
+
+/// 216 POM grains (3 mm) in a 24 mm square box, dropped on a free plate (the plane
+/// z = 0, body 1, 10 g) that rides on a slider spring of `k` N/m from a fixed base
+/// (body 0), with gravity.
+fn sprung_bed(k: f64) -> Simulation {
+    let mut p = Particles::default();
+    let mut rng = 1u64;
+    let mut jitter = || {
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0e-4
+    };
+    for i in 0..6 {
+        for j in 0..6 {
+            for l in 0..6 {
+                let x = Vec3::new(
+                    -10.0e-3 + 4.0e-3 * i as f64 + jitter(),
+                    -10.0e-3 + 4.0e-3 * j as f64 + jitter(),
+                    2.0e-3 + 3.3e-3 * l as f64,
+                );
+                p.push_sphere(
+                    x,
+                    Vec3::zeros(),
+                    Vec3::zeros(),
+                    1.5e-3,
+                    1410.0,
+                    MaterialId(0),
+                );
+            }
+        }
+    }
+    p.sort_spatially();
+    let h = 12.0e-3;
+    // Frictionless side walls: with friction they keep part of the bed's weight, up or
+    // down by the history of the plate's bounce (5 % down in a first try), and the
+    // closed form would not hold.
+    let side = |name: &str, point: Vec3, normal: Vec3| Wall {
+        friction: Some(0.0),
+        ..plane(name, point, normal)
+    };
+    let walls = vec![
+        plane("plate", Vec3::zeros(), Vec3::z()),
+        side("x0", Vec3::new(-h, 0.0, 0.0), Vec3::x()),
+        side("x1", Vec3::new(h, 0.0, 0.0), -Vec3::x()),
+        side("y0", Vec3::new(0.0, -h, 0.0), Vec3::y()),
+        side("y1", Vec3::new(0.0, h, 0.0), -Vec3::y()),
+    ];
+    let dt = 1.0e-6;
+    let g = Vec3::new(0.0, 0.0, -9.81);
+    let mut sim = Simulation::new(
+        p,
+        vec![Material {
+            restitution: 0.3,
+            ..POM()
+        }],
+        &[],
+        walls,
+        g,
+        dt,
+        ContactOptions::default(),
+        3.0e-4,
+    );
+    let plate_centre = Vec3::new(0.0, 0.0, -2.0e-3);
+    let bodies = Bodies::new(
+        vec![
+            body("base", 1.0, 1.0, Vec3::new(0.0, 0.0, -0.05), Drive::Fixed),
+            body("plate", 0.01, 1e-6, plate_centre, Drive::Free),
+        ],
+        vec![JointSpec {
+            name: "spring".into(),
+            a: 0,
+            b: 1,
+            kind: JointKind::Prismatic { axis: Vec3::z() },
+            anchor_a: plate_centre,
+            anchor_b: plate_centre,
+            spring: Some(JointSpring {
+                stiffness: k,
+                damping: 0.8 * 2.0 * (k * 0.013).sqrt(),
+            }),
+        }],
+        dt,
+        g,
+    )
+    .unwrap();
+    sim.add_bodies(bodies);
+    let mut motions = vec![Motion::Fixed; 5];
+    motions[0] = Motion::Body(1);
+    sim.begin_stage(motions);
+    sim
+}
+
+#[test]
+fn a_bed_on_a_sprung_plate_deflects_it_by_its_weight_over_k() {
+    let k = 100.0;
+    let mut sim = sprung_bed(k);
+    let weight: f64 = sim.particles.mass.iter().sum::<f64>() * 9.81;
+    sim.step_many(400_000).unwrap();
+    let bodies = sim.model.bodies.as_ref().unwrap();
+    let deflection = -bodies.frame(1).translation.z;
+    // The spring holds the plate's own weight too.
+    let closed = (weight + 0.01 * 9.81) / k;
+    assert!(
+        (deflection / closed - 1.0).abs() < 0.01,
+        "deflection {deflection} m, closed form {closed} m"
+    );
+    // The slider keeps the plate level.
+    assert!(bodies.tilt(1) < 1e-9, "tilt {}", bodies.tilt(1));
+}
+
+fn bits(sim: &Simulation) -> Vec<u64> {
+    let b = sim.model.bodies.as_ref().unwrap().frame(1);
+    sim.particles
+        .pos
+        .iter()
+        .chain(&sim.particles.vel)
+        .chain([&b.translation, &b.velocity])
+        .flat_map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+        .collect()
+}
+
+#[test]
+fn bodies_give_the_same_bits_on_one_and_two_threads_and_after_a_restore() {
+    let run = |threads: usize, split: Option<u64>| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = sprung_bed(100.0);
+            match split {
+                None => sim.step_many(30_000).unwrap(),
+                Some(at) => {
+                    sim.step_many(at).unwrap();
+                    let state = sim.dynamic_state();
+                    // A fresh build from the same inputs, restored mid-fall (the grains
+                    // land on the plate after ~16,000 steps).
+                    let mut again = sprung_bed(100.0);
+                    again.restore(state).unwrap();
+                    again.step_many(30_000 - at).unwrap();
+                    sim = again;
+                }
+            }
+            bits(&sim)
+        })
+    };
+    let one = run(1, None);
+    assert_eq!(one, run(2, None), "1 and 2 threads differ");
+    assert_eq!(one, run(1, Some(21_000)), "a restored run differs");
+}
+
+/// tests/scenes/tilting_plate.toml through the run driver: a bed falls on a plate on a
+/// sprung ball joint, then the joint's base is driven up. The same `final.csv` and
+/// `series.csv` (the bodies' poses included) on 1 and 2 threads, and after a halt in the
+/// driven stage and `--resume`.
+#[test]
+fn a_tilting_plate_run_is_identical_on_one_and_two_threads_and_after_resume() {
+    let scene = test_scene("tilting_plate.toml");
+    let dir = temp_dir("bodies-det");
+    let files = |out: &std::path::Path| {
+        (
+            read_bytes(out.join("final.csv")),
+            read_bytes(out.join("series.csv")),
+        )
+    };
+    let one = dir.path().join("one");
+    let o = run_scene(&scene, &one, 1, None);
+    // The plate must have turned and been lifted, or the test shows nothing.
+    let b = o.sim.model.bodies.as_ref().unwrap();
+    assert!(b.tilt(1) > 1e-4, "the plate did not tilt: {}", b.tilt(1));
+    assert!(
+        b.frame(1).translation.z > 5e-4,
+        "the plate was not lifted: {}",
+        b.frame(1).translation.z
+    );
+    let two = dir.path().join("two");
+    run_scene(&scene, &two, 2, None);
+    let halted = dir.path().join("halted");
+    let h = run_scene(&scene, &halted, 2, Some(71_500));
+    assert!(h.halted);
+    resume_run(&halted, 1);
+    let (f1, s1) = files(&one);
+    for (what, out) in [("2 threads", &two), ("halt at 71500 + resume", &halted)] {
+        let (f, s) = files(out);
+        assert!(
+            f == f1,
+            "{what}: final.csv differs at {}",
+            first_difference(&f, &f1)
+        );
+        assert!(
+            s == s1,
+            "{what}: series.csv differs at {}",
+            first_difference(&s, &s1)
+        );
+    }
+}
