@@ -344,10 +344,16 @@ impl Run<'_> {
         let s = &mut self.s;
         let (sim, dir) = (&s.sim, &s.dir);
         let pt = sim.totals.phase_times;
-        let tot = pt.integrate + pt.neighbors + pt.pairs + pt.membranes + pt.gather;
+        let tot = pt.integrate + pt.neighbors + pt.pairs + pt.membranes + pt.gather + pt.bodies;
         if tot > 0.0 {
+            // The rigid bodies' share, where there are any (the coupling's cost).
+            let bodies = if sim.model.bodies.is_some() {
+                format!(", rigid bodies {:.1} %", 100.0 * pt.bodies / tot)
+            } else {
+                String::new()
+            };
             log(cfg, &format!(
-                "{} listed pairs, {} wall entries; phases: integrate {:.1} %, neighbours {:.1} %, pairs and walls {:.1} %, membranes {:.1} %, gather {:.1} % of {:.2} s in steps",
+                "{} listed pairs, {} wall entries; phases: integrate {:.1} %, neighbours {:.1} %, pairs and walls {:.1} %, membranes {:.1} %, gather {:.1} %{bodies} of {:.2} s in steps",
                 sim.contacts.lists.verlet.len(), sim.contacts.lists.wall_list.particle.len(), 100.0 * pt.integrate / tot, 100.0 * pt.neighbors / tot, 100.0 * pt.pairs / tot, 100.0 * pt.membranes / tot, 100.0 * pt.gather / tot, tot
             ));
         }

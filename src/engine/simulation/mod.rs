@@ -600,10 +600,12 @@ impl Simulation {
         if self.model.bodies.is_none() {
             return;
         }
+        let t0 = std::time::Instant::now();
         let loads = self.body_loads();
         if let Some(b) = self.model.bodies.as_mut() {
             b.advance(&loads);
         }
+        self.totals.phase_times.bodies += t0.elapsed().as_secs_f64();
     }
 
     /// Add the rigid bodies (after the walls they carry; a stage binds a wall to a body

@@ -33,6 +33,8 @@ pub struct PhaseTimes {
     pub membranes: f64,
     /// Force gather and second half-kick.
     pub gather: f64,
+    /// The rigid bodies: their loads summed and rapier's step (0 without bodies).
+    pub bodies: f64,
 }
 
 /// Guards that stop a run that has gone unstable.
