@@ -522,3 +522,72 @@ fn a_tilting_plate_run_is_identical_on_one_and_two_threads_and_after_resume() {
         );
     }
 }
+
+#[test]
+fn a_pusher_loads_a_sprung_plate_by_its_spring_and_lets_go_on_the_way_back() {
+    // The actuator (driven, body 2) moves 3 mm up and back at 30 mm/s; its face starts
+    // 1 mm below the plate's point, so it pushes the plate (on a 1 kN/m slider spring)
+    // up by 2 mm, then follows it down and parts from it.
+    use jamdem::engine::bodies::PusherSpec;
+    let (k, dt) = (1.0e3, 1.0e-5);
+    let program = Motion::Program {
+        times: vec![0.0, 0.1, 0.2],
+        displacements: vec![Vec3::zeros(), Vec3::new(0.0, 0.0, 3e-3), Vec3::zeros()],
+    };
+    let mut b = Bodies::with_pushers(
+        vec![
+            body("base", 1.0, 1.0, Vec3::new(0.0, 0.0, -0.05), Drive::Fixed),
+            body("plate", 0.05, 1e-5, Vec3::zeros(), Drive::Free),
+            body(
+                "actuator",
+                1.0,
+                1e-3,
+                Vec3::new(0.0, 0.0, -0.01),
+                Drive::Fixed,
+            ),
+        ],
+        vec![joint(
+            JointKind::Prismatic { axis: Vec3::z() },
+            Vec3::zeros(),
+            Some(JointSpring {
+                stiffness: k,
+                damping: 2.0,
+            }),
+        )],
+        vec![PusherSpec {
+            name: "ram".into(),
+            a: 2,
+            b: 1,
+            face: Vec3::new(0.0, 0.0, -1e-3),
+            normal: Vec3::z(),
+            point: Vec3::zeros(),
+            stiffness: 1e5,
+            damping: 50.0,
+        }],
+        dt,
+        Vec3::zeros(),
+    )
+    .unwrap();
+    b.begin_stage(&[None, None, Some(Drive::Driven(program))]);
+    let loads = vec![Default::default(); 3];
+    let mut top = (0.0f64, 0.0f64);
+    for step in 1..=20_000 {
+        b.advance(&loads);
+        if step == 10_000 {
+            top = (b.push(0).0, b.frame(1).translation.z);
+        }
+    }
+    // With the actuator at the top the plate stands 2 mm up (less the penalty's 20 µm),
+    // held by the spring: the push is k x plus the dashpot's c v at 30 mm/s (3 %).
+    let (f, x) = top;
+    assert!((x - 2e-3).abs() < 5e-5, "plate lifted by {x} m");
+    let expected = k * x + 2.0 * 0.03;
+    assert!(
+        (f / expected - 1.0).abs() < 0.02,
+        "push {f} N at {x} m, k x + c v = {expected}"
+    );
+    // Back at the start, the face is 1 mm below the plate again: no force.
+    let (f_end, depth) = b.push(0);
+    assert_eq!(f_end, 0.0);
+    assert!(depth < -5e-4, "still touching: {depth}");
+}

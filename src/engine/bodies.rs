@@ -108,6 +108,30 @@ pub struct JointSpec {
     pub spring: Option<JointSpring>,
 }
 
+/// A one-sided penalty contact: a flat face on body `a` (an actuator's loading element)
+/// pushes on a point of body `b` with `f = k·δ + c·δ̇` along the face's normal while the
+/// point is behind the face (`δ > 0`, and never pulling), as the paper's FE model had a
+/// penalty contact between the loading element and the absorber.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PusherSpec {
+    /// Name used in the scene and in outputs.
+    pub name: String,
+    /// The body with the face.
+    pub a: usize,
+    /// The body pushed.
+    pub b: usize,
+    /// A point of the face at the start \[m\] (world).
+    pub face: Vec3,
+    /// The face's unit normal at the start, towards body `b`.
+    pub normal: Vec3,
+    /// The point of body `b` that the face pushes, at the start \[m\] (world).
+    pub point: Vec3,
+    /// Penalty stiffness \[N/m\].
+    pub stiffness: f64,
+    /// Penalty damping \[N·s/m\].
+    pub damping: f64,
+}
+
 /// The load on one body for one step: force \[N\] and torque about its centre of mass
 /// \[N·m\].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -159,6 +183,9 @@ struct World {
     drive_origin: Vec<Vec3>,
     /// Time since the current stage began \[s\].
     time: f64,
+    /// Each pusher's force on its body `b` at the last step \[N\] (≥ 0) and its
+    /// penetration then \[m\] (negative: apart).
+    pushes: Vec<(f64, f64)>,
 }
 
 /// The rigid bodies of a simulation, their joints and rapier's world.
@@ -167,6 +194,8 @@ pub struct Bodies {
     pub specs: Vec<BodySpec>,
     /// What each joint was built from.
     pub joint_specs: Vec<JointSpec>,
+    /// The one-sided penalty contacts between bodies.
+    pub pushers: Vec<PusherSpec>,
     world: World,
     pipeline: PhysicsPipeline,
     handles: Vec<RigidBodyHandle>,
@@ -209,6 +238,33 @@ impl Bodies {
         dt: f64,
         gravity: Vec3,
     ) -> Result<Bodies, String> {
+        Bodies::with_pushers(specs, joint_specs, Vec::new(), dt, gravity)
+    }
+
+    /// [`Bodies::new`] with one-sided penalty contacts between the bodies.
+    pub fn with_pushers(
+        specs: Vec<BodySpec>,
+        joint_specs: Vec<JointSpec>,
+        pushers: Vec<PusherSpec>,
+        dt: f64,
+        gravity: Vec3,
+    ) -> Result<Bodies, String> {
+        for p in &pushers {
+            let n = specs.len();
+            if p.a >= n || p.b >= n || p.a == p.b {
+                return Err(format!(
+                    "pusher \"{}\": bodies {} and {} must be two different bodies of {n}",
+                    p.name, p.a, p.b
+                ));
+            }
+            let ok = p.stiffness > 0.0 && p.stiffness.is_finite() && p.damping >= 0.0;
+            if !ok {
+                return Err(format!(
+                    "pusher \"{}\": stiffness must be > 0 and damping ≥ 0",
+                    p.name
+                ));
+            }
+        }
         let mut bodies = RigidBodySet::new();
         let mut handles = Vec::new();
         let mut start = Vec::new();
@@ -317,9 +373,11 @@ impl Bodies {
         };
         let drives: Vec<Drive> = specs.iter().map(|s| s.drive.clone()).collect();
         let drive_origin = specs.iter().map(|s| s.centre).collect();
+        let pushes = vec![(0.0, f64::NEG_INFINITY); pushers.len()];
         Ok(Bodies {
             specs,
             joint_specs,
+            pushers,
             world: World {
                 bodies,
                 colliders: ColliderSet::new(),
@@ -333,6 +391,7 @@ impl Bodies {
                 drives,
                 drive_origin,
                 time: 0.0,
+                pushes,
             },
             pipeline: PhysicsPipeline::new(),
             handles,
@@ -378,6 +437,8 @@ impl Bodies {
     /// bodies ignore theirs), gravity and the joints.
     pub fn advance(&mut self, loads: &[Load]) {
         assert_eq!(loads.len(), self.handles.len());
+        let mut loads = loads.to_vec();
+        self.add_pushes(&mut loads);
         let w = &mut self.world;
         let dt = w.params.dt;
         let tau = w.time + dt;
@@ -415,6 +476,35 @@ impl Bodies {
             &(),
         );
         w.time = tau;
+    }
+
+    /// Each pusher's force on the bodies it joins, added to `loads`; the force is kept
+    /// for [`Bodies::push`].
+    fn add_pushes(&mut self, loads: &mut [Load]) {
+        for (k, p) in self.pushers.iter().enumerate() {
+            let (fa, fb) = (self.frame(p.a), self.frame(p.b));
+            let n = fa.rotation * p.normal;
+            let face = fa.rotation * p.face + fa.translation;
+            let q = fb.rotation * p.point + fb.translation;
+            let depth = (face - q).dot(&n);
+            let mut f = 0.0;
+            if depth > 0.0 {
+                let closing = (fa.velocity_at(&q) - fb.velocity_at(&q)).dot(&n);
+                f = (p.stiffness * depth + p.damping * closing).max(0.0);
+            }
+            let force = n * f;
+            loads[p.b].force += force;
+            loads[p.b].torque += (q - fb.centre).cross(&force);
+            loads[p.a].force -= force;
+            loads[p.a].torque -= (q - fa.centre).cross(&force);
+            self.world.pushes[k] = (f, depth);
+        }
+    }
+
+    /// Pusher `k`'s force on its pushed body at the last step \[N\] and the penetration
+    /// then \[m\] (negative while apart).
+    pub fn push(&self, k: usize) -> (f64, f64) {
+        self.world.pushes[k]
     }
 
     /// Where body `b` is now relative to its start.

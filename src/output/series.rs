@@ -62,7 +62,8 @@ impl Output for Series {
 /// then force \[N\] and torque \[N·m\] of every wall, the Love–Weber stress \[Pa\] when
 /// `with_stress`, the enclosed volume \[m³\] of every membrane, and of every rigid body
 /// its centre of mass \[m\], its rotation vector since the start (axis times angle,
-/// \[rad\]) and its tilt (the angle) \[rad\].
+/// \[rad\]) and its tilt (the angle) \[rad\], and of every pusher its force \[N\] and
+/// penetration \[m\] (negative while apart).
 pub fn header(sim: &Simulation, with_stress: bool) -> String {
     let mut h = String::from(
         "step,time_s,stage,kinetic_j,contacts,coordination,sliding_fraction,unbalanced",

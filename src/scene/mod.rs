@@ -334,9 +334,10 @@ impl Scene {
             first += n;
         }
         if !self.file.bodies.is_empty() {
-            let bodies = crate::engine::bodies::Bodies::new(
+            let bodies = crate::engine::bodies::Bodies::with_pushers(
                 self.body_specs(),
                 self.joint_specs(),
+                self.pusher_specs(),
                 choice.dt,
                 Vec3::from(self.file.gravity),
             )
@@ -368,6 +369,31 @@ impl Scene {
                     BodyDrive::Free => Drive::Free,
                     BodyDrive::Fixed => Drive::Fixed,
                 },
+            })
+            .collect()
+    }
+
+    /// The `[[pushers]]` as the engine's [`crate::engine::bodies::PusherSpec`]s.
+    fn pusher_specs(&self) -> Vec<crate::engine::bodies::PusherSpec> {
+        let body = |n: &String| {
+            self.file
+                .bodies
+                .iter()
+                .position(|b| &b.name == n)
+                .expect("validated")
+        };
+        self.file
+            .pushers
+            .iter()
+            .map(|p| crate::engine::bodies::PusherSpec {
+                name: p.name.clone(),
+                a: body(&p.bodies[0]),
+                b: body(&p.bodies[1]),
+                face: p.face.into(),
+                normal: Vec3::from(p.normal).normalize(),
+                point: p.point.into(),
+                stiffness: p.stiffness,
+                damping: p.damping,
             })
             .collect()
     }

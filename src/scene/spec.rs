@@ -613,6 +613,10 @@ pub struct SceneFile {
     /// Joints between rigid bodies, with their springs.
     #[serde(default)]
     pub joints: Vec<JointSpecToml>,
+    /// One-sided penalty contacts between rigid bodies (a loading element's face on a
+    /// point of the device).
+    #[serde(default)]
+    pub pushers: Vec<PusherSpecToml>,
     /// Stages, run in order.
     pub stages: Vec<StageSpec>,
     /// Outputs.
@@ -699,6 +703,29 @@ pub struct JointSpecToml {
     /// required for `spring`).
     pub stiffness: Option<f64>,
     /// Spring damping \[N·s/m or N·m·s/rad\]. Default 0.
+    #[serde(default)]
+    pub damping: f64,
+}
+
+/// A `[[pushers]]` entry: a flat face on the first body pushes on a point of the second
+/// with `k δ + c δ̇` along the face's normal while the point is behind it, and never
+/// pulls (a penalty contact).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PusherSpecToml {
+    /// Name (outputs).
+    pub name: String,
+    /// The body with the face, then the body pushed.
+    pub bodies: [String; 2],
+    /// A point of the face at the start \[m\].
+    pub face: [f64; 3],
+    /// The face's normal, towards the pushed point (normalised on load).
+    pub normal: [f64; 3],
+    /// The pushed point of the second body at the start \[m\].
+    pub point: [f64; 3],
+    /// Penalty stiffness \[N/m\].
+    pub stiffness: f64,
+    /// Penalty damping \[N·s/m\]. Default 0.
     #[serde(default)]
     pub damping: f64,
 }

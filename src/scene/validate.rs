@@ -794,7 +794,7 @@ impl Scene {
         Ok(())
     }
 
-    /// `[[bodies]]` and `[[joints]]`: positive mass and inertias, finite positions,
+    /// `[[bodies]]`, `[[joints]]` and `[[pushers]]`: positive mass and inertias, finite positions,
     /// unique names, carried walls that exist (planes, cylinders or meshes, one body
     /// each, with no stage motion of their own), joints between two named bodies with the
     /// anchor and axis their kind needs, and stage drives of named bodies.
@@ -910,6 +910,34 @@ impl Scene {
                 if !(r.is_finite() && r >= 0.0) {
                     return Err(self.e(key("rest"), r, "a rest length ≥ 0 in m"));
                 }
+            }
+        }
+        for (k, p) in f.pushers.iter().enumerate() {
+            let key = |s: &str| format!("pushers.{k}.{s}");
+            self.plain_name(key("name"), &p.name)?;
+            for (q, n) in p.bodies.iter().enumerate() {
+                if !f.bodies.iter().any(|b| &b.name == n) {
+                    let known: Vec<&str> = f.bodies.iter().map(|b| b.name.as_str()).collect();
+                    return Err(self.e(
+                        format!("pushers.{k}.bodies.{q}"),
+                        n,
+                        format!("no body of that name; bodies: {known:?}"),
+                    ));
+                }
+            }
+            if p.bodies[0] == p.bodies[1] {
+                return Err(self.e(
+                    key("bodies"),
+                    format!("{:?}", p.bodies),
+                    "two different bodies",
+                ));
+            }
+            self.finite3(key("face"), &p.face, "a position in m")?;
+            self.direction(key("normal"), &p.normal)?;
+            self.finite3(key("point"), &p.point, "a position in m")?;
+            self.positive(key("stiffness"), p.stiffness)?;
+            if !(p.damping.is_finite() && p.damping >= 0.0) {
+                return Err(self.e(key("damping"), p.damping, "a damping ≥ 0 in N·s/m"));
             }
         }
         for (s, st) in f.stages.iter().enumerate() {
