@@ -501,6 +501,15 @@ fn a_tilting_plate_run_is_identical_on_one_and_two_threads_and_after_resume() {
         "the plate was not lifted: {}",
         b.frame(1).translation.z
     );
+    // series.csv carries each body's pose.
+    let series = String::from_utf8(read_bytes(one.join("series.csv"))).unwrap();
+    let header = series.lines().next().unwrap();
+    for col in ["plate_z_m", "plate_ry_rad", "plate_tilt_rad", "base_x_m"] {
+        assert!(
+            header.split(',').any(|c| c == col),
+            "no {col} in series.csv"
+        );
+    }
     let two = dir.path().join("two");
     run_scene(&scene, &two, 2, None);
     let halted = dir.path().join("halted");

@@ -411,13 +411,17 @@ impl Bodies {
         self.specs.is_empty()
     }
 
-    /// Set the drive of every body for the stage just begun (`None`, or no entry, keeps
-    /// the body's current drive); driven bodies start their program from where they are.
+    /// Set the drive of every body for the stage just begun; driven bodies start their
+    /// path from where they are. `None` (or no entry) keeps a free or a fixed body's
+    /// drive, and stops a driven one where it is (held, as a wall without a motion in a
+    /// stage stays put) rather than running its path again.
     pub fn begin_stage(&mut self, drives: &[Option<Drive>]) {
         let w = &mut self.world;
         for b in 0..self.handles.len() {
-            if let Some(Some(d)) = drives.get(b) {
-                w.drives[b] = d.clone();
+            match drives.get(b) {
+                Some(Some(d)) => w.drives[b] = d.clone(),
+                _ if matches!(w.drives[b], Drive::Driven(_)) => w.drives[b] = Drive::Fixed,
+                _ => {}
             }
             let rb = &mut w.bodies[self.handles[b]];
             let t = body_type(&w.drives[b]);

@@ -87,6 +87,9 @@ pub fn header(sim: &Simulation, with_stress: bool) -> String {
                 h.push_str(&format!(",{}_{c}", s.name));
             }
         }
+        for p in &b.pushers {
+            h.push_str(&format!(",{0}_force_n,{0}_depth_m", p.name));
+        }
     }
     h
 }
@@ -136,6 +139,10 @@ pub fn row(sim: &Simulation, stage: &str, stress_box: Option<(Vec3, Vec3)>) -> S
             ] {
                 r.push_str(&format!(",{v:e}"));
             }
+        }
+        for k in 0..b.pushers.len() {
+            let (f, depth) = b.push(k);
+            r.push_str(&format!(",{f:e},{depth:e}"));
         }
     }
     r
