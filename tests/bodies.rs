@@ -599,4 +599,39 @@ fn a_pusher_loads_a_sprung_plate_by_its_spring_and_lets_go_on_the_way_back() {
     let (f_end, depth) = b.push(0);
     assert_eq!(f_end, 0.0);
     assert!(depth < -5e-4, "still touching: {depth}");
+    // A stage that does not name the actuator stops it where it is (it does not run its
+    // path again).
+    let at = b.frame(2).translation;
+    b.begin_stage(&[]);
+    for _ in 0..2_000 {
+        b.advance(&loads);
+    }
+    assert_eq!(
+        b.frame(2).translation,
+        at,
+        "the actuator moved in a later stage"
+    );
+}
+
+#[test]
+fn series_csv_names_every_body_and_pusher_column() {
+    let scene = common::load("scenes/absorber_small.toml", &[]);
+    let (sim, _) = scene.build().unwrap();
+    let header = jamdem::output::series::header(&sim, false);
+    for col in [
+        "head_x_m",
+        "head_rx_rad",
+        "head_tilt_rad",
+        "ram_z_m",
+        "load_force_n",
+        "load_depth_m",
+    ] {
+        assert!(header.split(',').any(|c| c == col), "no {col} in {header}");
+    }
+    let row = jamdem::output::series::row(&sim, "fill", None);
+    assert_eq!(
+        row.split(',').count(),
+        header.split(',').count(),
+        "a series row has as many fields as the header"
+    );
 }
