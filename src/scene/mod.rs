@@ -373,15 +373,18 @@ impl Scene {
             .collect()
     }
 
+    /// Index of the `[[bodies]]` entry named `name` (validated to exist).
+    fn body_index(&self, name: &str) -> usize {
+        self.file
+            .bodies
+            .iter()
+            .position(|b| b.name == name)
+            .expect("validated")
+    }
+
     /// The `[[pushers]]` as the engine's [`crate::engine::bodies::PusherSpec`]s.
     fn pusher_specs(&self) -> Vec<crate::engine::bodies::PusherSpec> {
-        let body = |n: &String| {
-            self.file
-                .bodies
-                .iter()
-                .position(|b| &b.name == n)
-                .expect("validated")
-        };
+        let body = |n: &String| self.body_index(n);
         self.file
             .pushers
             .iter()
@@ -402,13 +405,7 @@ impl Scene {
     /// (validated: bodies named, anchors and axes given where the kind needs them).
     fn joint_specs(&self) -> Vec<crate::engine::bodies::JointSpec> {
         use crate::engine::bodies::{JointKind, JointSpec, JointSpring};
-        let body = |n: &String| {
-            self.file
-                .bodies
-                .iter()
-                .position(|b| &b.name == n)
-                .expect("validated")
-        };
+        let body = |n: &String| self.body_index(n);
         self.file
             .joints
             .iter()

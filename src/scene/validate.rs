@@ -794,6 +794,35 @@ impl Scene {
         Ok(())
     }
 
+    /// `bodies` under `table` (a joint or a pusher): two different `[[bodies]]` names.
+    fn two_bodies(&self, table: &str, bodies: &[String; 2]) -> Result<(), SceneError> {
+        for (q, n) in bodies.iter().enumerate() {
+            self.known_body(format!("{table}.bodies.{q}"), n)?;
+        }
+        if bodies[0] == bodies[1] {
+            return Err(self.e(
+                format!("{table}.bodies"),
+                format!("{bodies:?}"),
+                "two different bodies",
+            ));
+        }
+        Ok(())
+    }
+
+    /// `name` under `key` names a `[[bodies]]` entry.
+    fn known_body(&self, key: String, name: &str) -> Result<(), SceneError> {
+        let f = &self.file;
+        if f.bodies.iter().any(|b| b.name == name) {
+            return Ok(());
+        }
+        let known: Vec<&str> = f.bodies.iter().map(|b| b.name.as_str()).collect();
+        Err(self.e(
+            key,
+            name,
+            format!("no body of that name; bodies: {known:?}"),
+        ))
+    }
+
     /// `[[bodies]]`, `[[joints]]` and `[[pushers]]`: positive mass and inertias, finite positions,
     /// unique names, carried walls that exist (planes, cylinders or meshes, one body
     /// each, with no stage motion of their own), joints between two named bodies with the
@@ -837,23 +866,7 @@ impl Scene {
         for (k, j) in f.joints.iter().enumerate() {
             let key = |s: &str| format!("joints.{k}.{s}");
             self.plain_name(key("name"), &j.name)?;
-            for (q, n) in j.bodies.iter().enumerate() {
-                if !f.bodies.iter().any(|b| &b.name == n) {
-                    let known: Vec<&str> = f.bodies.iter().map(|b| b.name.as_str()).collect();
-                    return Err(self.e(
-                        format!("joints.{k}.bodies.{q}"),
-                        n,
-                        format!("no body of that name; bodies: {known:?}"),
-                    ));
-                }
-            }
-            if j.bodies[0] == j.bodies[1] {
-                return Err(self.e(
-                    key("bodies"),
-                    format!("{:?}", j.bodies),
-                    "two different bodies",
-                ));
-            }
+            self.two_bodies(&format!("joints.{k}"), &j.bodies)?;
             let spring = j.kind == JointKindName::Spring;
             match (spring, j.anchor, j.anchors) {
                 (false, Some(a), None) => self.finite3(key("anchor"), &a, "a position in m")?,
@@ -915,23 +928,7 @@ impl Scene {
         for (k, p) in f.pushers.iter().enumerate() {
             let key = |s: &str| format!("pushers.{k}.{s}");
             self.plain_name(key("name"), &p.name)?;
-            for (q, n) in p.bodies.iter().enumerate() {
-                if !f.bodies.iter().any(|b| &b.name == n) {
-                    let known: Vec<&str> = f.bodies.iter().map(|b| b.name.as_str()).collect();
-                    return Err(self.e(
-                        format!("pushers.{k}.bodies.{q}"),
-                        n,
-                        format!("no body of that name; bodies: {known:?}"),
-                    ));
-                }
-            }
-            if p.bodies[0] == p.bodies[1] {
-                return Err(self.e(
-                    key("bodies"),
-                    format!("{:?}", p.bodies),
-                    "two different bodies",
-                ));
-            }
+            self.two_bodies(&format!("pushers.{k}"), &p.bodies)?;
             self.finite3(key("face"), &p.face, "a position in m")?;
             self.direction(key("normal"), &p.normal)?;
             self.finite3(key("point"), &p.point, "a position in m")?;
@@ -943,14 +940,7 @@ impl Scene {
         for (s, st) in f.stages.iter().enumerate() {
             for (name, d) in &st.bodies {
                 let bkey = format!("stages.{s}.bodies.{name}");
-                if !f.bodies.iter().any(|b| &b.name == name) {
-                    let known: Vec<&str> = f.bodies.iter().map(|b| b.name.as_str()).collect();
-                    return Err(self.e(
-                        bkey,
-                        "",
-                        format!("no body of that name; bodies: {known:?}"),
-                    ));
-                }
+                self.known_body(bkey.clone(), name)?;
                 let path = d.velocity.is_some() || d.times.is_some() || d.displacements.is_some();
                 match (d.drive, path) {
                     (Some(_), true) => {
