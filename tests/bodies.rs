@@ -635,3 +635,28 @@ fn series_csv_names_every_body_and_pusher_column() {
         "a series row has as many fields as the header"
     );
 }
+
+#[test]
+fn a_hanging_bob_feels_its_weight_back_from_the_joint() {
+    // A 1 kg bob at rest 0.3 m below a ball joint: the joint pulls it up with m g.
+    let anchor = Vec3::new(0.0, 0.0, 0.3);
+    let mut b = Bodies::new(
+        vec![
+            body("base", 1.0, 1.0, Vec3::zeros(), Drive::Fixed),
+            body("bob", 1.0, 1e-3, Vec3::zeros(), Drive::Free),
+        ],
+        vec![joint(JointKind::Spherical, anchor, None)],
+        1.0e-5,
+        Vec3::new(0.0, 0.0, -9.81),
+    )
+    .unwrap();
+    let loads = vec![Default::default(); 2];
+    for _ in 0..1000 {
+        b.advance(&loads);
+    }
+    let f = b.joint_force(0);
+    assert!(
+        (f - Vec3::new(0.0, 0.0, 9.81)).norm() < 0.01 * 9.81,
+        "joint force on the bob {f:?}"
+    );
+}

@@ -571,8 +571,12 @@ impl Bodies {
             .sum()
     }
 
-    /// Force the joint `j` exerted on its second body over the last step \[N\] (rapier's
-    /// constraint impulse over the step; the spring of a motor included).
+    /// Force the joint `j` exerted on its second body over the last step \[N\] (its
+    /// constraint's impulse over the time it acted; a motor spring's force is not in it).
+    /// Rapier keeps the impulse of the last of its `num_solver_iterations` substeps, in
+    /// the joint's frame on the first body and as the push on the first body: the force
+    /// on the second is minus it over the substep (`tests/bodies.rs` checks it against a
+    /// hanging bob's weight).
     pub fn joint_force(&self, j: usize) -> Vec3 {
         let jt = self
             .world
@@ -580,10 +584,11 @@ impl Bodies {
             .get(self.joint_handles[j])
             .expect("a built joint");
         let imp = jt.impulses;
-        // The impulses are in the joint's frame on the first body.
         let rb = &self.world.bodies[jt.body1];
         let frame = rb.position() * jt.data.local_frame1;
-        frame.rotation * Vector3::new(imp[0], imp[1], imp[2]) / self.world.params.dt
+        let p = &self.world.params;
+        let substep = p.dt / p.num_solver_iterations.get() as f64;
+        -(frame.rotation * Vector3::new(imp[0], imp[1], imp[2])) / substep
     }
 
     /// Rapier's world as bytes for a checkpoint.
