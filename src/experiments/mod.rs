@@ -1,8 +1,9 @@
 //! What a specimen measures and the tests run on it: the measures of a membrane clamped
-//! to two platens ([`specimen`]) and the VPP uniaxial test ([`vpp`]), with room for the
-//! paper's absorber device. An experiment reads the engine's state and writes through
+//! to two platens ([`specimen`]), the VPP uniaxial test ([`vpp`]) and the paper's
+//! absorber device ([`absorber`]). An experiment reads the engine's state and writes through
 //! the [`Output`] trait; it imports nothing but [`crate::engine`] and [`crate::output`].
 
+pub mod absorber;
 pub mod grain_scale;
 pub mod specimen;
 pub mod vpp;

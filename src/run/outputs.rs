@@ -5,6 +5,7 @@ use super::checkpoint::truncate_series;
 use super::start::Start;
 use super::{io_err, RunError};
 use crate::engine::simulation::Simulation;
+use crate::experiments::absorber::{self, AbsorberTest, Device};
 use crate::experiments::specimen::Specimen;
 use crate::experiments::vpp::{self, Sample, VppTest};
 use crate::experiments::Experiment;
@@ -57,13 +58,23 @@ impl Outputs {
         let series = Series::new(series, spec.series_every, s.stress_box, dir);
         // The scene's `[experiment]`, else (as before the table) the first membrane
         // clamped to two plane walls.
-        let specimen = match s.scene.experiment_parts() {
-            Some((membrane, platens)) => Some(Specimen { membrane, platens }),
-            None => Specimen::find(sim),
-        };
-        let experiment = match specimen {
-            Some(sp) => Some(open_sample(s, Sample::of(sim, sp))?),
-            None => None,
+        let experiment = if let Some((pusher, plate, joint, membrane)) = s.scene.absorber_parts() {
+            let device = Device {
+                pusher,
+                plate,
+                joint,
+                membrane,
+            };
+            Some(open_absorber(s, device)?)
+        } else {
+            let specimen = match s.scene.experiment_parts() {
+                Some((membrane, platens)) => Some(Specimen { membrane, platens }),
+                None => Specimen::find(sim),
+            };
+            match specimen {
+                Some(sp) => Some(open_sample(s, Sample::of(sim, sp))?),
+                None => None,
+            }
         };
         let frames = if spec.vtk_every > 0 && resume {
             Some(Frames::resume(dir, spec.vtk_every, sim.clock.step).map_err(io_msg)?)
@@ -190,6 +201,34 @@ fn open_sample(s: &Start, smp: Sample) -> Result<Box<dyn Experiment>, RunError> 
     let file = BufWriter::new(append(&ss_path)?);
     let every = s.scene.file.output.series_every;
     let mut test = VppTest::new(file, smp, sim, every, dir);
+    if !s.experiment.is_empty() {
+        test.restore(&s.experiment).map_err(|e| {
+            RunError::Io(format!(
+                "the saved state the run starts from does not fit the scene's experiment: {e}"
+            ))
+        })?;
+    }
+    Ok(Box::new(test))
+}
+
+/// `absorber.csv` of `device` (its header on a fresh run) and the test that writes it.
+fn open_absorber(s: &Start, device: Device) -> Result<Box<dyn Experiment>, RunError> {
+    let path = s.dir.join("absorber.csv");
+    if s.resume {
+        truncate_series(&path, s.sim.clock.step)?;
+    } else {
+        fs::write(&path, absorber::header() + "\n").map_err(io_err("cannot write", &path))?;
+    }
+    let loading: Vec<String> = s
+        .plan
+        .stages
+        .iter()
+        .filter(|st| st.role == Role::Load)
+        .map(|st| st.name.clone())
+        .collect();
+    let file = BufWriter::new(append(&path)?);
+    let every = s.scene.file.output.series_every;
+    let mut test = AbsorberTest::new(file, device, every, &s.dir, loading);
     if !s.experiment.is_empty() {
         test.restore(&s.experiment).map_err(|e| {
             RunError::Io(format!(

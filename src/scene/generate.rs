@@ -271,6 +271,7 @@ impl Scene {
     /// (wall indices); `None` without the table. Call on a validated scene.
     pub fn experiment_parts(&self) -> Option<(usize, [usize; 2])> {
         let x = self.file.experiment.as_ref()?;
+        let platens = x.platens.as_ref()?;
         let walls = self.wall_names();
         let wall = |n: &String| walls.iter().position(|w| w == n).expect("validated");
         let membrane = self
@@ -279,7 +280,40 @@ impl Scene {
             .iter()
             .position(|m| m.name == x.membrane)
             .expect("validated");
-        Some((membrane, [wall(&x.platens[0]), wall(&x.platens[1])]))
+        Some((membrane, [wall(&platens[0]), wall(&platens[1])]))
+    }
+
+    /// The `[experiment]` parts of an absorber by index: the actuator's pusher, the
+    /// plate's body, the joint if named, and the membrane; `None` unless the table names
+    /// an absorber. Call on a validated scene.
+    pub fn absorber_parts(&self) -> Option<(usize, usize, Option<usize>, usize)> {
+        let x = self.file.experiment.as_ref()?;
+        if x.kind != super::ExperimentKind::Absorber {
+            return None;
+        }
+        let f = &self.file;
+        let pusher = f
+            .pushers
+            .iter()
+            .position(|p| Some(&p.name) == x.actuator.as_ref())
+            .expect("validated");
+        let plate = f
+            .bodies
+            .iter()
+            .position(|b| Some(&b.name) == x.plate.as_ref())
+            .expect("validated");
+        let joint = x.joint.as_ref().map(|n| {
+            f.joints
+                .iter()
+                .position(|j| &j.name == n)
+                .expect("validated")
+        });
+        let membrane = f
+            .membranes
+            .iter()
+            .position(|m| m.name == x.membrane)
+            .expect("validated");
+        Some((pusher, plate, joint, membrane))
     }
 
     /// The scale at which generated grains are inserted (1 unless a random fill asks for

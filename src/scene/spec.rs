@@ -489,12 +489,19 @@ pub enum Role {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentSpec {
-    /// The test: `"vpp"` (the uniaxial test of a vacuum-packed sample, `stress_strain.csv`).
+    /// The test: `"vpp"` (the uniaxial test of a vacuum-packed sample, `stress_strain.csv`)
+    /// or `"absorber"` (the paper's device, `absorber.csv`).
     pub kind: ExperimentKind,
     /// The specimen's membrane (a `[[membranes]]` name).
     pub membrane: String,
-    /// The bottom and top platens (names of plane walls).
-    pub platens: [String; 2],
+    /// `vpp`: the bottom and top platens (names of plane walls).
+    pub platens: Option<[String; 2]>,
+    /// `absorber`: the actuator's loading element (a `[[pushers]]` name).
+    pub actuator: Option<String>,
+    /// `absorber`: the body whose tilt is the device's (a `[[bodies]]` name).
+    pub plate: Option<String>,
+    /// `absorber`: the joint whose reaction is reported (a `[[joints]]` name).
+    pub joint: Option<String>,
 }
 
 /// The kinds of `[experiment]`.
@@ -503,6 +510,8 @@ pub struct ExperimentSpec {
 pub enum ExperimentKind {
     /// The VPP uniaxial test.
     Vpp,
+    /// The paper's absorber device.
+    Absorber,
 }
 
 /// A membrane's pressure in a stage: ramped linearly from its value at the stage start to

@@ -823,6 +823,57 @@ impl Scene {
         ))
     }
 
+    /// An `absorber` experiment: an `actuator` that is a `[[pushers]]` name, a `plate`
+    /// that is a `[[bodies]]` name, a `joint` (if given) that is a `[[joints]]` name, and
+    /// no `platens`.
+    fn check_absorber(&self, x: &super::ExperimentSpec) -> Result<(), SceneError> {
+        let f = &self.file;
+        if x.platens.is_some() {
+            return Err(self.e(
+                "experiment.platens",
+                "",
+                "an `absorber` has no platens: it names its `actuator`, `plate` and `joint`",
+            ));
+        }
+        let names = |v: Vec<&str>| format!("{v:?}");
+        match &x.actuator {
+            Some(a) if f.pushers.iter().any(|p| &p.name == a) => {}
+            a => {
+                return Err(self.e(
+                    "experiment.actuator",
+                    a.as_deref().unwrap_or(""),
+                    format!(
+                        "the actuator's loading element, a [[pushers]] name: {}",
+                        names(f.pushers.iter().map(|p| p.name.as_str()).collect())
+                    ),
+                ))
+            }
+        }
+        match &x.plate {
+            Some(b) => self.known_body("experiment.plate".into(), b)?,
+            None => {
+                return Err(self.e(
+                    "experiment.plate",
+                    "",
+                    "the body whose tilt is the device's, a [[bodies]] name",
+                ))
+            }
+        }
+        if let Some(j) = &x.joint {
+            if !f.joints.iter().any(|k| &k.name == j) {
+                return Err(self.e(
+                    "experiment.joint",
+                    j,
+                    format!(
+                        "a [[joints]] name: {}",
+                        names(f.joints.iter().map(|k| k.name.as_str()).collect())
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// `[[bodies]]`, `[[joints]]` and `[[pushers]]`: positive mass and inertias, finite positions,
     /// unique names, carried walls that exist (planes, cylinders or meshes, one body
     /// each, with no stage motion of their own), joints between two named bodies with the
@@ -1177,8 +1228,32 @@ impl Scene {
             return Ok(());
         };
         self.membrane_ref("experiment.membrane".into(), &x.membrane)?;
+        if x.kind == super::ExperimentKind::Absorber {
+            return self.check_absorber(x);
+        }
+        for key in ["actuator", "plate", "joint"] {
+            let given = match key {
+                "actuator" => x.actuator.is_some(),
+                "plate" => x.plate.is_some(),
+                _ => x.joint.is_some(),
+            };
+            if given {
+                return Err(self.e(
+                    format!("experiment.{key}"),
+                    "",
+                    "only an `absorber` experiment names an actuator, a plate or a joint",
+                ));
+            }
+        }
+        let Some(platens) = &x.platens else {
+            return Err(self.e(
+                "experiment.platens",
+                "",
+                "a `vpp` experiment needs `platens = [\"bottom\", \"top\"]` (two plane walls)",
+            ));
+        };
         let planes = self.plane_names();
-        for (i, w) in x.platens.iter().enumerate() {
+        for (i, w) in platens.iter().enumerate() {
             let key = format!("experiment.platens.{i}");
             self.wall_ref(key.clone(), w)?;
             if !planes.contains(w) {
@@ -1189,10 +1264,10 @@ impl Scene {
                 ));
             }
         }
-        if x.platens[0] == x.platens[1] {
+        if platens[0] == platens[1] {
             return Err(self.e(
                 "experiment.platens.1",
-                format!("\"{}\"", x.platens[1]),
+                format!("\"{}\"", platens[1]),
                 "a plane wall other than platens.0 (the bottom and top platens)",
             ));
         }

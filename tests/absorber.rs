@@ -1,0 +1,112 @@
+//! The absorber experiment (`src/experiments/absorber.rs`) on a shortened
+//! `scenes/absorber_small.toml`: the actuator pushes the arm 2 mm and back at 50 mm/s,
+//! then the vacuum is released. What must hold: `absorber.csv` and `absorber.json` name
+//! every column; the energy column is `∫ P dδ` of the force and displacement columns; the
+//! core absorbs energy over the cycle (a positive loop area, below the loading leg's
+//! work); the device keeps a tilt once the actuator is back (the granulate under vacuum
+//! deforms plastically, Fig. 5's point 3); the pusher never pulls.
+
+mod common;
+use common::{read_bytes, temp_dir};
+use jamdem::run::{run, RunConfig};
+
+fn column(header: &str, name: &str) -> usize {
+    header
+        .split(',')
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("no column {name} in {header}"))
+}
+
+#[test]
+fn a_short_cycle_of_the_small_absorber_absorbs_energy_and_leaves_a_tilt() {
+    let dir = temp_dir("absorber");
+    let out = dir.path().join("run");
+    let sets = [
+        // 2 mm and back at 50 mm/s (40 ms each way), a short release and return.
+        "stages.excite.duration=0.08",
+        "stages.excite.bodies.ram.times=[0.0, 0.04, 0.08]",
+        "stages.excite.bodies.ram.displacements=[[0.0, 0.0, 0.0], [0.002, 0.0, 0.0], [0.0, 0.0, 0.0]]",
+        "stages.release.duration=0.004",
+        "stages.release.membranes.sleeve.ramp=0.003",
+        "stages.return.duration=0.002",
+    ];
+    run(&RunConfig {
+        scene: common::scene_path("scenes/absorber_small.toml"),
+        out: Some(out.clone()),
+        threads: Some(2),
+        overrides: sets.iter().map(|s| s.to_string()).collect(),
+        ..Default::default()
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    let text = String::from_utf8(read_bytes(out.join("absorber.csv"))).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .map(|(k, v)| if k == 1 { 0.0 } else { v.parse().unwrap() })
+                .collect()
+        })
+        .collect();
+    let (cd, cf, ce, ct, cl) = (
+        column(header, "displacement_m"),
+        column(header, "force_n"),
+        column(header, "energy_j"),
+        column(header, "tilt_rad"),
+        column(header, "loading"),
+    );
+    let loading: Vec<&Vec<f64>> = rows.iter().filter(|r| r[cl] == 1.0).collect();
+    assert!(loading.len() > 50, "only {} loading rows", loading.len());
+    // The energy column is the trapezoid sum of force over displacement (to round-off).
+    let mut e = 0.0;
+    for w in loading.windows(2) {
+        e += 0.5 * (w[0][cf] + w[1][cf]) * (w[1][cd] - w[0][cd]);
+    }
+    let last = loading.last().unwrap();
+    assert!(
+        (last[ce] - e).abs() <= 1e-9 * e.abs().max(1e-12),
+        "energy column {} against the sum {e}",
+        last[ce]
+    );
+    // The loading leg's work, and the loop: positive, and below the leg's work.
+    let top = loading
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1[cd].total_cmp(&b.1[cd]))
+        .unwrap()
+        .0;
+    let leg = loading[top][ce];
+    assert!(
+        (loading[top][cd] - 0.002).abs() < 1e-4,
+        "the actuator reached {} m",
+        loading[top][cd]
+    );
+    assert!(leg > 0.0 && e > 0.0, "loading work {leg} J, absorbed {e} J");
+    assert!(
+        e < leg,
+        "absorbed {e} J is more than the loading work {leg} J"
+    );
+    // The pusher never pulls.
+    assert!(rows.iter().all(|r| r[cf] >= 0.0));
+    // Back at the start the device stays tilted: at least a tenth of the largest tilt.
+    let most = loading.iter().map(|r| r[ct]).fold(0.0, f64::max);
+    assert!(
+        last[ct] > 0.1 * most,
+        "tilt {} at the end of the cycle, {most} at most",
+        last[ct]
+    );
+    // absorber.json names every column and gives the run's figures.
+    let meta: serde_json::Value =
+        serde_json::from_slice(&read_bytes(out.join("absorber.json"))).unwrap();
+    let names: Vec<&str> = meta["columns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names.join(","), header);
+    assert_eq!(meta["absorbed_energy_j"].as_f64().unwrap(), last[ce]);
+    let peak = loading.iter().map(|r| r[cf]).fold(0.0, f64::max);
+    assert_eq!(meta["peak_force_n"].as_f64().unwrap(), peak);
+}
