@@ -188,19 +188,28 @@ fn open_sample(s: &Start, smp: Sample) -> Result<Box<dyn Experiment>, RunError> 
     } else {
         fs::write(&ss_path, vpp::header() + "\n").map_err(io_err("cannot write", &ss_path))?;
         let meta = dir.join("stress_strain.json");
-        let loading: Vec<&str> = s
-            .plan
-            .stages
-            .iter()
-            .filter(|st| st.role == Role::Load)
-            .map(|st| st.name.as_str())
-            .collect();
+        let loading = loading_stages(s);
+        let loading: Vec<&str> = loading.iter().map(|n| n.as_str()).collect();
         fs::write(&meta, vpp::describe(&smp, &loading) + "\n")
             .map_err(io_err("cannot write", &meta))?;
     }
     let file = BufWriter::new(append(&ss_path)?);
     let every = s.scene.file.output.series_every;
-    let mut test = VppTest::new(file, smp, sim, every, dir);
+    let test = VppTest::new(file, smp, sim, every, dir);
+    restored(s, Box::new(test))
+}
+
+/// The names of the run's loading stages (role `load`).
+fn loading_stages(s: &Start) -> Vec<String> {
+    let stages = s.plan.stages.iter();
+    stages
+        .filter(|st| st.role == Role::Load)
+        .map(|st| st.name.clone())
+        .collect()
+}
+
+/// `test` with the experiment state the run starts from, if any.
+fn restored(s: &Start, mut test: Box<dyn Experiment>) -> Result<Box<dyn Experiment>, RunError> {
     if !s.experiment.is_empty() {
         test.restore(&s.experiment).map_err(|e| {
             RunError::Io(format!(
@@ -208,7 +217,7 @@ fn open_sample(s: &Start, smp: Sample) -> Result<Box<dyn Experiment>, RunError> 
             ))
         })?;
     }
-    Ok(Box::new(test))
+    Ok(test)
 }
 
 /// `absorber.csv` of `device` (its header on a fresh run) and the test that writes it.
@@ -219,24 +228,11 @@ fn open_absorber(s: &Start, device: Device) -> Result<Box<dyn Experiment>, RunEr
     } else {
         fs::write(&path, absorber::header() + "\n").map_err(io_err("cannot write", &path))?;
     }
-    let loading: Vec<String> = s
-        .plan
-        .stages
-        .iter()
-        .filter(|st| st.role == Role::Load)
-        .map(|st| st.name.clone())
-        .collect();
+    let loading = loading_stages(s);
     let file = BufWriter::new(append(&path)?);
     let every = s.scene.file.output.series_every;
-    let mut test = AbsorberTest::new(file, device, every, &s.dir, loading);
-    if !s.experiment.is_empty() {
-        test.restore(&s.experiment).map_err(|e| {
-            RunError::Io(format!(
-                "the saved state the run starts from does not fit the scene's experiment: {e}"
-            ))
-        })?;
-    }
-    Ok(Box::new(test))
+    let test = AbsorberTest::new(file, device, every, &s.dir, loading);
+    restored(s, Box::new(test))
 }
 
 /// `wall_<name>.vtu` for every mesh wall.
