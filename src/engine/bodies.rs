@@ -17,6 +17,13 @@
 //! Springs are rapier's own: a joint's free axes can carry a force-based motor with a
 //! stiffness and a damping (a torsion spring about a spherical joint, a linear one along a
 //! prismatic joint), and a spring joint links two anchor points with a rest length.
+//! Pushers are this module's own: a one-sided penalty force between a face on one body
+//! and a point on another, computed before rapier's step and added to both bodies' loads
+//! (rapier's contacts would need colliders and its own contact model).
+//!
+//! Rapier's two habits that cost a test each here: it keeps applied forces and torques
+//! until they are reset, forces and torques apart (`reset_forces` leaves the torque), and
+//! it keeps a joint's impulse of the last of its substeps, as the push on the first body.
 
 use crate::engine::walls::Motion;
 use crate::engine::Vec3;
