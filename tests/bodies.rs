@@ -13,7 +13,7 @@ use jamdem::engine::contact::ContactOptions;
 use jamdem::engine::material::Material;
 use jamdem::engine::particles::{MaterialId, Particles};
 use jamdem::engine::simulation::Simulation;
-use jamdem::engine::walls::{Motion, Shape, Wall, WallMaterial};
+use jamdem::engine::walls::{Motion, Shape, Wall};
 use jamdem::Vec3;
 use std::f64::consts::PI;
 
@@ -51,6 +51,17 @@ fn upward_crossings(xs: &[f64], dt: f64) -> Vec<f64> {
     t
 }
 
+/// `steps` unloaded steps of `b`, recording `what` after each.
+fn trace(b: &mut Bodies, steps: usize, what: impl Fn(&Bodies) -> f64) -> Vec<f64> {
+    let loads = vec![Default::default(); b.len()];
+    (0..steps)
+        .map(|_| {
+            b.advance(&loads);
+            what(b)
+        })
+        .collect()
+}
+
 fn mean_period(xs: &[f64], dt: f64) -> f64 {
     let c = upward_crossings(xs, dt);
     assert!(c.len() >= 3, "fewer than three periods");
@@ -79,13 +90,7 @@ fn plate_on_a_linear_spring_oscillates_at_sqrt_k_over_m() {
     )
     .unwrap();
     b.set_velocity(1, Vec3::new(0.0, 0.0, 0.1), Vec3::zeros());
-    let loads = vec![Default::default(); 2];
-    let xs: Vec<f64> = (0..60_000)
-        .map(|_| {
-            b.advance(&loads);
-            b.frame(1).translation.z
-        })
-        .collect();
+    let xs = trace(&mut b, 60_000, |b| b.frame(1).translation.z);
     let expected = 2.0 * PI * (m / k).sqrt();
     let got = mean_period(&xs, dt);
     assert!(
@@ -125,13 +130,7 @@ fn torsion_spring_on_a_ball_joint_oscillates_at_sqrt_k_over_i() {
     )
     .unwrap();
     b.set_velocity(1, Vec3::zeros(), Vec3::new(0.5, 0.0, 0.0));
-    let loads = vec![Default::default(); 2];
-    let xs: Vec<f64> = (0..80_000)
-        .map(|_| {
-            b.advance(&loads);
-            b.frame(1).rotation.scaled_axis().x
-        })
-        .collect();
+    let xs = trace(&mut b, 80_000, |b| b.frame(1).rotation.scaled_axis().x);
     let expected = 2.0 * PI * (inertia / k).sqrt();
     let got = mean_period(&xs, dt);
     assert!(
@@ -191,18 +190,7 @@ const POM: fn() -> Material = || Material {
 };
 
 fn plane(name: &str, point: Vec3, normal: Vec3) -> Wall {
-    Wall {
-        name: name.into(),
-        shape: Shape::Plane { point, normal },
-        material: WallMaterial::Rigid,
-        friction: None,
-        restitution: None,
-        offset: Vec3::zeros(),
-        velocity: Vec3::zeros(),
-        rotation: None,
-        spin: Vec3::zeros(),
-        active: true,
-    }
+    Wall::new(name, Shape::Plane { point, normal })
 }
 
 /// A 3 mm POM sphere at `x` moving at `v` towards a free plate of mass `plate_mass` (the

@@ -211,6 +211,8 @@ pub struct Bodies {
     start: Vec<Isometry3<f64>>,
     /// Gravity on the bodies \[m/s²\].
     gravity: Vec3,
+    /// The loads of a step with the pushers' added (kept to spare the allocation).
+    scratch: Vec<Load>,
 }
 
 impl std::fmt::Debug for Bodies {
@@ -405,6 +407,7 @@ impl Bodies {
             joint_handles,
             start,
             gravity,
+            scratch: Vec::new(),
         })
     }
 
@@ -448,8 +451,12 @@ impl Bodies {
     /// bodies ignore theirs), gravity and the joints.
     pub fn advance(&mut self, loads: &[Load]) {
         assert_eq!(loads.len(), self.handles.len());
-        let mut loads = loads.to_vec();
-        self.add_pushes(&mut loads);
+        // The loads plus the pushers', in a buffer kept between steps.
+        let mut all = std::mem::take(&mut self.scratch);
+        all.clear();
+        all.extend_from_slice(loads);
+        self.add_pushes(&mut all);
+        let loads = &all;
         let w = &mut self.world;
         let dt = w.params.dt;
         let tau = w.time + dt;
@@ -487,6 +494,7 @@ impl Bodies {
             &(),
         );
         w.time = tau;
+        self.scratch = all;
     }
 
     /// Each pusher's force on the bodies it joins, added to `loads`; the force is kept

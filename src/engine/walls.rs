@@ -172,6 +172,23 @@ pub struct Wall {
 }
 
 impl Wall {
+    /// A rigid wall of `shape` named `name` where the scene put it: no offset, at rest,
+    /// never turned, active, with the particles' friction and restitution.
+    pub fn new(name: impl Into<String>, shape: Shape) -> Wall {
+        Wall {
+            name: name.into(),
+            shape,
+            material: WallMaterial::Rigid,
+            friction: None,
+            restitution: None,
+            offset: Vec3::zeros(),
+            velocity: Vec3::zeros(),
+            rotation: None,
+            spin: Vec3::zeros(),
+            active: true,
+        }
+    }
+
     /// Current point and unit normal (towards the particles) of a plane wall; `None` for
     /// other shapes.
     pub fn plane(&self) -> Option<(Vec3, Vec3)> {
@@ -415,24 +432,16 @@ mod tests {
 
     #[test]
     fn cylinder_inside_distance_is_radius_minus_radial() {
-        let w = Wall {
-            name: "mould".into(),
-            shape: Shape::Cylinder {
+        let w = Wall::new(
+            "mould",
+            Shape::Cylinder {
                 base: Vec3::zeros(),
                 axis: Vec3::z(),
                 radius: 0.02,
                 length: 0.1,
                 side: CylinderSide::Inside,
             },
-            material: WallMaterial::Rigid,
-            friction: None,
-            restitution: None,
-            offset: Vec3::zeros(),
-            velocity: Vec3::zeros(),
-            rotation: None,
-            spin: Vec3::zeros(),
-            active: true,
-        };
+        );
         let t = w.touch(&Vec3::new(0.015, 0.0, 0.05)).unwrap();
         assert!((t.dist - 0.005).abs() < 1e-15);
         assert!((t.n - Vec3::new(-1.0, 0.0, 0.0)).norm() < 1e-15);
@@ -449,16 +458,8 @@ mod tests {
         ];
         let shape = make_mesh(v, vec![[0, 1, 2], [0, 2, 3]], 1.0).unwrap();
         let w = Wall {
-            name: "m".into(),
-            shape,
-            material: WallMaterial::Rigid,
-            friction: None,
-            restitution: None,
             offset: Vec3::new(0.0, 0.0, 0.5),
-            velocity: Vec3::zeros(),
-            rotation: None,
-            spin: Vec3::zeros(),
-            active: true,
+            ..Wall::new("m", shape)
         };
         let t = w.touch(&Vec3::new(0.2, 0.3, 0.75)).unwrap();
         assert!((t.dist - 0.25).abs() < 1e-12);

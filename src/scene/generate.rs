@@ -190,16 +190,10 @@ impl Scene {
             let surface = spec.surface();
             let wall = |name: String, shape: Shape| -> Result<Wall, SceneError> {
                 Ok(Wall {
-                    name,
-                    shape,
                     material: wall_material(surface.material)?,
                     friction: surface.friction,
                     restitution: surface.restitution,
-                    offset: Vec3::zeros(),
-                    velocity: Vec3::zeros(),
-                    rotation: None,
-                    spin: Vec3::zeros(),
-                    active: true,
+                    ..Wall::new(name, shape)
                 })
             };
             let shape = match spec {
