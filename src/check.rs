@@ -74,6 +74,11 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
     for (k, st) in scene.file.stages.iter().enumerate() {
         let end = if let Some(d) = st.duration {
             format!("duration {d:e} s = {} steps", (d / sim.settings.dt).round())
+        } else if let Some(d) = scene.stage_drive_time(k).filter(|_| st.steps.is_none()) {
+            format!(
+                "the triangle's {d:.6e} s = {} steps",
+                (d / sim.settings.dt).round()
+            )
         } else if let Some(n) = st.steps {
             format!("{n} steps = {:.4e} s", n as f64 * sim.settings.dt)
         } else {

@@ -4,7 +4,10 @@
 //! every column; the energy column is `∫ P dδ` of the force and displacement columns; the
 //! core absorbs energy over the cycle (a positive loop area, below the loading leg's
 //! work); the device keeps a tilt once the actuator is back (the granulate under vacuum
-//! deforms plastically, Fig. 5's point 3); the pusher never pulls.
+//! deforms plastically, Fig. 5's point 3); the pusher never pulls; `summary.json` carries
+//! the same figures; no grain leaves the sleeve; the device's energy ledger closes over
+//! the cycle; a halt mid-excitation and a resume on another thread count give the same
+//! files bit for bit.
 
 mod common;
 use common::{read_bytes, temp_dir};
@@ -23,21 +26,20 @@ fn a_short_cycle_of_the_small_absorber_absorbs_energy_and_leaves_a_tilt() {
     let out = dir.path().join("run");
     let sets = [
         // 2 mm and back at 50 mm/s (40 ms each way), a short release and return.
-        "stages.excite.duration=0.08",
-        "stages.excite.bodies.ram.times=[0.0, 0.04, 0.08]",
-        "stages.excite.bodies.ram.displacements=[[0.0, 0.0, 0.0], [0.002, 0.0, 0.0], [0.0, 0.0, 0.0]]",
+        "stages.excite.bodies.ram.stroke=[0.002, 0.0, 0.0]",
         "stages.release.duration=0.004",
         "stages.release.membranes.sleeve.ramp=0.003",
         "stages.return.duration=0.002",
     ];
-    run(&RunConfig {
+    let config = |out: &std::path::Path, halt: Option<u64>| RunConfig {
         scene: common::scene_path("scenes/absorber_small.toml"),
-        out: Some(out.clone()),
+        out: Some(out.to_path_buf()),
         threads: Some(2),
         overrides: sets.iter().map(|s| s.to_string()).collect(),
+        halt_at_step: halt,
         ..Default::default()
-    })
-    .unwrap_or_else(|e| panic!("{e}"));
+    };
+    run(&config(&out, None)).unwrap_or_else(|e| panic!("{e}"));
     let text = String::from_utf8(read_bytes(out.join("absorber.csv"))).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap();
@@ -58,17 +60,20 @@ fn a_short_cycle_of_the_small_absorber_absorbs_energy_and_leaves_a_tilt() {
     );
     let loading: Vec<&Vec<f64>> = rows.iter().filter(|r| r[cl] == 1.0).collect();
     assert!(loading.len() > 50, "only {} loading rows", loading.len());
-    // The energy column is the trapezoid sum of force over displacement (to round-off).
+    // The energy column is ∫ P dδ summed every step; the trapezoids of the rows (every
+    // 200 steps) sample the same curve: within 5 % (the head chatters a little between
+    // rows; 3 % measured).
     let mut e = 0.0;
     for w in loading.windows(2) {
         e += 0.5 * (w[0][cf] + w[1][cf]) * (w[1][cd] - w[0][cd]);
     }
     let last = loading.last().unwrap();
     assert!(
-        (last[ce] - e).abs() <= 1e-9 * e.abs().max(1e-12),
-        "energy column {} against the sum {e}",
+        (last[ce] - e).abs() <= 0.05 * e.abs(),
+        "energy column {} against the rows' trapezoids {e}",
         last[ce]
     );
+    let e = last[ce];
     // The loading leg's work, and the loop: positive, and below the leg's work.
     let top = loading
         .iter()
@@ -109,4 +114,49 @@ fn a_short_cycle_of_the_small_absorber_absorbs_energy_and_leaves_a_tilt() {
     assert_eq!(meta["absorbed_energy_j"].as_f64().unwrap(), last[ce]);
     let peak = loading.iter().map(|r| r[cf]).fold(0.0, f64::max);
     assert_eq!(meta["peak_force_n"].as_f64().unwrap(), peak);
+    // The same figures in summary.json; no grain left the sleeve.
+    let summary: serde_json::Value =
+        serde_json::from_slice(&read_bytes(out.join("summary.json"))).unwrap();
+    let fig = &summary["experiment"];
+    assert_eq!(fig["peak_force_n"], meta["peak_force_n"]);
+    assert_eq!(fig["absorbed_energy_j"], meta["absorbed_energy_j"]);
+    assert_eq!(fig["grains_outside_sleeve"].as_u64(), Some(0));
+    // The device's ledger over the cycle: the actuator's and the vacuum's work against
+    // what the sample, the bodies, the springs and the pushers hold more and lost. The
+    // vacuum's work is 3.5 times the actuator's here, so a term left out (the sealed
+    // ends', the bodies') would show as a residual of that order; measured −2.7 % of the
+    // actuator's work on this cycle (the coupling's and rapier's integration). Bound: 5 %.
+    let ledger = &fig["ledger_over_loading"];
+    let share = ledger["residual_share_of_actuator_work"].as_f64().unwrap();
+    assert!(
+        share.abs() < 0.05,
+        "the device's ledger leaves {share} of the actuator's work: {ledger}"
+    );
+    assert!(
+        (ledger["actuator_work_j"].as_f64().unwrap() - e).abs() <= 1e-12 * e,
+        "the ledger's actuator work is not the energy column"
+    );
+
+    // Halted mid-excitation (the ram on its way out, the plate loaded by grains, rings
+    // and vacuum) and resumed on one thread: the same absorber.csv and series.csv, bit
+    // for bit.
+    let cs = column(header, "step");
+    let mid = loading[loading.len() / 3][cs] as u64 + 37;
+    let halted = dir.path().join("halted");
+    let h = run(&config(&halted, Some(mid))).unwrap_or_else(|e| panic!("{e}"));
+    assert!(h.halted, "the run did not halt at step {mid}");
+    run(&RunConfig {
+        resume: Some(halted.clone()),
+        threads: Some(1),
+        ..Default::default()
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    for file in ["absorber.csv", "series.csv"] {
+        let (a, b) = (read_bytes(out.join(file)), read_bytes(halted.join(file)));
+        assert!(
+            a == b,
+            "{file} after a halt at step {mid} and a resume differs at {}",
+            common::first_difference(&b, &a)
+        );
+    }
 }

@@ -436,8 +436,11 @@ fn bits(sim: &Simulation) -> Vec<u64> {
 }
 
 #[test]
-fn bodies_give_the_same_bits_on_one_and_two_threads_and_after_a_restore() {
-    let run = |threads: usize, split: Option<u64>| {
+fn bodies_give_the_same_bits_on_one_and_two_threads_after_a_restore_and_in_short_calls() {
+    // `split`: restored from a state taken at that step; `calls`: cut into calls of that
+    // many steps (each call ends a fused block: the bodies' loads must not depend on
+    // where).
+    let run = |threads: usize, split: Option<u64>, calls: Option<u64>| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -445,7 +448,15 @@ fn bodies_give_the_same_bits_on_one_and_two_threads_and_after_a_restore() {
         pool.install(|| {
             let mut sim = sprung_bed(100.0);
             match split {
-                None => sim.step_many(30_000).unwrap(),
+                None => match calls {
+                    None => sim.step_many(30_000).unwrap(),
+                    Some(n) => {
+                        for _ in 0..30_000 / n {
+                            sim.step_many(n).unwrap();
+                        }
+                        sim.step_many(30_000 % n).unwrap();
+                    }
+                },
                 Some(at) => {
                     sim.step_many(at).unwrap();
                     let state = sim.dynamic_state();
@@ -460,9 +471,10 @@ fn bodies_give_the_same_bits_on_one_and_two_threads_and_after_a_restore() {
             bits(&sim)
         })
     };
-    let one = run(1, None);
-    assert_eq!(one, run(2, None), "1 and 2 threads differ");
-    assert_eq!(one, run(1, Some(21_000)), "a restored run differs");
+    let one = run(1, None, None);
+    assert_eq!(one, run(2, None, None), "1 and 2 threads differ");
+    assert_eq!(one, run(1, Some(21_000), None), "a restored run differs");
+    assert_eq!(one, run(2, None, Some(7)), "calls of 7 steps differ");
 }
 
 /// tests/scenes/tilting_plate.toml through the run driver: a bed falls on a plate on a
@@ -530,6 +542,7 @@ fn a_pusher_loads_a_sprung_plate_by_its_spring_and_lets_go_on_the_way_back() {
     let program = Motion::Program {
         times: vec![0.0, 0.1, 0.2],
         displacements: vec![Vec3::zeros(), Vec3::new(0.0, 0.0, 3e-3), Vec3::zeros()],
+        smooth: 0.0,
     };
     let mut b = Bodies::with_pushers(
         vec![

@@ -193,6 +193,34 @@ struct World {
     /// Each pusher's force on its body `b` at the last step \[N\] (≥ 0) and its
     /// penetration then \[m\] (negative: apart).
     pushes: Vec<(f64, f64)>,
+    /// The bodies' energy flows since the start ([`Flows`]).
+    flows: Flows,
+}
+
+/// The rigid bodies' energy flows since the start \[J\], summed each step as the force
+/// of the step times the displacement it makes (rapier's new velocities times the step).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Flows {
+    /// Work of the driven bodies through the pushers (the actuator's work on the device
+    /// and the penalty contact).
+    pub actuator: f64,
+    /// Work taken up by the pushers' penalty contacts (stored in their springs while in
+    /// contact, the rest lost to their dashpots): the force times the closing speed.
+    pub pusher: f64,
+    /// Lost to the joints' spring dampers: `c ω²` (angular axes) or `c v²` (linear).
+    pub joint_damping: f64,
+}
+
+/// The energy the rigid bodies hold now \[J\].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Stored {
+    /// Kinetic energy of the free bodies (a driven body's motion is the actuator's).
+    pub kinetic: f64,
+    /// The joints' springs: `½ k θ²` on the angular axes (θ the relative rotation's
+    /// angle), `½ k x²` on a slider, `½ k (l − l₀)²` for a spring joint.
+    pub springs: f64,
+    /// The pushers' penalty springs, `½ k δ²` while in contact.
+    pub pushers: f64,
 }
 
 /// The rigid bodies of a simulation, their joints and rapier's world.
@@ -401,6 +429,7 @@ impl Bodies {
                 drive_origin,
                 time: 0.0,
                 pushes,
+                flows: Flows::default(),
             },
             pipeline: PhysicsPipeline::new(),
             handles,
@@ -495,6 +524,95 @@ impl Bodies {
         );
         w.time = tau;
         self.scratch = all;
+        self.add_flows(dt);
+    }
+
+    /// One step's energy flows after rapier's step: each pusher's force (of the step)
+    /// times the new velocities at its point, each joint damper's loss at the new relative
+    /// velocity.
+    fn add_flows(&mut self, dt: f64) {
+        let mut flows = self.world.flows;
+        for (k, p) in self.pushers.iter().enumerate() {
+            let (f, _) = self.world.pushes[k];
+            if f == 0.0 {
+                continue;
+            }
+            let (fa, fb) = (self.frame(p.a), self.frame(p.b));
+            let (n, q, _) = self.pusher_contact(k);
+            let (va, vb) = (fa.velocity_at(&q).dot(&n), fb.velocity_at(&q).dot(&n));
+            if matches!(self.world.drives[p.a], Drive::Driven(_)) {
+                flows.actuator += f * va * dt;
+            }
+            if matches!(self.world.drives[p.b], Drive::Driven(_)) {
+                flows.actuator -= f * vb * dt;
+            }
+            flows.pusher += f * (va - vb) * dt;
+        }
+        for j in &self.joint_specs {
+            let Some(sp) = j.spring else { continue };
+            let (fa, fb) = (self.frame(j.a), self.frame(j.b));
+            let x = fb.rotation * j.anchor_b + fb.translation;
+            let rel_v = fb.velocity_at(&x) - fa.velocity_at(&x);
+            let rate2 = match &j.kind {
+                JointKind::Fixed => 0.0,
+                JointKind::Spherical => (fb.spin - fa.spin).norm_squared(),
+                JointKind::Revolute { axis } => (fb.spin - fa.spin)
+                    .dot(&(fa.rotation * axis.normalize()))
+                    .powi(2),
+                JointKind::Prismatic { axis } => {
+                    rel_v.dot(&(fa.rotation * axis.normalize())).powi(2)
+                }
+                JointKind::Spring { .. } => {
+                    let xa = fa.rotation * j.anchor_a + fa.translation;
+                    let e = (x - xa).try_normalize(1e-15).unwrap_or_else(Vec3::zeros);
+                    rel_v.dot(&e).powi(2)
+                }
+            };
+            flows.joint_damping += sp.damping * rate2 * dt;
+        }
+        self.world.flows = flows;
+    }
+
+    /// The bodies' energy flows since the start.
+    pub fn flows(&self) -> Flows {
+        self.world.flows
+    }
+
+    /// The energy the bodies, their joints' springs and the pushers hold now.
+    pub fn stored(&self) -> Stored {
+        let kinetic = (0..self.handles.len())
+            .filter(|&b| matches!(self.world.drives[b], Drive::Free))
+            .map(|b| self.world.bodies[self.handles[b]].kinetic_energy())
+            .sum();
+        let mut springs = 0.0;
+        for j in &self.joint_specs {
+            let Some(sp) = j.spring else { continue };
+            let (fa, fb) = (self.frame(j.a), self.frame(j.b));
+            let xa = fa.rotation * j.anchor_a + fa.translation;
+            let xb = fb.rotation * j.anchor_b + fb.translation;
+            let x2 = match &j.kind {
+                JointKind::Fixed => 0.0,
+                JointKind::Spherical => (fa.rotation.inverse() * fb.rotation).angle().powi(2),
+                JointKind::Revolute { .. } => (fa.rotation.inverse() * fb.rotation).angle().powi(2),
+                JointKind::Prismatic { axis } => {
+                    (xb - xa).dot(&(fa.rotation * axis.normalize())).powi(2)
+                }
+                JointKind::Spring { rest } => ((xb - xa).norm() - rest).powi(2),
+            };
+            springs += 0.5 * sp.stiffness * x2;
+        }
+        // The penetration now (the stored pushes are those of the step's start).
+        let pushers = (0..self.pushers.len())
+            .map(|k| {
+                let depth = self.pusher_contact(k).2;
+                0.5 * self.pushers[k].stiffness * depth.max(0.0).powi(2)
+            })
+            .sum();
+        Stored {
+            kinetic,
+            springs,
+            pushers,
+        }
     }
 
     /// Each pusher's force on the bodies it joins, added to `loads`; the force is kept
@@ -502,10 +620,7 @@ impl Bodies {
     fn add_pushes(&mut self, loads: &mut [Load]) {
         for (k, p) in self.pushers.iter().enumerate() {
             let (fa, fb) = (self.frame(p.a), self.frame(p.b));
-            let n = fa.rotation * p.normal;
-            let face = fa.rotation * p.face + fa.translation;
-            let q = fb.rotation * p.point + fb.translation;
-            let depth = (face - q).dot(&n);
+            let (n, q, depth) = self.pusher_contact(k);
             let mut f = 0.0;
             if depth > 0.0 {
                 let closing = (fa.velocity_at(&q) - fb.velocity_at(&q)).dot(&n);
@@ -518,6 +633,17 @@ impl Bodies {
             loads[p.a].torque -= (q - fa.centre).cross(&force);
             self.world.pushes[k] = (f, depth);
         }
+    }
+
+    /// Pusher `k` now: the face's normal, the pushed point \[m\] and its penetration
+    /// behind the face \[m\] (negative while apart).
+    fn pusher_contact(&self, k: usize) -> (Vec3, Vec3, f64) {
+        let p = &self.pushers[k];
+        let (fa, fb) = (self.frame(p.a), self.frame(p.b));
+        let n = fa.rotation * p.normal;
+        let face = fa.rotation * p.face + fa.translation;
+        let q = fb.rotation * p.point + fb.translation;
+        (n, q, (face - q).dot(&n))
     }
 
     /// Pusher `k`'s force on its pushed body at the last step \[N\] and the penetration

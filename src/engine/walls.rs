@@ -84,11 +84,18 @@ pub enum Motion {
     Velocity(Vec3),
     /// Piecewise-linear displacement `d(t)` through the points `(t_k, d_k)`, time from the
     /// stage start \[s\], displacement \[m\]; held at the last point after the last time.
+    /// With `smooth = s > 0` the motion is the program's moving average over the last
+    /// `s` seconds (before the start it stands at `d_0`): each change of speed is spread
+    /// over `s` at constant acceleration, so a velocity step (a machine starting, or a
+    /// triangle turning back) costs a finite force; the motion lags the points by `s/2`,
+    /// ends `s` after the last one, and cuts a triangle's peak short by `|Δv| s / 8`.
     Program {
         /// Increasing times \[s\], first one 0.
         times: Vec<f64>,
         /// Displacement at each time \[m\].
         displacements: Vec<Vec3>,
+        /// Averaging window \[s\]; 0 follows the points exactly.
+        smooth: f64,
     },
     /// Force-controlled plane (a servo): before every step the wall's speed along its
     /// normal is set to `gain × (F − force)`, capped at `max_speed`, where `F` is its
@@ -120,18 +127,75 @@ impl Motion {
             Motion::Program {
                 times,
                 displacements,
+                smooth,
             } => {
-                let last = times.len() - 1;
-                if tau >= times[last] {
-                    return (displacements[last], Vec3::zeros());
+                if *smooth > 0.0 {
+                    // d(τ) = (D(τ) − D(τ − s)) / s with D the program's integral, and
+                    // v(τ) = (d_lin(τ) − d_lin(τ − s)) / s.
+                    let s = *smooth;
+                    let d = (program_integral(times, displacements, tau)
+                        - program_integral(times, displacements, tau - s))
+                        / s;
+                    let v = (program_at(times, displacements, tau).0
+                        - program_at(times, displacements, tau - s).0)
+                        / s;
+                    return (d, v);
                 }
-                let k = times.partition_point(|&t| t <= tau).max(1) - 1;
-                let span = times[k + 1] - times[k];
-                let v = (displacements[k + 1] - displacements[k]) / span;
-                (displacements[k] + v * (tau - times[k]), v)
+                program_at(times, displacements, tau)
             }
         }
     }
+
+    /// When a prescribed motion comes to rest for good \[s from the stage start\]: the last
+    /// point of a program (plus its smoothing window); 0 at rest, infinite for a constant
+    /// velocity, `None` for motions that are not prescribed.
+    pub fn end_time(&self) -> Option<f64> {
+        match self {
+            Motion::Fixed => Some(0.0),
+            Motion::Velocity(_) => Some(f64::INFINITY),
+            Motion::Program { times, smooth, .. } => Some(times[times.len() - 1] + smooth),
+            Motion::Servo { .. } | Motion::Body(_) => None,
+        }
+    }
+}
+
+/// The piecewise-linear program through `(times, displacements)` at `tau`: displacement
+/// and velocity, at `d_0` before the start and at the last point after the last time.
+fn program_at(times: &[f64], displacements: &[Vec3], tau: f64) -> (Vec3, Vec3) {
+    let last = times.len() - 1;
+    if tau >= times[last] {
+        return (displacements[last], Vec3::zeros());
+    }
+    if tau < 0.0 {
+        return (displacements[0], Vec3::zeros());
+    }
+    let k = times.partition_point(|&t| t <= tau).max(1) - 1;
+    let span = times[k + 1] - times[k];
+    let v = (displacements[k + 1] - displacements[k]) / span;
+    (displacements[k] + v * (tau - times[k]), v)
+}
+
+/// `∫₀^τ d(t) dt` of the piecewise-linear program (`d_0` before the start, the last point
+/// after the last time) \[m·s\]: trapezoids over the whole segments, then the part.
+fn program_integral(times: &[f64], displacements: &[Vec3], tau: f64) -> Vec3 {
+    if tau <= 0.0 {
+        return displacements[0] * tau;
+    }
+    let mut sum = Vec3::zeros();
+    for k in 0..times.len() - 1 {
+        let (t0, t1) = (times[k], times[k + 1]);
+        if tau <= t0 {
+            return sum;
+        }
+        let end = tau.min(t1);
+        let d_end = program_at(times, displacements, end).0;
+        sum += (displacements[k] + d_end) * (0.5 * (end - t0));
+        if tau <= t1 {
+            return sum;
+        }
+    }
+    let last = times.len() - 1;
+    sum + displacements[last] * (tau - times[last])
 }
 
 /// Contact geometry of a sphere with a wall.
@@ -421,6 +485,7 @@ mod tests {
         let m = Motion::Program {
             times: vec![0.0, 1.0, 3.0],
             displacements: vec![Vec3::zeros(), Vec3::new(0.0, 0.0, 2.0), Vec3::zeros()],
+            smooth: 0.0,
         };
         let (d, v) = m.at(0.5);
         assert_eq!((d.z, v.z), (1.0, 2.0));
@@ -428,6 +493,57 @@ mod tests {
         assert_eq!((d.z, v.z), (1.0, -1.0));
         let (d, v) = m.at(5.0);
         assert_eq!((d.z, v.z), (0.0, 0.0));
+    }
+
+    #[test]
+    fn a_smoothed_triangle_starts_turns_and_stops_at_constant_acceleration() {
+        // Out 10 mm at 0.45 m/s and back, smoothed over 2 ms.
+        let (l, v, s) = (0.01, 0.45, 0.002);
+        let t1 = l / v;
+        let m = Motion::Program {
+            times: vec![0.0, t1, 2.0 * t1],
+            displacements: vec![Vec3::zeros(), Vec3::new(l, 0.0, 0.0), Vec3::zeros()],
+            smooth: s,
+        };
+        let at = |t: f64| {
+            let (d, w) = m.at(t);
+            (d.x, w.x)
+        };
+        let close = |a: f64, b: f64, what: &str| {
+            assert!((a - b).abs() <= 1e-12, "{what}: {a} against {b}");
+        };
+        // Start: from rest at constant acceleration v/s, d = v t²/(2 s).
+        close(at(0.0).0, 0.0, "d(0)");
+        close(at(0.0).1, 0.0, "v(0)");
+        let t = 0.3 * s;
+        close(at(t).0, v * t * t / (2.0 * s), "d in the start");
+        close(at(t).1, v * t / s, "v in the start");
+        // Cruise: the program, s/2 late.
+        let t = 0.5 * t1;
+        close(at(t).0, v * (t - 0.5 * s), "d cruising");
+        close(at(t).1, v, "v cruising");
+        // The turn: the peak falls short by |Δv| s / 8 = v s / 4, halfway through it.
+        let peak = at(t1 + 0.5 * s);
+        close(peak.0, l - v * s / 4.0, "peak");
+        close(peak.1, 0.0, "v at the peak");
+        // The end: back at rest at the start, s after the last point, and held.
+        close(at(2.0 * t1 + s).0, 0.0, "d at the end");
+        close(at(2.0 * t1 + s).1, 0.0, "v at the end");
+        close(at(2.0 * t1 + 3.0 * s).0, 0.0, "d held");
+        assert_eq!(m.end_time(), Some(2.0 * t1 + s));
+        // Continuous, with the velocity the rate of the displacement.
+        let h = 1e-7;
+        let mut tau = 0.0;
+        while tau < 2.0 * t1 + s {
+            let ((d0, v0), (d1, v1)) = (at(tau), at(tau + h));
+            assert!((d1 - d0 - 0.5 * (v0 + v1) * h).abs() <= 1e-13, "at {tau} s");
+            // At most the turn's acceleration, 2 v / s.
+            assert!(
+                (v1 - v0).abs() <= 2.0 * v / s * h * 1.000001 + 1e-12,
+                "jump at {tau} s"
+            );
+            tau += 7.3e-5;
+        }
     }
 
     #[test]

@@ -4,8 +4,10 @@
 //! energy `E = ∫ P dδ` (the paper's eq. 1), the tilt of the device's plate, the joint's
 //! reaction, the restoring spring's torque and the vacuum. `absorber.csv` holds one row
 //! per `series_every` steps; `absorber.json` names its columns and, at the end of the
-//! run, the peak force and the absorbed energy; `absorber.png` draws force and energy
-//! against displacement (as Fig. 9 and 11).
+//! run, the peak force, the work to the largest displacement (eq. 1), the energy absorbed
+//! over the cycle, the return of the tilt and the grains outside the sleeve (the same
+//! figures go to `summary.json`); `absorber.png` draws force and energy against
+//! displacement (as Fig. 9 and 11).
 
 use super::Experiment;
 use crate::engine::simulation::Simulation;
@@ -36,7 +38,7 @@ pub struct Progress {
     pub origin: Option<[f64; 3]>,
     /// Displacement and force of the last loading row.
     pub last: Option<(f64, f64)>,
-    /// `∫ P dδ` over the loading stages so far \[J\].
+    /// `∫ P dδ` over the loading stages so far, step by step \[J\].
     pub energy: f64,
     /// Largest force in the loading stages \[N\].
     pub peak: f64,
@@ -44,20 +46,152 @@ pub struct Progress {
     pub reach: (f64, f64),
     /// The plate's tilt when the first loading stage began \[rad\].
     pub start_tilt: f64,
+    /// `∫ P dδ` up to the largest displacement: the paper's eq. 1, Fig. 11 \[J\].
+    pub reach_energy: f64,
+    /// Largest tilt from the start tilt in any row since the first loading stage began
+    /// \[rad\].
+    pub max_tilt: f64,
+    /// The tilt of the last row \[rad\].
+    pub last_tilt: f64,
+    /// Grains outside the sleeve at the end of the run (`None` before it ends).
+    pub escaped: Option<usize>,
+    /// The device's energy terms when the first loading stage began.
+    pub reference: Option<DeviceEnergy>,
+    /// The balance from there to the last loading row.
+    pub cycle: Option<Balance>,
+}
+
+/// The whole device's energy terms at one state \[J\]: flows since the run began and
+/// what is held now.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DeviceEnergy {
+    /// The actuator's work through the pushers (`Flows::actuator`).
+    pub actuator: f64,
+    /// Taken up by the pushers (`Flows::pusher`).
+    pub pusher: f64,
+    /// The vacuum's work: on the sleeve's nodes and on the sealed ends the plates carry.
+    pub vacuum: f64,
+    /// Lost in the sample (contact and sleeve dashpots, sliding and rolling) and in the
+    /// joints' dampers.
+    pub lost: f64,
+    /// Held by the sample (kinetic, elastic, gravity) and by the bodies (the free bodies'
+    /// kinetic energy and the joints' springs), the pushers' springs apart.
+    pub held: f64,
+    /// Held by the pushers' springs.
+    pub pushers: f64,
+}
+
+impl DeviceEnergy {
+    /// The terms of `sim` now.
+    pub fn of(sim: &Simulation) -> DeviceEnergy {
+        let t = super::specimen::EnergyTerms::of(sim);
+        let b = sim.model.bodies.as_ref().expect("a device has bodies");
+        let (flows, stored) = (b.flows(), b.stored());
+        let l = sim.totals.ledger;
+        DeviceEnergy {
+            actuator: flows.actuator,
+            pusher: flows.pusher,
+            vacuum: l.vacuum + l.caps,
+            lost: t.damping + t.friction + flows.joint_damping,
+            held: t.kinetic + t.elastic + t.gravity + stored.kinetic + stored.springs,
+            pushers: stored.pushers,
+        }
+    }
+}
+
+/// The device's energy balance between two states \[J\]: what the actuator and the vacuum
+/// put in against what the device holds more and lost. The plates' work on the sample
+/// and the sample's on the plates cancel (both bodies' and grains' sides are summed), so
+/// the residual measures the coupling and the integration.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Balance {
+    /// The actuator's work.
+    pub actuator: f64,
+    /// The vacuum's work.
+    pub vacuum: f64,
+    /// What the device holds more (the pushers' springs included).
+    pub held: f64,
+    /// What it lost (the pushers' dashpots included).
+    pub lost: f64,
+    /// In less held and lost.
+    pub residual: f64,
+}
+
+impl Balance {
+    /// From `then` to `now`.
+    pub fn since(now: &DeviceEnergy, then: &DeviceEnergy) -> Balance {
+        let pushers_held = now.pushers - then.pushers;
+        let held = now.held - then.held + pushers_held;
+        let lost = now.lost - then.lost + (now.pusher - then.pusher - pushers_held);
+        let actuator = now.actuator - then.actuator;
+        let vacuum = now.vacuum - then.vacuum;
+        Balance {
+            actuator,
+            vacuum,
+            held,
+            lost,
+            residual: actuator + vacuum - held - lost,
+        }
+    }
+
+    /// The residual over the actuator's work (issue 18 asks for 2 % over a cycle).
+    pub fn share(&self) -> f64 {
+        self.residual / self.actuator.abs().max(f64::MIN_POSITIVE)
+    }
 }
 
 impl Progress {
-    /// Add a loading row at displacement `d` \[m\] and force `f` \[N\]: the trapezoid
-    /// from the last one to the energy, and the peaks.
-    pub fn add(&mut self, d: f64, f: f64) {
-        if let Some((d0, f0)) = self.last {
-            self.energy += 0.5 * (f + f0) * (d - d0);
-        }
+    /// Add a loading row at displacement `d` \[m\] and force `f` \[N\] with the energy
+    /// `e` \[J\] the actuator has put in since the first loading stage began (summed
+    /// step by step: a row every `series_every` steps would miss a short spike of
+    /// force), and keep the peaks.
+    pub fn add(&mut self, d: f64, f: f64, e: f64) {
+        self.energy = e;
         self.last = Some((d, f));
         self.peak = self.peak.max(f);
         if d > self.reach.0 {
             self.reach = (d, f);
+            self.reach_energy = self.energy;
         }
+    }
+
+    /// The tilt of a row: the largest departure from the start and the last one.
+    pub fn tilt(&mut self, tilt: f64) {
+        if self.origin.is_some() {
+            self.max_tilt = self.max_tilt.max((tilt - self.start_tilt).abs());
+        }
+        self.last_tilt = tilt;
+    }
+
+    /// How far the plate is from its start tilt, as a share of the largest departure
+    /// (the restoring spring's return: issue 18 asks for 5 % at most); `None` before a
+    /// loading stage tilted it.
+    pub fn return_share(&self) -> Option<f64> {
+        (self.max_tilt > 0.0).then(|| (self.last_tilt - self.start_tilt).abs() / self.max_tilt)
+    }
+
+    /// What the run measured, as `absorber.json` and `summary.json` give it.
+    pub fn figures(&self) -> serde_json::Value {
+        serde_json::json!({
+            "peak_force_n": self.peak,
+            "max_displacement_m": self.reach.0,
+            "force_at_max_displacement_n": self.reach.1,
+            "energy_to_max_displacement_j": self.reach_energy,
+            "absorbed_energy_j": self.energy,
+            "start_tilt_rad": self.start_tilt,
+            "max_tilt_rad": self.max_tilt,
+            "end_tilt_rad": self.last_tilt,
+            "return_share": self.return_share(),
+            "grains_outside_sleeve": self.escaped,
+            "ledger_over_loading": self.cycle.map(|c| serde_json::json!({
+                "actuator_work_j": c.actuator,
+                "vacuum_work_j": c.vacuum,
+                "held_change_j": c.held,
+                "lost_j": c.lost,
+                "residual_j": c.residual,
+                "residual_share_of_actuator_work": c.share(),
+            })),
+        })
     }
 }
 
@@ -80,7 +214,7 @@ pub struct Row {
 }
 
 /// The columns of `absorber.csv`, with their units and meanings.
-const COLUMNS: [(&str, &str, &str); 13] = [
+const COLUMNS: [(&str, &str, &str); 18] = [
     ("step", "-", "step of the run"),
     ("stage", "-", "stage name"),
     ("time_s", "s", "simulated time"),
@@ -93,7 +227,7 @@ const COLUMNS: [(&str, &str, &str); 13] = [
     (
         "energy_j",
         "J",
-        "absorbed energy: ∫ force d(displacement) over the loading stages so far (trapezoids between rows)",
+        "absorbed energy: ∫ force d(displacement) over the loading stages so far (the paper's eq. 1; summed every step, the pusher's force times the loading element's displacement)",
     ),
     ("tilt_rad", "rad", "the plate's tilt since the start"),
     ("joint_fx_n", "N", "the joint's force on its second body, x"),
@@ -106,6 +240,31 @@ const COLUMNS: [(&str, &str, &str); 13] = [
     ),
     ("vacuum_pa", "Pa", "the core's vacuum (the membrane's pressure)"),
     ("loading", "-", "1 in a loading stage, else 0"),
+    (
+        "actuator_work_j",
+        "J",
+        "the device's ledger since the first loading stage began: the actuator's work through the pushers",
+    ),
+    (
+        "vacuum_work_j",
+        "J",
+        "the vacuum's work on the sleeve and on the sealed ends the plates carry",
+    ),
+    (
+        "held_change_j",
+        "J",
+        "change of what the device holds: the sample's kinetic, elastic and gravity energy, the free bodies' kinetic energy, the springs of joints and pushers",
+    ),
+    (
+        "lost_j",
+        "J",
+        "lost to the sample's dashpots, sliding and rolling, the joints' dampers and the pushers' dashpots",
+    ),
+    (
+        "ledger_residual_j",
+        "J",
+        "actuator and vacuum work less held_change_j and lost_j",
+    ),
 ];
 
 /// The header line of `absorber.csv` (no newline).
@@ -178,18 +337,17 @@ impl AbsorberTest {
             .iter()
             .map(|(n, u, m)| serde_json::json!({"name": n, "unit": u, "meaning": m}))
             .collect();
-        let p = &self.progress;
-        serde_json::to_string_pretty(&serde_json::json!({
+        let mut meta = serde_json::json!({
             "file": "absorber.csv",
             "columns": columns,
             "loading_stages": self.loading,
-            "peak_force_n": p.peak,
-            "max_displacement_m": p.reach.0,
-            "force_at_max_displacement_n": p.reach.1,
-            "absorbed_energy_j": p.energy,
-            "start_tilt_rad": p.start_tilt,
-        }))
-        .expect("json")
+        });
+        if let (Some(m), serde_json::Value::Object(f)) =
+            (meta.as_object_mut(), self.progress.figures())
+        {
+            m.extend(f);
+        }
+        serde_json::to_string_pretty(&meta).expect("json")
     }
 }
 
@@ -200,11 +358,18 @@ impl Output for AbsorberTest {
 
     fn write(&mut self, sim: &Simulation, stage: Stage) -> io::Result<()> {
         let row = measure(sim, &self.device, self.progress.origin);
+        let ledger = match self.progress.reference {
+            Some(r) => Balance::since(&DeviceEnergy::of(sim), &r),
+            None => Balance::default(),
+        };
         if stage.loading {
-            self.progress.add(row.displacement, row.force);
+            self.progress
+                .add(row.displacement, row.force, ledger.actuator);
+            self.progress.cycle = Some(ledger);
         }
+        self.progress.tilt(row.tilt);
         let line = format!(
-            "{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{}",
+            "{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{:e},{:e},{:e},{:e},{:e}",
             sim.clock.step,
             stage.name,
             sim.clock.time,
@@ -217,7 +382,12 @@ impl Output for AbsorberTest {
             row.joint.z,
             row.spring,
             row.vacuum,
-            stage.loading as u8
+            stage.loading as u8,
+            ledger.actuator,
+            ledger.vacuum,
+            ledger.held,
+            ledger.lost,
+            ledger.residual
         );
         write_row(&mut self.file, &line).map_err(failed(format!(
             "cannot write absorber.csv in {}",
@@ -233,6 +403,7 @@ impl Experiment for AbsorberTest {
             let c = b.frame(b.pushers[self.device.pusher].a).centre;
             self.progress.origin = Some([c.x, c.y, c.z]);
             self.progress.start_tilt = b.tilt(self.device.plate);
+            self.progress.reference = Some(DeviceEnergy::of(sim));
             return true;
         }
         false
@@ -257,8 +428,26 @@ impl Experiment for AbsorberTest {
         Ok(())
     }
 
-    fn complete(&mut self, log: &dyn Fn(&str)) -> io::Result<()> {
+    fn figures(&self) -> Option<serde_json::Value> {
+        Some(self.progress.figures())
+    }
+
+    fn complete(&mut self, sim: &Simulation, log: &dyn Fn(&str)) -> io::Result<()> {
         use std::io::Write;
+        let m = self.device.membrane;
+        // Counted against the plates the sleeve is clamped to (none: not counted).
+        let counted = sim.model.membranes[m].clamp_walls.map(|platens| {
+            super::specimen::Specimen {
+                membrane: m,
+                platens,
+            }
+            .grains_outside(sim)
+        });
+        self.progress.escaped = counted;
+        let out = counted.unwrap_or(0);
+        if out > 0 {
+            eprintln!("warning: {out} grains ended outside the sleeve (absorber.json, grains_outside_sleeve): the lattice let them through; refine the sleeve's `spacing`");
+        }
         self.file.flush().map_err(failed(format!(
             "cannot write absorber.csv in {}",
             self.dir.display()
@@ -269,8 +458,8 @@ impl Experiment for AbsorberTest {
         )?;
         let p = &self.progress;
         log(&format!(
-            "absorber: peak force {:.4e} N, force at the largest displacement ({:.4e} m) {:.4e} N, absorbed energy {:.4e} J",
-            p.peak, p.reach.0, p.reach.1, p.energy
+            "absorber: peak force {:.4e} N, force at the largest displacement ({:.4e} m) {:.4e} N, work to it (eq. 1) {:.4e} J, absorbed over the cycle {:.4e} J; tilt at the end {:.4e} rad ({:.1} % of the largest {:.4e} rad); {} grains outside the sleeve",
+            p.peak, p.reach.0, p.reach.1, p.reach_energy, p.energy, p.last_tilt, 100.0 * p.return_share().unwrap_or(0.0), p.max_tilt, counted.map_or("uncounted".into(), |n| n.to_string())
         ));
         match crate::output::plot::draw(ABSORBER_PLOT_PY, &self.dir, "plot absorber.csv yourself") {
             Ok(()) => log(&format!(
@@ -291,20 +480,51 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_energy_is_the_trapezoid_sum_and_the_peaks_are_kept() {
+    fn the_peaks_and_the_work_to_the_largest_displacement_are_kept() {
         // A force rising linearly to 10 N over 10 mm and back to 0 at 6 mm: the loading
-        // leg stores ½ · 10 N · 0.01 m = 0.05 J, the unloading leg gives back
+        // leg takes ½ · 10 N · 0.01 m = 0.05 J, the unloading leg gives back
         // ½ · 10 N · 0.004 m = 0.02 J: 0.03 J absorbed.
         let mut p = Progress::default();
+        let work = |d: f64| 0.5 * 1000.0 * d * d;
         for k in 0..=10 {
-            p.add(k as f64 * 1e-3, k as f64);
+            let d = k as f64 * 1e-3;
+            p.add(d, k as f64, work(d));
         }
         for k in 1..=4 {
-            p.add(0.01 - k as f64 * 1e-3, 10.0 - 2.5 * k as f64);
+            let d = 0.01 - k as f64 * 1e-3;
+            let f = 10.0 - 2.5 * k as f64;
+            p.add(d, f, 0.05 - 0.5 * (10.0 + f) * (0.01 - d));
         }
         assert!((p.energy - 0.03).abs() < 1e-12, "energy {}", p.energy);
+        assert!(
+            (p.reach_energy - 0.05).abs() < 1e-12,
+            "eq. 1 {}",
+            p.reach_energy
+        );
         assert_eq!(p.peak, 10.0);
         assert_eq!(p.reach, (0.01, 10.0));
+    }
+
+    #[test]
+    fn the_device_balance_cancels_the_pushers_and_closes_on_a_made_up_cycle() {
+        // The actuator puts in 1 J and the vacuum 0.5 J; the device holds 0.3 J more and
+        // loses 1.2 J. The pushers took 0.2 J: 0.05 J still in their springs (held), 0.15 J
+        // lost to their dashpots.
+        let then = DeviceEnergy::default();
+        let now = DeviceEnergy {
+            actuator: 1.0,
+            pusher: 0.2,
+            vacuum: 0.5,
+            lost: 1.05,
+            held: 0.25,
+            pushers: 0.05,
+        };
+        let b = Balance::since(&now, &then);
+        assert!((b.held - 0.3).abs() < 1e-12 && (b.lost - 1.2).abs() < 1e-12);
+        assert!(b.residual.abs() < 1e-12, "residual {}", b.residual);
+        // A joule lost to nowhere shows.
+        let leak = DeviceEnergy { held: 0.15, ..now };
+        assert!((Balance::since(&leak, &then).share() - 0.1).abs() < 1e-12);
     }
 
     #[test]

@@ -8,8 +8,8 @@ vacuums or speeds):
     python3 src/experiments/absorber_plot.py runs/a10 runs/a50 runs/a90 --out absorber.png
 
 Only the rows of the loading stages are drawn (absorber.csv's `loading` column); the
-legend gives each run's vacuum, and its peak force and absorbed energy from
-absorber.json when the run has finished.
+legend gives each run's vacuum (and its folder's name where two runs share a vacuum), and
+its peak force and absorbed energy from absorber.json when the run has finished.
 """
 import csv
 import json
@@ -35,12 +35,22 @@ def main(argv):
     runs = []
     it = iter(argv)
     for a in it:
+        if a in ("-h", "--help"):
+            print(__doc__)
+            return 0
         if a == "--out":
-            out = next(it)
+            out = next(it, None)
+            if out is None:
+                print("absorber_plot: --out needs a file name", file=sys.stderr)
+                return 2
         else:
             runs.append(a)
     if not runs:
         print(__doc__)
+        return 2
+    missing = [r for r in runs if not os.path.exists(os.path.join(r, "absorber.csv"))]
+    if missing:
+        print(f"absorber_plot: no absorber.csv in {', '.join(missing)}", file=sys.stderr)
         return 2
     if out is None:
         out = os.path.join(runs[0], "absorber.png")
@@ -51,8 +61,11 @@ def main(argv):
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     drawn = 0
-    for k, run in enumerate(runs):
-        rows = read(run)
+    table = [(run, read(run)) for run in runs]
+    vacuums = [rows[0]["vacuum_pa"] for _, rows in table if rows]
+    # Runs at the same vacuum (speeds, geometries) are told apart by their folder's name.
+    named = len(set(vacuums)) < len(vacuums)
+    for k, (run, rows) in enumerate(table):
         if not rows:
             continue
         d = [1e3 * float(r["displacement_m"]) for r in rows]
@@ -60,6 +73,8 @@ def main(argv):
         e = [float(r["energy_j"]) for r in rows]
         p = float(rows[0]["vacuum_pa"])
         label = f"{p / 1e6:.3f} MPa"
+        if named:
+            label = f"{os.path.basename(os.path.normpath(run))}, {label}"
         res = results(run)
         if res:
             label += f": peak {res['peak_force_n']:.3g} N, E {res['absorbed_energy_j']:.3g} J"

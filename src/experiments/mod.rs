@@ -28,7 +28,13 @@ pub trait Experiment: Output {
     /// Take back the state of [`Experiment::state`] from a checkpoint or a saved stage
     /// state; an error says why the bytes do not fit this experiment.
     fn restore(&mut self, state: &[u8]) -> Result<(), String>;
-    /// The run is complete (every stage done): flush, and draw what is drawn at the end;
-    /// `log` takes the lines for the verbose log. Warnings go to stderr.
-    fn complete(&mut self, log: &dyn Fn(&str)) -> io::Result<()>;
+    /// The run is complete (every stage done, `sim` in its final state): flush, measure
+    /// what is measured at the end, and draw; `log` takes the lines for the verbose log.
+    /// Warnings go to stderr.
+    fn complete(&mut self, sim: &Simulation, log: &dyn Fn(&str)) -> io::Result<()>;
+    /// What the run measured, for `summary.json`'s `experiment` entry (`None`: nothing
+    /// beyond its own files).
+    fn figures(&self) -> Option<serde_json::Value> {
+        None
+    }
 }

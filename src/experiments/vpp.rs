@@ -333,7 +333,7 @@ impl Sample {
             kinetic: p.kinetic_energy(),
             inertial,
             unbalanced: sim.unbalanced_force(),
-            outside: self.grains_outside(sim),
+            outside: self.specimen.grains_outside(sim),
             packing_core: self.packing_core(sim),
             energy: EnergyBalance::since(&EnergyTerms::of(sim), &reference.energy),
         }
@@ -425,65 +425,6 @@ impl Sample {
             }
         }
         solid / (std::f64::consts::PI * r_core * r_core * (z_hi - z_lo))
-    }
-
-    /// Grains that have left the sample: centre beyond a platen, or farther from the axis
-    /// than the sleeve there: than the four nodes around its azimuth on the two rings
-    /// that bracket its height (the lattice keeps its ring order and its nodes' angular
-    /// order).
-    pub fn grains_outside(&self, sim: &Simulation) -> usize {
-        let m = &sim.model.membranes[self.specimen.membrane];
-        let p = &sim.particles;
-        let (x0, n0) = Specimen::plane(sim, self.specimen.platens[0]);
-        let (x1, n1) = Specimen::plane(sim, self.specimen.platens[1]);
-        let per_ring = m.caps[0].len();
-        let rings = m.slots.len() / per_ring;
-        let node = |q: usize, k: usize| p.pos[m.slots[q * per_ring + k % per_ring] as usize];
-        // Each ring: centre, height above the bottom platen, and a reference direction.
-        let centre: Vec<Vec3> = (0..rings)
-            .map(|q| (0..per_ring).map(|k| node(q, k)).sum::<Vec3>() / per_ring as f64)
-            .collect();
-        let height: Vec<f64> = centre.iter().map(|c| (c - x0).dot(&n0)).collect();
-        let e1 = {
-            let d = node(0, 0) - centre[0];
-            (d - n0 * d.dot(&n0)).normalize()
-        };
-        let e2 = n0.cross(&e1);
-        let tau = std::f64::consts::TAU;
-        let mut out = 0;
-        for i in 0..p.len() {
-            if p.kind[i] != ParticleKind::Grain {
-                continue;
-            }
-            let x = p.pos[i];
-            if (x - x0).dot(&n0) < 0.0 || (x - x1).dot(&n1) < 0.0 {
-                out += 1;
-                continue;
-            }
-            let h = (x - x0).dot(&n0);
-            let above = height.partition_point(|&z| z < h).min(rings - 1);
-            let below = above.saturating_sub(1);
-            let mut reach = 0.0f64;
-            let mut rho = 0.0;
-            for q in [below, above] {
-                let d = x - centre[q];
-                let d = d - n0 * d.dot(&n0);
-                rho = d.norm();
-                let theta = d.dot(&e2).atan2(d.dot(&e1)).rem_euclid(tau);
-                // Odd rings are turned by half a spacing.
-                let shift = if q % 2 == 1 { 0.5 } else { 0.0 };
-                let k0 = ((theta / tau * per_ring as f64 - shift).floor() as i64)
-                    .rem_euclid(per_ring as i64) as usize;
-                for k in [k0, k0 + 1] {
-                    let r = node(q, k) - centre[q];
-                    reach = reach.max((r - n0 * r.dot(&n0)).norm());
-                }
-            }
-            if rho > reach {
-                out += 1;
-            }
-        }
-        out
     }
 }
 
@@ -648,7 +589,7 @@ impl Experiment for VppTest {
         Ok(())
     }
 
-    fn complete(&mut self, log: &dyn Fn(&str)) -> std::io::Result<()> {
+    fn complete(&mut self, _sim: &Simulation, log: &dyn Fn(&str)) -> std::io::Result<()> {
         use std::io::Write;
         let ss_path = self.dir.join("stress_strain.csv");
         self.file

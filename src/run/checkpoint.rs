@@ -18,8 +18,11 @@ use std::path::Path;
 /// - 8: the neighbour lists' travel reference (each particle's position at the last
 ///   rebuild) and the growth since then;
 /// - 9: each wall's rotation and spin, the turned walls' references in the wall list,
-///   and the rigid bodies' world.
-const CHECKPOINT_VERSION: u32 = 9;
+///   and the rigid bodies' world;
+/// - 10: the rigid bodies' energy flows, the vacuum's work on the sealed ends they carry
+///   (the ledger's `caps`), and the absorber test's work to its largest displacement,
+///   tilts and escape count.
+const CHECKPOINT_VERSION: u32 = 10;
 
 /// First bytes of a checkpoint or state file.
 const MAGIC: &[u8; 8] = b"JAMDEMCK";

@@ -371,10 +371,11 @@ impl Run<'_> {
             let fp = dir.join("final.csv");
             write_final(&fp, sim).map_err(io_err("cannot write", &fp))?;
             if let Some(e) = self.out.experiment() {
-                e.complete(&|line| log(cfg, line))
+                e.complete(sim, &|line| log(cfg, line))
                     .map_err(|e| RunError::Io(e.to_string()))?;
             }
         }
+        let experiment = self.out.experiment().and_then(|e| e.figures());
         let Start {
             scene,
             dir,
@@ -397,6 +398,7 @@ impl Run<'_> {
             neighbor_rebuilds: sim.contacts.lists.verlet.builds,
             stages: reports,
             mass_scale: scene.file.time.mass_scale,
+            experiment,
         };
         let sp = dir.join("summary.json");
         fs::write(&sp, serde_json::to_string_pretty(&summary).unwrap() + "\n")

@@ -47,6 +47,10 @@ pub struct Summary {
     pub stages: Vec<StageReport>,
     /// Mass scaling factor (`time.mass_scale`; 1 = real inertia).
     pub mass_scale: f64,
+    /// What the scene's experiment measured (the absorber's peak force and absorbed
+    /// energy), where it reports figures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub experiment: Option<serde_json::Value>,
 }
 
 /// The progress bar of stage `name` over `total` steps; hidden unless `enabled` and

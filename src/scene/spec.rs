@@ -740,7 +740,9 @@ pub struct PusherSpecToml {
 }
 
 /// A body's drive in a stage: `drive = "free"` or `"fixed"`, or a prescribed path of its
-/// centre (`velocity`, or `times` and `displacements`, from where the stage finds it).
+/// centre from where the stage finds it: a `velocity`, a program (`times` and
+/// `displacements`), or a triangle (`stroke` out and back at `speed`: an actuator's
+/// there-and-back excitation); a program or a triangle may be `smooth`ed.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BodyStageSpec {
@@ -752,6 +754,36 @@ pub struct BodyStageSpec {
     pub times: Option<Vec<f64>>,
     /// Program displacements of the centre at those times \[m\].
     pub displacements: Option<Vec<[f64; 3]>>,
+    /// Triangle: the displacement at the turning point \[m\], reached at `speed` and
+    /// left back to the start at the same speed.
+    pub stroke: Option<[f64; 3]>,
+    /// Triangle: the speed out and back [m/s].
+    pub speed: Option<f64>,
+    /// The program's or triangle's moving-average window \[s\] (each change of speed
+    /// spread over it at constant acceleration; `Motion::Program`). Default 0.
+    pub smooth: Option<f64>,
+}
+
+impl BodyStageSpec {
+    /// The program this drive prescribes (points, or the triangle's three), if any.
+    pub fn program(&self) -> Option<crate::engine::walls::Motion> {
+        use crate::engine::Vec3;
+        let smooth = self.smooth.unwrap_or(0.0);
+        let (times, displacements) = match (&self.times, &self.displacements, self.stroke) {
+            (Some(t), Some(d), None) => (t.clone(), d.iter().map(|x| Vec3::from(*x)).collect()),
+            (None, None, Some(l)) => {
+                let l = Vec3::from(l);
+                let t = l.norm() / self.speed?;
+                (vec![0.0, t, 2.0 * t], vec![Vec3::zeros(), l, Vec3::zeros()])
+            }
+            _ => return None,
+        };
+        Some(crate::engine::walls::Motion::Program {
+            times,
+            displacements,
+            smooth,
+        })
+    }
 }
 
 /// A `[[membranes]]` entry: a sleeve on the lateral surface of a cylinder along +z

@@ -32,11 +32,24 @@ impl Scene {
                     (None, Some(t), Some(d)) => Motion::Program {
                         times: t.clone(),
                         displacements: d.iter().map(|x| Vec3::from(*x)).collect(),
+                        smooth: 0.0,
                     },
                     _ => Motion::Fixed,
                 },
             })
             .collect()
+    }
+
+    /// How long stage `k`'s triangular body drives (`stroke` and `speed`) take, the
+    /// longest of them with its smoothing \[s\]: the stage's duration where it gives no
+    /// end condition. `None` without such a drive.
+    pub fn stage_drive_time(&self, k: usize) -> Option<f64> {
+        self.file.stages[k]
+            .bodies
+            .values()
+            .filter(|s| s.stroke.is_some())
+            .filter_map(|s| s.program()?.end_time())
+            .reduce(f64::max)
     }
 
     /// The rigid body (its index) that carries wall `name`, if any.
@@ -55,13 +68,12 @@ impl Scene {
             .iter()
             .map(|b| {
                 let s = stage.bodies.get(&b.name)?;
-                Some(match (&s.velocity, &s.times, &s.displacements, s.drive) {
-                    (Some(v), _, _, _) => Drive::Driven(Motion::Velocity((*v).into())),
-                    (None, Some(t), Some(d), _) => Drive::Driven(Motion::Program {
-                        times: t.clone(),
-                        displacements: d.iter().map(|x| Vec3::from(*x)).collect(),
-                    }),
-                    (_, _, _, Some(BodyDrive::Fixed)) => Drive::Fixed,
+                if let Some(m) = s.program() {
+                    return Some(Drive::Driven(m));
+                }
+                Some(match (&s.velocity, s.drive) {
+                    (Some(v), _) => Drive::Driven(Motion::Velocity((*v).into())),
+                    (_, Some(BodyDrive::Fixed)) => Drive::Fixed,
                     _ => Drive::Free,
                 })
             })
@@ -193,7 +205,7 @@ impl Scene {
         let st = &self.file.stages[k];
         if let Some(n) = st.steps {
             End::Steps(n)
-        } else if let Some(d) = st.duration {
+        } else if let Some(d) = st.duration.or_else(|| self.stage_drive_time(k)) {
             End::Duration(d)
         } else {
             End::Until(

@@ -616,11 +616,13 @@ impl Scene {
             let key = |x: &str| format!("stages.{k}.{x}");
             let ends =
                 s.duration.is_some() as u8 + s.steps.is_some() as u8 + s.until.is_some() as u8;
-            if ends != 1 {
+            // A stage that drives a body on a triangle may leave its end to the triangle.
+            let triangle = s.bodies.values().any(|b| b.stroke.is_some());
+            if ends > 1 || (ends == 0 && !triangle) {
                 return Err(self.e(
                     format!("stages.{k}"),
                     format!("\"{}\"", s.name),
-                    "needs exactly one end condition: `duration` [s], `steps`, or an `until` table",
+                    "needs exactly one end condition: `duration` [s], `steps`, or an `until` table (or none, where a body drives a `stroke` at a `speed`: the stage then lasts the triangle)",
                 ));
             }
             if let Some(d) = s.duration {
@@ -739,6 +741,42 @@ impl Scene {
             return Ok(());
         }
         self.check_path(&wkey, &m.velocity, &m.times, &m.displacements)
+    }
+
+    /// A body's triangle under `bkey`: a non-zero finite `stroke` and a positive `speed`,
+    /// and no other path.
+    fn check_triangle(
+        &self,
+        bkey: &str,
+        d: &crate::scene::spec::BodyStageSpec,
+    ) -> Result<(), SceneError> {
+        if d.velocity.is_some() || d.times.is_some() || d.displacements.is_some() {
+            return Err(self.e(bkey, "", "give a triangle (`stroke` and `speed`) or another path (`velocity`, or `times` and `displacements`), not both"));
+        }
+        let Some(l) = d.stroke else {
+            return Err(self.e(
+                format!("{bkey}.speed"),
+                "",
+                "a triangle needs `stroke = [dx, dy, dz]` [m] beside `speed`",
+            ));
+        };
+        self.finite3(format!("{bkey}.stroke"), &l, "a displacement in m")?;
+        if l == [0.0; 3] {
+            return Err(self.e(
+                format!("{bkey}.stroke"),
+                format!("{l:?}"),
+                "a non-zero displacement in m",
+            ));
+        }
+        match d.speed {
+            Some(v) if v.is_finite() && v > 0.0 => Ok(()),
+            Some(v) => Err(self.e(format!("{bkey}.speed"), v, "a speed > 0 in m/s")),
+            None => Err(self.e(
+                format!("{bkey}.stroke"),
+                "",
+                "a triangle needs `speed` [m/s] beside `stroke`",
+            )),
+        }
     }
 
     /// A prescribed path under `key`: a `velocity`, or `times` with as many
@@ -992,16 +1030,29 @@ impl Scene {
             for (name, d) in &st.bodies {
                 let bkey = format!("stages.{s}.bodies.{name}");
                 self.known_body(bkey.clone(), name)?;
-                let path = d.velocity.is_some() || d.times.is_some() || d.displacements.is_some();
+                let triangle = d.stroke.is_some() || d.speed.is_some();
+                let path = d.velocity.is_some()
+                    || d.times.is_some()
+                    || d.displacements.is_some()
+                    || triangle;
                 match (d.drive, path) {
                     (Some(_), true) => {
-                        return Err(self.e(bkey, "", "give either `drive` (\"free\" or \"fixed\") or a path (`velocity`, or `times` and `displacements`), not both"))
+                        return Err(self.e(bkey, "", "give either `drive` (\"free\" or \"fixed\") or a path (`velocity`, `times` and `displacements`, or `stroke` and `speed`), not both"))
                     }
                     (None, false) => {
-                        return Err(self.e(bkey, "", "give `drive = \"free\"` or `\"fixed\"`, or a path (`velocity`, or `times` and `displacements`)"))
+                        return Err(self.e(bkey, "", "give `drive = \"free\"` or `\"fixed\"`, or a path (`velocity`, `times` and `displacements`, or `stroke` and `speed`)"))
                     }
+                    (_, true) if triangle => self.check_triangle(&bkey, d)?,
                     (_, true) => self.check_path(&bkey, &d.velocity, &d.times, &d.displacements)?,
                     _ => {}
+                }
+                if let Some(sm) = d.smooth {
+                    if !(sm.is_finite() && sm >= 0.0) {
+                        return Err(self.e(format!("{bkey}.smooth"), sm, "a window ≥ 0 s"));
+                    }
+                    if d.times.is_none() && !triangle {
+                        return Err(self.e(format!("{bkey}.smooth"), sm, "smooths a program (`times` and `displacements`) or a triangle (`stroke` and `speed`) only"));
+                    }
                 }
             }
         }

@@ -190,13 +190,6 @@ impl Simulation {
         passes.records.refreshed();
     }
 
-    /// Step 6 with the second half-kick; with `drift_next`, also the first half-kick and
-    /// drift of the next step, returning its largest squared speed and travel offender.
-    pub(super) fn gather_kick(&mut self, drift_next: bool) -> Option<(f64, u32)> {
-        let r = self.gather_pass(true, drift_next);
-        drift_next.then_some(r)
-    }
-
     /// Complete every particle's sums in a fixed order: row total, then the reactions of
     /// the pairs where it is second (ascending pair index), then its wall slots.
     pub(super) fn gather_pass(&mut self, kick: bool, drift: bool) -> (f64, u32) {

@@ -4,14 +4,14 @@
 //! `step_many(n)` runs n with the same arithmetic):
 //!
 //! 0. servo: with a force-controlled wall in the stage, its speed is set from the machine
-//!    force of the previous step; bodies: with rigid bodies in the model, each takes the
-//!    load of the stored forces on the walls it carries (contacts, clamped rings, vacuum on
-//!    sealed ends; `Simulation::body_loads`, summed in a fixed order) and rapier advances
-//!    them one step, serially (`engine/bodies.rs`); such runs go one step at a time;
+//!    force of the previous step (such runs go one step at a time);
 //! 1. first half-kick `v += ½Δt F/m`, `ω += ½Δt T/I`, then drift `x += Δt v`; the travel
 //!    guard stops on NaN or a too fast particle, and the travel bound becomes the largest
 //!    distance of a particle from where the last rebuild saw it (plus grain growth);
-//! 2. time advances by `Δt`; each wall is put on its motion (a servo moves at its speed,
+//! 2. time advances by `Δt`; with rigid bodies in the model rapier advances them one
+//!    step, serially (`engine/bodies.rs`), each under the load the last force evaluation
+//!    put on the walls it carries (`Simulation::body_loads`, see 6.); each wall is put on
+//!    its motion (a servo moves at its speed,
 //!    a wall carried by a body takes the body's new pose, rotation included),
 //!    grain radii and membrane pressures follow their stage ramps, and clamped rings ride
 //!    with their platens;
@@ -25,8 +25,11 @@
 //!    summing its own in the fixed order of its incidence lists;
 //! 6. gather: each particle adds to its row sum the slot reactions of its cross-block pairs
 //!    (ascending pair order), its wall slots and its membrane force; then the second
-//!    half-kick (fused with the next step's 1. between outputs, in `step_many`); the step's
-//!    energy flows go to the ledger and the overlap guard stops on the lowest offender.
+//!    half-kick (fused with the next step's 1. between outputs, in `step_many`); around
+//!    the gather each body's load is summed in a fixed order (the contacts on its walls
+//!    and the vacuum on the sealed ends before, the clamped rings' gathered forces after);
+//!    the step's energy flows go to the ledger and the overlap guard stops on the lowest
+//!    offender.
 //!
 //! Between steps the run driver (`src/run/`) checks the stage's end condition, writes the
 //! outputs whose schedule fires, and checkpoints. Every sum in 4–6 has an order fixed by the
@@ -68,7 +71,7 @@ pub use state::{
     DynamicState, Ledger, Limits, PhaseTimes, SlotOut, SlotState, Unstable, WallState,
 };
 
-use crate::engine::bodies::Bodies;
+use crate::engine::bodies::{Bodies, Load};
 pub use crate::engine::contact::hertz_mindlin::PairOverride;
 use crate::engine::contact::hertz_mindlin::{pair_table, PairConstants};
 use crate::engine::contact::lanes::Sums;
@@ -312,6 +315,9 @@ struct StepStatus {
     grown: f64,
     /// Whether the forces of the current state have been computed.
     forces_ready: bool,
+    /// Whether the bodies' loads are those of the stored forces under the current
+    /// stage (a restore or a stage entry sums them again before the next step).
+    loads_ready: bool,
     /// Write every touching pair's force to its slot in the next pair pass (outputs read
     /// them).
     record_slots: bool,
@@ -332,6 +338,26 @@ struct Work {
     ext_force: Vec<Vec3>,
     /// This step's energy flows, summed by the force passes.
     step_energy: Ledger,
+    /// Each rigid body's load from the last force evaluation (empty without bodies).
+    body_loads: Vec<Load>,
+    /// The clamped ring nodes whose gathered forces complete the bodies' loads.
+    ring_arms: Vec<RingArm>,
+    /// The outside pressure's force on each sealed end riding on a body: the body, the
+    /// force \[N\] and where it acts \[m\] (for the ledger's `caps`).
+    cap_loads: Vec<(usize, Vec3, Vec3)>,
+}
+
+/// A clamped ring node riding on a body's wall, for the second part of the body loads.
+#[derive(Clone, Copy, Debug)]
+struct RingArm {
+    /// The body carrying the node's wall.
+    body: usize,
+    /// The node's particle slot.
+    node: usize,
+    /// From the body's centre of mass to the node at the force evaluation \[m\].
+    arm: Vec3,
+    /// The wall's normal, for a radially free ring (it pushes along it only).
+    normal: Option<Vec3>,
 }
 
 impl Simulation {
@@ -414,6 +440,7 @@ impl Simulation {
                 travel_ref: Vec::new(),
                 grown: 0.0,
                 forces_ready: false,
+                loads_ready: false,
                 record_slots: true,
             },
             growth: Growth {
@@ -594,18 +621,55 @@ impl Simulation {
         }
     }
 
-    /// Advance the rigid bodies one step under the sample's loads of the stored forces
-    /// (step 0; serial, in body order).
+    /// Advance the rigid bodies one step under the sample's loads of the last force
+    /// evaluation (serial, in body order).
     fn advance_bodies(&mut self) {
-        if self.model.bodies.is_none() {
+        let Some(b) = self.model.bodies.as_mut() else {
             return;
-        }
+        };
         let t0 = std::time::Instant::now();
-        let loads = self.body_loads();
-        if let Some(b) = self.model.bodies.as_mut() {
-            b.advance(&loads);
+        b.advance(&self.passes.work.body_loads);
+        // The outside pressure's work on the sealed ends over the bodies' step.
+        let dt = self.settings.dt;
+        for &(body, f, at) in &self.passes.work.cap_loads {
+            self.totals.ledger.caps += f.dot(&b.frame(body).velocity_at(&at)) * dt;
         }
         self.totals.phase_times.bodies += t0.elapsed().as_secs_f64();
+    }
+
+    /// The force passes and the gather (with the kick and drift asked for), and around
+    /// the gather the two parts of the bodies' loads: the one place a force evaluation
+    /// runs.
+    fn evaluate(&mut self, kick: bool, drift: bool) -> (f64, u32) {
+        self.compute_forces();
+        let with_bodies = self.model.bodies.is_some();
+        if with_bodies {
+            let t0 = std::time::Instant::now();
+            self.start_body_loads();
+            self.totals.phase_times.bodies += t0.elapsed().as_secs_f64();
+        }
+        let t1 = std::time::Instant::now();
+        let r = self.gather_pass(kick, drift);
+        let t2 = std::time::Instant::now();
+        self.totals.phase_times.gather += (t2 - t1).as_secs_f64();
+        if with_bodies {
+            self.finish_body_loads();
+            self.totals.phase_times.bodies += t2.elapsed().as_secs_f64();
+        }
+        self.status.loads_ready = true;
+        r
+    }
+
+    /// Sum the bodies' loads of the stored forces again if a restore or a stage entry
+    /// left them behind (the particles stand where those forces were computed, and the
+    /// arrays are current).
+    fn ensure_body_loads(&mut self) {
+        if self.status.loads_ready || self.model.bodies.is_none() {
+            return;
+        }
+        self.start_body_loads();
+        self.finish_body_loads();
+        self.status.loads_ready = true;
     }
 
     /// Add the rigid bodies (after the walls they carry; a stage binds a wall to a body
@@ -1000,13 +1064,12 @@ impl Simulation {
                 w.hist_t.clone(),
                 w.hist_r.clone(),
             ];
-            self.compute_forces();
+            self.evaluate(false, false);
             let [vt, vr, wt, wr] = kept;
             let v = &mut self.contacts.lists.verlet;
             (v.hist_t, v.hist_r) = (vt, vr);
             let w = &mut self.contacts.lists.wall_list;
             (w.hist_t, w.hist_r) = (wt, wr);
-            self.gather_pass(false, false);
             self.status.forces_ready = true;
             self.check_overlap()?;
         }
@@ -1023,13 +1086,12 @@ impl Simulation {
     /// pass over the particles; the arithmetic is exactly that of `count` calls to
     /// [`Simulation::step`], so results do not depend on how a run is cut into calls.
     pub fn step_many(&mut self, count: u64) -> Result<(), Unstable> {
-        if self.has_servo() || self.model.bodies.is_some() {
-            // A servo and the bodies read the stored forces of the previous step: no
-            // fusion.
+        if self.has_servo() {
+            // A servo reads the machine force of the previous step through the particle
+            // arrays: no fusion.
             for _ in 0..count {
                 self.prepare()?;
                 self.servo_update();
-                self.advance_bodies();
                 self.step_block(1)?;
             }
             return Ok(());
@@ -1051,15 +1113,17 @@ impl Simulation {
 
     fn step_batch(&mut self, count: u64) -> Result<(), Unstable> {
         self.prepare()?;
+        self.ensure_body_loads();
         let t0 = std::time::Instant::now();
         // 1. half-kick and drift of the first step
         self.kick_drift()?;
         self.totals.phase_times.integrate += t0.elapsed().as_secs_f64();
         for s in 1..=count {
             let t1 = std::time::Instant::now();
-            // 2. time and walls
+            // 2. time, bodies and walls
             self.clock.step += 1;
             self.clock.time += self.settings.dt;
+            self.advance_bodies();
             self.advance_drives();
             // 3. neighbours
             if self.needs_rebuild() {
@@ -1071,10 +1135,11 @@ impl Simulation {
             // outputs may read)
             let last = s == count;
             self.status.record_slots = last;
-            self.compute_forces();
+            // 6. gather and second half-kick (fused with 1. of the next step), the
+            // bodies' loads around the gather
+            let r = self.evaluate(true, !last);
+            let fused = (!last).then_some(r);
             let t4 = std::time::Instant::now();
-            // 6. gather and second half-kick (fused with 1. of the next step)
-            let fused = self.gather_kick(!last);
             self.add_step_energy();
             self.totals.phase_times.gather += t4.elapsed().as_secs_f64();
             self.check_overlap()?;
@@ -1200,6 +1265,7 @@ impl Simulation {
         self.clock.time = s.time;
         self.clock.stage.start_time = s.stage_start_time;
         self.status.forces_ready = s.forces_ready;
+        self.status.loads_ready = false;
         for (m, (p, ramp)) in self.model.membranes.iter_mut().zip(s.membranes) {
             m.pressure = p;
             m.ramp = ramp;

@@ -1,7 +1,7 @@
 //! What outputs read from the state: energies, wall loads and the machine force, contact
 //! statistics, the contact list and the Love–Weber and membrane stresses.
 
-use super::Simulation;
+use super::{RingArm, Simulation};
 use crate::engine::bodies::Load;
 use crate::engine::contact::hertz_mindlin::stored_energy;
 use crate::engine::contact::WallGeometry;
@@ -226,30 +226,51 @@ impl Simulation {
         f
     }
 
-    /// What the sample pushes on each rigid body through the walls it carries in the
-    /// current stage, from the last force evaluation: the contact forces and torques of
-    /// the particles touching those walls, what the clamped rings riding on them push
-    /// (along the normal only, for a radially free ring), and the outside pressure on
-    /// the sealed ends (`−p A_cap` at the ring's centre); torques about each body's
-    /// centre of mass. Summed in a fixed order (walls, then entries ascending), so the
-    /// bodies move alike on any thread count. Empty without bodies.
-    pub fn body_loads(&self) -> Vec<Load> {
+    /// What the sample pushed on each rigid body at the last force evaluation, through
+    /// the walls it carries in the current stage ([`Simulation::start_body_loads`]);
+    /// empty without bodies.
+    pub fn body_loads(&self) -> &[Load] {
+        &self.passes.work.body_loads
+    }
+
+    /// The bodies' loads of this force evaluation, first part (after the force passes,
+    /// before the gather, while the packed records hold the positions the forces were
+    /// computed at): the contact forces and torques of the particles touching the walls
+    /// a body carries, and the outside pressure on the sealed ends riding on them
+    /// (`−p A_cap` at the ring's centre); torques about each body's centre of mass. The
+    /// clamped rings' part needs their nodes' gathered forces: this records each node's
+    /// lever arm, and [`Simulation::finish_body_loads`] adds it after the gather. Both
+    /// parts run at the same point of every step, fused or not, and sum in a fixed order
+    /// (walls, caps, then ring nodes, each ascending), so the bodies move alike on any
+    /// thread count and however a run is cut into calls.
+    pub(super) fn start_body_loads(&mut self) {
         let Some(bodies) = &self.model.bodies else {
-            return Vec::new();
+            return;
         };
-        let mut loads = vec![Load::default(); bodies.len()];
+        let mut loads = std::mem::take(&mut self.passes.work.body_loads);
+        let mut arms = std::mem::take(&mut self.passes.work.ring_arms);
+        let mut caps = std::mem::take(&mut self.passes.work.cap_loads);
+        loads.clear();
+        loads.resize(bodies.len(), Load::default());
+        arms.clear();
+        caps.clear();
         let carrier = |w: usize| match self.clock.stage.motions[w] {
             Motion::Body(b) => Some(b),
             _ => None,
         };
         let centre: Vec<Vec3> = (0..bodies.len()).map(|b| bodies.frame(b).centre).collect();
-        let p = &self.particles;
+        // Where the forces were computed: the packed records while they are fresh (a
+        // fused drift wrote the grains there only), else the particle arrays.
+        let (pk, p) = (&self.passes.records.packed, &self.particles);
+        let fresh = self.passes.records.is_fresh();
+        let pos_at = |i: usize| if fresh { pk[i].motion().0 } else { p.pos[i] };
         for WallSlot { k, i, w } in self.touching_walls() {
             let Some(b) = carrier(w) else { continue };
             let out = &self.contacts.walls.out[k];
+            let x = pos_at(i);
             // The reaction of the contact's force and torque on the particle.
             loads[b].force -= out.force;
-            loads[b].torque -= (p.pos[i] - centre[b]).cross(&out.force) + out.torque;
+            loads[b].torque -= (x - centre[b]).cross(&out.force) + out.torque;
         }
         for m in &self.model.membranes {
             let Some(cw) = m.clamp_walls else { continue };
@@ -259,29 +280,52 @@ impl Simulation {
             let half = m.clamped.len() / 2;
             for (end, &w) in cw.iter().enumerate() {
                 let Some(b) = carrier(w) else { continue };
+                // The sleeve's nodes are current in the particle arrays (the fused drift
+                // writes them there as well).
+                let (area, at) = m.cap(&p.pos, end);
+                let f = -m.pressure * area;
+                loads[b].force += f;
+                loads[b].torque += (at - centre[b]).cross(&f);
+                caps.push((b, f, at));
                 let ring = if end == 0 {
                     &m.clamped[..half]
                 } else {
                     &m.clamped[half..]
                 };
-                let n = self.model.walls[w].plane().map(|(_, n)| n);
+                let normal = self.model.walls[w]
+                    .plane()
+                    .map(|(_, n)| n)
+                    .filter(|_| m.radial_free);
                 for &c in ring {
                     let i = m.slots[c as usize] as usize;
-                    let fc = p.force[i];
-                    let f = match n.filter(|_| m.radial_free) {
-                        Some(n) => n * fc.dot(&n),
-                        None => fc,
-                    };
-                    loads[b].force += f;
-                    loads[b].torque += (p.pos[i] - centre[b]).cross(&f);
+                    arms.push(RingArm {
+                        body: b,
+                        node: i,
+                        arm: pos_at(i) - centre[b],
+                        normal,
+                    });
                 }
-                let (area, at) = m.cap(&p.pos, end);
-                let f = -m.pressure * area;
-                loads[b].force += f;
-                loads[b].torque += (at - centre[b]).cross(&f);
             }
         }
-        loads
+        self.passes.work.body_loads = loads;
+        self.passes.work.ring_arms = arms;
+        self.passes.work.cap_loads = caps;
+    }
+
+    /// The bodies' loads, second part (after the gather): what each clamped ring node
+    /// pushes on the body carrying its wall (along the normal only, for a radially free
+    /// ring), at the lever arm [`Simulation::start_body_loads`] recorded.
+    pub(super) fn finish_body_loads(&mut self) {
+        let work = &mut self.passes.work;
+        for a in &work.ring_arms {
+            let fc = self.particles.force[a.node];
+            let f = match a.normal {
+                Some(n) => n * fc.dot(&n),
+                None => fc,
+            };
+            work.body_loads[a.body].force += f;
+            work.body_loads[a.body].torque += a.arm.cross(&f);
+        }
     }
 
     /// Axial machine force on plane `w` \[N\], compression positive (along the plane's

@@ -60,6 +60,8 @@ pub enum Entry {
 impl Simulation {
     /// Apply a stage's settings; the one place they are applied.
     pub fn enter_stage(&mut self, s: &StageSettings, entry: Entry) {
+        // The bodies' loads depend on which walls they carry and which sleeves are held.
+        self.status.loads_ready = false;
         match entry {
             Entry::Fresh => {
                 self.begin_stage(s.motions.clone());

@@ -119,6 +119,9 @@ pub struct Ledger {
     pub friction: f64,
     /// Of `platen`, the part done through the clamped rings.
     pub clamp: f64,
+    /// Work of the outside pressure on the sealed ends riding on rigid bodies (`−p A`
+    /// at the ring's centre, times the body's velocity there); 0 without bodies.
+    pub caps: f64,
 }
 
 /// The whole state that a checkpoint stores; with the scene it restores a run exactly.
