@@ -126,10 +126,17 @@ def main():
 
 
 def outward_peak(folder):
-    """The largest force on the way out (up to the largest displacement) from absorber.csv.
+    """The largest force on the way out (up to the largest displacement): absorber.json's
+    `outward_peak_force_n`, or from absorber.csv for runs of a jamdem before it.
     `peak_force_n` takes the whole cycle, and at 450 mm/s the head can bounce back onto
     the ram after the turn: at 0.01 MPa with H + 20 % that spike (21.5 N at 9.1 mm on the
     way back) is above the loading curve's peak (15.9 N)."""
+    meta = os.path.join(folder, "absorber.json")
+    if os.path.exists(meta):
+        with open(meta) as f:
+            m = json.load(f)
+        if "outward_peak_force_n" in m:
+            return m["outward_peak_force_n"]
     with open(os.path.join(folder, "absorber.csv")) as f:
         rows = [r for r in csv.DictReader(f) if r["loading"] == "1"]
     d = [float(r["displacement_m"]) for r in rows]

@@ -27,6 +27,13 @@ def jcp(p, e, c=COMP):
     return c["alpha"] + c["beta"] * p + (c["psi"] + c["gamma"] * p) * e ** (c["upsilon"] - c["chi"] * p)
 
 
+def peak(fig):
+    """The loading curve's peak: the largest force on the way out. Runs of a jamdem before
+    `outward_peak_force_n` give only the whole cycle's, which a strike of the head on the
+    ram after the turn can exceed."""
+    return fig.get("outward_peak_force_n", fig["peak_force_n"])
+
+
 def main(root):
     index = os.path.join(root, "index.csv")
     rows = []
@@ -44,15 +51,15 @@ def main(root):
     out = os.path.join(root, "absorber_sweep.csv")
     with open(out, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["speed_m_s", "vacuum_pa", "peak_force_n", "energy_to_max_displacement_j",
+        w.writerow(["speed_m_s", "vacuum_pa", "outward_peak_force_n", "peak_force_n", "energy_to_max_displacement_j",
                     "absorbed_energy_j", "max_displacement_m", "return_share",
                     "grains_outside_sleeve", "wall_s"])
         for v, p, fig, _, wall in rows:
             if fig:
-                w.writerow([v, p, fig["peak_force_n"], fig["energy_to_max_displacement_j"],
+                w.writerow([v, p, peak(fig), fig["peak_force_n"], fig["energy_to_max_displacement_j"],
                             fig["absorbed_energy_j"], fig["max_displacement_m"],
                             fig.get("return_share"), fig.get("grains_outside_sleeve"), wall])
-    print("| speed | vacuum | peak force | work to the turn (eq. 1) | absorbed over the cycle "
+    print("| speed | vacuum | peak force (way out) | work to the turn (eq. 1) | absorbed over the cycle "
           "| largest displacement | end tilt / largest | grains out | wall time |")
     print("|---|---|---|---|---|---|---|---|---|")
     for v, p, fig, r, wall in sorted(rows, key=lambda x: (x[0], x[1])):
@@ -60,7 +67,7 @@ def main(root):
             print(f"| {v * 1000:g} mm/s | {p / 1000:g} kPa | {r['status']} | | | | | | |")
             continue
         share = fig.get("return_share")
-        print(f"| {v * 1000:g} mm/s | {p / 1000:g} kPa | {fig['peak_force_n']:.1f} N "
+        print(f"| {v * 1000:g} mm/s | {p / 1000:g} kPa | {peak(fig):.1f} N "
               f"| {fig['energy_to_max_displacement_j']:.3f} J | {fig['absorbed_energy_j']:.3f} J "
               f"| {fig['max_displacement_m'] * 1000:.2f} mm "
               f"| {'' if share is None else f'{100 * share:.1f} %'} "
@@ -69,7 +76,7 @@ def main(root):
     print()
     lo, hi = done.get((0.05, 1e4)), done.get((0.05, 9e4))
     if lo and hi:
-        pr = hi["peak_force_n"] / lo["peak_force_n"]
+        pr = peak(hi) / peak(lo)
         er = hi["energy_to_max_displacement_j"] / lo["energy_to_max_displacement_j"]
         print(f"- peak force 0.09 / 0.01 MPa at 50 mm/s: {pr:.2f} (paper {PAPER['peak_ratio']:.2f}: "
               f"{100 * (pr / PAPER['peak_ratio'] - 1):+.0f} %)")
@@ -77,12 +84,12 @@ def main(root):
               f"{PAPER['energy_ratio']:.2f}: {100 * (er / PAPER['energy_ratio'] - 1):+.0f} %)")
         ratios = ", ".join(f"{jcp(0.09, e) / jcp(0.01, e):.2f} at {100 * e:g} %" for e in (0.01, 0.02, 0.04))
         print(f"- Table 1 (JC-p, compression) 0.09 / 0.01 MPa: {ratios}")
-        print(f"- absolute at 50 mm/s: {lo['peak_force_n']:.1f} N and {hi['peak_force_n']:.1f} N "
+        print(f"- absolute at 50 mm/s: {peak(lo):.1f} N and {peak(hi):.1f} N "
               f"(paper 120 and 500 N); {lo['energy_to_max_displacement_j']:.3f} J and "
               f"{hi['energy_to_max_displacement_j']:.3f} J (paper 1.25 and 3 J)")
     slow, fast = done.get((0.05, 9e4)), done.get((0.45, 9e4))
     if slow and fast:
-        ch = fast["peak_force_n"] / slow["peak_force_n"] - 1
+        ch = peak(fast) / peak(slow) - 1
         print(f"- peak force at 0.09 MPa, 450 against 50 mm/s: {100 * ch:+.1f} % "
               f"(paper about +{100 * PAPER['rate_change']:.0f} %)")
     print(f"\n({len(done)} of {len(rows)} runs done; {out})")

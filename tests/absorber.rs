@@ -114,6 +114,9 @@ fn a_short_cycle_of_the_small_absorber_absorbs_energy_and_leaves_a_tilt() {
     assert_eq!(meta["absorbed_energy_j"].as_f64().unwrap(), last[ce]);
     let peak = loading.iter().map(|r| r[cf]).fold(0.0, f64::max);
     assert_eq!(meta["peak_force_n"].as_f64().unwrap(), peak);
+    // The outward peak: the largest force up to the row of the largest displacement.
+    let outward = loading[..=top].iter().map(|r| r[cf]).fold(0.0, f64::max);
+    assert_eq!(meta["outward_peak_force_n"].as_f64().unwrap(), outward);
     // The same figures in summary.json; no grain left the sleeve.
     let summary: serde_json::Value =
         serde_json::from_slice(&read_bytes(out.join("summary.json"))).unwrap();

@@ -42,6 +42,12 @@ pub struct Progress {
     pub energy: f64,
     /// Largest force in the loading stages \[N\].
     pub peak: f64,
+    /// Largest force from the first loading row to the row of the largest displacement
+    /// \[N\]: the loading curve's peak, the paper's "peak force". At 450 mm/s the head
+    /// can bounce back onto the ram after the turn and strike it harder than the curve's
+    /// peak (21.5 N against 15.9 N at 0.01 MPa with a 60 mm core); `peak` keeps that
+    /// strike, this does not.
+    pub outward_peak: f64,
     /// Largest displacement in the loading stages \[m\], and the force there \[N\].
     pub reach: (f64, f64),
     /// The plate's tilt when the first loading stage began \[rad\].
@@ -152,6 +158,8 @@ impl Progress {
         if d > self.reach.0 {
             self.reach = (d, f);
             self.reach_energy = self.energy;
+            // Every row so far came before this one, the farthest yet.
+            self.outward_peak = self.peak;
         }
     }
 
@@ -174,6 +182,7 @@ impl Progress {
     pub fn figures(&self) -> serde_json::Value {
         serde_json::json!({
             "peak_force_n": self.peak,
+            "outward_peak_force_n": self.outward_peak,
             "max_displacement_m": self.reach.0,
             "force_at_max_displacement_n": self.reach.1,
             "energy_to_max_displacement_j": self.reach_energy,
@@ -458,8 +467,8 @@ impl Experiment for AbsorberTest {
         )?;
         let p = &self.progress;
         log(&format!(
-            "absorber: peak force {:.4e} N, force at the largest displacement ({:.4e} m) {:.4e} N, work to it (eq. 1) {:.4e} J, absorbed over the cycle {:.4e} J; tilt at the end {:.4e} rad ({:.1} % of the largest {:.4e} rad); {} grains outside the sleeve",
-            p.peak, p.reach.0, p.reach.1, p.reach_energy, p.energy, p.last_tilt, 100.0 * p.return_share().unwrap_or(0.0), p.max_tilt, counted.map_or("uncounted".into(), |n| n.to_string())
+            "absorber: peak force {:.4e} N on the way out ({:.4e} N over the cycle), force at the largest displacement ({:.4e} m) {:.4e} N, work to it (eq. 1) {:.4e} J, absorbed over the cycle {:.4e} J; tilt at the end {:.4e} rad ({:.1} % of the largest {:.4e} rad); {} grains outside the sleeve",
+            p.outward_peak, p.peak, p.reach.0, p.reach.1, p.reach_energy, p.energy, p.last_tilt, 100.0 * p.return_share().unwrap_or(0.0), p.max_tilt, counted.map_or("uncounted".into(), |n| n.to_string())
         ));
         match crate::output::plot::draw(ABSORBER_PLOT_PY, &self.dir, "plot absorber.csv yourself") {
             Ok(()) => log(&format!(
@@ -502,7 +511,23 @@ mod tests {
             p.reach_energy
         );
         assert_eq!(p.peak, 10.0);
+        assert_eq!(p.outward_peak, 10.0);
         assert_eq!(p.reach, (0.01, 10.0));
+    }
+
+    #[test]
+    fn a_strike_after_the_turn_is_no_outward_peak() {
+        // Out to 10 mm with the force rising to 5 N, then back: the head strikes the ram
+        // with 8 N at 9 mm on the way back. The cycle's peak is 8 N, the outward leg's 5 N.
+        let mut p = Progress::default();
+        for k in 0..=10 {
+            p.add(k as f64 * 1e-3, 0.5 * k as f64, 0.0);
+        }
+        p.add(9e-3, 8.0, 0.0);
+        p.add(8e-3, 1.0, 0.0);
+        assert_eq!(p.peak, 8.0);
+        assert_eq!(p.outward_peak, 5.0);
+        assert_eq!(p.reach, (0.01, 5.0));
     }
 
     #[test]

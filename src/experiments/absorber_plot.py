@@ -77,7 +77,8 @@ def main(argv):
             label = f"{os.path.basename(os.path.normpath(run))}, {label}"
         res = results(run)
         if res:
-            label += f": peak {res['peak_force_n']:.3g} N, E {res['absorbed_energy_j']:.3g} J"
+            peak = res.get("outward_peak_force_n", res["peak_force_n"])
+            label += f": peak {peak:.3g} N, E {res['absorbed_energy_j']:.3g} J"
         colour = f"C{k}"
         ax1.plot(d, f, "-", color=colour, label=label)
         ax2.plot(d, e, "-", color=colour, label=label)
