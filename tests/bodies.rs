@@ -2,9 +2,11 @@
 //! closed forms: a plate on a spring oscillates at `√(k/m)`, a torsion spring on a ball
 //! joint at `√(k/I)`; a free plate struck by a sphere takes the momentum of a 1-D elastic
 //! collision, and takes each step's contact force as `Δv = F Δt / M`; an off-centre
-//! strike keeps the angular momentum; a joint holds its anchors together; a bed on a
-//! sprung plate deflects it by its weight over `k`; the same state gives the same bits
-//! on 1 and 2 threads and after a restore, and through the run driver after `--resume`.
+//! strike keeps the angular momentum; a damped torsion spring's kinetic energy goes into
+//! the spring and the damper the ledger counts; a joint holds its anchors together; a bed
+//! on a sprung plate deflects it by its weight over `k`; the same state gives the same
+//! bits on 1 and 2 threads and after a restore, and through the run driver after
+//! `--resume`.
 
 mod common;
 use common::{first_difference, read_bytes, resume_run, run_scene, temp_dir, test_scene};
@@ -144,6 +146,60 @@ fn torsion_spring_on_a_ball_joint_oscillates_at_sqrt_k_over_i() {
         "joint opened by {} m",
         b.joint_gap(0)
     );
+}
+
+#[test]
+fn a_damped_torsion_spring_keeps_its_energy_ledger() {
+    // The absorber's head (scenes/absorber.toml) on its ball joint: 182 g, its centre
+    // 53.8 mm above the joint, I = 1.133e-3 kg m² about that centre, so 1.661e-3 kg m²
+    // about the joint; the spring 5 N m/rad damped with 0.13 N m s/rad (0.7 of critical),
+    // at the device's step. Spun at 1.8 rad/s (the arm's speed at 450 mm/s), its kinetic
+    // energy ½ I ω² must turn into the spring's ½ k θ² and the damper's ∫ c ω² dt the
+    // ledger counts beside rapier's implicit motor: their sum stays ½ I ω² within 0.1 %
+    // over 50 ms (two fifths of a period; measured 0.01 %).
+    let (dt, pivot) = (1.1334e-6, Vec3::new(0.0, 0.0, 0.05));
+    let centre = Vec3::new(0.0, 0.0, 0.1038);
+    let mut head = body("head", 0.1824, 1.133e-3, centre, Drive::Free);
+    head.inertia.z = 1.39e-4;
+    let mut b = Bodies::new(
+        vec![
+            body(
+                "base",
+                1.0,
+                1.0e-3,
+                Vec3::new(0.0, 0.0, -0.005),
+                Drive::Fixed,
+            ),
+            head,
+        ],
+        vec![joint(
+            JointKind::Spherical,
+            pivot,
+            Some(JointSpring {
+                stiffness: 5.0,
+                damping: 0.13,
+            }),
+        )],
+        dt,
+        Vec3::zeros(),
+    )
+    .unwrap();
+    let w = Vec3::new(0.0, 1.8, 0.0);
+    b.set_velocity(1, w.cross(&(centre - pivot)), w);
+    let i_joint = 1.133e-3 + 0.1824 * (centre - pivot).norm_squared();
+    let e0 = 0.5 * i_joint * w.norm_squared();
+    let sums = trace(&mut b, (0.05 / dt) as usize, |b| {
+        let s = b.stored();
+        s.kinetic + s.springs + b.flows().joint_damping
+    });
+    let worst = sums
+        .iter()
+        .map(|e| (e / e0 - 1.0).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-3, "the ledger strays {worst} of ½ I ω² = {e0} J");
+    // The damper took most of it: the motor damps.
+    let lost = b.flows().joint_damping;
+    assert!(lost > 0.5 * e0, "the damper took {lost} J of {e0} J");
 }
 
 #[test]
