@@ -6,11 +6,11 @@
 //! the spring and the damper the ledger counts; a joint holds its anchors together; a bed
 //! on a sprung plate deflects it by its weight over `k`; the same state gives the same
 //! bits on 1 and 2 threads and after a restore, and through the run driver after
-//! `--resume`.
+//! `--resume`; a world restored into a build of another time step goes on at that step.
 
 mod common;
 use common::{first_difference, read_bytes, resume_run, run_scene, temp_dir, test_scene};
-use jamdem::engine::bodies::{Bodies, BodySpec, Drive, JointKind, JointSpec, JointSpring};
+use jamdem::engine::bodies::{Bodies, BodySpec, Drive, JointKind, JointSpec, JointSpring, Load};
 use jamdem::engine::contact::ContactOptions;
 use jamdem::engine::material::Material;
 use jamdem::engine::particles::{MaterialId, Particles};
@@ -200,6 +200,53 @@ fn a_damped_torsion_spring_keeps_its_energy_ledger() {
     // The damper took most of it: the motor damps.
     let lost = b.flows().joint_damping;
     assert!(lost > 0.5 * e0, "the damper took {lost} J of {e0} J");
+}
+
+#[test]
+fn a_restored_world_goes_on_at_the_step_of_its_build() {
+    // `--start-from` may change the time step: the bodies must then step at the new one,
+    // as the grains do. A free 0.5 kg body under 2 N, 10 steps of 10 µs, saved; restored
+    // into a build at 2.5 µs, 10 more steps add F/m · 10 · 2.5 µs = 1e-4 m/s, not 4e-4.
+    let (m, f) = (0.5, 2.0);
+    let make = |dt: f64| {
+        Bodies::new(
+            vec![
+                body("base", 1.0, 1.0, Vec3::zeros(), Drive::Fixed),
+                body("free", m, 0.01, Vec3::new(0.0, 0.0, 0.1), Drive::Free),
+            ],
+            vec![],
+            dt,
+            Vec3::zeros(),
+        )
+        .unwrap()
+    };
+    let loads = [
+        Load::default(),
+        Load {
+            force: Vec3::new(f, 0.0, 0.0),
+            torque: Vec3::zeros(),
+        },
+    ];
+    let mut a = make(1.0e-5);
+    for _ in 0..10 {
+        a.advance(&loads);
+    }
+    let mut b = make(2.5e-6);
+    b.restore(&a.save()).unwrap();
+    let v0 = b.frame(1).velocity.x;
+    assert!(
+        (v0 / (f / m * 10.0 * 1.0e-5) - 1.0).abs() < 1e-9,
+        "restored at {v0} m/s"
+    );
+    for _ in 0..10 {
+        b.advance(&loads);
+    }
+    let dv = b.frame(1).velocity.x - v0;
+    let closed = f / m * 10.0 * 2.5e-6;
+    assert!(
+        (dv / closed - 1.0).abs() < 1e-9,
+        "gained {dv} m/s, F/m·t = {closed} m/s"
+    );
 }
 
 #[test]

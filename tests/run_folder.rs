@@ -2,7 +2,8 @@
 //! folder holding another run's outputs unless `--force`, which deletes only those; a
 //! second run into a folder being written is refused and a killed run's lock is taken
 //! over; `--resume` and `--start-from` refuse a state of another scene (naming the keys
-//! that differ) and a damaged file (by its checksum), never panic; `particles.pvd` lists
+//! that differ; `--start-from` takes a changed time step) and a damaged file (by its
+//! checksum), never panic; `particles.pvd` lists
 //! every frame after a resume. Each case is a reproducer that the d9cbbbb binary got
 //! wrong (it panicked, exited 0 with a mixed folder, or dropped frames).
 
@@ -249,7 +250,22 @@ fn start_from_refuses_a_state_whose_stages_ran_with_other_values() {
     // A later stage, the outputs and the guards may differ …
     assert_ok(&from("later", "stages.1.steps=80"));
     assert_ok(&from("guards", "limits.max_overlap_ratio=0.1"));
-    // … what ran before the state was saved may not.
+    // … and the time step: the saved state goes on at the new one (half the automatic
+    // step here, within the rounding of the summary's number).
+    assert_ok(&from("restep", "time.safety=0.1"));
+    let dt = |run: &Path| {
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap())
+                .unwrap();
+        j["time_step"].as_f64().unwrap()
+    };
+    let (before, after) = (dt(&prep), dt(&dir.path().join("restep")));
+    assert!(
+        (after / before - 0.5).abs() < 1e-12,
+        "time step {after} s after {before} s"
+    );
+    // … what ran before the state was saved may not, nor the mass scale (the saved
+    // masses carry it).
     assert_refused(
         &from("young", "materials.0.young=3e9"),
         &[
@@ -260,6 +276,10 @@ fn start_from_refuses_a_state_whose_stages_ran_with_other_values() {
     assert_refused(
         &from("steps", "stages.0.steps=60"),
         &["stages.0.steps: 50 there, 60 here"],
+    );
+    assert_refused(
+        &from("mass", "time.mass_scale=4.0"),
+        &["time.mass_scale: 1.0 there, 4.0 here"],
     );
 }
 

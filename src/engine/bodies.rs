@@ -737,7 +737,11 @@ impl Bodies {
         bincode::serialize(&self.world).expect("rapier's world serializes")
     }
 
-    /// Restore what [`Bodies::save`] wrote (drives and stage time included).
+    /// Restore what [`Bodies::save`] wrote (drives and stage time included). The step and
+    /// the solver settings stay this build's: a state saved at another time step
+    /// (`--start-from` with a changed `[time]`) goes on at the scene's step, as the grains
+    /// do. Rapier would otherwise keep the saved step and move the bodies that many times
+    /// faster than the grains around them.
     pub fn restore(&mut self, bytes: &[u8]) -> Result<(), String> {
         let w: World = bincode::deserialize(bytes)
             .map_err(|e| format!("the rigid bodies' state does not decode: {e}"))?;
@@ -750,7 +754,9 @@ impl Bodies {
                 self.joint_handles.len()
             ));
         }
+        let params = self.world.params;
         self.world = w;
+        self.world.params = params;
         self.pipeline = PhysicsPipeline::new();
         Ok(())
     }

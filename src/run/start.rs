@@ -242,7 +242,10 @@ fn belongs(
             scene.path.display()
         ))
     })?;
-    let diff = scene.differences(&theirs, stages_run);
+    let diff = match stages_run {
+        None => scene.differences(&theirs, None),
+        Some(k) => scene.start_differences(&theirs, k),
+    };
     if diff.is_empty() {
         return Ok(());
     }

@@ -11,6 +11,13 @@ use toml::Value;
 /// may be loaded with it; the experiment's own saved state is checked when restored).
 const NOT_STATE: &[&str] = &["name", "output", "limits", "crosscheck", "experiment"];
 
+/// Keys that a state saved at the end of a stage does not depend on once it is saved:
+/// the time step (`[time]`'s `step` and `safety`). Positions, velocities and contact
+/// histories go on at any step, so `--start-from` may change it (a convergence study from
+/// one prepared sample); `mass_scale` is not among them, since the saved masses carry it.
+/// `--resume` continues one run and still refuses them.
+const RESTEP: &[&str] = &["step", "safety"];
+
 /// At most this many differences are named.
 const SHOWN: usize = 8;
 
@@ -24,10 +31,35 @@ impl Scene {
     /// counts: not the run-level keys (name, output, limits, crosscheck, experiment),
     /// the stages from `k` on, nor a stage's `save_state`. With `None`, every key counts.
     pub fn differences(&self, other: &Scene, stages_run: Option<usize>) -> Vec<String> {
+        self.differences_in(other, stages_run, false)
+    }
+
+    /// What `--start-from` checks: [`Scene::differences`] over the stages run, less the
+    /// time step ([`RESTEP`]: a saved state goes on at the scene's step). A sweep groups
+    /// its runs by [`Scene::differences`] itself, so runs at two steps prepare two samples.
+    pub fn start_differences(&self, other: &Scene, stages_run: usize) -> Vec<String> {
+        self.differences_in(other, Some(stages_run), true)
+    }
+
+    fn differences_in(
+        &self,
+        other: &Scene,
+        stages_run: Option<usize>,
+        restep: bool,
+    ) -> Vec<String> {
         let (mut a, mut b) = (canonical(other), canonical(self));
         if let Some(k) = stages_run {
             for v in [&mut a, &mut b] {
                 state_part(v, k);
+            }
+        }
+        if restep {
+            for v in [&mut a, &mut b] {
+                if let Some(Value::Table(t)) = v.get_mut("time") {
+                    for key in RESTEP {
+                        t.remove(*key);
+                    }
+                }
             }
         }
         let mut out = Vec::new();
@@ -170,5 +202,20 @@ steps = 10
         assert_eq!(a.differences(&b, None).len(), 4);
         let c = scene(&["stages.0.steps=99"]);
         assert_eq!(a.differences(&c, Some(1)).len(), 1);
+    }
+
+    #[test]
+    fn a_saved_stage_may_go_on_at_another_step_but_not_another_mass_scale() {
+        let a = scene(&[]);
+        let b = scene(&["time.safety=0.1", "time.step=1e-7"]);
+        assert!(a.start_differences(&b, 1).is_empty());
+        // The whole run (--resume) and a sweep's grouping still tell the two apart.
+        assert_eq!(a.differences(&b, None).len(), 2);
+        assert_eq!(a.differences(&b, Some(1)).len(), 2);
+        let m = scene(&["time.mass_scale=4.0"]);
+        assert_eq!(
+            a.start_differences(&m, 1),
+            ["time.mass_scale: 4.0 there, 1.0 here"]
+        );
     }
 }
