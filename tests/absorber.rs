@@ -30,6 +30,9 @@ fn a_short_cycle_of_the_small_absorber_absorbs_energy_and_leaves_a_tilt() {
         "stages.release.duration=0.004",
         "stages.release.membranes.sleeve.ramp=0.003",
         "stages.return.duration=0.002",
+        // A row every 20 steps, so the rows' trapezoids check the step-wise energy
+        // column closely (below).
+        "output.series_every=20",
     ];
     let config = |out: &std::path::Path, halt: Option<u64>| RunConfig {
         scene: common::scene_path("scenes/absorber_small.toml"),
@@ -60,16 +63,17 @@ fn a_short_cycle_of_the_small_absorber_absorbs_energy_and_leaves_a_tilt() {
     );
     let loading: Vec<&Vec<f64>> = rows.iter().filter(|r| r[cl] == 1.0).collect();
     assert!(loading.len() > 50, "only {} loading rows", loading.len());
-    // The energy column is ∫ P dδ summed every step; the trapezoids of the rows (every
-    // 200 steps) sample the same curve: within 5 % (the head chatters a little between
-    // rows; 3 % measured).
+    // The energy column is ∫ P dδ summed every step (the pusher's force times the ram's
+    // displacement); the trapezoids of the rows' force and displacement columns sample
+    // the same curve: within 1 % (0.32 % measured with a row every 20 steps, 2.9 % every
+    // 200: the head chatters a little between rows).
     let mut e = 0.0;
     for w in loading.windows(2) {
         e += 0.5 * (w[0][cf] + w[1][cf]) * (w[1][cd] - w[0][cd]);
     }
     let last = loading.last().unwrap();
     assert!(
-        (last[ce] - e).abs() <= 0.05 * e.abs(),
+        (last[ce] - e).abs() <= 0.01 * e.abs(),
         "energy column {} against the rows' trapezoids {e}",
         last[ce]
     );

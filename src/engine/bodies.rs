@@ -139,6 +139,18 @@ pub struct PusherSpec {
     pub damping: f64,
 }
 
+impl PusherSpec {
+    /// The contact with its bodies where the frames `fa` (of `a`) and `fb` (of `b`) put
+    /// them: the face's normal, the pushed point \[m\] and its penetration behind the face
+    /// \[m\] (negative while apart).
+    fn contact(&self, fa: &Frame, fb: &Frame) -> (Vec3, Vec3, f64) {
+        let n = fa.rotation * self.normal;
+        let face = fa.rotation * self.face + fa.translation;
+        let q = fb.rotation * self.point + fb.translation;
+        (n, q, (face - q).dot(&n))
+    }
+}
+
 /// The load on one body for one step: force \[N\] and torque about its centre of mass
 /// \[N·m\].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -538,7 +550,7 @@ impl Bodies {
                 continue;
             }
             let (fa, fb) = (self.frame(p.a), self.frame(p.b));
-            let (n, q, _) = self.pusher_contact(k);
+            let (n, q, _) = p.contact(&fa, &fb);
             let (va, vb) = (fa.velocity_at(&q).dot(&n), fb.velocity_at(&q).dot(&n));
             if matches!(self.world.drives[p.a], Drive::Driven(_)) {
                 flows.actuator += f * va * dt;
@@ -592,8 +604,9 @@ impl Bodies {
             let xb = fb.rotation * j.anchor_b + fb.translation;
             let x2 = match &j.kind {
                 JointKind::Fixed => 0.0,
-                JointKind::Spherical => (fa.rotation.inverse() * fb.rotation).angle().powi(2),
-                JointKind::Revolute { .. } => (fa.rotation.inverse() * fb.rotation).angle().powi(2),
+                JointKind::Spherical | JointKind::Revolute { .. } => {
+                    (fa.rotation.inverse() * fb.rotation).angle().powi(2)
+                }
                 JointKind::Prismatic { axis } => {
                     (xb - xa).dot(&(fa.rotation * axis.normalize())).powi(2)
                 }
@@ -602,10 +615,12 @@ impl Bodies {
             springs += 0.5 * sp.stiffness * x2;
         }
         // The penetration now (the stored pushes are those of the step's start).
-        let pushers = (0..self.pushers.len())
-            .map(|k| {
-                let depth = self.pusher_contact(k).2;
-                0.5 * self.pushers[k].stiffness * depth.max(0.0).powi(2)
+        let pushers = self
+            .pushers
+            .iter()
+            .map(|p| {
+                let depth = p.contact(&self.frame(p.a), &self.frame(p.b)).2;
+                0.5 * p.stiffness * depth.max(0.0).powi(2)
             })
             .sum();
         Stored {
@@ -620,7 +635,7 @@ impl Bodies {
     fn add_pushes(&mut self, loads: &mut [Load]) {
         for (k, p) in self.pushers.iter().enumerate() {
             let (fa, fb) = (self.frame(p.a), self.frame(p.b));
-            let (n, q, depth) = self.pusher_contact(k);
+            let (n, q, depth) = p.contact(&fa, &fb);
             let mut f = 0.0;
             if depth > 0.0 {
                 let closing = (fa.velocity_at(&q) - fb.velocity_at(&q)).dot(&n);
@@ -633,17 +648,6 @@ impl Bodies {
             loads[p.a].torque -= (q - fa.centre).cross(&force);
             self.world.pushes[k] = (f, depth);
         }
-    }
-
-    /// Pusher `k` now: the face's normal, the pushed point \[m\] and its penetration
-    /// behind the face \[m\] (negative while apart).
-    fn pusher_contact(&self, k: usize) -> (Vec3, Vec3, f64) {
-        let p = &self.pushers[k];
-        let (fa, fb) = (self.frame(p.a), self.frame(p.b));
-        let n = fa.rotation * p.normal;
-        let face = fa.rotation * p.face + fa.translation;
-        let q = fb.rotation * p.point + fb.translation;
-        (n, q, (face - q).dot(&n))
     }
 
     /// Pusher `k`'s force on its pushed body at the last step \[N\] and the penetration

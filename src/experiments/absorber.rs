@@ -36,8 +36,6 @@ pub struct Device {
 pub struct Progress {
     /// The loading element's centre when the first loading stage began \[m\].
     pub origin: Option<[f64; 3]>,
-    /// Displacement and force of the last loading row.
-    pub last: Option<(f64, f64)>,
     /// `∫ P dδ` over the loading stages so far, step by step \[J\].
     pub energy: f64,
     /// Largest force in the loading stages \[N\].
@@ -153,7 +151,6 @@ impl Progress {
     /// force), and keep the peaks.
     pub fn add(&mut self, d: f64, f: f64, e: f64) {
         self.energy = e;
-        self.last = Some((d, f));
         self.peak = self.peak.max(f);
         if d > self.reach.0 {
             self.reach = (d, f);

@@ -345,6 +345,9 @@ struct Work {
     /// The outside pressure's force on each sealed end riding on a body: the body, the
     /// force \[N\] and where it acts \[m\] (for the ledger's `caps`).
     cap_loads: Vec<(usize, Vec3, Vec3)>,
+    /// Each rigid body's centre of mass at the force evaluation \[m\] (kept to spare the
+    /// allocation).
+    body_centres: Vec<Vec3>,
 }
 
 /// A clamped ring node riding on a body's wall, for the second part of the body loads.

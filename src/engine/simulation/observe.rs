@@ -250,15 +250,17 @@ impl Simulation {
         let mut loads = std::mem::take(&mut self.passes.work.body_loads);
         let mut arms = std::mem::take(&mut self.passes.work.ring_arms);
         let mut caps = std::mem::take(&mut self.passes.work.cap_loads);
+        let mut centre = std::mem::take(&mut self.passes.work.body_centres);
         loads.clear();
         loads.resize(bodies.len(), Load::default());
         arms.clear();
         caps.clear();
+        centre.clear();
+        centre.extend((0..bodies.len()).map(|b| bodies.frame(b).centre));
         let carrier = |w: usize| match self.clock.stage.motions[w] {
             Motion::Body(b) => Some(b),
             _ => None,
         };
-        let centre: Vec<Vec3> = (0..bodies.len()).map(|b| bodies.frame(b).centre).collect();
         // Where the forces were computed: the packed records while they are fresh (a
         // fused drift wrote the grains there only), else the particle arrays.
         let (pk, p) = (&self.passes.records.packed, &self.particles);
@@ -310,6 +312,7 @@ impl Simulation {
         self.passes.work.body_loads = loads;
         self.passes.work.ring_arms = arms;
         self.passes.work.cap_loads = caps;
+        self.passes.work.body_centres = centre;
     }
 
     /// The bodies' loads, second part (after the gather): what each clamped ring node
