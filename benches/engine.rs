@@ -9,7 +9,8 @@
 //! - `vpp_load/step`: `Simulation::step_many(100)` of the full VPP sample
 //!   (`scenes/vpp_compression.toml`: 8,233 grains, 8,580 sleeve nodes) in its loading stage,
 //!   after the setup runs its fill, settle and vacuum stages and 1,000 steps of its
-//!   equilibrate stage (about 40,000 steps: a minute or two before the first sample).
+//!   equilibrate stage (about 27,000 steps at the scene's step, 0.3 × the Rayleigh time: about a
+//!   minute before the first sample).
 //!
 //! Everything runs inside a rayon pool of `JAMDEM_BENCH_THREADS` threads (default 1, the
 //! setting of the LIGGGHTS comparison). Run: `cargo bench --bench engine [-- FILTER]`.

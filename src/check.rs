@@ -86,6 +86,8 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
         };
         let _ = writeln!(s, "stage {k} \"{}\": {end}", st.name);
     }
+    // The spring step at the scene's safety factor (`time.safety`, used by `step = "auto"`).
+    let safety = scene.file.time.safety;
     for m in &sim.model.membranes {
         let node = |i: u32| m.slots[i as usize] as usize;
         let mass: f64 = m
@@ -97,7 +99,7 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
         let side = m.edges.iter().map(|e| e.1).sum::<f64>() / m.edges.len() as f64;
         let _ = writeln!(
             s,
-            "membrane \"{}\": {} nodes, {} triangles, {} edges (mean length {:.4e} m), k = {:.4e} N/m, dashpot {:.4e} N·s/m, mean node mass {:.4e} kg (spring step of a mean node 0.2·2√(m/6k) = {:.4e} s), pressure {} Pa, {} clamped nodes{}; volume {:.6e} m³",
+            "membrane \"{}\": {} nodes, {} triangles, {} edges (mean length {:.4e} m), k = {:.4e} N/m, dashpot {:.4e} N·s/m, mean node mass {:.4e} kg (spring step of a mean node {}·2√(m/6k) = {:.4e} s), pressure {} Pa, {} clamped nodes{}; volume {:.6e} m³",
             m.name,
             m.slots.len(),
             m.triangles.len(),
@@ -106,7 +108,8 @@ pub fn derived(scene: &Scene, sim: &Simulation, choice: &StepChoice) -> String {
             m.k,
             m.c,
             mass,
-            0.4 * (mass / (6.0 * m.k)).sqrt(),
+            safety,
+            safety * 2.0 * (mass / (6.0 * m.k)).sqrt(),
             m.pressure,
             m.clamped.len(),
             if m.clamp_walls.is_some() { " (riding on their walls)" } else { "" },

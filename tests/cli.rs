@@ -311,3 +311,41 @@ fn a_scene_beyond_the_memory_limit_is_refused() {
         "stderr: {err}"
     );
 }
+
+/// The VPP scenes take 0.3 × the grains' Rayleigh time (calibration/README.md, "The time
+/// step"), and `check` prints the sleeve's spring step at that same factor: the step is
+/// recomputed here from the materials of `scenes/vpp_compression.toml`.
+#[test]
+fn check_prints_the_vpp_step_and_the_sleeve_spring_step_at_its_safety() {
+    let out = jamdem()
+        .args(["check", "scenes/vpp_compression.toml"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // POM (E 2.9 GPa, ν 0.35, ρ 1410) at the smallest full-size radius, 1.47 mm.
+    let (e, nu, rho, r): (f64, f64, f64, f64) = (2.9e9, 0.35, 1410.0, 1.47e-3);
+    let g = e / (2.0 * (1.0 + nu));
+    let t_r = std::f64::consts::PI * r * (rho / g).sqrt() / (0.1631 * nu + 0.8766);
+    let dt = number_after(&text, "time step");
+    assert!(rel(dt, 0.3 * t_r) < 1e-5, "step {dt:e} vs 0.3 × {t_r:e}");
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("membrane \"sleeve\""))
+        .unwrap_or_else(|| panic!("no sleeve line in:\n{text}"));
+    let (m, k) = (
+        number_after(line, "mean node mass"),
+        number_after(line, "k ="),
+    );
+    let spring = number_after(line, "0.3·2√(m/6k) =");
+    assert!(
+        rel(spring, 0.3 * 2.0 * (m / (6.0 * k)).sqrt()) < 1e-4,
+        "{line}"
+    );
+    // The grains set the step: the sleeve's springs would allow about twice it.
+    assert!(spring > 1.5 * dt, "{line}");
+}
