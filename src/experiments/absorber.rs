@@ -83,6 +83,8 @@ pub struct DeviceEnergy {
     pub held: f64,
     /// Held by the pushers' springs.
     pub pushers: f64,
+    /// The sample's contact springs' stiffness work (`Ledger::stiffness`).
+    pub stiffness: f64,
 }
 
 impl DeviceEnergy {
@@ -99,6 +101,7 @@ impl DeviceEnergy {
             lost: t.damping + t.friction + flows.joint_damping,
             held: t.kinetic + t.elastic + t.gravity + stored.kinetic + stored.springs,
             pushers: stored.pushers,
+            stiffness: t.stiffness,
         }
     }
 }
@@ -113,6 +116,8 @@ pub struct Balance {
     pub actuator: f64,
     /// The vacuum's work.
     pub vacuum: f64,
+    /// The sample's contact springs' stiffness work: the incremental laws' own input.
+    pub stiffness: f64,
     /// What the device holds more (the pushers' springs included).
     pub held: f64,
     /// What it lost (the pushers' dashpots included).
@@ -129,12 +134,14 @@ impl Balance {
         let lost = now.lost - then.lost + (now.pusher - then.pusher - pushers_held);
         let actuator = now.actuator - then.actuator;
         let vacuum = now.vacuum - then.vacuum;
+        let stiffness = now.stiffness - then.stiffness;
         Balance {
             actuator,
             vacuum,
+            stiffness,
             held,
             lost,
-            residual: actuator + vacuum - held - lost,
+            residual: actuator + vacuum + stiffness - held - lost,
         }
     }
 
@@ -192,6 +199,7 @@ impl Progress {
             "ledger_over_loading": self.cycle.map(|c| serde_json::json!({
                 "actuator_work_j": c.actuator,
                 "vacuum_work_j": c.vacuum,
+                "stiffness_work_j": c.stiffness,
                 "held_change_j": c.held,
                 "lost_j": c.lost,
                 "residual_j": c.residual,
@@ -220,7 +228,7 @@ pub struct Row {
 }
 
 /// The columns of `absorber.csv`, with their units and meanings.
-const COLUMNS: [(&str, &str, &str); 18] = [
+const COLUMNS: [(&str, &str, &str); 19] = [
     ("step", "-", "step of the run"),
     ("stage", "-", "stage name"),
     ("time_s", "s", "simulated time"),
@@ -257,6 +265,11 @@ const COLUMNS: [(&str, &str, &str); 18] = [
         "the vacuum's work on the sleeve and on the sealed ends the plates carry",
     ),
     (
+        "stiffness_work_j",
+        "J",
+        "what the sample's contact springs' stiffness changes put into their stored energy at fixed history: the incremental tangential and rolling laws' own, no force's work",
+    ),
+    (
         "held_change_j",
         "J",
         "change of what the device holds: the sample's kinetic, elastic and gravity energy, the free bodies' kinetic energy, the springs of joints and pushers",
@@ -269,7 +282,7 @@ const COLUMNS: [(&str, &str, &str); 18] = [
     (
         "ledger_residual_j",
         "J",
-        "actuator and vacuum work less held_change_j and lost_j",
+        "actuator, vacuum and stiffness work less held_change_j and lost_j",
     ),
 ];
 
@@ -375,7 +388,7 @@ impl Output for AbsorberTest {
         }
         self.progress.tilt(row.tilt);
         let line = format!(
-            "{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{:e},{:e},{:e},{:e},{:e}",
+            "{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{:e},{:e},{:e},{:e},{:e},{:e}",
             sim.clock.step,
             stage.name,
             sim.clock.time,
@@ -391,6 +404,7 @@ impl Output for AbsorberTest {
             stage.loading as u8,
             ledger.actuator,
             ledger.vacuum,
+            ledger.stiffness,
             ledger.held,
             ledger.lost,
             ledger.residual
@@ -529,23 +543,24 @@ mod tests {
 
     #[test]
     fn the_device_balance_cancels_the_pushers_and_closes_on_a_made_up_cycle() {
-        // The actuator puts in 1 J and the vacuum 0.5 J; the device holds 0.3 J more and
-        // loses 1.2 J. The pushers took 0.2 J: 0.05 J still in their springs (held), 0.15 J
-        // lost to their dashpots.
+        // The actuator puts in 1 J, the vacuum 0.5 J and the contact springs' stiffness
+        // changes 0.1 J; the device holds 0.4 J more and loses 1.2 J. The pushers took
+        // 0.2 J: 0.05 J still in their springs (held), 0.15 J lost to their dashpots.
         let then = DeviceEnergy::default();
         let now = DeviceEnergy {
             actuator: 1.0,
             pusher: 0.2,
             vacuum: 0.5,
             lost: 1.05,
-            held: 0.25,
+            held: 0.35,
             pushers: 0.05,
+            stiffness: 0.1,
         };
         let b = Balance::since(&now, &then);
-        assert!((b.held - 0.3).abs() < 1e-12 && (b.lost - 1.2).abs() < 1e-12);
+        assert!((b.held - 0.4).abs() < 1e-12 && (b.lost - 1.2).abs() < 1e-12);
         assert!(b.residual.abs() < 1e-12, "residual {}", b.residual);
         // A joule lost to nowhere shows.
-        let leak = DeviceEnergy { held: 0.15, ..now };
+        let leak = DeviceEnergy { held: 0.25, ..now };
         assert!((Balance::since(&leak, &then).share() - 0.1).abs() < 1e-12);
     }
 

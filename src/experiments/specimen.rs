@@ -150,6 +150,8 @@ pub struct EnergyTerms {
     pub kinetic: f64,
     /// Gravity's potential energy.
     pub gravity: f64,
+    /// The contact springs' stiffness work, since the run began (`Ledger::stiffness`).
+    pub stiffness: f64,
 }
 
 impl EnergyTerms {
@@ -165,6 +167,7 @@ impl EnergyTerms {
             elastic: contacts + springs,
             kinetic: sim.particles.kinetic_energy(),
             gravity: sim.gravity_energy(),
+            stiffness: l.stiffness,
         }
     }
 }
@@ -176,14 +179,17 @@ pub struct EnergyBalance {
     pub w_platen: f64,
     /// Work of the vacuum.
     pub w_vacuum: f64,
+    /// The contact springs' stiffness work (`Ledger::stiffness`).
+    pub w_stiffness: f64,
     /// Change of the elastic energy.
     pub elastic_change: f64,
     /// Dissipated by friction.
     pub friction: f64,
     /// Dissipated by damping.
     pub damping: f64,
-    /// Work in less what is stored and what is lost: work of platens and vacuum − change
-    /// of elastic, kinetic and gravity energy − dissipated by damping and friction.
+    /// Work in less what is stored and what is lost: work of platens and vacuum and the
+    /// springs' stiffness work − change of elastic, kinetic and gravity energy −
+    /// dissipated by damping and friction.
     pub residual: f64,
 }
 
@@ -198,13 +204,16 @@ impl EnergyBalance {
             elastic: now.elastic - then.elastic,
             kinetic: now.kinetic - then.kinetic,
             gravity: now.gravity - then.gravity,
+            stiffness: now.stiffness - then.stiffness,
         };
-        // In = work of platens and vacuum; out = what is stored and what is lost.
-        let residual =
-            d.platen + d.vacuum - (d.elastic + d.kinetic + d.gravity + d.damping + d.friction);
+        // In = work of platens and vacuum, and what the springs' stiffness changes put in;
+        // out = what is stored and what is lost.
+        let residual = d.platen + d.vacuum + d.stiffness
+            - (d.elastic + d.kinetic + d.gravity + d.damping + d.friction);
         EnergyBalance {
             w_platen: d.platen,
             w_vacuum: d.vacuum,
+            w_stiffness: d.stiffness,
             elastic_change: d.elastic,
             friction: d.friction,
             damping: d.damping,

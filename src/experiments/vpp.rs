@@ -81,7 +81,7 @@ const fn real(
 /// tools rely on (fixed), then further columns (which may grow). The CSV header, every
 /// row ([`Row::csv`]) and the column list of `stress_strain.json` ([`describe`]) are all
 /// made from this one table.
-pub const COLUMNS: [Column; 45] = [
+pub const COLUMNS: [Column; 46] = [
     Column { name: "step", unit: "-", meaning: "step number", value: Value::Step },
     Column { name: "stage", unit: "-", meaning: "stage name; loading stages start with \"load\"", value: Value::Stage },
     Column { name: "time_s", unit: "s", meaning: "simulated time", value: Value::Time },
@@ -113,10 +113,11 @@ pub const COLUMNS: [Column; 45] = [
     real("packing_core", "-", "packing fraction of the core: a coaxial cylinder two mean diameters inside the sleeve and the platens (sphere parts inside it, the cut surfaces taken locally flat)", |r| r.packing_core),
     real("w_platen_j", "J", "work of the platens on the sample since the reference (contacts and the clamped rings)", |r| r.energy.w_platen),
     real("w_vacuum_j", "J", "work of the vacuum on the sleeve since the reference", |r| r.energy.w_vacuum),
+    real("w_stiffness_j", "J", "what the contact springs' stiffness changes put into their stored energy at fixed history since the reference: the incremental tangential and rolling laws' own, no force's work", |r| r.energy.w_stiffness),
     real("e_elastic_change_j", "J", "change of the elastic energy (contacts: Hertz, tangential and rolling springs; sleeve springs and hinges) since the reference", |r| r.energy.elastic_change),
     real("d_friction_j", "J", "dissipated by Coulomb sliding and rolling-resistance slip since the reference", |r| r.energy.friction),
     real("d_damping_j", "J", "dissipated by the contact and sleeve dashpots since the reference", |r| r.energy.damping),
-    real("energy_residual_j", "J", "w_platen + w_vacuum - e_elastic_change - kinetic change - gravity change - d_friction - d_damping", |r| r.energy.residual),
+    real("energy_residual_j", "J", "w_platen + w_vacuum + w_stiffness - e_elastic_change - kinetic change - gravity change - d_friction - d_damping", |r| r.energy.residual),
     real("sliding_grain_grain", "-", "grain-grain contacts at the Coulomb limit / touching grain-grain contacts", |r| r.sliding_by[0]),
     real("sliding_grain_sleeve", "-", "grain-sleeve-node contacts at the Coulomb limit / touching ones", |r| r.sliding_by[1]),
     real("sliding_grain_platen", "-", "grain-platen contacts (both platens) at the Coulomb limit / touching ones", |r| r.sliding_by[2]),
@@ -647,7 +648,7 @@ mod tests {
     #[test]
     fn the_table_writes_the_header_and_rows_as_before() {
         // The header and the row format of `stress_strain.csv` before the column table.
-        assert_eq!(header(), "step,stage,time_s,vacuum_pa,strain_axial,gap_m,force_machine_n,stress_eng_pa,strain_vol,packing_fraction,sxx_pa,syy_pa,szz_pa,sxy_pa,sxz_pa,syz_pa,p_mean_pa,q_dev_pa,coordination,sliding_fraction,kinetic_j,inertial_number,volume_m3,coordination_no_rattlers,unbalanced,grains_outside,p_skeleton_pa,q_skeleton_pa,packing_core,w_platen_j,w_vacuum_j,e_elastic_change_j,d_friction_j,d_damping_j,energy_residual_j,sliding_grain_grain,sliding_grain_sleeve,sliding_grain_platen,sleeve_axial_share,weight_pa,cv_axial_2d,cv_axial_4d,cv_axial_8d,cubes_8d,nonaffine_rms_d");
+        assert_eq!(header(), "step,stage,time_s,vacuum_pa,strain_axial,gap_m,force_machine_n,stress_eng_pa,strain_vol,packing_fraction,sxx_pa,syy_pa,szz_pa,sxy_pa,sxz_pa,syz_pa,p_mean_pa,q_dev_pa,coordination,sliding_fraction,kinetic_j,inertial_number,volume_m3,coordination_no_rattlers,unbalanced,grains_outside,p_skeleton_pa,q_skeleton_pa,packing_core,w_platen_j,w_vacuum_j,w_stiffness_j,e_elastic_change_j,d_friction_j,d_damping_j,energy_residual_j,sliding_grain_grain,sliding_grain_sleeve,sliding_grain_platen,sleeve_axial_share,weight_pa,cv_axial_2d,cv_axial_4d,cv_axial_8d,cubes_8d,nonaffine_rms_d");
         let mut r = Row::default();
         let mut x = 0.0;
         let mut next = || {
@@ -680,6 +681,7 @@ mod tests {
         r.energy = EnergyBalance {
             w_platen: next(),
             w_vacuum: next(),
+            w_stiffness: next(),
             elastic_change: next(),
             friction: next(),
             damping: next(),
@@ -724,6 +726,7 @@ mod tests {
         for v in [
             e.w_platen,
             e.w_vacuum,
+            e.w_stiffness,
             e.elastic_change,
             e.friction,
             e.damping,

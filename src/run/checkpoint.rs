@@ -21,8 +21,10 @@ use std::path::Path;
 ///   and the rigid bodies' world;
 /// - 10: the rigid bodies' energy flows, the vacuum's work on the sealed ends they carry
 ///   (the ledger's `caps`), and the absorber test's work to its largest displacement,
-///   tilts and escape count.
-const CHECKPOINT_VERSION: u32 = 10;
+///   tilts and escape count;
+/// - 11: the energy ledger's stiffness work (`Ledger::stiffness`, and in the experiments'
+///   energy terms).
+const CHECKPOINT_VERSION: u32 = 11;
 
 /// First bytes of a checkpoint or state file.
 const MAGIC: &[u8; 8] = b"JAMDEMCK";

@@ -366,6 +366,63 @@ pub fn stored_energy(
     }
 }
 
+/// The change that one step's change of the spring stiffnesses makes in a contact's
+/// stored energy at fixed history \[J\]: the incremental law keeps the elastic tangential
+/// force `F_t` while `k_t = 8 G* a` follows the overlap, so the stored `|F_t|² / 2k_t`
+/// changes with no force doing work, by `½ |F_t|² (1/k_t − 1/k_t⁻)` (the displacement form
+/// `½ |ξ|² (k_t − k_t⁻)`), and the rolling spring's `|M_r|² / 2k_r` likewise. `overlap` is
+/// this step's, `overlap_before` the step before's (at most 0: not touching, no spring);
+/// `hist_t` and `hist_r` are the histories as the step before left them (`hist_r`: `None`
+/// without a rolling history). The energy ledger counts it as work put in
+/// (`Ledger::stiffness`), so that the stored energy's change balances.
+#[inline(always)]
+pub fn stiffness_work(
+    c: &PairConstants,
+    r_star: f64,
+    overlap: f64,
+    overlap_before: f64,
+    opts: &ContactOptions,
+    hist_t: &Vec3,
+    hist_r: Option<&Vec3>,
+) -> f64 {
+    let before = if overlap_before > 0.0 {
+        overlap_before
+    } else {
+        0.0
+    };
+    let a = (r_star * overlap).sqrt();
+    let a0 = (r_star * before).sqrt();
+    let kt = 8.0 * c.g_star * a;
+    let kt0 = 8.0 * c.g_star * a0;
+    let h2 = hist_t.norm_squared();
+    let tangential = match opts.tangential_history {
+        TangentialHistory::Incremental => {
+            if kt0 > 0.0 {
+                0.5 * h2 * (1.0 / kt - 1.0 / kt0)
+            } else {
+                0.0
+            }
+        }
+        TangentialHistory::Displacement => 0.5 * h2 * (kt - kt0),
+    };
+    let rolling = match hist_r {
+        Some(h) if opts.rolling => {
+            let kn = (4.0 / 3.0) * c.e_star * a;
+            let kn0 = (4.0 / 3.0) * c.e_star * a0;
+            let mu_r = c.rolling_friction;
+            let kr = rolling_stiffness(opts.rolling_stiffness, mu_r, kn, kt, r_star);
+            let kr0 = rolling_stiffness(opts.rolling_stiffness, mu_r, kn0, kt0, r_star);
+            if kr > 0.0 && kr0 > 0.0 {
+                0.5 * h.norm_squared() * (1.0 / kr - 1.0 / kr0)
+            } else {
+                0.0
+            }
+        }
+        _ => 0.0,
+    };
+    tangential + rolling
+}
+
 /// What one contact does to sphere `i` this step.
 #[derive(Clone, Copy, Debug)]
 pub struct ContactResult {
@@ -455,6 +512,71 @@ mod tests {
             vn,
             vt,
             w_rel: Vec3::zeros(),
+        }
+    }
+
+    /// A contact unloaded along its normal with no tangential or rolling motion: no force
+    /// works on the tangential and rolling springs, yet their stored `|F_t|²/2k_t` and
+    /// `|M_r|²/2k_r` rise as the springs soften. The stiffness work summed over the steps is
+    /// that rise (both history forms, both rolling stiffnesses), and it is positive.
+    #[test]
+    fn stiffness_work_is_the_stored_energy_change_that_no_force_makes() {
+        let mut c = pom_pair();
+        c.rolling_friction = 0.1;
+        let r_star = 0.75e-3;
+        let steps = 1000;
+        let overlap = |k: usize| 6e-6 - 4e-6 * k as f64 / steps as f64;
+        for form in [
+            TangentialHistory::Incremental,
+            TangentialHistory::Displacement,
+        ] {
+            for model in [RollingStiffness::Epsd, RollingStiffness::Epsd2] {
+                let opts = ContactOptions {
+                    tangential_history: form,
+                    rolling: true,
+                    rolling_stiffness: model,
+                    ..Default::default()
+                };
+                // Below both caps at the smallest overlap (μ F_n ≈ 0.05 N there).
+                let mut ht = match form {
+                    TangentialHistory::Incremental => Vec3::new(0.0, 0.01, 0.005),
+                    TangentialHistory::Displacement => Vec3::new(0.0, 2e-7, 1e-7),
+                };
+                let mut hr = Vec3::new(0.0, 1e-7, 0.0);
+                let (t0, r0) = (ht, hr);
+                let e = |h: Vec3, m: Vec3, d: f64| {
+                    let s = stored_energy(&c, r_star, d, &opts, h, Some(&m));
+                    s.tangential + s.rolling
+                };
+                let before = e(ht, hr, overlap(0));
+                let mut work = 0.0;
+                for k in 1..=steps {
+                    work += stiffness_work(
+                        &c,
+                        r_star,
+                        overlap(k),
+                        overlap(k - 1),
+                        &opts,
+                        &ht,
+                        Some(&hr),
+                    );
+                    let mut kk = kin(overlap(k), 0.0, Vec3::zeros());
+                    kk.r_star = r_star;
+                    let res = evaluate::<true>(&c, &kk, 1e-6, &opts, &mut ht, &mut hr);
+                    assert!(!res.sliding, "{form:?}, {model:?}: slides at step {k}");
+                    assert_eq!(res.dissipated, [0.0, 0.0]);
+                }
+                assert_eq!((ht, hr), (t0, r0), "no motion, no change of history");
+                let change = e(ht, hr, overlap(steps)) - before;
+                // The force-form springs soften and hold more; a displacement spring less.
+                if form == TangentialHistory::Incremental {
+                    assert!(change > 0.0, "unloading raises the stored {change:e} J");
+                }
+                assert!(
+                    change != 0.0 && (work - change).abs() < 1e-9 * change.abs(),
+                    "{form:?}, {model:?}: stiffness work {work:e} J, stored change {change:e} J"
+                );
+            }
         }
     }
 

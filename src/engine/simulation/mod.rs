@@ -593,6 +593,7 @@ impl Simulation {
         l.vacuum += s.vacuum;
         l.damping += s.damping;
         l.friction += s.friction;
+        l.stiffness += s.stiffness;
     }
 
     /// Whether any wall is force-controlled in the current stage.

@@ -4,7 +4,7 @@
 use super::guards::Breach;
 use super::state::{SlotOut, SlotState};
 use super::Simulation;
-use crate::engine::contact::hertz_mindlin::{evaluate, Kinematics, PairConstants};
+use crate::engine::contact::hertz_mindlin::{evaluate, stiffness_work, Kinematics, PairConstants};
 use crate::engine::contact::lanes::{
     add4, contact_group, pad3, sub4, unpad, GroupConsts, GroupRefs, Packed, Sums, TouchWindow,
     LANES,
@@ -135,11 +135,13 @@ impl Simulation {
             }
             passes.work.step_energy.damping += b.pairs.damping;
             passes.work.step_energy.friction += b.pairs.friction;
+            passes.work.step_energy.stiffness += b.pairs.stiffness;
         }
         for b in &passes.work.block_energy {
             passes.work.step_energy.platen += b.walls.work;
             passes.work.step_energy.damping += b.walls.damping;
             passes.work.step_energy.friction += b.walls.friction;
+            passes.work.step_energy.stiffness += b.walls.stiffness;
         }
         breach
     }
@@ -388,6 +390,7 @@ pub(super) fn pair_block_impl<const ROLLING: bool>(
                 for l in 0..count {
                     diss.damping += res.d_damp[l];
                     diss.friction += res.d_fric[l];
+                    diss.stiffness += res.d_stiff[l];
                 }
             }
             // A breach (rare) is measured here, on the records the kernel just read.
@@ -432,6 +435,8 @@ pub(super) struct ContactEnergy {
     pub(super) damping: f64,
     /// Lost in Coulomb slip and at the rolling cap.
     pub(super) friction: f64,
+    /// The springs' stiffness work (`hertz_mindlin::stiffness_work`).
+    pub(super) stiffness: f64,
 }
 
 /// What the sphere–wall contacts of every block read.
@@ -494,6 +499,7 @@ pub(super) fn wall_block_impl<const ROLLING: bool>(
         sum.work += e.work;
         sum.damping += e.damping;
         sum.friction += e.friction;
+        sum.stiffness += e.stiffness;
     }
     (breach, sum)
 }
@@ -552,6 +558,17 @@ pub(super) fn wall_slot<const ROLLING: bool>(
         },
     };
     let pc = &c.consts[w * c.n_mat + c.p.material[i].0 as usize];
+    // The step before's overlap: the sphere and the wall where the drift found them.
+    let before = r - (touch.dist - (v - v_wall).dot(&n) * c.dt);
+    let stiffness = stiffness_work(
+        pc,
+        r_star,
+        overlap,
+        before,
+        &c.opts,
+        ht,
+        if ROLLING { Some(&*hr) } else { None },
+    );
     let res = evaluate::<ROLLING>(pc, &kin, c.dt, &c.opts, ht, hr);
     *out = SlotOut {
         force: res.force,
@@ -562,6 +579,7 @@ pub(super) fn wall_slot<const ROLLING: bool>(
         work: res.force.dot(&v_wall) * c.dt,
         damping: res.dissipated[0],
         friction: res.dissipated[1],
+        stiffness,
     };
     let breach = if overlap > pc.overlap_ratio * r {
         Some(Breach::wall(i, w, x, overlap, r, pc.overlap_ratio))

@@ -122,6 +122,10 @@ pub struct Ledger {
     /// Work of the outside pressure on the sealed ends riding on rigid bodies (`−p A`
     /// at the ring's centre, times the body's velocity there); 0 without bodies.
     pub caps: f64,
+    /// What the contact springs' stiffness changes put into their stored energy at fixed
+    /// history (`hertz_mindlin::stiffness_work`): no force's work, the incremental law's
+    /// own; counted as an input so that the stored energy's change balances.
+    pub stiffness: f64,
 }
 
 /// The whole state that a checkpoint stores; with the scene it restores a run exactly.

@@ -94,6 +94,9 @@ pub struct GroupResult {
     pub d_damp: [f64; LANES],
     /// Energy dissipated this step by friction \[J\] (with `energy`; else 0).
     pub d_fric: [f64; LANES],
+    /// The springs' stiffness work this step \[J\] (with `energy`; else 0):
+    /// [`super::hertz_mindlin::stiffness_work`], the overlap before from `d − Δt Δv`.
+    pub d_stiff: [f64; LANES],
     /// Bit `l`: contact `l` slides.
     pub sliding: u32,
     /// Bit `l`: contact `l`'s overlap exceeds its bound `overlap_ratio · min(r_i, r_j)`.
@@ -299,7 +302,7 @@ fn evaluate_group<const ROLLING: bool, L: Lane>(
     } else {
         elastic
     };
-    let (mut d_damp, mut d_fric) = (zero, zero);
+    let (mut d_damp, mut d_fric, mut d_stiff) = (zero, zero, zero);
     if energy {
         // The normal force's non-elastic part against the normal speed; the tangential
         // dashpot while stuck; the Coulomb force over the slip while sliding.
@@ -317,6 +320,36 @@ fn evaluate_group<const ROLLING: bool, L: Lane>(
             zero
         };
         d_fric = slip;
+        // stiffness_work: the step before's overlap from the drift that led here.
+        let d0 = d.sub(inp.dv.scale(dt_l));
+        let ov = sum - d0.norm2().sqrt();
+        let before = select(ov.gt(zero), ov, zero);
+        let a0 = (r_star * before).sqrt();
+        let kt0 = L::splat(8.0) * g_star * a0;
+        let one = L::splat(1.0);
+        let h2 = inp.ht.norm2();
+        let w_t = match opts.tangential_history {
+            TangentialHistory::Incremental => {
+                select(kt0.gt(zero), half * h2 * (one / kt - one / kt0), zero)
+            }
+            TangentialHistory::Displacement => half * h2 * (kt - kt0),
+        };
+        let mut w_r = zero;
+        if ROLLING {
+            let mu_r = L::load(&k.k[5]);
+            let kn0 = L::splat(4.0 / 3.0) * e_star * a0;
+            let (kr, kr0) = match opts.rolling_stiffness {
+                RollingStiffness::Epsd => (
+                    L::splat(2.25) * kn * (mu_r * mu_r) * r_star * r_star,
+                    L::splat(2.25) * kn0 * (mu_r * mu_r) * r_star * r_star,
+                ),
+                RollingStiffness::Epsd2 => (kt * r_star * r_star, kt0 * r_star * r_star),
+            };
+            let both = select(kr.gt(zero), select(kr0.gt(zero), one, zero), zero);
+            let m2 = inp.hr.norm2();
+            w_r = select(both.gt(zero), half * m2 * (one / kr - one / kr0), zero);
+        }
+        d_stiff = w_t + w_r;
     }
     let ft = if any_sliding {
         V3::select(sliding, elastic.scale(scale), stuck)
@@ -369,6 +402,7 @@ fn evaluate_group<const ROLLING: bool, L: Lane>(
         ],
         d_damp: d_damp.to_array(),
         d_fric: d_fric.to_array(),
+        d_stiff: d_stiff.to_array(),
         sliding: L::bits(sliding),
         breach: L::bits(breach),
     }
@@ -376,7 +410,7 @@ fn evaluate_group<const ROLLING: bool, L: Lane>(
 
 #[cfg(test)]
 mod tests {
-    use super::super::hertz_mindlin::{evaluate, Kinematics};
+    use super::super::hertz_mindlin::{evaluate, stiffness_work, Kinematics};
     use super::*;
     use crate::engine::rng::Rng;
     use crate::engine::Vec3;
@@ -568,7 +602,11 @@ mod tests {
             let breach = overlap > ratio * ri.min(rj);
             let again = pair_overlap(pi.last().unwrap(), pj.last().unwrap());
             assert_eq!(again.to_bits(), overlap.to_bits(), "pair_overlap");
-            scalar.push((res, h, r, nxf * li, tj, breach));
+            // The stiffness work, the overlap before from the drift that led here.
+            let before = sum - (d - dv * dt).norm_squared().sqrt();
+            let hr_before = if opts.rolling { Some(&hr) } else { None };
+            let stiff = stiffness_work(&c, ri * rj / sum, overlap, before, opts, &ht, hr_before);
+            scalar.push((res, h, r, nxf * li, tj, breach, stiff));
         }
         let mut slid = 0;
         let mut builds = vec![false];
@@ -595,7 +633,7 @@ mod tests {
                 };
                 for l in 0..LANES {
                     let s = g + l;
-                    let (res, h, r, lever, tj, breach) = &scalar[s];
+                    let (res, h, r, lever, tj, breach, stiff) = &scalar[s];
                     let row = |q: usize| got.rows[q][l];
                     let same = |a: [f64; 4], b: Vec3| {
                         a[3] == 0.0 && (0..3).all(|k| a[k].to_bits() == b[k].to_bits())
@@ -624,6 +662,13 @@ mod tests {
                         "friction energy, {what}"
                     );
                     assert!(res.dissipated[1] >= 0.0, "friction gives energy back {s}");
+                    assert_eq!(
+                        got.d_stiff[l].to_bits(),
+                        stiff.to_bits(),
+                        "stiffness work, {what}: {} vs {stiff}",
+                        got.d_stiff[l]
+                    );
+                    assert!(stiff.is_finite(), "stiffness work {stiff}, {what}");
                     slid += res.sliding as usize;
                 }
             }
