@@ -18,18 +18,21 @@ fn number_after(text: &str, label: &str) -> f64 {
         .unwrap_or_else(|_| panic!("`{label}` followed by `{tok}`"))
 }
 
-#[test]
-fn check_prints_rayleigh_time_and_effective_modulus() {
-    let out = jamdem()
-        .args(["check", "scenes/two_sphere.toml"])
-        .output()
-        .unwrap();
+/// `jamdem check SCENE`'s standard output; the check must succeed.
+fn check_ok(scene: &str) -> String {
+    let out = jamdem().args(["check", scene]).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(
         out.status.success(),
         "{text}{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    text
+}
+
+#[test]
+fn check_prints_rayleigh_time_and_effective_modulus() {
+    let text = check_ok("scenes/two_sphere.toml");
     println!("{text}");
     // docs/PHYSICS.md §2: t_R = π R √(ρ/G)/(0.1631 ν + 0.8766), G = E/(2(1+ν)); POM 3 mm: 5.78 µs.
     let (e, nu, rho, r): (f64, f64, f64, f64) = (2.9e9, 0.35, 1410.0, 1.5e-3);
@@ -317,16 +320,7 @@ fn a_scene_beyond_the_memory_limit_is_refused() {
 /// recomputed here from the materials of `scenes/vpp_compression.toml`.
 #[test]
 fn check_prints_the_vpp_step_and_the_sleeve_spring_step_at_its_safety() {
-    let out = jamdem()
-        .args(["check", "scenes/vpp_compression.toml"])
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(
-        out.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text = check_ok("scenes/vpp_compression.toml");
     // POM (E 2.9 GPa, ν 0.35, ρ 1410) at the smallest full-size radius, 1.47 mm.
     let (e, nu, rho, r): (f64, f64, f64, f64) = (2.9e9, 0.35, 1410.0, 1.47e-3);
     let g = e / (2.0 * (1.0 + nu));
