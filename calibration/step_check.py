@@ -18,8 +18,8 @@ Writes, into OUT:
 import csv
 import json
 import os
-import re
 import sys
+import tomllib
 
 import numpy as np
 
@@ -45,10 +45,9 @@ def smoothed(grid, e, s):
 
 def safety(folder):
     """`time.safety` and the step of a run (its resolved scene and summary)."""
-    text = open(os.path.join(folder, "scene.resolved.toml")).read()
-    block = text.split("[time]", 1)[1].split("\n[", 1)[0]
-    m = re.search(r"^safety\s*=\s*([0-9.eE+-]+)", block, re.M)
-    s = float(m.group(1)) if m else 0.2  # the scene default
+    with open(os.path.join(folder, "scene.resolved.toml"), "rb") as fh:
+        scene = tomllib.load(fh)
+    s = float(scene.get("time", {}).get("safety", 0.2))  # 0.2: the engine's default
     summary = json.load(open(os.path.join(folder, "summary.json")))
     return s, summary
 

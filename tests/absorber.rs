@@ -131,18 +131,16 @@ fn a_short_cycle_of_the_small_absorber_absorbs_energy_and_leaves_a_tilt() {
     // The device's ledger over the cycle: the actuator's, the vacuum's and the contact
     // springs' stiffness work against what the sample, the bodies, the springs and the
     // pushers hold more and lost. The vacuum's work is 3.5 times the actuator's here, so
-    // the bound is on the work put in: a term left out (the sealed ends', the bodies')
-    // would show as a residual of its order. Measured −1.1 % of the work put in (−4.9 %
-    // of the actuator's; the rest is the coupling's step error, README "The absorber").
-    // Bound: 2 %.
+    // a term left out (the sealed ends', the bodies') would show as a residual of that
+    // order. Measured −4.9 % of the actuator's work on this cycle since the stiffness
+    // work is counted (−2.7 % before, when the granular side's error cancelled part of
+    // the coupling's; what is left is the coupling's step error, README "The absorber").
+    // Bound: 5 %, unchanged.
     let ledger = &fig["ledger_over_loading"];
-    let work_in = ledger["actuator_work_j"].as_f64().unwrap()
-        + ledger["vacuum_work_j"].as_f64().unwrap()
-        + ledger["stiffness_work_j"].as_f64().unwrap();
-    let residual = ledger["residual_j"].as_f64().unwrap();
+    let share = ledger["residual_share_of_actuator_work"].as_f64().unwrap();
     assert!(
-        work_in > 0.0 && residual.abs() < 0.02 * work_in,
-        "the device's ledger leaves {residual} J of the {work_in} J put in: {ledger}"
+        share.abs() < 0.05,
+        "the device's ledger leaves {share} of the actuator's work: {ledger}"
     );
     assert!(
         (ledger["actuator_work_j"].as_f64().unwrap() - e).abs() <= 1e-12 * e,

@@ -345,9 +345,9 @@ fn evaluate_group<const ROLLING: bool, L: Lane>(
                 ),
                 RollingStiffness::Epsd2 => (kt * r_star * r_star, kt0 * r_star * r_star),
             };
-            let both = select(kr.gt(zero), select(kr0.gt(zero), one, zero), zero);
             let m2 = inp.hr.norm2();
-            w_r = select(both.gt(zero), half * m2 * (one / kr - one / kr0), zero);
+            let w = half * m2 * (one / kr - one / kr0);
+            w_r = select(kr.gt(zero), select(kr0.gt(zero), w, zero), zero);
         }
         d_stiff = w_t + w_r;
     }
